@@ -1,0 +1,41 @@
+//! The phasebench dataset format, version 1: the contract every other crate speaks.
+//!
+//! This crate owns the on-disk layout ([`layout`]), the metadata ([`info`], [`stats`],
+//! [`manifest`], the dataset card), the Parquet shard schema ([`schema`], [`shard`]), the MCAP
+//! episode logs ([`episode_log`]), a streaming [`writer`], lazy and bulk [`reader`]s, and
+//! [`validate`]. It also ships a tiny procedural [`fixture`] generator for tests.
+//!
+//! It does not simulate, render or train: it never depends on rapier, wgpu or burn (CI checks
+//! this with `cargo tree`), so anything that only reads or writes data stays light.
+//!
+//! ```no_run
+//! use phasebench_dataset::{Dataset, validate::validate};
+//! let report = validate(std::path::Path::new("my-dataset"));
+//! assert!(report.is_ok());
+//! let ds = Dataset::open(std::path::Path::new("my-dataset"))?;
+//! let train = ds.load_split("train")?; // images: [N, H, W, 3] u8
+//! # Ok::<(), phasebench_dataset::DatasetError>(())
+//! ```
+
+pub mod card;
+pub mod episode_log;
+pub mod error;
+pub mod fixture;
+pub mod frame;
+pub mod fsutil;
+pub mod image;
+pub mod info;
+pub mod layout;
+pub mod manifest;
+pub mod reader;
+pub mod schema;
+pub mod shard;
+pub mod stats;
+pub mod validate;
+pub mod writer;
+
+pub use error::{DatasetError, Result};
+pub use frame::{Camera, Episode, Frame, FrameKey, FrameRow};
+pub use info::{DatasetInfo, FORMAT_VERSION, Task};
+pub use reader::{Dataset, DecodedSplit};
+pub use writer::{DatasetWriter, WriteSummary, WriterOptions};
