@@ -1,1 +1,37 @@
-fn main() {}
+//! `phasebench`: the command-line tool. Parses arguments and dispatches into the crates; all the
+//! work lives in the libraries.
+
+mod dataset_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Visual task progress estimation for robotics.
+#[derive(Debug, Parser)]
+#[command(name = "phasebench", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect, validate and create datasets (format v1).
+    #[command(subcommand)]
+    Dataset(dataset_cmd::DatasetCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Dataset(cmd) => dataset_cmd::run(cmd),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -25,7 +25,10 @@ pub fn render_card(info: &DatasetInfo, stats: &DatasetStats) -> String {
     let _ = writeln!(s, "size_categories:\n- {size_category}");
     s.push_str("configs:\n- config_name: default\n  data_files:\n");
     for split in info.splits.keys() {
-        let _ = writeln!(s, "  - split: {split}\n    path: {DATA_DIR}/{split}/*.{SHARD_EXTENSION}");
+        let _ = writeln!(
+            s,
+            "  - split: {split}\n    path: {DATA_DIR}/{split}/*.{SHARD_EXTENSION}"
+        );
     }
     s.push_str("---\n\n");
     let _ = writeln!(s, "# {}\n", info.name);
@@ -47,7 +50,11 @@ pub fn render_card(info: &DatasetInfo, stats: &DatasetStats) -> String {
     }
     s.push_str("\n## Views\n\n");
     for view in &info.views {
-        let robot = if view.is_robot_view { " (robot sensor)" } else { "" };
+        let robot = if view.is_robot_view {
+            " (robot sensor)"
+        } else {
+            ""
+        };
         let _ = writeln!(s, "- view {}: `{}`{robot}", view.index, view.name);
     }
     let _ = writeln!(

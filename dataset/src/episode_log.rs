@@ -150,7 +150,12 @@ impl Channels {
     ) -> mcap::McapResult<()> {
         let schema = T::get_schema().expect("Foxglove schemas are known");
         let schema_id = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
-        let id = writer.add_channel(schema_id, topic, &T::get_message_encoding(), &BTreeMap::new())?;
+        let id = writer.add_channel(
+            schema_id,
+            topic,
+            &T::get_message_encoding(),
+            &BTreeMap::new(),
+        )?;
         self.ids.insert(topic.to_string(), id);
         Ok(())
     }
@@ -162,8 +167,11 @@ impl Channels {
         schema_name: &str,
         json_schema: &serde_json::Value,
     ) -> mcap::McapResult<()> {
-        let schema_id =
-            writer.add_schema(schema_name, "jsonschema", json_schema.to_string().as_bytes())?;
+        let schema_id = writer.add_schema(
+            schema_name,
+            "jsonschema",
+            json_schema.to_string().as_bytes(),
+        )?;
         let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?;
         self.ids.insert(topic.to_string(), id);
         Ok(())
@@ -221,12 +229,16 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
         sequence: 0,
     };
     for view in &info.views {
-        channels.add::<CompressedImage, _>(&mut writer, &image_topic(view.index)).map_err(err)?;
+        channels
+            .add::<CompressedImage, _>(&mut writer, &image_topic(view.index))
+            .map_err(err)?;
         channels
             .add::<CameraCalibration, _>(&mut writer, &calibration_topic(view.index))
             .map_err(err)?;
     }
-    channels.add::<FrameTransform, _>(&mut writer, TF_TOPIC).map_err(err)?;
+    channels
+        .add::<FrameTransform, _>(&mut writer, TF_TOPIC)
+        .map_err(err)?;
     channels
         .add_json(
             &mut writer,
@@ -265,8 +277,15 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
                 }),
                 rotation: Some(rotation_to_quaternion(m)),
             };
-            channels.write(&mut writer, TF_TOPIC, phase, &encode(&tf)).map_err(err)?;
-            let k: Vec<f64> = image.camera.intrinsics.iter().map(|&v| f64::from(v)).collect();
+            channels
+                .write(&mut writer, TF_TOPIC, phase, &encode(&tf))
+                .map_err(err)?;
+            let k: Vec<f64> = image
+                .camera
+                .intrinsics
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect();
             let calibration = CameraCalibration {
                 timestamp: Some(timestamp(phase)),
                 frame_id: frame_id.clone(),
@@ -275,11 +294,18 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
                 distortion_model: "plumb_bob".to_string(),
                 d: vec![0.0; 5],
                 r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                p: vec![k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0],
+                p: vec![
+                    k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0,
+                ],
                 k,
             };
             channels
-                .write(&mut writer, &calibration_topic(view), phase, &encode(&calibration))
+                .write(
+                    &mut writer,
+                    &calibration_topic(view),
+                    phase,
+                    &encode(&calibration),
+                )
                 .map_err(err)?;
             let compressed = CompressedImage {
                 timestamp: Some(timestamp(phase)),
@@ -293,11 +319,15 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
         }
         if let Some(gt) = input.ground_truth.iter().find(|g| g.phase == phase) {
             let json = serde_json::to_vec(gt).expect("plain struct");
-            channels.write(&mut writer, GROUND_TRUTH_TOPIC, phase, &json).map_err(err)?;
+            channels
+                .write(&mut writer, GROUND_TRUTH_TOPIC, phase, &json)
+                .map_err(err)?;
         }
         if let Some(scene) = input.scene.get(usize::from(phase)) {
             let json = serde_json::to_vec(scene).expect("JSON value");
-            channels.write(&mut writer, SCENE_TOPIC, phase, &json).map_err(err)?;
+            channels
+                .write(&mut writer, SCENE_TOPIC, phase, &json)
+                .map_err(err)?;
         }
     }
     writer.finish().map_err(err)?;
@@ -334,19 +364,25 @@ impl EpisodeLog {
 }
 
 fn parse_view(topic: &str, suffix: &str) -> Option<u16> {
-    topic.strip_prefix("/camera_")?.strip_suffix(suffix)?.parse().ok()
+    topic
+        .strip_prefix("/camera_")?
+        .strip_suffix(suffix)?
+        .parse()
+        .ok()
 }
 
 /// Reads and decodes a whole episode log.
 pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
     let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
-    let err = |what: &str, e: &dyn std::fmt::Display| DatasetError::mcap(path, format!("{what}: {e}"));
+    let err =
+        |what: &str, e: &dyn std::fmt::Display| DatasetError::mcap(path, format!("{what}: {e}"));
     let summary = mcap::Summary::read(&bytes)
         .map_err(|e| err("not a readable MCAP file (truncated or corrupt?)", &e))?
         .ok_or_else(|| DatasetError::mcap(path, "MCAP file has no summary section"))?;
     let mut log = EpisodeLog::default();
     for index in &summary.metadata_indexes {
-        let record = mcap::read::metadata(&bytes, index).map_err(|e| err("bad metadata record", &e))?;
+        let record =
+            mcap::read::metadata(&bytes, index).map_err(|e| err("bad metadata record", &e))?;
         if record.name == EPISODE_METADATA {
             log.metadata = record.metadata;
         }
@@ -355,12 +391,17 @@ pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
     for message in stream {
         let message = message.map_err(|e| err("cannot read messages", &e))?;
         let topic = message.channel.topic.as_str();
-        let decode_err = |e: &dyn std::fmt::Display| err(&format!("message on {topic} does not decode"), e);
+        let decode_err =
+            |e: &dyn std::fmt::Display| err(&format!("message on {topic} does not decode"), e);
         let phase = u16::try_from(message.log_time / NANOS_PER_PHASE).unwrap_or(u16::MAX);
         if let Some(view) = parse_view(topic, "/image") {
-            let image = CompressedImage::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
+            let image =
+                CompressedImage::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
             if image.format != "png" {
-                return Err(DatasetError::mcap(path, format!("{topic}: image format {:?}, expected png", image.format)));
+                return Err(DatasetError::mcap(
+                    path,
+                    format!("{topic}: image format {:?}, expected png", image.format),
+                ));
             }
             log.images.insert((view, phase), image.data.to_vec());
         } else if let Some(view) = parse_view(topic, "/calibration") {
@@ -368,11 +409,16 @@ pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
             log.calibrations.insert((view, phase));
         } else if topic == TF_TOPIC {
             let tf = FrameTransform::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
-            if let Some(view) = tf.child_frame_id.strip_prefix("camera_").and_then(|v| v.parse().ok()) {
+            if let Some(view) = tf
+                .child_frame_id
+                .strip_prefix("camera_")
+                .and_then(|v| v.parse().ok())
+            {
                 log.transforms.insert((view, phase));
             }
         } else if topic == GROUND_TRUTH_TOPIC {
-            let gt: GroundTruth = serde_json::from_slice(&message.data).map_err(|e| decode_err(&e))?;
+            let gt: GroundTruth =
+                serde_json::from_slice(&message.data).map_err(|e| decode_err(&e))?;
             log.ground_truth.insert(gt.phase, gt.count);
         } else if topic == SCENE_TOPIC {
             let scene = serde_json::from_slice(&message.data).map_err(|e| decode_err(&e))?;
@@ -388,15 +434,21 @@ mod tests {
 
     #[test]
     fn quaternion_of_known_rotations() {
-        let identity = [1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.];
+        let identity = [
+            1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
+        ];
         let q = rotation_to_quaternion(&identity);
         assert!((q.w - 1.0).abs() < 1e-9 && q.x.abs() < 1e-9);
         // 180 degrees about x: y -> -y, z -> -z.
-        let flip_x = [1., 0., 0., 0., 0., -1., 0., 0., 0., 0., -1., 0., 0., 0., 0., 1.];
+        let flip_x = [
+            1., 0., 0., 0., 0., -1., 0., 0., 0., 0., -1., 0., 0., 0., 0., 1.,
+        ];
         let q = rotation_to_quaternion(&flip_x);
         assert!((q.x.abs() - 1.0).abs() < 1e-9 && q.w.abs() < 1e-9);
         // 90 degrees about z.
-        let rot_z = [0., -1., 0., 0., 1., 0., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.];
+        let rot_z = [
+            0., -1., 0., 0., 1., 0., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
+        ];
         let q = rotation_to_quaternion(&rot_z);
         let half = std::f64::consts::FRAC_1_SQRT_2;
         assert!((q.z - half).abs() < 1e-9 && (q.w - half).abs() < 1e-9);

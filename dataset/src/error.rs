@@ -124,7 +124,7 @@ impl DatasetError {
     }
 
     /// A Parquet error for `path`.
-    pub fn parquet(path: impl Into<PathBuf>, message: impl ToString) -> Self {
+    pub fn parquet(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> Self {
         Self::Parquet {
             path: path.into(),
             message: message.to_string(),
@@ -132,7 +132,7 @@ impl DatasetError {
     }
 
     /// An MCAP error for `path`.
-    pub fn mcap(path: impl Into<PathBuf>, message: impl ToString) -> Self {
+    pub fn mcap(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> Self {
         Self::Mcap {
             path: path.into(),
             message: message.to_string(),

@@ -141,7 +141,11 @@ fn randomize(rng: &mut ChaCha8Rng) -> Randomization {
             let col = f32::from(id % 3);
             Object {
                 id,
-                shape: if rng.random_bool(0.5) { Shape::Disc } else { Shape::Square },
+                shape: if rng.random_bool(0.5) {
+                    Shape::Disc
+                } else {
+                    Shape::Square
+                },
                 size: rng.random_range(0.07..0.13),
                 color: random_color(rng),
                 area_xy: [rng.random_range(-0.85..0.85), rng.random_range(-0.85..0.85)],
@@ -204,7 +208,8 @@ fn draw(r: &Randomization, phase: u16, camera: &Camera, resolution: u32) -> Vec<
             let floor = match r.floor_texture {
                 Texture::Solid => r.floor_colors[0],
                 Texture::Checker => {
-                    r.floor_colors[usize::from(cell(r.texture_scale_m, x) ^ cell(r.texture_scale_m, y))]
+                    r.floor_colors
+                        [usize::from(cell(r.texture_scale_m, x) ^ cell(r.texture_scale_m, y))]
                 }
                 Texture::Stripes => r.floor_colors[usize::from(cell(r.texture_scale_m, x + y))],
             };
@@ -215,7 +220,11 @@ fn draw(r: &Randomization, phase: u16, camera: &Camera, resolution: u32) -> Vec<
             };
             // Later objects are drawn on top of earlier ones.
             for object in &r.objects {
-                let [ox, oy] = if object.id < phase { object.storage_xy } else { object.area_xy };
+                let [ox, oy] = if object.id < phase {
+                    object.storage_xy
+                } else {
+                    object.area_xy
+                };
                 let (dx, dy) = (x - ox, y - oy);
                 let inside = match object.shape {
                     Shape::Disc => dx * dx + dy * dy <= object.size * object.size,
@@ -244,9 +253,13 @@ pub fn fixture_episode(config: &FixtureConfig, id: u64, split: &str) -> Episode 
         for view in 0..FIXTURE_VIEWS {
             // Nominal poses differ per view; every picture is jittered slightly.
             let robot = view == FIXTURE_VIEWS - 1;
-            let heading = f32::from(view) * std::f32::consts::FRAC_PI_2 + rng.random_range(-0.1..0.1);
+            let heading =
+                f32::from(view) * std::f32::consts::FRAC_PI_2 + rng.random_range(-0.1..0.1);
             let height = if robot { 2.4 } else { 3.2 } + rng.random_range(-0.1..0.1);
-            let (x, y) = (0.3 + rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05));
+            let (x, y) = (
+                0.3 + rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+            );
             let fov = if robot { 1.2 } else { 1.0 };
             let camera = downward_camera(x, y, height, heading, res, fov);
             frames.push(Frame {
@@ -266,7 +279,9 @@ pub fn fixture_episode(config: &FixtureConfig, id: u64, split: &str) -> Episode 
                 serde_json::json!({"id": o.id, "in_area": in_area, "x": xy[0], "y": xy[1]})
             })
             .collect();
-        scene.push(serde_json::json!({"phase": phase, "objects_in_area": count, "objects": objects}));
+        scene.push(
+            serde_json::json!({"phase": phase, "objects_in_area": count, "objects": objects}),
+        );
     }
     Episode {
         id,
@@ -308,7 +323,12 @@ mod tests {
         assert_eq!(a.frames.len(), 64);
         assert_ne!(a.frames[0].rgb, b.frames[0].rgb, "episodes look different");
         assert_eq!(a, fixture_episode(&config, 0, "train"), "deterministic");
-        let counts: Vec<u32> = a.frames.iter().filter(|f| f.view == 0).map(|f| f.count).collect();
+        let counts: Vec<u32> = a
+            .frames
+            .iter()
+            .filter(|f| f.view == 0)
+            .map(|f| f.count)
+            .collect();
         assert_eq!(counts, (0..=15).rev().collect::<Vec<_>>());
         let first = &a.frames[0].rgb;
         let last = &a.frames[a.frames.len() - 4].rgb;

@@ -40,7 +40,10 @@ pub fn rename(from: &Path, to: &Path) -> Result<()> {
     std::fs::rename(from, to).map_err(|e| {
         DatasetError::io(
             to,
-            std::io::Error::new(e.kind(), format!("cannot rename {} into place: {e}", from.display())),
+            std::io::Error::new(
+                e.kind(),
+                format!("cannot rename {} into place: {e}", from.display()),
+            ),
         )
     })
 }

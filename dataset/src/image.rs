@@ -24,7 +24,12 @@ pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String
 
 /// Decodes a PNG into `out` (`[height, width, 3]` RGB), checking that it is exactly
 /// `width`x`height` 8-bit RGB. RGBA, grey and palette images are refused: format v1 writes RGB.
-pub fn decode_png_into(png_bytes: &[u8], width: u32, height: u32, out: &mut [u8]) -> Result<(), String> {
+pub fn decode_png_into(
+    png_bytes: &[u8],
+    width: u32,
+    height: u32,
+    out: &mut [u8],
+) -> Result<(), String> {
     let decoder = png::Decoder::new(Cursor::new(png_bytes));
     let mut reader = decoder
         .read_info()
@@ -43,7 +48,10 @@ pub fn decode_png_into(png_bytes: &[u8], width: u32, height: u32, out: &mut [u8]
         ));
     }
     if out.len() != rgb_len(width, height) {
-        return Err(format!("output buffer of {} bytes for a {width}x{height} image", out.len()));
+        return Err(format!(
+            "output buffer of {} bytes for a {width}x{height} image",
+            out.len()
+        ));
     }
     reader
         .next_frame(out)
@@ -72,11 +80,19 @@ mod tests {
         let (w, h) = (5, 3);
         let rgb: Vec<u8> = (0..rgb_len(w, h)).map(|i| (i * 7 % 256) as u8).collect();
         let png = encode_png(&rgb, w, h).unwrap();
-        assert_eq!(encode_png(&rgb, w, h).unwrap(), png, "encoding is deterministic");
+        assert_eq!(
+            encode_png(&rgb, w, h).unwrap(),
+            png,
+            "encoding is deterministic"
+        );
         assert_eq!(decode_png(&png, w, h).unwrap(), rgb);
         let err = decode_png(&png, 3, 5).unwrap_err();
         assert!(err.contains("5x3") && err.contains("3x5"), "{err}");
-        assert!(decode_png(b"not a png", w, h).unwrap_err().contains("does not decode"));
+        assert!(
+            decode_png(b"not a png", w, h)
+                .unwrap_err()
+                .contains("does not decode")
+        );
         assert!(encode_png(&rgb[1..], w, h).is_err());
     }
 }

@@ -180,13 +180,19 @@ impl DatasetInfo {
             return Err(DatasetError::invalid("num_phases", "must be at least 1"));
         }
         if self.views.is_empty() {
-            return Err(DatasetError::invalid("views", "at least one view is needed"));
+            return Err(DatasetError::invalid(
+                "views",
+                "at least one view is needed",
+            ));
         }
         for (i, v) in self.views.iter().enumerate() {
             if usize::from(v.index) != i {
                 return Err(DatasetError::invalid(
                     "views",
-                    format!("view {i} has index {}; views must be listed in index order", v.index),
+                    format!(
+                        "view {i} has index {}; views must be listed in index order",
+                        v.index
+                    ),
                 ));
             }
         }
@@ -216,9 +222,9 @@ impl DatasetInfo {
 
 /// Parses `MAJOR.MINOR` and refuses a major version this build does not know.
 pub fn check_format_version(path: &Path, found: &str) -> Result<(u32, u32)> {
-    let parsed = found.split_once('.').and_then(|(major, minor)| {
-        Some((major.parse::<u32>().ok()?, minor.parse::<u32>().ok()?))
-    });
+    let parsed = found
+        .split_once('.')
+        .and_then(|(major, minor)| Some((major.parse::<u32>().ok()?, minor.parse::<u32>().ok()?)));
     match parsed {
         Some((major, minor)) if major == FORMAT_MAJOR => Ok((major, minor)),
         _ => Err(DatasetError::UnsupportedVersion {

@@ -13,6 +13,8 @@ use std::path::{Component, Path};
 
 use crate::error::{DatasetError, Result};
 
+/// Directory holding `info.json` and `stats.json`.
+pub const META_DIR: &str = "meta";
 /// Dataset metadata file, relative to the dataset root.
 pub const INFO_PATH: &str = "meta/info.json";
 /// Dataset statistics file.
@@ -119,7 +121,16 @@ mod tests {
     fn relative_paths_are_checked() {
         let m = Path::new("manifest.json");
         assert!(check_relative_path(m, "data/train/shard-00000-of-00001.parquet").is_ok());
-        for bad in ["/etc/passwd", "../x", "data/../../x", "a//b", "./a", "", "C:\\x", "a\\b"] {
+        for bad in [
+            "/etc/passwd",
+            "../x",
+            "data/../../x",
+            "a//b",
+            "./a",
+            "",
+            "C:\\x",
+            "a\\b",
+        ] {
             assert!(check_relative_path(m, bad).is_err(), "{bad} accepted");
         }
     }

@@ -52,9 +52,14 @@ impl std::fmt::Display for Mismatch {
         match self {
             Self::Missing => f.write_str("listed in the manifest but missing"),
             Self::Size { expected, found } => {
-                write!(f, "size {found} bytes, the manifest says {expected} (truncated or modified)")
+                write!(
+                    f,
+                    "size {found} bytes, the manifest says {expected} (truncated or modified)"
+                )
             }
-            Self::Checksum => f.write_str("sha256 checksum mismatch: the file is corrupted or was modified"),
+            Self::Checksum => {
+                f.write_str("sha256 checksum mismatch: the file is corrupted or was modified")
+            }
         }
     }
 }
@@ -135,7 +140,8 @@ impl Manifest {
     pub fn read(root: &Path) -> Result<Self> {
         let path = Self::path_in(root);
         let bytes = std::fs::read(&path).map_err(|e| DatasetError::io(&path, e))?;
-        let manifest: Self = serde_json::from_slice(&bytes).map_err(|e| DatasetError::json(&path, e))?;
+        let manifest: Self =
+            serde_json::from_slice(&bytes).map_err(|e| DatasetError::json(&path, e))?;
         crate::info::check_format_version(&path, &manifest.format_version)?;
         for entry in &manifest.files {
             layout::check_relative_path(&path, &entry.path)?;
@@ -161,7 +167,9 @@ impl Manifest {
         let path = root.join(&entry.path);
         let found = match std::fs::metadata(&path) {
             Ok(meta) => meta.len(),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Some(Mismatch::Missing)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Ok(Some(Mismatch::Missing));
+            }
             Err(e) => return Err(DatasetError::io(&path, e)),
         };
         if found != entry.bytes {
@@ -207,7 +215,10 @@ mod tests {
         std::fs::write(root.join("b.txt"), b"hell").unwrap();
         assert!(matches!(
             Manifest::verify_entry(root, manifest.entry("b.txt").unwrap()).unwrap(),
-            Some(Mismatch::Size { expected: 5, found: 4 })
+            Some(Mismatch::Size {
+                expected: 5,
+                found: 4
+            })
         ));
     }
 

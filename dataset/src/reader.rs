@@ -84,7 +84,13 @@ impl Dataset {
             Err(DatasetError::NoSuchSplit {
                 path: self.root.clone(),
                 split: split.to_string(),
-                available: self.info.splits.keys().cloned().collect::<Vec<_>>().join(", "),
+                available: self
+                    .info
+                    .splits
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", "),
             })
         }
     }
@@ -125,7 +131,10 @@ impl Dataset {
     /// Reads the MCAP log of `episode`.
     pub fn episode_log(&self, episode: u64) -> Result<EpisodeLog> {
         let split = self.info.split_of(episode).ok_or_else(|| {
-            DatasetError::invalid(format!("episode {episode}"), "not in any split of this dataset")
+            DatasetError::invalid(
+                format!("episode {episode}"),
+                "not in any split of this dataset",
+            )
         })?;
         episode_log::read_episode_log(&self.root.join(layout::episode_path(split, episode)))
     }
@@ -146,9 +155,11 @@ impl Dataset {
             .par_chunks_mut(frame_len)
             .zip(rows.par_iter())
             .try_for_each(|(out, row)| {
-                decode_png_into(&row.png, width, height, out).map_err(|message| DatasetError::Image {
-                    location: format!("{} {}", describe_shards(&shards), row.key()),
-                    message,
+                decode_png_into(&row.png, width, height, out).map_err(|message| {
+                    DatasetError::Image {
+                        location: format!("{} {}", describe_shards(&shards), row.key()),
+                        message,
+                    }
                 })
             })?;
         Ok(DecodedSplit {
@@ -165,7 +176,15 @@ impl Dataset {
 fn describe_shards(shards: &[PathBuf]) -> String {
     match shards {
         [one] => one.display().to_string(),
-        _ => format!("{} shards under {}", shards.len(), shards.first().and_then(|p| p.parent()).map(|p| p.display().to_string()).unwrap_or_default()),
+        _ => format!(
+            "{} shards under {}",
+            shards.len(),
+            shards
+                .first()
+                .and_then(|p| p.parent())
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        ),
     }
 }
 

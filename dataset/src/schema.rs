@@ -4,6 +4,10 @@
 //! convention, a struct `{bytes: PNG, path: null}`, and the schema carries a `huggingface`
 //! metadata entry describing the features, so `datasets.load_dataset("parquet", ...)` and the
 //! Hub's viewer show the images as images.
+//!
+//! Every field is declared nullable because that is how Hugging Face's `Features` declare them,
+//! and `datasets` only applies the feature metadata (e.g. `Image`) to fields that match exactly.
+//! The format itself allows no nulls (but `image.path`); readers and `validate` refuse them.
 
 use std::collections::HashMap;
 use std::sync::{Arc, LazyLock};
@@ -54,13 +58,13 @@ pub const META_HUGGINGFACE: &str = "huggingface";
 
 /// Item field of the fixed-size list columns.
 pub fn list_item() -> Arc<Field> {
-    Arc::new(Field::new("item", DataType::Float32, false))
+    Arc::new(Field::new("item", DataType::Float32, true))
 }
 
 /// The fields of the image struct column.
 pub fn image_fields() -> Fields {
     Fields::from(vec![
-        Field::new(IMAGE_BYTES, DataType::Binary, false),
+        Field::new(IMAGE_BYTES, DataType::Binary, true),
         Field::new(IMAGE_PATH, DataType::Utf8, true),
     ])
 }
@@ -72,9 +76,7 @@ pub fn f32_list(len: i32) -> DataType {
 
 fn huggingface_features() -> String {
     let value = |dtype: &str| serde_json::json!({"dtype": dtype, "_type": "Value"});
-    let seq = |len: u32| {
-        serde_json::json!({"feature": {"dtype": "float32", "_type": "Value"}, "length": len, "_type": "Sequence"})
-    };
+    let seq = |len: u32| serde_json::json!({"feature": {"dtype": "float32", "_type": "Value"}, "length": len, "_type": "Sequence"});
     serde_json::json!({
         "info": {
             "features": {
@@ -101,21 +103,21 @@ fn huggingface_features() -> String {
 
 static SCHEMA: LazyLock<SchemaRef> = LazyLock::new(|| {
     let fields = vec![
-        Field::new(COL_EPISODE_ID, DataType::UInt64, false),
-        Field::new(COL_SPLIT, DataType::Utf8, false),
-        Field::new(COL_TASK, DataType::Utf8, false),
-        Field::new(COL_VIEW, DataType::UInt16, false),
-        Field::new(COL_IS_ROBOT_VIEW, DataType::Boolean, false),
-        Field::new(COL_PHASE, DataType::UInt16, false),
-        Field::new(COL_NUM_PHASES, DataType::UInt16, false),
-        Field::new(COL_IMAGE, DataType::Struct(image_fields()), false),
-        Field::new(COL_WIDTH, DataType::UInt32, false),
-        Field::new(COL_HEIGHT, DataType::UInt32, false),
-        Field::new(COL_COUNT, DataType::UInt32, false),
-        Field::new(COL_EXTRINSICS, f32_list(16), false),
-        Field::new(COL_INTRINSICS, f32_list(9), false),
-        Field::new(COL_RANDOMIZATION, DataType::Utf8, false),
-        Field::new(COL_SEED, DataType::UInt64, false),
+        Field::new(COL_EPISODE_ID, DataType::UInt64, true),
+        Field::new(COL_SPLIT, DataType::Utf8, true),
+        Field::new(COL_TASK, DataType::Utf8, true),
+        Field::new(COL_VIEW, DataType::UInt16, true),
+        Field::new(COL_IS_ROBOT_VIEW, DataType::Boolean, true),
+        Field::new(COL_PHASE, DataType::UInt16, true),
+        Field::new(COL_NUM_PHASES, DataType::UInt16, true),
+        Field::new(COL_IMAGE, DataType::Struct(image_fields()), true),
+        Field::new(COL_WIDTH, DataType::UInt32, true),
+        Field::new(COL_HEIGHT, DataType::UInt32, true),
+        Field::new(COL_COUNT, DataType::UInt32, true),
+        Field::new(COL_EXTRINSICS, f32_list(16), true),
+        Field::new(COL_INTRINSICS, f32_list(9), true),
+        Field::new(COL_RANDOMIZATION, DataType::Utf8, true),
+        Field::new(COL_SEED, DataType::UInt64, true),
     ];
     let metadata = HashMap::from([
         (META_FORMAT_VERSION.to_string(), FORMAT_VERSION.to_string()),
@@ -190,18 +192,19 @@ mod tests {
             "is_robot_view: Boolean",
             "phase: UInt16",
             "num_phases: UInt16",
-            "image: Struct(\"bytes\": non-null Binary, \"path\": Utf8)",
+            "image: Struct(\"bytes\": Binary, \"path\": Utf8)",
             "width: UInt32",
             "height: UInt32",
             "count: UInt32",
-            "extrinsics: FixedSizeList(16 x non-null Float32)",
-            "intrinsics: FixedSizeList(9 x non-null Float32)",
+            "extrinsics: FixedSizeList(16 x Float32)",
+            "intrinsics: FixedSizeList(9 x Float32)",
             "randomization: Utf8",
             "seed: UInt64",
         ];
         assert_eq!(rendered, expected);
         assert_eq!(schema.metadata()[META_FORMAT_VERSION], FORMAT_VERSION);
-        let hf: serde_json::Value = serde_json::from_str(&schema.metadata()[META_HUGGINGFACE]).unwrap();
+        let hf: serde_json::Value =
+            serde_json::from_str(&schema.metadata()[META_HUGGINGFACE]).unwrap();
         assert_eq!(hf["info"]["features"]["image"]["_type"], "Image");
         assert_eq!(
             hf["info"]["features"].as_object().unwrap().len(),
@@ -219,7 +222,7 @@ mod tests {
             .filter(|f| f.name() != COL_COUNT)
             .map(|f| {
                 if f.name() == COL_PHASE {
-                    Field::new(COL_PHASE, DataType::Int64, false)
+                    Field::new(COL_PHASE, DataType::Int64, true)
                 } else {
                     f.as_ref().clone()
                 }

@@ -32,9 +32,13 @@ impl ShardWriter {
     pub fn create(path: &Path) -> Result<Self> {
         let file = File::create(path).map_err(|e| DatasetError::io(path, e))?;
         let props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("valid zstd level")))
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(3).expect("valid zstd level"),
+            ))
             .set_max_row_group_row_count(Some(1 << 20))
-            .set_created_by(format!("phasebench-dataset format {FORMAT_VERSION} (parquet-rs)"))
+            .set_created_by(format!(
+                "phasebench-dataset format {FORMAT_VERSION} (parquet-rs)"
+            ))
             .build();
         let writer = ArrowWriter::try_new(file, frame_schema(), Some(props))
             .map_err(|e| DatasetError::parquet(path, e))?;
@@ -74,13 +78,16 @@ impl ShardWriter {
             .writer
             .into_inner()
             .map_err(|e| DatasetError::parquet(&self.path, e))?;
-        file.sync_all().map_err(|e| DatasetError::io(&self.path, e))?;
+        file.sync_all()
+            .map_err(|e| DatasetError::io(&self.path, e))?;
         Ok(self.path)
     }
 }
 
 /// Builds a record batch of [`frame_schema`] from rows.
-pub fn rows_to_batch(rows: &[FrameRow]) -> std::result::Result<RecordBatch, arrow::error::ArrowError> {
+pub fn rows_to_batch(
+    rows: &[FrameRow],
+) -> std::result::Result<RecordBatch, arrow::error::ArrowError> {
     let n = rows.len();
     let col = |f: &dyn Fn(&FrameRow) -> u64| UInt64Array::from_iter_values(rows.iter().map(f));
     let u16col = |f: &dyn Fn(&FrameRow) -> u16| UInt16Array::from_iter_values(rows.iter().map(f));
@@ -89,7 +96,9 @@ pub fn rows_to_batch(rows: &[FrameRow]) -> std::result::Result<RecordBatch, arro
     let image = StructArray::try_new(
         schema::image_fields(),
         vec![
-            Arc::new(BinaryArray::from_iter_values(rows.iter().map(|r| r.png.as_slice()))) as ArrayRef,
+            Arc::new(BinaryArray::from_iter_values(
+                rows.iter().map(|r| r.png.as_slice()),
+            )) as ArrayRef,
             Arc::new(StringArray::new_null(n)),
         ],
         None,
@@ -108,7 +117,9 @@ pub fn rows_to_batch(rows: &[FrameRow]) -> std::result::Result<RecordBatch, arro
         Arc::new(strcol(&|r| &r.split)),
         Arc::new(strcol(&|r| &r.task)),
         Arc::new(u16col(&|r| r.view)),
-        Arc::new(BooleanArray::from(rows.iter().map(|r| r.is_robot_view).collect::<Vec<_>>())),
+        Arc::new(BooleanArray::from(
+            rows.iter().map(|r| r.is_robot_view).collect::<Vec<_>>(),
+        )),
         Arc::new(u16col(&|r| r.phase)),
         Arc::new(u16col(&|r| r.num_phases)),
         Arc::new(image),
@@ -125,6 +136,24 @@ pub fn rows_to_batch(rows: &[FrameRow]) -> std::result::Result<RecordBatch, arro
 
 /// Converts a record batch (of a compatible schema) back into rows.
 pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, String> {
+    // The schema declares every field nullable (for Hugging Face); the format allows no nulls.
+    for (field, column) in batch.schema().fields().iter().zip(batch.columns()) {
+        let nulls = match column.as_struct_opt() {
+            Some(image) => {
+                image
+                    .column_by_name(schema::IMAGE_BYTES)
+                    .map_or(0, |c| c.null_count())
+                    + image.null_count()
+            }
+            None => column.null_count(),
+        };
+        if nulls > 0 {
+            return Err(format!(
+                "column {:?} has {nulls} null value(s); format v1 allows none",
+                field.name()
+            ));
+        }
+    }
     let column = |name: &str| {
         batch
             .column_by_name(name)
@@ -132,23 +161,33 @@ pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, 
     };
     let u64s = |name: &str| -> std::result::Result<Vec<u64>, String> {
         let c = column(name)?;
-        let a = c.as_primitive_opt::<UInt64Type>().ok_or_else(|| format!("column {name:?} is not u64"))?;
+        let a = c
+            .as_primitive_opt::<UInt64Type>()
+            .ok_or_else(|| format!("column {name:?} is not u64"))?;
         Ok(a.values().to_vec())
     };
     let u32s = |name: &str| -> std::result::Result<Vec<u32>, String> {
         let c = column(name)?;
-        let a = c.as_primitive_opt::<UInt32Type>().ok_or_else(|| format!("column {name:?} is not u32"))?;
+        let a = c
+            .as_primitive_opt::<UInt32Type>()
+            .ok_or_else(|| format!("column {name:?} is not u32"))?;
         Ok(a.values().to_vec())
     };
     let u16s = |name: &str| -> std::result::Result<Vec<u16>, String> {
         let c = column(name)?;
-        let a = c.as_primitive_opt::<UInt16Type>().ok_or_else(|| format!("column {name:?} is not u16"))?;
+        let a = c
+            .as_primitive_opt::<UInt16Type>()
+            .ok_or_else(|| format!("column {name:?} is not u16"))?;
         Ok(a.values().to_vec())
     };
     let strings = |name: &str| -> std::result::Result<Vec<String>, String> {
         let c = column(name)?;
-        let a = c.as_string_opt::<i32>().ok_or_else(|| format!("column {name:?} is not utf8"))?;
-        Ok(a.iter().map(|s| s.unwrap_or_default().to_string()).collect())
+        let a = c
+            .as_string_opt::<i32>()
+            .ok_or_else(|| format!("column {name:?} is not utf8"))?;
+        Ok(a.iter()
+            .map(|s| s.unwrap_or_default().to_string())
+            .collect())
     };
     let lists = |name: &str, len: usize| -> std::result::Result<Vec<f32>, String> {
         let c = column(name)?;
@@ -236,14 +275,20 @@ impl ShardReader {
     pub fn open(path: &Path) -> Result<Self> {
         let file = File::open(path).map_err(|e| DatasetError::io(path, e))?;
         let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| {
-            DatasetError::parquet(path, format!("not a readable Parquet file (truncated or corrupt?): {e}"))
+            DatasetError::parquet(
+                path,
+                format!("not a readable Parquet file (truncated or corrupt?): {e}"),
+            )
         })?;
         let schema = builder.schema().clone();
         match schema.metadata().get(schema::META_FORMAT_VERSION) {
             None => {
                 return Err(DatasetError::parquet(
                     path,
-                    format!("schema metadata has no {:?} entry", schema::META_FORMAT_VERSION),
+                    format!(
+                        "schema metadata has no {:?} entry",
+                        schema::META_FORMAT_VERSION
+                    ),
                 ));
             }
             Some(found) => {
@@ -252,7 +297,10 @@ impl ShardReader {
         }
         let problems = schema::schema_differences(&schema);
         if !problems.is_empty() {
-            return Err(DatasetError::parquet(path, format!("schema mismatch: {}", problems.join("; "))));
+            return Err(DatasetError::parquet(
+                path,
+                format!("schema mismatch: {}", problems.join("; ")),
+            ));
         }
         let metadata = builder.metadata().clone();
         let num_rows = usize::try_from(metadata.file_metadata().num_rows()).unwrap_or(0);

@@ -72,7 +72,10 @@ impl SplitAccumulator {
     /// Adds everything `other` saw.
     pub fn merge(&mut self, other: &Self) {
         self.episodes.extend(other.episodes.iter().copied());
-        let n = self.frames_per_phase.len().max(other.frames_per_phase.len());
+        let n = self
+            .frames_per_phase
+            .len()
+            .max(other.frames_per_phase.len());
         self.frames_per_phase.resize(n, 0);
         self.count_sum_per_phase.resize(n, 0);
         for (i, v) in other.frames_per_phase.iter().enumerate() {

@@ -20,7 +20,9 @@ use crate::error::DatasetError;
 use crate::frame::{FrameKey, FrameRow};
 use crate::image::decode_png;
 use crate::info::DatasetInfo;
-use crate::layout::{self, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, PARTIAL_SUFFIX, STATS_PATH};
+use crate::layout::{
+    self, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, PARTIAL_SUFFIX, STATS_PATH,
+};
 use crate::manifest::{Manifest, list_files};
 use crate::shard::ShardReader;
 use crate::stats::{DatasetStats, SplitAccumulator};
@@ -130,7 +132,10 @@ fn check_manifest(c: &mut Checker<'_>) {
     let bytes = match std::fs::read(&manifest_path) {
         Ok(bytes) => bytes,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            c.problem(MANIFEST_PATH, "missing: the dataset is incomplete (was writing interrupted?)");
+            c.problem(
+                MANIFEST_PATH,
+                "missing: the dataset is incomplete (was writing interrupted?)",
+            );
             return;
         }
         Err(e) => {
@@ -184,7 +189,9 @@ fn check_manifest(c: &mut Checker<'_>) {
 }
 
 fn find_partials(c: &mut Checker<'_>, dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     let mut paths: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
     paths.sort();
     for path in paths {
@@ -229,11 +236,17 @@ fn split_shards(c: &mut Checker<'_>, split: &str) -> Vec<String> {
                 indices.insert(index);
                 shards.push(rel);
             }
-            None => c.problem(rel, "not a shard name (expected shard-IIIII-of-NNNNN.parquet)"),
+            None => c.problem(
+                rel,
+                "not a shard name (expected shard-IIIII-of-NNNNN.parquet)",
+            ),
         }
     }
     if counts.len() > 1 {
-        c.problem(dir_rel.clone(), format!("shards disagree on the shard count: {counts:?}"));
+        c.problem(
+            dir_rel.clone(),
+            format!("shards disagree on the shard count: {counts:?}"),
+        );
     } else if let Some(&count) = counts.first() {
         for index in (0..count).filter(|i| !indices.contains(i)) {
             c.problem(layout::shard_path(split, index, count), "missing shard");
@@ -248,7 +261,10 @@ fn split_shards(c: &mut Checker<'_>, split: &str) -> Vec<String> {
 fn check_shards(
     c: &mut Checker<'_>,
     info: &DatasetInfo,
-) -> (BTreeMap<FrameKey, RowFacts>, BTreeMap<String, SplitAccumulator>) {
+) -> (
+    BTreeMap<FrameKey, RowFacts>,
+    BTreeMap<String, SplitAccumulator>,
+) {
     let mut rows: BTreeMap<FrameKey, RowFacts> = BTreeMap::new();
     let mut stats: BTreeMap<String, SplitAccumulator> = BTreeMap::new();
     let (width, height) = (info.image.width, info.image.height);
@@ -282,37 +298,78 @@ fn check_shards(
                     );
                 }
                 // Decode every image of the group in parallel.
-                let decoded: Vec<Result<Vec<u8>, String>> =
-                    group.par_iter().map(|r| decode_png(&r.png, width, height)).collect();
+                let decoded: Vec<Result<Vec<u8>, String>> = group
+                    .par_iter()
+                    .map(|r| decode_png(&r.png, width, height))
+                    .collect();
                 for (i, (row, pixels)) in group.iter().zip(decoded).enumerate() {
                     let at = format!("row {} {}", row_offset + i, row.key());
                     c.report.rows += 1;
                     let mut field = |name: &str, found: String, expected: String| {
                         if found != expected {
-                            c.problem(&file, format!("{at}: column {name} is {found}, expected {expected}"));
+                            c.problem(
+                                &file,
+                                format!("{at}: column {name} is {found}, expected {expected}"),
+                            );
                         }
                     };
                     field("split", row.split.clone(), split.clone());
                     field("task", row.task.clone(), info.task.to_string());
-                    field("num_phases", row.num_phases.to_string(), info.num_phases.to_string());
+                    field(
+                        "num_phases",
+                        row.num_phases.to_string(),
+                        info.num_phases.to_string(),
+                    );
                     field("width", row.width.to_string(), width.to_string());
                     field("height", row.height.to_string(), height.to_string());
                     if let Some(view) = info.views.get(usize::from(row.view)) {
-                        field("is_robot_view", row.is_robot_view.to_string(), view.is_robot_view.to_string());
+                        field(
+                            "is_robot_view",
+                            row.is_robot_view.to_string(),
+                            view.is_robot_view.to_string(),
+                        );
                     } else {
-                        c.problem(&file, format!("{at}: view {} does not exist ({} views)", row.view, info.views.len()));
+                        c.problem(
+                            &file,
+                            format!(
+                                "{at}: view {} does not exist ({} views)",
+                                row.view,
+                                info.views.len()
+                            ),
+                        );
                     }
                     if row.phase >= info.num_phases {
-                        c.problem(&file, format!("{at}: phase {} out of range (num_phases {})", row.phase, info.num_phases));
+                        c.problem(
+                            &file,
+                            format!(
+                                "{at}: phase {} out of range (num_phases {})",
+                                row.phase, info.num_phases
+                            ),
+                        );
                     }
                     if !episodes.contains(&row.episode_id) {
-                        c.problem(&file, format!("{at}: episode {} is not in split {split:?} of info.json", row.episode_id));
+                        c.problem(
+                            &file,
+                            format!(
+                                "{at}: episode {} is not in split {split:?} of info.json",
+                                row.episode_id
+                            ),
+                        );
                     }
                     if let Err(e) = serde_json::from_str::<serde_json::Value>(&row.randomization) {
                         c.problem(&file, format!("{at}: randomization is not JSON: {e}"));
                     }
-                    if row.camera.world_from_camera.iter().chain(&row.camera.intrinsics).any(|v| !v.is_finite()) {
-                        c.problem(&file, format!("{at}: camera extrinsics/intrinsics are not finite"));
+                    if row
+                        .camera
+                        .world_from_camera
+                        .iter()
+                        .chain(&row.camera.intrinsics)
+                        .any(|v| !v.is_finite())
+                    {
+                        c.problem(
+                            &file,
+                            format!("{at}: camera extrinsics/intrinsics are not finite"),
+                        );
                     }
                     match pixels {
                         Ok(pixels) => {
@@ -327,7 +384,14 @@ fn check_shards(
                         png_sha: Sha256::digest(&row.png).into(),
                     };
                     if let Some(previous) = rows.get(&row.key()) {
-                        c.problem(&file, format!("{at}: duplicate row, {} is also in {}", row.key(), previous.file));
+                        c.problem(
+                            &file,
+                            format!(
+                                "{at}: duplicate row, {} is also in {}",
+                                row.key(),
+                                previous.file
+                            ),
+                        );
                     } else {
                         rows.insert(row.key(), facts);
                     }
@@ -339,7 +403,11 @@ fn check_shards(
     (rows, stats)
 }
 
-fn check_completeness(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<FrameKey, RowFacts>) {
+fn check_completeness(
+    c: &mut Checker<'_>,
+    info: &DatasetInfo,
+    rows: &BTreeMap<FrameKey, RowFacts>,
+) {
     for (split, split_info) in &info.splits {
         let dir = format!("{DATA_DIR}/{split}");
         for &episode in &split_info.episodes {
@@ -347,14 +415,21 @@ fn check_completeness(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
             for view in 0..info.views.len() {
                 let view = u16::try_from(view).expect("checked view count");
                 for phase in 0..info.num_phases {
-                    let key = FrameKey { episode, view, phase };
+                    let key = FrameKey {
+                        episode,
+                        view,
+                        phase,
+                    };
                     if !rows.contains_key(&key) {
                         missing.push(key);
                     }
                 }
             }
             if missing.len() == info.frames_per_episode() {
-                c.problem(&dir, format!("missing all {} rows of episode {episode}", missing.len()));
+                c.problem(
+                    &dir,
+                    format!("missing all {} rows of episode {episode}", missing.len()),
+                );
             } else {
                 for key in missing {
                     c.problem(&dir, format!("missing row {key}"));
@@ -363,7 +438,17 @@ fn check_completeness(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
             // Views of one phase must agree on the ground truth.
             for phase in 0..info.num_phases {
                 let counts: BTreeSet<u32> = rows
-                    .range(FrameKey { episode, view: 0, phase: 0 }..=FrameKey { episode, view: u16::MAX, phase: u16::MAX })
+                    .range(
+                        FrameKey {
+                            episode,
+                            view: 0,
+                            phase: 0,
+                        }..=FrameKey {
+                            episode,
+                            view: u16::MAX,
+                            phase: u16::MAX,
+                        },
+                    )
                     .filter(|(k, _)| k.phase == phase)
                     .map(|(_, f)| f.count)
                     .collect();
@@ -383,11 +468,18 @@ fn check_completeness(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
         }
     }
     for e in listed_twice {
-        c.problem(INFO_PATH, format!("episode {e} is listed in more than one split"));
+        c.problem(
+            INFO_PATH,
+            format!("episode {e} is listed in more than one split"),
+        );
     }
 }
 
-fn check_stats(c: &mut Checker<'_>, info: &DatasetInfo, recomputed: &BTreeMap<String, SplitAccumulator>) {
+fn check_stats(
+    c: &mut Checker<'_>,
+    info: &DatasetInfo,
+    recomputed: &BTreeMap<String, SplitAccumulator>,
+) {
     let path = c.root.join(STATS_PATH);
     let stored: DatasetStats = match std::fs::read(&path)
         .map_err(|e| e.to_string())
@@ -405,7 +497,9 @@ fn check_stats(c: &mut Checker<'_>, info: &DatasetInfo, recomputed: &BTreeMap<St
             c.problem(STATS_PATH, format!("no statistics for split {split:?}"));
             continue;
         };
-        let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-5);
+        let close = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-5)
+        };
         let same = found.episodes == expected.episodes
             && found.frames == expected.frames
             && found.frames_per_phase == expected.frames_per_phase
@@ -424,7 +518,11 @@ fn check_stats(c: &mut Checker<'_>, info: &DatasetInfo, recomputed: &BTreeMap<St
     }
 }
 
-fn check_episode_logs(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<FrameKey, RowFacts>) {
+fn check_episode_logs(
+    c: &mut Checker<'_>,
+    info: &DatasetInfo,
+    rows: &BTreeMap<FrameKey, RowFacts>,
+) {
     let mut expected_files = BTreeSet::new();
     for (split, split_info) in &info.splits {
         for &episode in &split_info.episodes {
@@ -453,22 +551,44 @@ fn check_episode_logs(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
         };
         c.report.episode_logs += 1;
         if log.episode_id() != Some(episode) {
-            c.problem(&file, format!("metadata names episode {:?}, expected {episode}", log.metadata.get("episode_id")));
+            c.problem(
+                &file,
+                format!(
+                    "metadata names episode {:?}, expected {episode}",
+                    log.metadata.get("episode_id")
+                ),
+            );
         }
         if log.metadata.get("split").map(String::as_str) != Some(split.as_str()) {
-            c.problem(&file, format!("metadata names split {:?}, expected {split:?}", log.metadata.get("split")));
+            c.problem(
+                &file,
+                format!(
+                    "metadata names split {:?}, expected {split:?}",
+                    log.metadata.get("split")
+                ),
+            );
         }
         for view in 0..info.views.len() {
             let view = u16::try_from(view).expect("checked view count");
             for phase in 0..info.num_phases {
-                let key = FrameKey { episode, view, phase };
+                let key = FrameKey {
+                    episode,
+                    view,
+                    phase,
+                };
                 match log.images.get(&(view, phase)) {
                     None => c.problem(&file, format!("no image for {key}")),
                     Some(png) => {
-                        if let Some(facts) = rows.get(&key) {
-                            if <[u8; 32]>::from(Sha256::digest(png)) != facts.png_sha {
-                                c.problem(&file, format!("image for {key} differs from the Parquet row in {}", facts.file));
-                            }
+                        if let Some(facts) = rows.get(&key)
+                            && <[u8; 32]>::from(Sha256::digest(png)) != facts.png_sha
+                        {
+                            c.problem(
+                                &file,
+                                format!(
+                                    "image for {key} differs from the Parquet row in {}",
+                                    facts.file
+                                ),
+                            );
                         }
                     }
                 }
@@ -482,13 +602,19 @@ fn check_episode_logs(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
         }
         for phase in 0..info.num_phases {
             let parquet_count = rows
-                .get(&FrameKey { episode, view: 0, phase })
+                .get(&FrameKey {
+                    episode,
+                    view: 0,
+                    phase,
+                })
                 .map(|f| f.count);
             match (log.ground_truth.get(&phase), parquet_count) {
                 (None, _) => c.problem(&file, format!("no ground truth for phase {phase}")),
                 (Some(&logged), Some(count)) if logged != count => c.problem(
                     &file,
-                    format!("ground truth of phase {phase} is {logged}, the Parquet rows say {count}"),
+                    format!(
+                        "ground truth of phase {phase} is {logged}, the Parquet rows say {count}"
+                    ),
                 ),
                 _ => {}
             }
@@ -501,7 +627,10 @@ fn check_episode_logs(c: &mut Checker<'_>, info: &DatasetInfo, rows: &BTreeMap<F
     if let Ok(files) = list_files(c.root) {
         for file in files {
             if file.starts_with(&format!("{EPISODES_DIR}/")) && !expected_files.contains(&file) {
-                c.problem(file, "episode log for an episode that is in no split of info.json");
+                c.problem(
+                    file,
+                    "episode log for an episode that is in no split of info.json",
+                );
             }
         }
     }

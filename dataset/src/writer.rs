@@ -17,7 +17,9 @@ use crate::frame::{Episode, FrameKey, FrameRow};
 use crate::fsutil;
 use crate::image::{encode_png, rgb_len};
 use crate::info::{DatasetInfo, FORMAT_VERSION, Provenance, SplitInfo};
-use crate::layout::{self, CARD_PATH, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, STATS_PATH};
+use crate::layout::{
+    self, CARD_PATH, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, META_DIR, STATS_PATH,
+};
 use crate::manifest::Manifest;
 use crate::shard::ShardWriter;
 use crate::stats::{DatasetStats, SplitAccumulator};
@@ -81,7 +83,7 @@ pub struct DatasetWriter {
 }
 
 /// Top-level entries a dataset may hold; `--force` removes only these.
-const DATASET_ENTRIES: [&str; 5] = ["meta", DATA_DIR, EPISODES_DIR, CARD_PATH, MANIFEST_PATH];
+const DATASET_ENTRIES: [&str; 5] = [META_DIR, DATA_DIR, EPISODES_DIR, CARD_PATH, MANIFEST_PATH];
 
 /// Prepares `root` for a new dataset: creates it, or, if it holds data, refuses unless `force`;
 /// with `force` it removes the previous dataset (manifest first, so it never looks complete) but
@@ -105,7 +107,10 @@ pub fn prepare_output_dir(root: &Path, force: bool) -> Result<()> {
                 });
             }
             names.sort();
-            if let Some(foreign) = names.iter().find(|n| !DATASET_ENTRIES.contains(&n.as_str())) {
+            if let Some(foreign) = names
+                .iter()
+                .find(|n| !DATASET_ENTRIES.contains(&n.as_str()))
+            {
                 return Err(DatasetError::invalid(
                     format!("output directory {}", root.display()),
                     format!(
@@ -142,7 +147,10 @@ impl DatasetWriter {
         info.splits.clear();
         info.check()?;
         if options.max_episodes_per_shard == 0 {
-            return Err(DatasetError::invalid("max_episodes_per_shard", "must be at least 1"));
+            return Err(DatasetError::invalid(
+                "max_episodes_per_shard",
+                "must be at least 1",
+            ));
         }
         prepare_output_dir(root, options.force)?;
         Ok(Self {
@@ -180,7 +188,10 @@ impl DatasetWriter {
         if episode.scene.len() != phases {
             return Err(DatasetError::invalid(
                 what(),
-                format!("{} scene states, expected one per phase ({phases})", episode.scene.len()),
+                format!(
+                    "{} scene states, expected one per phase ({phases})",
+                    episode.scene.len()
+                ),
             ));
         }
         let mut keys = BTreeSet::new();
@@ -189,13 +200,19 @@ impl DatasetWriter {
             if usize::from(frame.view) >= views || frame.phase >= self.info.num_phases {
                 return Err(DatasetError::invalid(
                     what(),
-                    format!("frame (view {}, phase {}) is out of range", frame.view, frame.phase),
+                    format!(
+                        "frame (view {}, phase {}) is out of range",
+                        frame.view, frame.phase
+                    ),
                 ));
             }
             if !keys.insert((frame.view, frame.phase)) {
                 return Err(DatasetError::invalid(
                     what(),
-                    format!("frame (view {}, phase {}) given twice", frame.view, frame.phase),
+                    format!(
+                        "frame (view {}, phase {}) given twice",
+                        frame.view, frame.phase
+                    ),
                 ));
             }
             if frame.rgb.len() != expected_len {
@@ -292,9 +309,10 @@ impl DatasetWriter {
         let state = self.splits.entry(episode.split.clone()).or_default();
         if state.shard.is_none() {
             fsutil::create_dir_all(&split_dir)?;
-            let path = self
-                .root
-                .join(layout::shard_partial_path(&episode.split, state.partials.len()));
+            let path = self.root.join(layout::shard_partial_path(
+                &episode.split,
+                state.partials.len(),
+            ));
             state.shard = Some(ShardWriter::create(&path)?);
         }
         let shard = state.shard.as_mut().expect("opened above");
@@ -325,11 +343,16 @@ impl DatasetWriter {
             }
             let count = state.partials.len();
             for (index, partial) in state.partials.iter().enumerate() {
-                fsutil::rename(partial, &self.root.join(layout::shard_path(split, index, count)))?;
+                fsutil::rename(
+                    partial,
+                    &self.root.join(layout::shard_path(split, index, count)),
+                )?;
             }
             let mut episodes = state.episodes.clone();
             episodes.sort_unstable();
-            self.info.splits.insert(split.clone(), SplitInfo { episodes });
+            self.info
+                .splits
+                .insert(split.clone(), SplitInfo { episodes });
             stats
                 .splits
                 .insert(split.clone(), state.stats.finish(self.info.num_phases));

@@ -1,1 +1,60 @@
-fn main(){}
+//! End-to-end tests: they drive the real `phasebench` binary.
+
+mod cli;
+mod corrupt;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The committed fixture dataset.
+pub fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/counting-tiny")
+}
+
+/// Runs `phasebench` with `args`.
+pub fn phasebench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_phasebench"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("phasebench runs")
+}
+
+/// Runs `phasebench` with a path argument last.
+pub fn phasebench_on(args: &[&str], path: &Path) -> Output {
+    let mut all: Vec<&str> = args.to_vec();
+    let path = path.to_str().expect("utf-8 temp path");
+    all.push(path);
+    phasebench(&all)
+}
+
+/// stdout and stderr of a run, for assertions and failure messages.
+pub fn text(output: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    )
+}
+
+/// Copies a directory tree.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
+    }
+}
+
+/// A fresh copy of the fixture in a temporary directory.
+pub fn fixture_copy() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    copy_dir(&fixture(), &root);
+    (dir, root)
+}

@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 
 use phasebench_dataset::fixture::fixture_episodes;
 use phasebench_dataset::image::decode_png;
+use phasebench_dataset::shard::ShardReader;
 use phasebench_dataset::validate::validate;
 use phasebench_dataset::{Dataset, FrameKey, WriterOptions};
 
@@ -64,6 +65,56 @@ fn every_column_reads_back() {
     }
     assert_eq!(seen, 4 * 64);
 
+    // Physical layout: one zstd row group per episode; the format version in the schema.
+    let shard0 = &ds.shard_paths("train").unwrap()[0];
+    let reader = parquet::file::serialized_reader::SerializedFileReader::new(
+        std::fs::File::open(shard0).unwrap(),
+    )
+    .unwrap();
+    let meta = parquet::file::reader::FileReader::metadata(&reader);
+    assert_eq!(meta.num_row_groups(), 2, "episodes 0 and 1");
+    for rg in meta.row_groups() {
+        assert_eq!(rg.num_rows(), 64);
+        for column in rg.columns() {
+            assert!(
+                matches!(column.compression(), parquet::basic::Compression::ZSTD(_)),
+                "{:?}",
+                column.column_path()
+            );
+        }
+    }
+    let kv = meta.file_metadata().key_value_metadata().unwrap();
+    assert!(kv.iter().any(|e| e.key == "ARROW:schema"));
+    let arrow_schema = ShardReader::open(shard0).unwrap();
+    assert_eq!(arrow_schema.num_row_groups, 2);
+
+    // The episode log is chunked and zstd-compressed, with Foxglove protobuf schemas.
+    let mcap_bytes = std::fs::read(root.join("episodes/val/episode-000003.mcap")).unwrap();
+    let summary = mcap::Summary::read(&mcap_bytes).unwrap().unwrap();
+    assert!(!summary.chunk_indexes.is_empty());
+    assert!(
+        summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == "zstd")
+    );
+    let mut schemas: Vec<(String, String)> = summary
+        .schemas
+        .values()
+        .map(|s| (s.name.clone(), s.encoding.clone()))
+        .collect();
+    schemas.sort();
+    assert_eq!(
+        schemas,
+        [
+            ("foxglove.CameraCalibration".into(), "protobuf".into()),
+            ("foxglove.CompressedImage".into(), "protobuf".into()),
+            ("foxglove.FrameTransform".into(), "protobuf".into()),
+            ("phasebench.GroundTruth".into(), "jsonschema".into()),
+            ("phasebench.SceneState".into(), "jsonschema".into()),
+        ]
+    );
+
     // The lazy frame iterator agrees.
     assert_eq!(ds.frames("train").unwrap().count(), 3 * 64);
 
@@ -118,5 +169,8 @@ fn unknown_split_is_named() {
     write_fixture(dir.path(), &small_config(), WriterOptions::default());
     let ds = Dataset::open(dir.path()).unwrap();
     let err = ds.load_split("test").unwrap_err().to_string();
-    assert!(err.contains("\"test\"") && err.contains("train, val"), "{err}");
+    assert!(
+        err.contains("\"test\"") && err.contains("train, val"),
+        "{err}"
+    );
 }

@@ -30,7 +30,10 @@ fn same_config_and_seed_give_identical_bytes() {
     assert_eq!(fa.len(), fb.len());
     for ((name_a, bytes_a), (name_b, bytes_b)) in fa.iter().zip(&fb) {
         assert_eq!(name_a, name_b);
-        assert!(bytes_a == bytes_b, "{name_a} differs between two identical runs");
+        assert!(
+            bytes_a == bytes_b,
+            "{name_a} differs between two identical runs"
+        );
     }
     let other_seed = dir.path().join("c");
     let mut config = small_config();
@@ -91,17 +94,25 @@ fn bad_episodes_are_refused_with_their_id() {
     let mut episode = fixture_episode(&config, 5, "train");
     episode.frames.pop();
     let err = writer.add_episode(episode).unwrap_err().to_string();
-    assert!(err.contains("episode 5") && err.contains("63 frames"), "{err}");
+    assert!(
+        err.contains("episode 5") && err.contains("63 frames"),
+        "{err}"
+    );
 
     let mut episode = fixture_episode(&config, 6, "train");
     episode.frames[3].rgb.truncate(10);
     let err = writer.add_episode(episode).unwrap_err().to_string();
-    assert!(err.contains("episode 6") && err.contains("bytes of pixels"), "{err}");
+    assert!(
+        err.contains("episode 6") && err.contains("bytes of pixels"),
+        "{err}"
+    );
 
     let episode = fixture_episode(&config, 7, "bad/split");
     assert!(writer.add_episode(episode).is_err());
 
-    writer.add_episode(fixture_episode(&config, 8, "train")).unwrap();
+    writer
+        .add_episode(fixture_episode(&config, 8, "train"))
+        .unwrap();
     let err = writer
         .add_episode(fixture_episode(&config, 8, "train"))
         .unwrap_err()
@@ -115,10 +126,14 @@ fn an_unfinished_write_never_looks_complete() {
     let config = small_config();
     let mut writer =
         DatasetWriter::create(dir.path(), fixture_info(&config), WriterOptions::default()).unwrap();
-    writer.add_episode(fixture_episode(&config, 0, "train")).unwrap();
+    writer
+        .add_episode(fixture_episode(&config, 0, "train"))
+        .unwrap();
     drop(writer); // a crash
     assert!(!dir.path().join("manifest.json").exists());
-    let err = phasebench_dataset::Dataset::open(dir.path()).unwrap_err().to_string();
+    let err = phasebench_dataset::Dataset::open(dir.path())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("info.json"), "{err}");
     let report = phasebench_dataset::validate::validate(dir.path());
     assert!(!report.is_ok());

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Dependency direction (STYLE.md): dataset <- datagen, train <- eval <- benchmarks <- site.
+# Reads `cargo tree` (normal and build dependencies, not dev) and fails if a crate depends on
+# something it must not. rerun keeps its layering with exactly such a check.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+fail=0
+tree() { cargo tree --locked -p "$1" -e normal,build --prefix none --format '{p}' 2>/dev/null | awk '{print $1}' | sort -u; }
+
+# check CRATE REGEX WHY: fails if any dependency of CRATE matches the (extended) REGEX.
+check() {
+  local crate=$1 pattern=$2 why=$3 deps bad
+  deps=$(tree "$crate")
+  if [ -z "$deps" ]; then
+    echo "layering: cargo tree printed nothing for $crate" >&2; fail=1; return
+  fi
+  bad=$(grep -E "^($pattern)\$" <<<"$deps" || true)
+  if [ -n "$bad" ]; then
+    echo "layering: $crate must not depend on: $(tr '\n' ' ' <<<"$bad")($why)" >&2
+    fail=1
+  fi
+}
+
+heavy='burn|burn-[a-z0-9-]+|wgpu|wgpu-[a-z0-9-]+|rapier3d|rapier3d-[a-z0-9-]+'
+check phasebench-dataset "$heavy|phasebench-(datagen|train|eval|benchmarks|site)" \
+  "the format crate stays light: no GPU, physics or learning, no other phasebench crate"
+check phasebench-datagen "burn|burn-[a-z0-9-]+|phasebench-(train|eval|benchmarks|site)" \
+  "the simulator knows nothing of learning or evaluation"
+check phasebench-train "wgpu|rapier3d|rapier3d-[a-z0-9-]+|phasebench-(datagen|eval|benchmarks|site)" \
+  "training reads datasets; it does not simulate"
+check phasebench-eval "phasebench-(benchmarks|site)" "evaluation does not know the suites built on it"
+check phasebench-benchmarks "phasebench-site" "results do not know how they are displayed"
+
+# Self-test: the check must see a dependency we know is there, or it proves nothing.
+if ! tree phasebench-dataset | grep -qx 'arrow'; then
+  echo "layering: self-test failed: cargo tree does not show arrow under phasebench-dataset" >&2
+  fail=1
+fi
+
+if [ "$fail" -ne 0 ]; then exit 1; fi
+echo "layering: ok (dataset has no burn/wgpu/rapier3d; dependencies point one way)"

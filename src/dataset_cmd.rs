@@ -1,0 +1,306 @@
+//! `phasebench dataset ...`
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use phasebench_dataset::fixture::{FixtureConfig, fixture_episodes, fixture_info};
+use phasebench_dataset::info::Provenance;
+use phasebench_dataset::preview::contact_sheet;
+use phasebench_dataset::validate::validate;
+use phasebench_dataset::{Dataset, DatasetWriter, WriterOptions};
+
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Print what a dataset holds: task, views, image size, splits, provenance.
+    Info(DirArgs),
+    /// Check a dataset's integrity: schema, versions, rows, images, checksums, episode logs.
+    /// Prints one line per problem, naming the file, and exits non-zero if there is any.
+    Validate(DirArgs),
+    /// Print per-split statistics: episodes, frames, per-phase counts, pixel mean/std.
+    Stats(DirArgs),
+    /// Write a PNG contact sheet of one episode: views down, phases across.
+    Preview(PreviewArgs),
+    /// Write a tiny procedural counting dataset (no physics, no GPU), e.g. the test fixture.
+    Fixture(FixtureArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PreviewArgs {
+    /// The dataset directory.
+    dir: PathBuf,
+    /// Episode id (default: the first episode of the first split).
+    #[arg(long)]
+    episode: Option<u64>,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct DirArgs {
+    /// The dataset directory.
+    dir: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct FixtureArgs {
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Episodes in the train split.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    train_episodes: u32,
+    /// Episodes in the val split.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    val_episodes: u32,
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(16..=1024))]
+    resolution: u32,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace an existing dataset at --out.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Writes a report to stdout; a closed pipe (`| head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match writeln!(stdout, "{text}") {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+/// What phasebench records as the writer of a dataset.
+pub fn provenance() -> Provenance {
+    Provenance {
+        phasebench_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_commit: env!("PHASEBENCH_GIT_COMMIT").to_string(),
+    }
+}
+
+pub fn run(cmd: DatasetCommand) -> Result<ExitCode> {
+    match cmd {
+        DatasetCommand::Info(args) => info(&args),
+        DatasetCommand::Validate(args) => run_validate(&args),
+        DatasetCommand::Stats(args) => stats(&args),
+        DatasetCommand::Preview(args) => preview(&args),
+        DatasetCommand::Fixture(args) => fixture(&args),
+    }
+}
+
+fn preview(args: &PreviewArgs) -> Result<ExitCode> {
+    let ds = Dataset::open(&args.dir)?;
+    let info = ds.info();
+    let episode = match args.episode {
+        Some(e) => e,
+        None => *info
+            .splits
+            .values()
+            .find_map(|s| s.episodes.first())
+            .context("the dataset has no episodes")?,
+    };
+    let split = info.split_of(episode).with_context(|| {
+        format!(
+            "--episode {episode}: no such episode in {}",
+            args.dir.display()
+        )
+    })?;
+    let mut rows = Vec::new();
+    for group in ds.episodes(split)? {
+        let group = group?;
+        if group.first().is_some_and(|r| r.episode_id == episode) {
+            rows = group;
+            break;
+        }
+    }
+    let png = contact_sheet(&rows, u16::try_from(info.views.len())?, info.num_phases)?;
+    if args.out.exists() && !args.force {
+        anyhow::bail!(
+            "{}: already exists; pass --force to overwrite it",
+            args.out.display()
+        );
+    }
+    phasebench_dataset::fsutil::write_atomic(&args.out, &png)?;
+    eprintln!(
+        "wrote {}: episode {episode}, {} views x {} phases",
+        args.out.display(),
+        info.views.len(),
+        info.num_phases
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn info(args: &DirArgs) -> Result<ExitCode> {
+    let ds = Dataset::open(&args.dir)?;
+    let info = ds.info();
+    if args.json {
+        emit(&serde_json::to_string_pretty(info)?)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut s = String::new();
+    writeln!(s, "dataset      {} {}", info.name, info.version)?;
+    writeln!(s, "path         {}", ds.root().display())?;
+    writeln!(s, "format       {}", info.format_version)?;
+    writeln!(s, "task         {}", info.task)?;
+    writeln!(s, "phases       {}", info.num_phases)?;
+    writeln!(
+        s,
+        "image        {}x{} RGB",
+        info.image.width, info.image.height
+    )?;
+    let views: Vec<String> = info
+        .views
+        .iter()
+        .map(|v| {
+            if v.is_robot_view {
+                format!("{} (robot)", v.name)
+            } else {
+                v.name.clone()
+            }
+        })
+        .collect();
+    writeln!(s, "views        {}: {}", info.views.len(), views.join(", "))?;
+    for (name, split) in &info.splits {
+        writeln!(
+            s,
+            "split        {name}: {} episodes, {} frames",
+            split.episodes.len(),
+            split.episodes.len() * info.frames_per_episode()
+        )?;
+    }
+    let bytes: u64 = ds.manifest().files.iter().map(|f| f.bytes).sum();
+    writeln!(
+        s,
+        "files        {} ({:.1} MiB)",
+        ds.manifest().files.len(),
+        bytes as f64 / 1048576.0
+    )?;
+    writeln!(
+        s,
+        "generator    {} (seed {})",
+        info.generator.name, info.generator.seed
+    )?;
+    write!(
+        s,
+        "written by   phasebench {} (commit {})",
+        info.provenance.phasebench_version, info.provenance.git_commit
+    )?;
+    emit(&s)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_validate(args: &DirArgs) -> Result<ExitCode> {
+    let report = validate(&args.dir);
+    if args.json {
+        let problems: Vec<_> = report
+            .problems
+            .iter()
+            .map(|p| serde_json::json!({"file": p.file, "message": p.message}))
+            .collect();
+        emit(&serde_json::to_string_pretty(&serde_json::json!({
+            "ok": report.is_ok(),
+            "rows": report.rows,
+            "images": report.images,
+            "files_verified": report.files_verified,
+            "episode_logs": report.episode_logs,
+            "problems": problems,
+        }))?)?;
+    } else {
+        for p in &report.problems {
+            emit(&format!(
+                "{}: {}",
+                args.dir.join(&p.file).display(),
+                p.message
+            ))?;
+        }
+        let verdict = if report.is_ok() { "ok" } else { "FAILED" };
+        eprintln!(
+            "{verdict}: {} problem(s); {} rows, {} images decoded, {} files checksummed, {} episode logs",
+            report.problems.len(),
+            report.rows,
+            report.images,
+            report.files_verified,
+            report.episode_logs
+        );
+    }
+    Ok(if report.is_ok() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn stats(args: &DirArgs) -> Result<ExitCode> {
+    let ds = Dataset::open(&args.dir)?;
+    let stats = ds.stats()?;
+    if args.json {
+        emit(&serde_json::to_string_pretty(&stats)?)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    for (name, split) in &stats.splits {
+        emit(&format!(
+            "split {name}: {} episodes, {} frames",
+            split.episodes, split.frames
+        ))?;
+        let f = |v: [f64; 3]| format!("[{:.4}, {:.4}, {:.4}]", v[0], v[1], v[2]);
+        emit(&format!(
+            "  pixel mean (RGB) {}  std {}",
+            f(split.pixel_mean),
+            f(split.pixel_std)
+        ))?;
+        emit("  phase  frames  mean count")?;
+        for (phase, (frames, count)) in split
+            .frames_per_phase
+            .iter()
+            .zip(&split.mean_count_per_phase)
+            .enumerate()
+        {
+            emit(&format!("  {phase:>5}  {frames:>6}  {count:>10.2}"))?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn fixture(args: &FixtureArgs) -> Result<ExitCode> {
+    let config = FixtureConfig {
+        train_episodes: args.train_episodes,
+        val_episodes: args.val_episodes,
+        resolution: args.resolution,
+        seed: args.seed,
+    };
+    let options = WriterOptions {
+        force: args.force,
+        provenance: provenance(),
+        ..WriterOptions::default()
+    };
+    let mut writer = DatasetWriter::create(&args.out, fixture_info(&config), options)?;
+    for episode in fixture_episodes(&config) {
+        let id = episode.id;
+        writer
+            .add_episode(episode)
+            .with_context(|| format!("writing episode {id}"))?;
+    }
+    let summary = writer.finish()?;
+    eprintln!(
+        "wrote {}: {} episodes, {} frames, {} files, {:.1} KiB",
+        summary.root.display(),
+        summary.episodes,
+        summary.frames,
+        summary.files,
+        summary.bytes as f64 / 1024.0
+    );
+    Ok(ExitCode::SUCCESS)
+}
