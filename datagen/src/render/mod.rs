@@ -1,0 +1,779 @@
+//! Headless wgpu renderer: offscreen, no window, any resolution.
+//!
+//! Perspective pinhole cameras (the dataset's OpenCV-convention extrinsics and intrinsics),
+//! a depth buffer, per-pixel lighting, procedural floor and background patterns, alpha-blended
+//! transparent surfaces drawn after the opaque ones (sorted back to front per camera), and 4x
+//! multisampling where the adapter supports it.
+//!
+//! Many shots (scene + camera) are rendered in one submission: they are tiled into an atlas
+//! texture, one viewport each, and read back with a single copy. That amortizes the submit and
+//! read-back latency that dominates small frames, especially on the CPU adapter (Mesa
+//! llvmpipe through wgpu's GL backend) these machines have. Real GPUs use Vulkan.
+
+pub mod mesh;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat3, Mat4, Vec3, Vec4};
+use phasebench_dataset::Camera;
+use serde::{Deserialize, Serialize};
+
+pub use mesh::{Mesh, Vertex};
+
+/// Errors of the renderer.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No graphics adapter at all.
+    #[error(
+        "no graphics adapter found (wgpu: {0}). On a machine without a GPU install Mesa's \
+         software rasterizer (Debian/Ubuntu: `apt-get install libegl1 libgl1-mesa-dri`), which \
+         wgpu finds through its GL backend; on a GPU machine install the vendor's Vulkan driver. \
+         WGPU_BACKEND=gl or =vulkan forces a backend."
+    )]
+    NoAdapter(String),
+    /// The device could not be created.
+    #[error("cannot open the graphics device {adapter}: {message}")]
+    Device {
+        /// Adapter name.
+        adapter: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// Rendering or read-back failed.
+    #[error("rendering failed: {0}")]
+    Render(String),
+    /// Bad arguments.
+    #[error("invalid render request: {0}")]
+    Invalid(String),
+}
+
+/// A procedural surface pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pattern {
+    /// One colour.
+    Solid,
+    /// Checkerboard.
+    Checker,
+    /// Diagonal stripes.
+    Stripes,
+    /// Smooth value noise.
+    Noise,
+    /// Concentric rings (reserved for out-of-distribution scenes).
+    Rings,
+    /// Polka dots (reserved for out-of-distribution scenes).
+    Dots,
+}
+
+impl Pattern {
+    fn code(self) -> f32 {
+        match self {
+            Self::Solid => 0.0,
+            Self::Checker => 1.0,
+            Self::Stripes => 2.0,
+            Self::Noise => 3.0,
+            Self::Rings => 4.0,
+            Self::Dots => 5.0,
+        }
+    }
+}
+
+/// A textured surface: a pattern mixing two colours at a spatial scale.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Surface {
+    /// The pattern.
+    pub pattern: Pattern,
+    /// First colour, linear RGB in [0, 1].
+    pub color_a: [f32; 3],
+    /// Second colour.
+    pub color_b: [f32; 3],
+    /// Pattern period, metres.
+    pub scale: f32,
+}
+
+/// A directional light plus ambient light.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Light {
+    /// Direction towards the light (normalized when rendering).
+    pub direction: [f32; 3],
+    /// Light colour.
+    pub color: [f32; 3],
+    /// Intensity multiplier of the directional light.
+    pub intensity: f32,
+    /// Ambient light colour x intensity.
+    pub ambient: [f32; 3],
+}
+
+/// How an instance is shaded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Material {
+    /// Lit with the instance colour; alpha < 1 makes it transparent.
+    Color([f32; 4]),
+    /// The scene's floor pattern (planar in world x, y).
+    Floor,
+    /// The scene's background pattern (walls: planar in world x + y, z).
+    Background,
+}
+
+/// One mesh placed in the world.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    /// The mesh (shared between instances and scenes).
+    pub mesh: Arc<Mesh>,
+    /// `world_from_mesh`.
+    pub transform: Mat4,
+    /// Shading.
+    pub material: Material,
+}
+
+/// Everything visible in one picture but the camera.
+#[derive(Debug, Clone)]
+pub struct RenderScene {
+    /// The floor pattern.
+    pub floor: Surface,
+    /// The background (walls) pattern.
+    pub background: Surface,
+    /// The light.
+    pub light: Light,
+    /// Clear colour (beyond the walls).
+    pub sky: [f32; 3],
+    /// Meshes.
+    pub instances: Vec<Instance>,
+}
+
+/// One picture to take.
+#[derive(Debug, Clone, Copy)]
+pub struct Shot<'a> {
+    /// What to draw.
+    pub scene: &'a RenderScene,
+    /// From where.
+    pub camera: &'a Camera,
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct ShotUniform {
+    view_proj: [[f32; 4]; 4],
+    eye: [f32; 4],
+    light_dir: [f32; 4],
+    light_color: [f32; 4],
+    ambient: [f32; 4],
+    floor_a: [f32; 4],
+    floor_b: [f32; 4],
+    floor_params: [f32; 4],
+    bg_a: [f32; 4],
+    bg_b: [f32; 4],
+    bg_params: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct InstanceRaw {
+    model: [[f32; 4]; 4],
+    normal: [[f32; 4]; 3],
+    color: [f32; 4],
+}
+
+const UNIFORM_STRIDE: u64 = 256;
+const NEAR: f32 = 0.01;
+const FAR: f32 = 50.0;
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// OpenGL-style clip transform from OpenCV intrinsics: camera x right, y down, z forward;
+/// pixel `(u, v)` covers `[u, u+1] x [v, v+1]`; wgpu depth in [0, 1].
+pub fn projection(k: &[f32; 9], width: u32, height: u32) -> Mat4 {
+    let (w, h) = (width as f32, height as f32);
+    let (fx, cx, fy, cy) = (k[0], k[2], k[4], k[5]);
+    let a = FAR / (FAR - NEAR);
+    // Columns of the matrix (glam is column-major).
+    Mat4::from_cols(
+        Vec4::new(2.0 * fx / w, 0.0, 0.0, 0.0),
+        Vec4::new(0.0, -2.0 * fy / h, 0.0, 0.0),
+        Vec4::new(2.0 * cx / w - 1.0, 1.0 - 2.0 * cy / h, a, 1.0),
+        Vec4::new(0.0, 0.0, -a * NEAR, 0.0),
+    )
+}
+
+/// `world_from_camera` (row-major, as stored in datasets) as a glam matrix.
+pub fn world_from_camera(camera: &Camera) -> Mat4 {
+    Mat4::from_cols_array(&camera.world_from_camera).transpose()
+}
+
+/// Projects a world point into `camera`'s image: `(u, v)` in pixels and the depth (m). Points
+/// behind the camera have a negative depth.
+pub fn project(camera: &Camera, point: Vec3) -> (f32, f32, f32) {
+    let p = world_from_camera(camera).inverse().transform_point3(point);
+    let k = &camera.intrinsics;
+    (k[0] * p.x / p.z + k[2], k[4] * p.y / p.z + k[5], p.z)
+}
+
+/// A draw: a contiguous run of instances of one mesh.
+struct Draw {
+    mesh: usize,
+    first_instance: u32,
+    instances: u32,
+    transparent: bool,
+}
+
+struct GpuMeshes {
+    keys: Vec<*const Mesh>,
+    _keep_alive: Vec<Arc<Mesh>>,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    /// (first index, index count, base vertex) per mesh.
+    ranges: Vec<(u32, u32, i32)>,
+}
+
+struct Targets {
+    width: u32,
+    height: u32,
+    color: wgpu::TextureView,
+    resolve: Option<(wgpu::Texture, wgpu::TextureView)>,
+    color_texture: wgpu::Texture,
+    depth: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
+/// The renderer: a device, pipelines and reusable buffers for one image size.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: wgpu::AdapterInfo,
+    width: u32,
+    height: u32,
+    samples: u32,
+    max_atlas: u32,
+    opaque: wgpu::RenderPipeline,
+    transparent: wgpu::RenderPipeline,
+    bind_layout: wgpu::BindGroupLayout,
+    meshes: Option<GpuMeshes>,
+    targets: Option<Targets>,
+}
+
+/// What a renderer runs on.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AdapterDescription {
+    /// Adapter name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
+    pub name: String,
+    /// Backend, e.g. `Gl`, `Vulkan`.
+    pub backend: String,
+    /// Device type, e.g. `Cpu`, `DiscreteGpu`.
+    pub device_type: String,
+    /// Driver description.
+    pub driver: String,
+    /// MSAA samples used.
+    pub samples: u32,
+}
+
+impl Renderer {
+    /// Opens the best adapter (honouring `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`) for
+    /// `width`x`height` images.
+    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
+        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
+            return Err(RenderError::Invalid(format!("image size {width}x{height}")));
+        }
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..wgpu::RequestAdapterOptions::default()
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("phasebench"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| RenderError::Device {
+            adapter: info.name.clone(),
+            message: e.to_string(),
+        })?;
+        let color_flags = adapter.get_texture_format_features(COLOR_FORMAT).flags;
+        let depth_flags = adapter.get_texture_format_features(DEPTH_FORMAT).flags;
+        let samples = if std::env::var("PHASEBENCH_MSAA").as_deref() == Ok("1") {
+            1
+        } else if color_flags.sample_count_supported(4) && depth_flags.sample_count_supported(4) {
+            4
+        } else {
+            1
+        };
+        let max_atlas = limits.max_texture_dimension_2d.min(4096);
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("phasebench shader"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shot"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(size_of::<ShotUniform>() as u64),
+                },
+                count: None,
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("phasebench"),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
+        let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let instance_attributes = wgpu::vertex_attr_array![
+            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
+            6 => Float32x4, 7 => Float32x4, 8 => Float32x4, 9 => Float32x4
+        ];
+        let buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &vertex_attributes,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: size_of::<InstanceRaw>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance_attributes,
+            }),
+        ];
+        let pipeline = |transparent: bool| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(if transparent { "transparent" } else { "opaque" }),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..wgpu::PrimitiveState::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(!transparent),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: wgpu::StencilState::default(),
+                    bias: wgpu::DepthBiasState::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..wgpu::MultisampleState::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: transparent.then_some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let opaque = pipeline(false);
+        let transparent = pipeline(true);
+        Ok(Self {
+            device,
+            queue,
+            adapter: info,
+            width,
+            height,
+            samples,
+            max_atlas,
+            opaque,
+            transparent,
+            bind_layout,
+            meshes: None,
+            targets: None,
+        })
+    }
+
+    /// The adapter in use.
+    pub fn adapter(&self) -> AdapterDescription {
+        AdapterDescription {
+            name: self.adapter.name.clone(),
+            backend: format!("{:?}", self.adapter.backend),
+            device_type: format!("{:?}", self.adapter.device_type),
+            driver: format!("{} {}", self.adapter.driver, self.adapter.driver_info).trim().to_string(),
+            samples: self.samples,
+        }
+    }
+
+    /// Image size.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Shots that fit in one atlas.
+    pub fn shots_per_batch(&self) -> usize {
+        ((self.max_atlas / self.width) * (self.max_atlas / self.height)).max(1) as usize
+    }
+
+    /// Renders every shot; returns one `[height, width, 3]` RGB image per shot, in order.
+    pub fn render(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+        let mut images = Vec::with_capacity(shots.len());
+        for batch in shots.chunks(self.shots_per_batch()) {
+            images.extend(self.render_batch(batch)?);
+        }
+        Ok(images)
+    }
+
+    fn upload_meshes(&mut self, shots: &[Shot<'_>]) -> HashMap<*const Mesh, usize> {
+        let mut keys: Vec<*const Mesh> = Vec::new();
+        let mut arcs = Vec::new();
+        for shot in shots {
+            for instance in &shot.scene.instances {
+                let key = Arc::as_ptr(&instance.mesh);
+                if !keys.contains(&key) {
+                    keys.push(key);
+                    arcs.push(instance.mesh.clone());
+                }
+            }
+        }
+        let reuse = self.meshes.as_ref().is_some_and(|m| keys.iter().all(|k| m.keys.contains(k)));
+        if !reuse {
+            let mut vertices: Vec<Vertex> = Vec::new();
+            let mut indices: Vec<u32> = Vec::new();
+            let mut ranges = Vec::new();
+            for mesh in &arcs {
+                ranges.push((
+                    u32::try_from(indices.len()).expect("index count"),
+                    u32::try_from(mesh.indices.len()).expect("index count"),
+                    i32::try_from(vertices.len()).expect("vertex count"),
+                ));
+                vertices.extend_from_slice(&mesh.vertices);
+                indices.extend_from_slice(&mesh.indices);
+            }
+            use wgpu::util::DeviceExt as _;
+            let vertices = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vertices"),
+                contents: bytemuck::cast_slice(&vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let indices = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: bytemuck::cast_slice(&indices),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            self.meshes = Some(GpuMeshes {
+                keys,
+                _keep_alive: arcs,
+                vertices,
+                indices,
+                ranges,
+            });
+        }
+        let meshes = self.meshes.as_ref().expect("uploaded");
+        meshes.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect()
+    }
+
+    fn ensure_targets(&mut self, cols: u32, rows: u32) {
+        let (width, height) = (cols * self.width, rows * self.height);
+        if self.targets.as_ref().is_some_and(|t| t.width >= width && t.height >= height) {
+            return;
+        }
+        let texture = |label, format, samples, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let copy = wgpu::TextureUsages::COPY_SRC;
+        let color_texture = texture("color", COLOR_FORMAT, self.samples, attach | if self.samples == 1 { copy } else { wgpu::TextureUsages::empty() });
+        let resolve = (self.samples > 1).then(|| {
+            let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
+            let v = t.create_view(&wgpu::TextureViewDescriptor::default());
+            (t, v)
+        });
+        let depth = texture("depth", DEPTH_FORMAT, self.samples, attach);
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row) * u64::from(height),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        self.targets = Some(Targets {
+            width,
+            height,
+            color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            resolve,
+            color_texture,
+            depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            readback,
+            padded_row,
+        });
+    }
+
+    #[allow(clippy::too_many_lines)] // one render pass, described in order
+    fn render_batch(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+        if shots.is_empty() {
+            return Ok(Vec::new());
+        }
+        let per_row = (self.max_atlas / self.width).max(1);
+        let n = u32::try_from(shots.len()).expect("batch fits the atlas");
+        let cols = n.min(per_row);
+        let rows = n.div_ceil(cols);
+        let mesh_index = self.upload_meshes(shots);
+        self.ensure_targets(cols, rows);
+
+        // Uniforms, instances and draws for every shot.
+        let mut uniforms = vec![0u8; shots.len() * UNIFORM_STRIDE as usize];
+        let mut instances: Vec<InstanceRaw> = Vec::new();
+        let mut draws: Vec<Vec<Draw>> = Vec::new();
+        for (s, shot) in shots.iter().enumerate() {
+            let world_from_camera = world_from_camera(shot.camera);
+            let camera_from_world = world_from_camera.inverse();
+            let view_proj = projection(&shot.camera.intrinsics, self.width, self.height) * camera_from_world;
+            let eye = world_from_camera.col(3);
+            let scene = shot.scene;
+            let light = Vec3::from_array(scene.light.direction).normalize_or(Vec3::Z);
+            let rgb = |c: [f32; 3], w: f32| [c[0], c[1], c[2], w];
+            let uniform = ShotUniform {
+                view_proj: view_proj.to_cols_array_2d(),
+                eye: eye.to_array(),
+                light_dir: rgb(light.to_array(), 0.0),
+                light_color: rgb(scene.light.color.map(|c| c * scene.light.intensity), 0.0),
+                ambient: rgb(scene.light.ambient, 0.0),
+                floor_a: rgb(scene.floor.color_a, 1.0),
+                floor_b: rgb(scene.floor.color_b, 1.0),
+                floor_params: [scene.floor.pattern.code(), scene.floor.scale.max(1e-3), 0.0, 0.0],
+                bg_a: rgb(scene.background.color_a, 1.0),
+                bg_b: rgb(scene.background.color_b, 1.0),
+                bg_params: [scene.background.pattern.code(), scene.background.scale.max(1e-3), 0.0, 0.0],
+            };
+            let offset = s * UNIFORM_STRIDE as usize;
+            uniforms[offset..offset + size_of::<ShotUniform>()].copy_from_slice(bytemuck::bytes_of(&uniform));
+
+            let raw = |inst: &Instance| {
+                let normal = Mat3::from_mat4(inst.transform).inverse().transpose();
+                let (color, material) = match inst.material {
+                    Material::Color(c) => (c, 0.0),
+                    Material::Floor => ([1.0; 4], 1.0),
+                    Material::Background => ([1.0; 4], 2.0),
+                };
+                let n = normal.to_cols_array_2d();
+                InstanceRaw {
+                    model: inst.transform.to_cols_array_2d(),
+                    normal: [
+                        [n[0][0], n[0][1], n[0][2], material],
+                        [n[1][0], n[1][1], n[1][2], 0.0],
+                        [n[2][0], n[2][1], n[2][2], 0.0],
+                    ],
+                    color,
+                }
+            };
+            let is_transparent = |inst: &Instance| matches!(inst.material, Material::Color(c) if c[3] < 0.999);
+            let mut shot_draws = Vec::new();
+            // Opaque: grouped by mesh, in order of first appearance.
+            let mut by_mesh: Vec<(usize, Vec<&Instance>)> = Vec::new();
+            for inst in scene.instances.iter().filter(|i| !is_transparent(i)) {
+                let m = mesh_index[&Arc::as_ptr(&inst.mesh)];
+                match by_mesh.iter_mut().find(|(k, _)| *k == m) {
+                    Some((_, list)) => list.push(inst),
+                    None => by_mesh.push((m, vec![inst])),
+                }
+            }
+            for (mesh, list) in by_mesh {
+                let first = u32::try_from(instances.len()).expect("instance count");
+                instances.extend(list.iter().map(|i| raw(i)));
+                shot_draws.push(Draw {
+                    mesh,
+                    first_instance: first,
+                    instances: u32::try_from(list.len()).expect("instance count"),
+                    transparent: false,
+                });
+            }
+            // Transparent: back to front from this camera, runs of one mesh merged.
+            let mut transparent: Vec<(f32, &Instance)> = scene
+                .instances
+                .iter()
+                .filter(|i| is_transparent(i))
+                .map(|i| ((camera_from_world * i.transform.col(3)).z, i))
+                .collect();
+            transparent.sort_by(|a, b| b.0.total_cmp(&a.0));
+            for (_, inst) in transparent {
+                let mesh = mesh_index[&Arc::as_ptr(&inst.mesh)];
+                let index = u32::try_from(instances.len()).expect("instance count");
+                instances.push(raw(inst));
+                match shot_draws.last_mut() {
+                    Some(d) if d.transparent && d.mesh == mesh && d.first_instance + d.instances == index => d.instances += 1,
+                    _ => shot_draws.push(Draw {
+                        mesh,
+                        first_instance: index,
+                        instances: 1,
+                        transparent: true,
+                    }),
+                }
+            }
+            draws.push(shot_draws);
+        }
+
+        use wgpu::util::DeviceExt as _;
+        let uniform_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("shots"),
+            contents: &uniforms,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let instance_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("instances"),
+            contents: if instances.is_empty() { &[0u8; 16] } else { bytemuck::cast_slice(&instances) },
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shot"),
+            layout: &self.bind_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &uniform_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(size_of::<ShotUniform>() as u64),
+                }),
+            }],
+        });
+
+        let targets = self.targets.as_ref().expect("ensured");
+        let meshes = self.meshes.as_ref().expect("uploaded");
+        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        {
+            let sky = shots[0].scene.sky;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("atlas"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &targets.color,
+                    depth_slice: None,
+                    resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: f64::from(sky[0]),
+                            g: f64::from(sky[1]),
+                            b: f64::from(sky[2]),
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_vertex_buffer(0, meshes.vertices.slice(..));
+            pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
+            let stride = size_of::<InstanceRaw>() as u64;
+            for (s, shot_draws) in draws.iter().enumerate() {
+                let s32 = u32::try_from(s).expect("batch size");
+                let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
+                pass.set_viewport(x as f32, y as f32, self.width as f32, self.height as f32, 0.0, 1.0);
+                pass.set_scissor_rect(x, y, self.width, self.height);
+                pass.set_bind_group(0, &bind_group, &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")]);
+                let mut current_transparent = None;
+                for draw in shot_draws {
+                    if current_transparent != Some(draw.transparent) {
+                        pass.set_pipeline(if draw.transparent { &self.transparent } else { &self.opaque });
+                        current_transparent = Some(draw.transparent);
+                    }
+                    let start = u64::from(draw.first_instance) * stride;
+                    let end = start + u64::from(draw.instances) * stride;
+                    pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
+                    let (first, count, base) = meshes.ranges[draw.mesh];
+                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
+                }
+            }
+            // The GL backend resolves multisampling with a blit that honours the scissor state:
+            // leave the scissor covering the whole atlas, or only the last tile is resolved.
+            pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
+        }
+        let source = targets.resolve.as_ref().map_or(&targets.color_texture, |(t, _)| t);
+        let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: source,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(targets.padded_row),
+                    rows_per_image: Some(atlas_h),
+                },
+            },
+            wgpu::Extent3d {
+                width: atlas_w,
+                height: atlas_h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = targets.readback.slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Render(e.to_string()))?;
+        receiver
+            .recv()
+            .map_err(|e| RenderError::Render(e.to_string()))?
+            .map_err(|e| RenderError::Render(e.to_string()))?;
+        let mut images = Vec::with_capacity(shots.len());
+        {
+            let data = slice.get_mapped_range().map_err(|e| RenderError::Render(e.to_string()))?;
+            let row_bytes = targets.padded_row as usize;
+            for s in 0..n {
+                let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);
+                let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
+                for y in y0..y0 + self.height {
+                    let start = y as usize * row_bytes + x0 as usize * 4;
+                    for px in data[start..start + self.width as usize * 4].chunks_exact(4) {
+                        rgb.extend_from_slice(&px[..3]);
+                    }
+                }
+                images.push(rgb);
+            }
+        }
+        targets.readback.unmap();
+        Ok(images)
+    }
+}

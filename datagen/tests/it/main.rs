@@ -1,0 +1,3 @@
+//! Integration tests of the simulator, renderer and generator.
+
+mod render;
