@@ -1,6 +1,7 @@
 //! `phasebench`: the command-line tool. Parses arguments and dispatches into the crates; all the
 //! work lives in the libraries.
 
+mod datagen_cmd;
 mod dataset_cmd;
 
 use std::process::ExitCode;
@@ -20,12 +21,15 @@ enum Command {
     /// Inspect, validate and create datasets (format v1).
     #[command(subcommand)]
     Dataset(dataset_cmd::DatasetCommand),
+    /// Simulate, render and write a randomized multi-view dataset (counting or pouring).
+    Datagen(datagen_cmd::DatagenArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(cmd) => dataset_cmd::run(cmd),
+        Command::Datagen(args) => datagen_cmd::run(args),
     };
     match result {
         Ok(code) => code,

@@ -5,4 +5,9 @@
 //! It owns simulation, rendering and randomization; it does not own the storage format
 //! (`phasebench-dataset`) or any learning (`phasebench-train`).
 
+pub mod appearance;
+pub mod cameras;
+pub mod episode;
+pub mod generate;
 pub mod render;
+pub mod sim;

@@ -75,10 +75,14 @@ impl Mesh {
             for sign in [-1.0f32, 1.0] {
                 let mut n = Vec3::ZERO;
                 n[axis] = sign;
-                let u = Vec3::from_array(std::array::from_fn(|i| if i == (axis + 1) % 3 { 1.0 } else { 0.0 }));
+                let u = Vec3::from_array(std::array::from_fn(|i| {
+                    if i == (axis + 1) % 3 { 1.0 } else { 0.0 }
+                }));
                 let v = n.cross(u);
                 let corners = [-u - v, u - v, u + v, -u + v].map(|c| mesh.push(n + c, n));
-                mesh.indices.extend([corners[0], corners[1], corners[2], corners[0], corners[2], corners[3]]);
+                mesh.indices.extend([
+                    corners[0], corners[1], corners[2], corners[0], corners[2], corners[3],
+                ]);
             }
         }
         mesh
@@ -120,7 +124,11 @@ impl Mesh {
         let mut mesh = Self::sphere(slices, stacks & !1);
         for v in &mut mesh.vertices {
             let p = Vec3::from_array(v.position);
-            let shift = if p.z >= 0.0 { half_height } else { -half_height };
+            let shift = if p.z >= 0.0 {
+                half_height
+            } else {
+                -half_height
+            };
             v.position = (p * radius + Vec3::Z * shift).to_array();
         }
         mesh
@@ -131,7 +139,11 @@ impl Mesh {
         let (vertices, triangles) = rapier3d::parry::transformation::convex_hull(points);
         let mut mesh = Self::default();
         for [a, b, c] in triangles {
-            let (pa, pb, pc) = (vertices[a as usize], vertices[b as usize], vertices[c as usize]);
+            let (pa, pb, pc) = (
+                vertices[a as usize],
+                vertices[b as usize],
+                vertices[c as usize],
+            );
             let n = (pb - pa).cross(pc - pa);
             for p in [pa, pb, pc] {
                 let i = mesh.push(p, n);
@@ -159,19 +171,42 @@ impl Mesh {
             let (j, n0, n1) = (i + 1, normal(i), normal(i + 1));
             // Outer wall.
             let (a, b) = (point(i, 0.0), point(j, 0.0));
-            let q = [mesh.push(a, n0), mesh.push(b, n1), mesh.push(b + top, n1), mesh.push(a + top, n0)];
+            let q = [
+                mesh.push(a, n0),
+                mesh.push(b, n1),
+                mesh.push(b + top, n1),
+                mesh.push(a + top, n0),
+            ];
             mesh.indices.extend([q[0], q[1], q[2], q[0], q[2], q[3]]);
             // Inner wall (normals inwards).
             let (c, d) = (point(i, thickness), point(j, thickness));
-            let q = [mesh.push(c + floor, -n0), mesh.push(d + floor, -n1), mesh.push(d + top, -n1), mesh.push(c + top, -n0)];
+            let q = [
+                mesh.push(c + floor, -n0),
+                mesh.push(d + floor, -n1),
+                mesh.push(d + top, -n1),
+                mesh.push(c + top, -n0),
+            ];
             mesh.indices.extend([q[0], q[2], q[1], q[0], q[3], q[2]]);
             // Rim.
-            let q = [mesh.push(a + top, Vec3::Z), mesh.push(b + top, Vec3::Z), mesh.push(d + top, Vec3::Z), mesh.push(c + top, Vec3::Z)];
+            let q = [
+                mesh.push(a + top, Vec3::Z),
+                mesh.push(b + top, Vec3::Z),
+                mesh.push(d + top, Vec3::Z),
+                mesh.push(c + top, Vec3::Z),
+            ];
             mesh.indices.extend([q[0], q[1], q[2], q[0], q[2], q[3]]);
             // Outside bottom and inside floor.
-            let (o, e, f) = (mesh.push(Vec3::ZERO, -Vec3::Z), mesh.push(a, -Vec3::Z), mesh.push(b, -Vec3::Z));
+            let (o, e, f) = (
+                mesh.push(Vec3::ZERO, -Vec3::Z),
+                mesh.push(a, -Vec3::Z),
+                mesh.push(b, -Vec3::Z),
+            );
             mesh.indices.extend([o, f, e]);
-            let (o, e, f) = (mesh.push(floor, Vec3::Z), mesh.push(c + floor, Vec3::Z), mesh.push(d + floor, Vec3::Z));
+            let (o, e, f) = (
+                mesh.push(floor, Vec3::Z),
+                mesh.push(c + floor, Vec3::Z),
+                mesh.push(d + floor, Vec3::Z),
+            );
             mesh.indices.extend([o, e, f]);
         }
         mesh
@@ -180,7 +215,8 @@ impl Mesh {
     /// A square in the z = 0 plane from -1 to 1, facing +Z.
     pub fn quad() -> Self {
         let mut mesh = Self::default();
-        let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, y)| mesh.push(Vec3::new(x, y, 0.0), Vec3::Z));
+        let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .map(|(x, y)| mesh.push(Vec3::new(x, y, 0.0), Vec3::Z));
         mesh.indices.extend([c[0], c[1], c[2], c[0], c[2], c[3]]);
         mesh
     }
@@ -203,13 +239,25 @@ mod tests {
         ] {
             assert!(mesh.triangles() > 0);
             assert_eq!(mesh.indices.len() % 3, 0);
-            assert!(mesh.indices.iter().all(|&i| (i as usize) < mesh.vertices.len()));
-            assert!(mesh.vertices.iter().all(|v| v.position.iter().all(|c| c.is_finite())));
+            assert!(
+                mesh.indices
+                    .iter()
+                    .all(|&i| (i as usize) < mesh.vertices.len())
+            );
+            assert!(
+                mesh.vertices
+                    .iter()
+                    .all(|v| v.position.iter().all(|c| c.is_finite()))
+            );
         }
         assert_eq!(Mesh::cube().triangles(), 12);
         // A capsule reaches radius + half height along its axis.
         let capsule = Mesh::capsule(0.5, 1.0, 10, 8);
-        let top = capsule.vertices.iter().map(|v| v.position[2]).fold(f32::MIN, f32::max);
+        let top = capsule
+            .vertices
+            .iter()
+            .map(|v| v.position[2])
+            .fold(f32::MIN, f32::max);
         assert!((top - 1.5).abs() < 1e-5, "{top}");
     }
 }

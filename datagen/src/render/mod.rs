@@ -276,7 +276,8 @@ impl Renderer {
         if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
             return Err(RenderError::Invalid(format!("image size {width}x{height}")));
         }
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: false,
@@ -412,7 +413,9 @@ impl Renderer {
             name: self.adapter.name.clone(),
             backend: format!("{:?}", self.adapter.backend),
             device_type: format!("{:?}", self.adapter.device_type),
-            driver: format!("{} {}", self.adapter.driver, self.adapter.driver_info).trim().to_string(),
+            driver: format!("{} {}", self.adapter.driver, self.adapter.driver_info)
+                .trim()
+                .to_string(),
             samples: self.samples,
         }
     }
@@ -448,7 +451,10 @@ impl Renderer {
                 }
             }
         }
-        let reuse = self.meshes.as_ref().is_some_and(|m| keys.iter().all(|k| m.keys.contains(k)));
+        let reuse = self
+            .meshes
+            .as_ref()
+            .is_some_and(|m| keys.iter().all(|k| m.keys.contains(k)));
         if !reuse {
             let mut vertices: Vec<Vertex> = Vec::new();
             let mut indices: Vec<u32> = Vec::new();
@@ -463,16 +469,20 @@ impl Renderer {
                 indices.extend_from_slice(&mesh.indices);
             }
             use wgpu::util::DeviceExt as _;
-            let vertices = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("vertices"),
-                contents: bytemuck::cast_slice(&vertices),
-                usage: wgpu::BufferUsages::VERTEX,
-            });
-            let indices = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("indices"),
-                contents: bytemuck::cast_slice(&indices),
-                usage: wgpu::BufferUsages::INDEX,
-            });
+            let vertices = self
+                .device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("vertices"),
+                    contents: bytemuck::cast_slice(&vertices),
+                    usage: wgpu::BufferUsages::VERTEX,
+                });
+            let indices = self
+                .device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("indices"),
+                    contents: bytemuck::cast_slice(&indices),
+                    usage: wgpu::BufferUsages::INDEX,
+                });
             self.meshes = Some(GpuMeshes {
                 keys,
                 _keep_alive: arcs,
@@ -482,12 +492,21 @@ impl Renderer {
             });
         }
         let meshes = self.meshes.as_ref().expect("uploaded");
-        meshes.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect()
+        meshes
+            .keys
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (k, i))
+            .collect()
     }
 
     fn ensure_targets(&mut self, cols: u32, rows: u32) {
         let (width, height) = (cols * self.width, rows * self.height);
-        if self.targets.as_ref().is_some_and(|t| t.width >= width && t.height >= height) {
+        if self
+            .targets
+            .as_ref()
+            .is_some_and(|t| t.width >= width && t.height >= height)
+        {
             return;
         }
         let texture = |label, format, samples, usage| {
@@ -508,14 +527,25 @@ impl Renderer {
         };
         let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
         let copy = wgpu::TextureUsages::COPY_SRC;
-        let color_texture = texture("color", COLOR_FORMAT, self.samples, attach | if self.samples == 1 { copy } else { wgpu::TextureUsages::empty() });
+        let color_texture = texture(
+            "color",
+            COLOR_FORMAT,
+            self.samples,
+            attach
+                | if self.samples == 1 {
+                    copy
+                } else {
+                    wgpu::TextureUsages::empty()
+                },
+        );
         let resolve = (self.samples > 1).then(|| {
             let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
             let v = t.create_view(&wgpu::TextureViewDescriptor::default());
             (t, v)
         });
         let depth = texture("depth", DEPTH_FORMAT, self.samples, attach);
-        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: u64::from(padded_row) * u64::from(height),
@@ -553,7 +583,8 @@ impl Renderer {
         for (s, shot) in shots.iter().enumerate() {
             let world_from_camera = world_from_camera(shot.camera);
             let camera_from_world = world_from_camera.inverse();
-            let view_proj = projection(&shot.camera.intrinsics, self.width, self.height) * camera_from_world;
+            let view_proj =
+                projection(&shot.camera.intrinsics, self.width, self.height) * camera_from_world;
             let eye = world_from_camera.col(3);
             let scene = shot.scene;
             let light = Vec3::from_array(scene.light.direction).normalize_or(Vec3::Z);
@@ -566,13 +597,24 @@ impl Renderer {
                 ambient: rgb(scene.light.ambient, 0.0),
                 floor_a: rgb(scene.floor.color_a, 1.0),
                 floor_b: rgb(scene.floor.color_b, 1.0),
-                floor_params: [scene.floor.pattern.code(), scene.floor.scale.max(1e-3), 0.0, 0.0],
+                floor_params: [
+                    scene.floor.pattern.code(),
+                    scene.floor.scale.max(1e-3),
+                    0.0,
+                    0.0,
+                ],
                 bg_a: rgb(scene.background.color_a, 1.0),
                 bg_b: rgb(scene.background.color_b, 1.0),
-                bg_params: [scene.background.pattern.code(), scene.background.scale.max(1e-3), 0.0, 0.0],
+                bg_params: [
+                    scene.background.pattern.code(),
+                    scene.background.scale.max(1e-3),
+                    0.0,
+                    0.0,
+                ],
             };
             let offset = s * UNIFORM_STRIDE as usize;
-            uniforms[offset..offset + size_of::<ShotUniform>()].copy_from_slice(bytemuck::bytes_of(&uniform));
+            uniforms[offset..offset + size_of::<ShotUniform>()]
+                .copy_from_slice(bytemuck::bytes_of(&uniform));
 
             let raw = |inst: &Instance| {
                 let normal = Mat3::from_mat4(inst.transform).inverse().transpose();
@@ -592,7 +634,8 @@ impl Renderer {
                     color,
                 }
             };
-            let is_transparent = |inst: &Instance| matches!(inst.material, Material::Color(c) if c[3] < 0.999);
+            let is_transparent =
+                |inst: &Instance| matches!(inst.material, Material::Color(c) if c[3] < 0.999);
             let mut shot_draws = Vec::new();
             // Opaque: grouped by mesh, in order of first appearance.
             let mut by_mesh: Vec<(usize, Vec<&Instance>)> = Vec::new();
@@ -626,7 +669,13 @@ impl Renderer {
                 let index = u32::try_from(instances.len()).expect("instance count");
                 instances.push(raw(inst));
                 match shot_draws.last_mut() {
-                    Some(d) if d.transparent && d.mesh == mesh && d.first_instance + d.instances == index => d.instances += 1,
+                    Some(d)
+                        if d.transparent
+                            && d.mesh == mesh
+                            && d.first_instance + d.instances == index =>
+                    {
+                        d.instances += 1
+                    }
                     _ => shot_draws.push(Draw {
                         mesh,
                         first_instance: index,
@@ -639,16 +688,24 @@ impl Renderer {
         }
 
         use wgpu::util::DeviceExt as _;
-        let uniform_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("shots"),
-            contents: &uniforms,
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let instance_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("instances"),
-            contents: if instances.is_empty() { &[0u8; 16] } else { bytemuck::cast_slice(&instances) },
-            usage: wgpu::BufferUsages::VERTEX,
-        });
+        let uniform_buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shots"),
+                contents: &uniforms,
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+        let instance_buffer = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("instances"),
+                contents: if instances.is_empty() {
+                    &[0u8; 16]
+                } else {
+                    bytemuck::cast_slice(&instances)
+                },
+                usage: wgpu::BufferUsages::VERTEX,
+            });
         let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("shot"),
             layout: &self.bind_layout,
@@ -664,7 +721,11 @@ impl Renderer {
 
         let targets = self.targets.as_ref().expect("ensured");
         let meshes = self.meshes.as_ref().expect("uploaded");
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
         {
             let sky = shots[0].scene.sky;
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -701,13 +762,28 @@ impl Renderer {
             for (s, shot_draws) in draws.iter().enumerate() {
                 let s32 = u32::try_from(s).expect("batch size");
                 let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
-                pass.set_viewport(x as f32, y as f32, self.width as f32, self.height as f32, 0.0, 1.0);
+                pass.set_viewport(
+                    x as f32,
+                    y as f32,
+                    self.width as f32,
+                    self.height as f32,
+                    0.0,
+                    1.0,
+                );
                 pass.set_scissor_rect(x, y, self.width, self.height);
-                pass.set_bind_group(0, &bind_group, &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")]);
+                pass.set_bind_group(
+                    0,
+                    &bind_group,
+                    &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
+                );
                 let mut current_transparent = None;
                 for draw in shot_draws {
                     if current_transparent != Some(draw.transparent) {
-                        pass.set_pipeline(if draw.transparent { &self.transparent } else { &self.opaque });
+                        pass.set_pipeline(if draw.transparent {
+                            &self.transparent
+                        } else {
+                            &self.opaque
+                        });
                         current_transparent = Some(draw.transparent);
                     }
                     let start = u64::from(draw.first_instance) * stride;
@@ -721,7 +797,10 @@ impl Renderer {
             // leave the scissor covering the whole atlas, or only the last tile is resolved.
             pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
         }
-        let source = targets.resolve.as_ref().map_or(&targets.color_texture, |(t, _)| t);
+        let source = targets
+            .resolve
+            .as_ref()
+            .map_or(&targets.color_texture, |(t, _)| t);
         let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
@@ -745,7 +824,9 @@ impl Renderer {
             },
         );
         self.queue.submit([encoder.finish()]);
-        let slice = targets.readback.slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
+        let slice = targets
+            .readback
+            .slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = sender.send(r);
@@ -759,7 +840,9 @@ impl Renderer {
             .map_err(|e| RenderError::Render(e.to_string()))?;
         let mut images = Vec::with_capacity(shots.len());
         {
-            let data = slice.get_mapped_range().map_err(|e| RenderError::Render(e.to_string()))?;
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Render(e.to_string()))?;
             let row_bytes = targets.padded_row as usize;
             for s in 0..n {
                 let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);

@@ -1,0 +1,170 @@
+//! Camera placement: nominal poses per view, per-picture jitter, the robot's sensor.
+
+use glam::{Mat4, Quat, Vec3};
+use phasebench_dataset::Camera;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// A camera's pose before jitter: where it is, what it looks at, its roll and field of view.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Nominal {
+    /// Eye position, metres.
+    pub eye: [f32; 3],
+    /// Look-at target.
+    pub target: [f32; 3],
+    /// Roll about the viewing axis, radians.
+    pub roll: f32,
+    /// Vertical field of view, radians.
+    pub fov_y: f32,
+    /// Per-picture jitter of eye and target, metres (0: fixed camera).
+    pub jitter: f32,
+}
+
+/// A camera at `eye` looking at `target` with world +z up, rolled by `roll`; OpenCV axes
+/// (x right, y down, z forward).
+pub fn look_at(eye: Vec3, target: Vec3, roll: f32, fov_y: f32, width: u32, height: u32) -> Camera {
+    let forward = (target - eye).normalize();
+    let mut right = forward.cross(Vec3::Z);
+    if right.length_squared() < 1e-8 {
+        right = Vec3::X;
+    }
+    let right = right.normalize();
+    let down = forward.cross(right);
+    let rolled = Quat::from_axis_angle(forward, roll);
+    let (right, down) = (rolled * right, rolled * down);
+    let m = Mat4::from_cols(
+        right.extend(0.0),
+        down.extend(0.0),
+        forward.extend(0.0),
+        eye.extend(1.0),
+    );
+    Camera {
+        world_from_camera: m.transpose().to_cols_array(),
+        intrinsics: Camera::pinhole_intrinsics(width, height, fov_y),
+    }
+}
+
+impl Nominal {
+    /// The camera for one picture: the nominal pose perturbed by up to `jitter`.
+    pub fn sample(&self, rng: &mut ChaCha8Rng, width: u32, height: u32) -> Camera {
+        let mut offset = || {
+            if self.jitter > 0.0 {
+                Vec3::new(
+                    rng.random_range(-self.jitter..self.jitter),
+                    rng.random_range(-self.jitter..self.jitter),
+                    rng.random_range(-self.jitter..self.jitter),
+                )
+            } else {
+                Vec3::ZERO
+            }
+        };
+        let eye = Vec3::from_array(self.eye) + offset();
+        let target = Vec3::from_array(self.target) + offset();
+        let roll = self.roll
+            + if self.jitter > 0.0 {
+                rng.random_range(-0.01..0.01)
+            } else {
+                0.0
+            };
+        look_at(eye, target, roll, self.fov_y, width, height)
+    }
+}
+
+/// Counting: three elevated views around area C and storage, and the robot's head camera
+/// (about 1 m high) at a random point on C's perimeter looking at C's centre.
+pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
+    let base = rng.random_range(0.0..std::f32::consts::TAU);
+    let target = [0.35, 0.0, 0.0];
+    let mut views: Vec<Nominal> = (0..3)
+        .map(|v| {
+            let azimuth =
+                base + v as f32 * std::f32::consts::TAU / 3.0 + rng.random_range(-0.2..0.2);
+            let distance = rng.random_range(2.2..2.5);
+            let height = rng.random_range(1.7..2.0);
+            Nominal {
+                eye: [
+                    target[0] + distance * azimuth.cos(),
+                    distance * azimuth.sin(),
+                    height,
+                ],
+                target,
+                roll,
+                fov_y: 55f32.to_radians(),
+                jitter: 0.03,
+            }
+        })
+        .collect();
+    // A point on the square perimeter of C, parametrized by arc length.
+    let half = super::sim::counting::AREA_HALF;
+    let t = rng.random_range(0.0..8.0 * half);
+    let side = (t / (2.0 * half)) as u32;
+    let s = t % (2.0 * half) - half;
+    let (x, y) = match side {
+        0 => (s, -half),
+        1 => (half, s),
+        2 => (-s, half),
+        _ => (-half, -s),
+    };
+    views.push(Nominal {
+        eye: [x, y, rng.random_range(0.95..1.05)],
+        target: [0.0, 0.0, 0.0],
+        roll,
+        fov_y: 80f32.to_radians(),
+        jitter: 0.0,
+    });
+    views
+}
+
+/// Pouring: three views around the cup and a fixed view of the cup held in the robot's hand.
+pub fn pouring_views(rng: &mut ChaCha8Rng, roll: f32, cup_height: f32) -> Vec<Nominal> {
+    let base = rng.random_range(0.0..std::f32::consts::TAU);
+    let target = [0.0, 0.0, cup_height * 0.45];
+    let mut views: Vec<Nominal> = (0..3)
+        .map(|v| {
+            let azimuth =
+                base + v as f32 * std::f32::consts::TAU / 3.0 + rng.random_range(-0.2..0.2);
+            let distance = rng.random_range(0.22..0.26);
+            let height = cup_height + rng.random_range(0.1..0.16);
+            Nominal {
+                eye: [distance * azimuth.cos(), distance * azimuth.sin(), height],
+                target,
+                roll,
+                fov_y: 45f32.to_radians(),
+                jitter: 0.006,
+            }
+        })
+        .collect();
+    views.push(Nominal {
+        eye: [-0.16, -0.04, cup_height + 0.17],
+        target: [0.0, 0.0, cup_height * 0.3],
+        roll,
+        fov_y: 50f32.to_radians(),
+        jitter: 0.0,
+    });
+    views
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::project;
+
+    #[test]
+    fn look_at_centres_the_target() {
+        let camera = look_at(
+            Vec3::new(2.0, 1.0, 1.5),
+            Vec3::new(0.1, 0.2, 0.0),
+            0.3,
+            1.0,
+            64,
+            48,
+        );
+        let (u, v, depth) = project(&camera, Vec3::new(0.1, 0.2, 0.0));
+        assert!((u - 32.0).abs() < 1e-3 && (v - 24.0).abs() < 1e-3 && depth > 0.0);
+        // Without roll, world up is image up.
+        let camera = look_at(Vec3::new(2.0, 0.0, 1.0), Vec3::ZERO, 0.0, 1.0, 64, 64);
+        let (_, v_up, _) = project(&camera, Vec3::new(0.0, 0.0, 0.3));
+        assert!(v_up < 32.0);
+    }
+}

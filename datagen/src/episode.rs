@@ -1,0 +1,227 @@
+//! One episode: simulate the task's phases, place the cameras, render every (phase, view).
+
+use phasebench_dataset::{Camera, Episode, Frame, Task};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use crate::appearance::{Appearance, Preset, appearance, color};
+use crate::cameras::{Nominal, counting_views, pouring_views};
+use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
+use crate::sim::counting::{CountingWorld, UnitMeshes};
+use crate::sim::pouring::{Cup, PER_PHASE, PouringWorld};
+
+/// Phases per sequence for both tasks.
+pub const NUM_PHASES: u16 = 16;
+/// Views per episode; the last is the robot's sensor.
+pub const NUM_VIEWS: u16 = 4;
+/// Objects of a counting episode.
+pub const COUNTING_OBJECTS: usize = 15;
+
+/// Camera names of a task, in view order.
+pub fn view_names(task: Task) -> [&'static str; 4] {
+    match task {
+        Task::Counting => ["overhead_0", "overhead_1", "overhead_2", "robot_head"],
+        Task::Pouring => ["side_0", "side_1", "side_2", "robot_hand"],
+    }
+}
+
+/// The world at one phase.
+pub struct PhaseState {
+    /// What to draw.
+    pub instances: Vec<Instance>,
+    /// Ground truth counted in the world: objects in C / particles in the cup.
+    pub count: u32,
+    /// Scene state for the episode log.
+    pub scene: serde_json::Value,
+}
+
+/// A simulated episode, ready to render.
+pub struct SimulatedEpisode {
+    /// Episode id.
+    pub id: u64,
+    /// Episode seed.
+    pub seed: u64,
+    /// Appearance.
+    pub appearance: Appearance,
+    /// Every randomized parameter.
+    pub randomization: serde_json::Value,
+    /// One state per phase.
+    pub phases: Vec<PhaseState>,
+    /// `cameras[phase][view]`.
+    pub cameras: Vec<Vec<Camera>>,
+    /// Physics steps taken.
+    pub physics_steps: usize,
+}
+
+fn mesh_detail(resolution: u32) -> (u32, u32) {
+    // (objects, particles): segments around; tiny images need few triangles.
+    if resolution <= 128 { (12, 6) } else { (20, 10) }
+}
+
+fn cameras(views: &[Nominal], rng: &mut ChaCha8Rng, resolution: u32) -> Vec<Vec<Camera>> {
+    (0..NUM_PHASES)
+        .map(|_| {
+            views
+                .iter()
+                .map(|v| v.sample(rng, resolution, resolution))
+                .collect()
+        })
+        .collect()
+}
+
+/// Simulates episode `id` of `task` from `seed`. Deterministic.
+pub fn simulate(
+    task: Task,
+    id: u64,
+    seed: u64,
+    preset: Preset,
+    resolution: u32,
+) -> SimulatedEpisode {
+    match task {
+        Task::Counting => simulate_counting(id, seed, preset, resolution),
+        Task::Pouring => simulate_pouring(id, seed, preset, resolution),
+    }
+}
+
+fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let appearance = appearance(&mut rng, preset, 0.15..0.6);
+    let views = counting_views(&mut rng, appearance.roll);
+    let unit = UnitMeshes::new(mesh_detail(resolution).0);
+    let mut world = CountingWorld::new(&mut rng, preset, unit);
+    world.drop_objects(&mut rng, preset, COUNTING_OBJECTS);
+    let mut phases = Vec::new();
+    for phase in 0..NUM_PHASES {
+        let count = world.count_in_area();
+        phases.push(PhaseState {
+            instances: world.instances(),
+            count,
+            scene: json!({"phase": phase, "objects_in_area": count, "objects": world.states()}),
+        });
+        if phase + 1 < NUM_PHASES {
+            let in_area = world.indices_in_area();
+            if !in_area.is_empty() {
+                let pick = in_area[rng.random_range(0..in_area.len())];
+                world.move_to_storage(pick, &mut rng);
+            }
+        }
+    }
+    let cameras = cameras(&views, &mut rng, resolution);
+    let objects: Vec<_> = world.objects().cloned().collect();
+    SimulatedEpisode {
+        id,
+        seed,
+        randomization: json!({
+            "preset": preset,
+            "appearance": appearance,
+            "objects": objects,
+            "views": views,
+        }),
+        appearance,
+        phases,
+        cameras,
+        physics_steps: world.steps,
+    }
+}
+
+fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let appearance = appearance(&mut rng, preset, 0.04..0.15);
+    let cup_color = color(&mut rng, preset);
+    let cup = Cup::random(&mut rng, cup_color);
+    let particle = color(&mut rng, preset);
+    let alpha = if rng.random_bool(0.7) {
+        1.0
+    } else {
+        rng.random_range(0.6..0.95)
+    };
+    let particle_color = [particle[0], particle[1], particle[2], alpha];
+    let views = pouring_views(&mut rng, appearance.roll, cup.height);
+    let unit = UnitMeshes::new(mesh_detail(resolution).1);
+    let mut world = PouringWorld::new(cup, particle_color, unit);
+    let mut phases = Vec::new();
+    for phase in 0..NUM_PHASES {
+        let count = world.count_in_cup();
+        let round = |v: f32| (v * 1e5).round() / 1e5;
+        let particles: Vec<[f32; 3]> = world
+            .particle_positions()
+            .iter()
+            .map(|p| p.map(round))
+            .collect();
+        phases.push(PhaseState {
+            instances: world.instances(),
+            count,
+            scene: json!({"phase": phase, "particles_in_cup": count, "particles": particles}),
+        });
+        if phase + 1 < NUM_PHASES {
+            world.pour_in(PER_PHASE, &mut rng);
+        }
+    }
+    let cameras = cameras(&views, &mut rng, resolution);
+    SimulatedEpisode {
+        id,
+        seed,
+        randomization: json!({
+            "preset": preset,
+            "appearance": appearance,
+            "cup": cup,
+            "particle_color": particle_color,
+            "particle_radius": crate::sim::pouring::PARTICLE_RADIUS,
+            "views": views,
+        }),
+        appearance,
+        phases,
+        cameras,
+        physics_steps: world.steps,
+    }
+}
+
+/// Renders every (phase, view) of a simulated episode into a dataset episode.
+pub fn render(
+    sim: SimulatedEpisode,
+    renderer: &mut Renderer,
+    split: &str,
+) -> Result<Episode, RenderError> {
+    let scenes: Vec<RenderScene> = sim
+        .phases
+        .iter()
+        .map(|p| RenderScene {
+            floor: sim.appearance.floor,
+            background: sim.appearance.background,
+            light: sim.appearance.light,
+            sky: sim.appearance.sky,
+            instances: p.instances.clone(),
+        })
+        .collect();
+    let mut shots = Vec::new();
+    for (phase, scene) in scenes.iter().enumerate() {
+        for camera in &sim.cameras[phase] {
+            shots.push(Shot { scene, camera });
+        }
+    }
+    let images = renderer.render(&shots)?;
+    let views = usize::from(NUM_VIEWS);
+    let frames = images
+        .into_iter()
+        .enumerate()
+        .map(|(i, rgb)| {
+            let (phase, view) = (i / views, i % views);
+            Frame {
+                view: u16::try_from(view).expect("4 views"),
+                phase: u16::try_from(phase).expect("16 phases"),
+                rgb,
+                count: sim.phases[phase].count,
+                camera: sim.cameras[phase][view],
+            }
+        })
+        .collect();
+    Ok(Episode {
+        id: sim.id,
+        split: split.to_string(),
+        seed: sim.seed,
+        randomization: sim.randomization,
+        frames,
+        scene: sim.phases.into_iter().map(|p| p.scene).collect(),
+    })
+}

@@ -1,0 +1,296 @@
+//! The pouring task: a thin-walled cup on a table (rim scaled from circular to elliptical by
+//! 1-1.45, height by 1-1.45, rotated about its vertical axis, random colour and transparency)
+//! and spherical particles poured in from above that settle under physics. Full = 345
+//! particles; phase k holds 23·k.
+
+use std::sync::Arc;
+
+use glam::{Mat4, Quat, Vec3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::counting::UnitMeshes;
+use crate::render::{Instance, Material, Mesh};
+
+/// Particles in a full cup.
+pub const FULL: usize = 345;
+/// Particles added per phase.
+pub const PER_PHASE: usize = 23;
+/// Particle radius, metres.
+pub const PARTICLE_RADIUS: f32 = 0.0045;
+const BASE_RADIUS: f32 = 0.04;
+const BASE_HEIGHT: f32 = 0.085;
+const WALL: f32 = 0.003;
+
+/// The randomized cup.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Cup {
+    /// Rim semi-axis along the cup's x, metres.
+    pub rx: f32,
+    /// Rim semi-axis along the cup's y, metres.
+    pub ry: f32,
+    /// Height, metres.
+    pub height: f32,
+    /// Rotation about the vertical axis, radians.
+    pub yaw: f32,
+    /// RGBA colour (alpha < 1: transparent).
+    pub color: [f32; 4],
+}
+
+impl Cup {
+    /// A random cup: the rim scaled by 1-1.45 along one axis, the height by 1-1.45.
+    pub fn random(rng: &mut ChaCha8Rng, color: [f32; 3]) -> Self {
+        let ellipse = rng.random_range(1.0f32..=1.45);
+        Self {
+            rx: BASE_RADIUS * ellipse,
+            ry: BASE_RADIUS,
+            height: BASE_HEIGHT * rng.random_range(1.0f32..=1.45),
+            yaw: rng.random_range(0.0..std::f32::consts::TAU),
+            color: [color[0], color[1], color[2], rng.random_range(0.25f32..1.0)],
+        }
+    }
+
+    /// Whether a world point is inside the cup (inner walls, bottom to rim).
+    pub fn contains(&self, p: Vec3) -> bool {
+        let local = Quat::from_rotation_z(-self.yaw) * p;
+        let (ix, iy) = (self.rx - WALL, self.ry - WALL);
+        (local.x / ix).powi(2) + (local.y / iy).powi(2) <= 1.0
+            && local.z > 0.0
+            && local.z < self.height + PARTICLE_RADIUS
+    }
+}
+
+/// The pouring world.
+pub struct PouringWorld {
+    physics: PhysicsWorld,
+    /// The cup.
+    pub cup: Cup,
+    cup_mesh: Arc<Mesh>,
+    particles: Vec<RigidBodyHandle>,
+    particle_color: [f32; 4],
+    unit: UnitMeshes,
+    /// Physics steps taken so far.
+    pub steps: usize,
+}
+
+impl PouringWorld {
+    /// A table with the cup on it.
+    pub fn new(cup: Cup, particle_color: [f32; 4], unit: UnitMeshes) -> Self {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vec3::new(0.0, 0.0, -9.81);
+        physics.integration_parameters.length_unit = 0.01;
+        let table = physics.insert_body(RigidBodyBuilder::fixed());
+        physics.insert_collider(
+            ColliderBuilder::cuboid(2.0, 2.0, 0.05)
+                .translation(Vec3::new(0.0, 0.0, -0.05))
+                .friction(0.6),
+            Some(table),
+        );
+        // The cup: a compound of wall segments (thicker than drawn, outwards) and a bottom.
+        let body = physics.insert_body(RigidBodyBuilder::fixed().rotation(Vec3::Z * cup.yaw));
+        let segments = 32;
+        let mut parts = Vec::new();
+        let thick = 0.006;
+        for i in 0..segments {
+            let (t0, t1) = (
+                std::f32::consts::TAU * i as f32 / segments as f32,
+                std::f32::consts::TAU * (i + 1) as f32 / segments as f32,
+            );
+            let p0 = Vec3::new(cup.rx * t0.cos(), cup.ry * t0.sin(), 0.0);
+            let p1 = Vec3::new(cup.rx * t1.cos(), cup.ry * t1.sin(), 0.0);
+            let mid = (p0 + p1) * 0.5;
+            let along = (p1 - p0).normalize();
+            let outward = Vec3::new(along.y, -along.x, 0.0);
+            let length = (p1 - p0).length() * 0.5 + 0.002;
+            let centre = mid + outward * (thick * 0.5 - WALL) + Vec3::Z * (cup.height * 0.5);
+            let rotation = Quat::from_rotation_z(along.y.atan2(along.x));
+            parts.push((
+                Pose::from_parts(centre, rotation),
+                SharedShape::cuboid(length, thick * 0.5, cup.height * 0.5),
+            ));
+        }
+        parts.push((
+            Pose::from_translation(Vec3::Z * (WALL - 0.01)),
+            SharedShape::cuboid(cup.rx, cup.ry, 0.01),
+        ));
+        physics.insert_collider(ColliderBuilder::compound(parts).friction(0.4), Some(body));
+        Self {
+            physics,
+            cup,
+            cup_mesh: Arc::new(Mesh::cup(cup.rx, cup.ry, cup.height, WALL, 40)),
+            particles: Vec::new(),
+            particle_color,
+            unit,
+            steps: 0,
+        }
+    }
+
+    /// Pours `n` particles in from above the rim and lets them settle.
+    pub fn pour_in(&mut self, n: usize, rng: &mut ChaCha8Rng) {
+        let rotation = Quat::from_rotation_z(self.cup.yaw);
+        // Layers of particles on a jittered grid over the cup mouth, just above the pile.
+        let (ix, iy) = ((self.cup.rx - WALL) * 0.8, (self.cup.ry - WALL) * 0.8);
+        let spacing = 2.3 * PARTICLE_RADIUS;
+        let mut grid = Vec::new();
+        let (nx, ny) = ((ix / spacing) as i32, (iy / spacing) as i32);
+        for gx in -nx..=nx {
+            for gy in -ny..=ny {
+                let (x, y) = (gx as f32 * spacing, gy as f32 * spacing);
+                if (x / ix).powi(2) + (y / iy).powi(2) <= 1.0 {
+                    grid.push((x, y));
+                }
+            }
+        }
+        let top = self.highest_particle().max(0.0) + 3.0 * PARTICLE_RADIUS;
+        let mut slots = Vec::new();
+        let mut layer = 0;
+        while slots.len() < n {
+            let mut order = grid.clone();
+            for i in (1..order.len()).rev() {
+                order.swap(i, rng.random_range(0..=i));
+            }
+            for &(x, y) in order.iter().take(n - slots.len()) {
+                slots.push(Vec3::new(x, y, top + spacing * layer as f32));
+            }
+            layer += 1;
+        }
+        for slot in slots {
+            let jitter = Vec3::new(
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                0.0,
+            ) * PARTICLE_RADIUS;
+            let local = slot + jitter;
+            let body = self.physics.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .translation(rotation * local)
+                    .linvel(Vec3::new(0.0, 0.0, -0.3))
+                    .linear_damping(0.2)
+                    .angular_damping(1.0),
+            );
+            self.physics.insert_collider(
+                ColliderBuilder::ball(PARTICLE_RADIUS)
+                    .density(1500.0)
+                    .friction(0.3)
+                    .restitution(0.1),
+                Some(body),
+            );
+            self.particles.push(body);
+        }
+        self.settle();
+    }
+
+    /// Removes the `n` highest particles (poured out), then settles.
+    pub fn pour_out(&mut self, n: usize) {
+        let mut by_height: Vec<(f32, usize)> = self
+            .particles
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| (self.physics.bodies[h].translation().z, i))
+            .collect();
+        by_height.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let mut remove: Vec<usize> = by_height.iter().take(n).map(|&(_, i)| i).collect();
+        remove.sort_unstable_by(|a, b| b.cmp(a));
+        for i in remove {
+            let handle = self.particles.remove(i);
+            self.physics.remove_body_with_colliders(handle, true);
+        }
+        self.settle();
+    }
+
+    fn highest_particle(&self) -> f32 {
+        self.particles
+            .iter()
+            .map(|&h| self.physics.bodies[h].translation().z)
+            .fold(f32::MIN, f32::max)
+    }
+
+    /// Steps until everything is still.
+    pub fn settle(&mut self) {
+        self.steps += super::settle(&mut self.physics, 20, 400);
+    }
+
+    /// Particle positions.
+    pub fn particle_positions(&self) -> Vec<[f32; 3]> {
+        self.particles
+            .iter()
+            .map(|&h| self.physics.bodies[h].translation().to_array())
+            .collect()
+    }
+
+    /// Ground truth: particles inside the cup.
+    pub fn count_in_cup(&self) -> u32 {
+        let n = self
+            .particles
+            .iter()
+            .filter(|&&h| self.cup.contains(self.physics.bodies[h].translation()))
+            .count();
+        u32::try_from(n).expect("few particles")
+    }
+
+    /// Particles in the world (in the cup or spilled).
+    pub fn particle_count(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// What to draw: table, walls, cup and particles.
+    pub fn instances(&self) -> Vec<Instance> {
+        let unit = &self.unit;
+        let mut out = vec![
+            Instance {
+                mesh: unit.quad.clone(),
+                transform: Mat4::from_scale(Vec3::new(1.5, 1.5, 1.0)),
+                material: Material::Floor,
+            },
+            Instance {
+                mesh: unit.cube.clone(),
+                transform: Mat4::from_scale_rotation_translation(
+                    Vec3::new(1.5, 1.5, 1.0),
+                    Quat::IDENTITY,
+                    Vec3::new(0.0, 0.0, 0.99),
+                ),
+                material: Material::Background,
+            },
+            Instance {
+                mesh: self.cup_mesh.clone(),
+                transform: Mat4::from_rotation_z(self.cup.yaw),
+                material: Material::Color(self.cup.color),
+            },
+        ];
+        let scale = Vec3::splat(PARTICLE_RADIUS);
+        for &h in &self.particles {
+            out.push(Instance {
+                mesh: unit.sphere.clone(),
+                transform: Mat4::from_scale_rotation_translation(
+                    scale,
+                    Quat::IDENTITY,
+                    self.physics.bodies[h].translation(),
+                ),
+                material: Material::Color(self.particle_color),
+            });
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    #[test]
+    fn particles_fill_the_cup_and_pour_out() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let cup = Cup::random(&mut rng, [0.5, 0.5, 0.9]);
+        let mut world = PouringWorld::new(cup, [0.9, 0.3, 0.1, 1.0], UnitMeshes::new(6));
+        for k in 1..=3u32 {
+            world.pour_in(PER_PHASE, &mut rng);
+            assert_eq!(world.count_in_cup(), 23 * k, "phase {k}");
+        }
+        world.pour_out(10);
+        assert_eq!(world.count_in_cup(), 59);
+    }
+}

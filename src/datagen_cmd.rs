@@ -1,0 +1,225 @@
+//! `phasebench datagen ...`
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use phasebench_datagen::episode::{self, NUM_PHASES, NUM_VIEWS};
+use phasebench_datagen::generate::{GenConfig, GenOptions, generate, open_renderer};
+use phasebench_dataset::Task;
+use phasebench_dataset::fixture::derive_seed;
+use phasebench_dataset::preview::contact_sheet_rgb;
+
+use crate::dataset_cmd::provenance;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum TaskArg {
+    /// Floor cleaning: objects moved from area C into storage.
+    Counting,
+    /// Particles poured into a cup.
+    Pouring,
+}
+
+impl From<TaskArg> for Task {
+    fn from(t: TaskArg) -> Self {
+        match t {
+            TaskArg::Counting => Task::Counting,
+            TaskArg::Pouring => Task::Pouring,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct DatagenArgs {
+    #[command(subcommand)]
+    command: Option<DatagenCommand>,
+    #[command(flatten)]
+    generate: GenerateArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum DatagenCommand {
+    /// Write a PNG contact sheet (views x phases) of one simulated episode.
+    Preview(PreviewArgs),
+}
+
+#[derive(Debug, Args)]
+struct SceneArgs {
+    /// Which task to simulate.
+    #[arg(long, value_enum)]
+    task: TaskArg,
+    /// Image width and height in pixels (16-1024).
+    #[arg(long, default_value_t = 96)]
+    resolution: u32,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Debug, Args)]
+struct GenerateArgs {
+    #[arg(long, value_enum, required = true)]
+    task: Option<TaskArg>,
+    /// In-distribution episodes (split into train/val/test).
+    #[arg(long, required = true)]
+    episodes: Option<u32>,
+    /// Additional out-of-distribution episodes (split test_ood): unseen palettes and
+    /// patterns, cameras rolled up to 20 degrees.
+    #[arg(long, default_value_t = 0)]
+    ood_episodes: u32,
+    /// Image width and height in pixels (16-1024).
+    #[arg(long, default_value_t = 96)]
+    resolution: u32,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Fraction of in-distribution episodes in the val split.
+    #[arg(long, default_value_t = 0.1)]
+    val_fraction: f64,
+    /// Fraction of in-distribution episodes in the test split.
+    #[arg(long, default_value_t = 0.1)]
+    test_fraction: f64,
+    /// Output dataset directory.
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
+    /// Replace an existing dataset at --out.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Args)]
+struct PreviewArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Episode id (its seed is derived from --seed and the id, as in a generated dataset).
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Use the out-of-distribution appearance preset.
+    #[arg(long)]
+    ood: bool,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: DatagenArgs) -> Result<ExitCode> {
+    match args.command {
+        Some(DatagenCommand::Preview(p)) => preview(&p),
+        None => run_generate(&args.generate),
+    }
+}
+
+fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
+    let config = GenConfig {
+        task: args.task.context("--task is required")?.into(),
+        episodes: args.episodes.context("--episodes is required")?,
+        ood_episodes: args.ood_episodes,
+        resolution: args.resolution,
+        seed: args.seed,
+        val_fraction: args.val_fraction,
+        test_fraction: args.test_fraction,
+    };
+    let out = args.out.as_ref().context("--out is required")?;
+    let bar = ProgressBar::new(u64::from(config.total()));
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} episodes, {msg}, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let started = std::time::Instant::now();
+    let options = GenOptions {
+        force: args.force,
+        provenance: provenance(),
+    };
+    let (summary, timings, adapter) = generate(&config, out, &options, |p| {
+        bar.set_position(u64::from(p.done));
+        let fps = p.frames as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        bar.set_message(format!("{} frames, {fps:.0} frames/s", p.frames));
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "wrote {}: {} episodes, {} frames, {:.1} MiB in {:.1} s ({:.0} frames/s) on {} ({}, {})",
+        summary.root.display(),
+        summary.episodes,
+        summary.frames,
+        summary.bytes as f64 / 1048576.0,
+        timings.total_s,
+        timings.frames as f64 / timings.total_s.max(1e-9),
+        adapter.name,
+        adapter.backend,
+        adapter.device_type
+    );
+    eprintln!(
+        "time: simulate {:.2} s (worker thread, {} physics steps), render {:.2} s, encode+write {:.2} s, waiting for physics {:.2} s",
+        timings.simulate_s,
+        timings.physics_steps,
+        timings.render_s,
+        timings.write_s,
+        timings.wait_s
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn preview(args: &PreviewArgs) -> Result<ExitCode> {
+    let scene = &args.scene;
+    let config = GenConfig {
+        task: scene.task.into(),
+        episodes: 1,
+        ood_episodes: 0,
+        resolution: scene.resolution,
+        seed: scene.seed,
+        val_fraction: 0.0,
+        test_fraction: 0.0,
+    };
+    config.check()?;
+    if args.out.exists() && !args.force {
+        anyhow::bail!(
+            "{}: already exists; pass --force to overwrite it",
+            args.out.display()
+        );
+    }
+    let mut renderer = open_renderer(&config)?;
+    let preset = if args.ood {
+        phasebench_datagen::appearance::Preset::Ood
+    } else {
+        phasebench_datagen::appearance::Preset::Train
+    };
+    let sim = episode::simulate(
+        config.task,
+        args.episode,
+        derive_seed(scene.seed, args.episode),
+        preset,
+        scene.resolution,
+    );
+    let counts: Vec<u32> = sim.phases.iter().map(|p| p.count).collect();
+    let episode = episode::render(sim, &mut renderer, "preview")?;
+    let tiles: Vec<(u16, u16, Vec<u8>)> = episode
+        .frames
+        .into_iter()
+        .map(|f| (f.view, f.phase, f.rgb))
+        .collect();
+    let png = contact_sheet_rgb(
+        &tiles,
+        scene.resolution,
+        scene.resolution,
+        NUM_VIEWS,
+        NUM_PHASES,
+    )?;
+    phasebench_dataset::fsutil::write_atomic(&args.out, &png)?;
+    eprintln!(
+        "wrote {}: {} episode {} ({} views x {} phases); ground-truth count per phase: {counts:?}",
+        args.out.display(),
+        config.task,
+        args.episode,
+        NUM_VIEWS,
+        NUM_PHASES
+    );
+    Ok(ExitCode::SUCCESS)
+}
