@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_datagen::episode::{self, NUM_PHASES, NUM_VIEWS};
-use phasebench_datagen::generate::{GenConfig, GenOptions, generate, open_renderer};
+use phasebench_datagen::generate::{GenConfig, GenOptions, Slice, generate, open_renderer};
 use phasebench_dataset::Task;
 use phasebench_dataset::fixture::derive_seed;
 use phasebench_dataset::preview::contact_sheet_rgb;
@@ -86,8 +86,18 @@ struct GenerateArgs {
     #[arg(long, required = true)]
     out: Option<PathBuf>,
     /// Replace an existing dataset at --out.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     force: bool,
+    /// Continue an interrupted run at --out: finished episodes are kept, the rest generated.
+    #[arg(long)]
+    resume: bool,
+    /// Generate only slice I of --num-shards (episodes with id % N == I), for a cluster array
+    /// job; assemble the slices with `phasebench dataset merge`.
+    #[arg(long, requires = "num_shards")]
+    shard_index: Option<u32>,
+    /// Slices in the array job.
+    #[arg(long, requires = "shard_index")]
+    num_shards: Option<u32>,
 }
 
 #[derive(Debug, Args)]
@@ -136,6 +146,11 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     let options = GenOptions {
         force: args.force,
+        resume: args.resume,
+        slice: match (args.shard_index, args.num_shards) {
+            (Some(index), Some(count)) => Some(Slice { index, count }),
+            _ => None,
+        },
         provenance: provenance(),
     };
     let (summary, timings, adapter) = generate(&config, out, &options, |p| {

@@ -23,8 +23,24 @@ pub enum DatasetCommand {
     Stats(DirArgs),
     /// Write a PNG contact sheet of one episode: views down, phases across.
     Preview(PreviewArgs),
+    /// Assemble the slices of a cluster array job (`datagen --shard-index i --num-shards n`)
+    /// into one dataset, byte-identical to a single run.
+    Merge(MergeArgs),
     /// Write a tiny procedural counting dataset (no physics, no GPU), e.g. the test fixture.
     Fixture(FixtureArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The slice directories.
+    #[arg(required = true)]
+    slices: Vec<PathBuf>,
+    /// Output dataset directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace an existing dataset at --out.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Args)]
@@ -97,8 +113,27 @@ pub fn run(cmd: DatasetCommand) -> Result<ExitCode> {
         DatasetCommand::Validate(args) => run_validate(&args),
         DatasetCommand::Stats(args) => stats(&args),
         DatasetCommand::Preview(args) => preview(&args),
+        DatasetCommand::Merge(args) => merge(&args),
         DatasetCommand::Fixture(args) => fixture(&args),
     }
+}
+
+fn merge(args: &MergeArgs) -> Result<ExitCode> {
+    let options = WriterOptions {
+        force: args.force,
+        provenance: provenance(),
+        ..WriterOptions::default()
+    };
+    let summary = phasebench_dataset::merge::merge_slices(&args.out, &args.slices, options)?;
+    eprintln!(
+        "merged {} slices into {}: {} episodes, {} frames, {} files",
+        args.slices.len(),
+        summary.root.display(),
+        summary.episodes,
+        summary.frames,
+        summary.files
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn preview(args: &PreviewArgs) -> Result<ExitCode> {

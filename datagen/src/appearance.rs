@@ -66,6 +66,29 @@ pub fn color(rng: &mut ChaCha8Rng, preset: Preset) -> [f32; 3] {
     }
 }
 
+/// Relative luminance of a linear RGB colour.
+pub fn luma(c: [f32; 3]) -> f32 {
+    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+}
+
+/// A random colour of the preset whose luminance differs from `other`'s by at least `min`
+/// (after a few tries, the last draw), so that e.g. particles stay visible in their cup.
+pub fn contrasting_color(
+    rng: &mut ChaCha8Rng,
+    preset: Preset,
+    other: [f32; 3],
+    min: f32,
+) -> [f32; 3] {
+    let mut c = color(rng, preset);
+    for _ in 0..32 {
+        if (luma(c) - luma(other)).abs() >= min {
+            break;
+        }
+        c = color(rng, preset);
+    }
+    c
+}
+
 /// A random surface of the preset.
 pub fn surface(rng: &mut ChaCha8Rng, preset: Preset, scale: std::ops::Range<f32>) -> Surface {
     let pattern = match preset {
@@ -96,7 +119,7 @@ pub fn appearance(
     let azimuth = rng.random_range(0.0..std::f32::consts::TAU);
     let elevation = rng.random_range(30f32..80.0).to_radians();
     let tint = [0; 3].map(|_| rng.random_range(0.85f32..1.0));
-    let ambient = rng.random_range(0.2f32..0.45);
+    let ambient = rng.random_range(0.3f32..0.5);
     let light = Light {
         direction: [
             elevation.cos() * azimuth.cos(),

@@ -124,8 +124,8 @@ pub fn pouring_views(rng: &mut ChaCha8Rng, roll: f32, cup_height: f32) -> Vec<No
         .map(|v| {
             let azimuth =
                 base + v as f32 * std::f32::consts::TAU / 3.0 + rng.random_range(-0.2..0.2);
-            let distance = rng.random_range(0.22..0.26);
-            let height = cup_height + rng.random_range(0.1..0.16);
+            let distance = rng.random_range(0.17..0.21);
+            let height = cup_height + rng.random_range(0.17..0.24);
             Nominal {
                 eye: [distance * azimuth.cos(), distance * azimuth.sin(), height],
                 target,

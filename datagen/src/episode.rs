@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
-use crate::appearance::{Appearance, Preset, appearance, color};
+use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
 use crate::sim::counting::{CountingWorld, UnitMeshes};
@@ -130,7 +130,7 @@ fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> Simu
     let appearance = appearance(&mut rng, preset, 0.04..0.15);
     let cup_color = color(&mut rng, preset);
     let cup = Cup::random(&mut rng, cup_color);
-    let particle = color(&mut rng, preset);
+    let particle = contrasting_color(&mut rng, preset, cup_color, 0.2);
     let alpha = if rng.random_bool(0.7) {
         1.0
     } else {

@@ -161,11 +161,24 @@ impl GenConfig {
     }
 }
 
+/// One slice of a cluster array job: episodes `id` with `id % count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Slice {
+    /// This task's index, `0..count`.
+    pub index: u32,
+    /// Tasks in the job.
+    pub count: u32,
+}
+
 /// How to run.
 #[derive(Debug, Clone, Default)]
 pub struct GenOptions {
     /// Replace an existing dataset.
     pub force: bool,
+    /// Continue an interrupted run in the output directory, skipping finished episodes.
+    pub resume: bool,
+    /// Generate only one slice (then `phasebench dataset merge` the slices).
+    pub slice: Option<Slice>,
     /// Written into `info.json`.
     pub provenance: Provenance,
 }
@@ -213,20 +226,40 @@ pub fn generate(
     mut progress: impl FnMut(Progress),
 ) -> Result<(WriteSummary, GenTimings, AdapterDescription), GenError> {
     config.check()?;
+    if let Some(slice) = options.slice
+        && (slice.count == 0 || slice.index >= slice.count)
+    {
+        return Err(GenError::Config {
+            argument: "shard-index",
+            message: format!(
+                "{} is not in 0..{} (--num-shards)",
+                slice.index, slice.count
+            ),
+        });
+    }
     let mut renderer = open_renderer(config)?;
-    let mut writer = DatasetWriter::create(
-        out,
-        config.info(),
-        WriterOptions {
-            force: options.force,
-            provenance: options.provenance.clone(),
-            ..WriterOptions::default()
-        },
-    )?;
+    let writer_options = WriterOptions {
+        force: options.force,
+        provenance: options.provenance.clone(),
+        ..WriterOptions::default()
+    };
+    let mut writer = if options.resume && !options.force {
+        DatasetWriter::resume(out, config.info(), writer_options)?
+    } else {
+        DatasetWriter::create(out, config.info(), writer_options)?
+    };
     let start = Instant::now();
     let mut timings = GenTimings::default();
-    let total = config.total();
-    let ids: Vec<u64> = (0..u64::from(total)).collect();
+    let done_before = writer.completed();
+    let ids: Vec<u64> = (0..u64::from(config.total()))
+        .filter(|id| {
+            options
+                .slice
+                .is_none_or(|s| id % u64::from(s.count) == u64::from(s.index))
+        })
+        .filter(|id| !done_before.contains(id))
+        .collect();
+    let total = u32::try_from(ids.len()).unwrap_or(u32::MAX);
     std::thread::scope(|scope| -> Result<(), GenError> {
         let (sender, receiver) = std::sync::mpsc::sync_channel(2);
         let task = config.task;
@@ -268,7 +301,19 @@ pub fn generate(
         Ok(())
     })?;
     let t = Instant::now();
-    let summary = writer.finish()?;
+    let summary = match options.slice {
+        Some(slice) => {
+            let record = writer.finish_slice(slice.index, slice.count)?;
+            WriteSummary {
+                root: out.to_path_buf(),
+                episodes: record.episodes.len(),
+                frames: timings.frames,
+                files: 0,
+                bytes: 0,
+            }
+        }
+        None => writer.finish()?,
+    };
     timings.write_s += t.elapsed().as_secs_f64();
     timings.total_s = start.elapsed().as_secs_f64();
     Ok((summary, timings, renderer.adapter()))

@@ -28,6 +28,14 @@ pub const MANIFEST_PATH: &str = "manifest.json";
 pub const DATA_DIR: &str = "data";
 /// Directory holding the MCAP episode logs, one subdirectory per split.
 pub const EPISODES_DIR: &str = "episodes";
+/// Staging area of a dataset being written: one small Parquet file per finished episode. It is
+/// what makes a run resumable and what slices of a cluster job hand to `merge`; `finish`
+/// assembles it into shards and removes it.
+pub const STAGING_DIR: &str = ".staging";
+/// The dataset metadata a staging area was started with.
+pub const STAGING_INFO_PATH: &str = ".staging/info.json";
+/// Written when a slice has staged every episode it was asked for.
+pub const SLICE_COMPLETE_PATH: &str = ".staging/slice.json";
 /// Suffix of files that are still being written. Such a file never looks complete.
 pub const PARTIAL_SUFFIX: &str = ".partial";
 /// File extension of shards.
@@ -48,6 +56,19 @@ pub fn shard_partial_path(split: &str, index: usize) -> String {
 /// Path of the MCAP log of `episode` in `split`.
 pub fn episode_path(split: &str, episode: u64) -> String {
     format!("{EPISODES_DIR}/{split}/episode-{episode:06}.{EPISODE_EXTENSION}")
+}
+
+/// Staged rows of `episode` in `split`.
+pub fn staged_episode_path(split: &str, episode: u64) -> String {
+    format!("{STAGING_DIR}/{split}/episode-{episode:06}.{SHARD_EXTENSION}")
+}
+
+/// Parses a staged file name `episode-NNNNNN.parquet` into the episode id.
+pub fn parse_staged_name(name: &str) -> Option<u64> {
+    name.strip_prefix("episode-")?
+        .strip_suffix(".parquet")?
+        .parse()
+        .ok()
 }
 
 /// Parses a shard file name `shard-IIIII-of-NNNNN.parquet` into `(index, count)`.

@@ -27,6 +27,7 @@ pub mod image;
 pub mod info;
 pub mod layout;
 pub mod manifest;
+pub mod merge;
 pub mod preview;
 pub mod reader;
 pub mod schema;

@@ -18,10 +18,11 @@ use crate::fsutil;
 use crate::image::{encode_png, rgb_len};
 use crate::info::{DatasetInfo, FORMAT_VERSION, Provenance, SplitInfo};
 use crate::layout::{
-    self, CARD_PATH, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, META_DIR, STATS_PATH,
+    self, CARD_PATH, DATA_DIR, EPISODES_DIR, INFO_PATH, MANIFEST_PATH, META_DIR,
+    SLICE_COMPLETE_PATH, STAGING_DIR, STAGING_INFO_PATH, STATS_PATH,
 };
 use crate::manifest::Manifest;
-use crate::shard::ShardWriter;
+use crate::shard::{ShardReader, ShardWriter};
 use crate::stats::{DatasetStats, SplitAccumulator};
 
 /// How the writer behaves.
@@ -63,27 +64,36 @@ pub struct WriteSummary {
     pub bytes: u64,
 }
 
-#[derive(Default)]
-struct SplitState {
-    shard: Option<ShardWriter>,
-    partials: Vec<PathBuf>,
-    episodes: Vec<u64>,
-    stats: SplitAccumulator,
-}
-
 /// Writes one dataset. Call [`DatasetWriter::add_episode`] per episode, then
-/// [`DatasetWriter::finish`]. Dropping it unfinished leaves an incomplete dataset (no manifest).
+/// [`DatasetWriter::finish`]. Dropping it unfinished leaves an incomplete dataset (no manifest)
+/// whose staged episodes [`DatasetWriter::resume`] picks up again.
 pub struct DatasetWriter {
     root: PathBuf,
     info: DatasetInfo,
     options: WriterOptions,
-    splits: BTreeMap<String, SplitState>,
-    seen: BTreeSet<u64>,
-    frames: usize,
+    staged: BTreeMap<u64, String>,
+}
+
+/// A slice's completion record (`.staging/slice.json`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SliceRecord {
+    /// This slice's index, `0..count`.
+    pub index: u32,
+    /// Slices in the job.
+    pub count: u32,
+    /// Episodes this slice staged, sorted.
+    pub episodes: Vec<u64>,
 }
 
 /// Top-level entries a dataset may hold; `--force` removes only these.
-const DATASET_ENTRIES: [&str; 5] = [META_DIR, DATA_DIR, EPISODES_DIR, CARD_PATH, MANIFEST_PATH];
+const DATASET_ENTRIES: [&str; 6] = [
+    META_DIR,
+    DATA_DIR,
+    EPISODES_DIR,
+    CARD_PATH,
+    MANIFEST_PATH,
+    STAGING_DIR,
+];
 
 /// Prepares `root` for a new dataset: creates it, or, if it holds data, refuses unless `force`;
 /// with `force` it removes the previous dataset (manifest first, so it never looks complete) but
@@ -138,13 +148,63 @@ pub fn prepare_output_dir(root: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// `info` as the writer stores it: writer-owned fields normalized.
+fn normalized(mut info: DatasetInfo, options: &WriterOptions) -> DatasetInfo {
+    info.format_version = FORMAT_VERSION.to_string();
+    info.provenance = options.provenance.clone();
+    info.splits.clear();
+    info
+}
+
+/// Whether two infos describe the same generation (provenance aside).
+fn same_generation(a: &DatasetInfo, b: &DatasetInfo) -> bool {
+    let strip = |i: &DatasetInfo| {
+        let mut i = i.clone();
+        i.provenance = Provenance::default();
+        i
+    };
+    strip(a) == strip(b)
+}
+
+fn read_staged_info(root: &Path) -> Result<DatasetInfo> {
+    let path = root.join(STAGING_INFO_PATH);
+    let bytes = std::fs::read(&path).map_err(|e| DatasetError::io(&path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| DatasetError::json(&path, e))
+}
+
+/// Staged episodes under `root`: id -> split, removing leftovers of interrupted writes.
+fn scan_staging(root: &Path) -> Result<BTreeMap<u64, String>> {
+    let mut staged = BTreeMap::new();
+    let dir = root.join(STAGING_DIR);
+    let Ok(splits) = std::fs::read_dir(&dir) else {
+        return Ok(staged);
+    };
+    for split in splits {
+        let split = split.map_err(|e| DatasetError::io(&dir, e))?;
+        if !split.path().is_dir() {
+            continue;
+        }
+        let name = split.file_name().to_string_lossy().into_owned();
+        for file in
+            std::fs::read_dir(split.path()).map_err(|e| DatasetError::io(split.path(), e))?
+        {
+            let file = file.map_err(|e| DatasetError::io(split.path(), e))?;
+            let file_name = file.file_name().to_string_lossy().into_owned();
+            if file_name.ends_with(layout::PARTIAL_SUFFIX) {
+                std::fs::remove_file(file.path()).map_err(|e| DatasetError::io(file.path(), e))?;
+            } else if let Some(id) = layout::parse_staged_name(&file_name) {
+                staged.insert(id, name.clone());
+            }
+        }
+    }
+    Ok(staged)
+}
+
 impl DatasetWriter {
     /// Starts a dataset at `root`. `info.splits` is ignored (the writer fills it);
     /// `info.format_version` and `info.provenance` are set by the writer.
-    pub fn create(root: &Path, mut info: DatasetInfo, options: WriterOptions) -> Result<Self> {
-        info.format_version = FORMAT_VERSION.to_string();
-        info.provenance = options.provenance.clone();
-        info.splits.clear();
+    pub fn create(root: &Path, info: DatasetInfo, options: WriterOptions) -> Result<Self> {
+        let info = normalized(info, &options);
         info.check()?;
         if options.max_episodes_per_shard == 0 {
             return Err(DatasetError::invalid(
@@ -153,25 +213,71 @@ impl DatasetWriter {
             ));
         }
         prepare_output_dir(root, options.force)?;
+        fsutil::write_json_atomic(&root.join(STAGING_INFO_PATH), &info)?;
         Ok(Self {
             root: root.to_path_buf(),
             info,
             options,
-            splits: BTreeMap::new(),
-            seen: BTreeSet::new(),
-            frames: 0,
+            staged: BTreeMap::new(),
         })
+    }
+
+    /// Continues an interrupted write of the same dataset at `root` (or starts one if `root`
+    /// is empty or missing). Episodes already staged are kept: see
+    /// [`DatasetWriter::completed`]. Refuses a complete dataset, and a staging area started
+    /// with a different configuration.
+    pub fn resume(root: &Path, info: DatasetInfo, options: WriterOptions) -> Result<Self> {
+        let info = normalized(info, &options);
+        if root.join(MANIFEST_PATH).exists() {
+            return Err(DatasetError::invalid(
+                format!("--resume {}", root.display()),
+                "the dataset is already complete; pass --force to regenerate it",
+            ));
+        }
+        if !root.join(STAGING_INFO_PATH).exists() {
+            let empty = std::fs::read_dir(root).map_or(true, |mut d| d.next().is_none());
+            if empty {
+                return Self::create(root, info, options);
+            }
+            return Err(DatasetError::invalid(
+                format!("--resume {}", root.display()),
+                "there is no interrupted write to resume here (no .staging/info.json); pass --force to start over",
+            ));
+        }
+        let staged_info = read_staged_info(root)?;
+        if !same_generation(&staged_info, &info) {
+            return Err(DatasetError::invalid(
+                format!("--resume {}", root.display()),
+                "the interrupted write used a different configuration; pass --force to start over",
+            ));
+        }
+        let staged = scan_staging(root)?;
+        Ok(Self {
+            root: root.to_path_buf(),
+            info,
+            options,
+            staged,
+        })
+    }
+
+    /// Episodes already staged, with their splits.
+    pub fn staged_splits(&self) -> &BTreeMap<u64, String> {
+        &self.staged
+    }
+
+    /// Episodes already written (staged), sorted.
+    pub fn completed(&self) -> BTreeSet<u64> {
+        self.staged.keys().copied().collect()
     }
 
     /// The dataset metadata as it stands.
     pub fn info(&self) -> &DatasetInfo {
         &self.info
     }
-
     fn check_episode(&self, episode: &Episode) -> Result<()> {
         let what = || format!("episode {}", episode.id);
         layout::check_split_name(&episode.split)?;
-        if self.seen.contains(&episode.id) {
+        if self.staged.contains_key(&episode.id) {
             return Err(DatasetError::invalid(what(), "episode id written twice"));
         }
         let views = self.info.views.len();
@@ -304,58 +410,130 @@ impl DatasetWriter {
         )?;
         fsutil::rename(&partial, &log_path)?;
 
-        // Parquet rows, rotating shards when the current one is full.
-        let split_dir = self.root.join(DATA_DIR).join(&episode.split);
-        let state = self.splits.entry(episode.split.clone()).or_default();
-        if state.shard.is_none() {
-            fsutil::create_dir_all(&split_dir)?;
-            let path = self.root.join(layout::shard_partial_path(
-                &episode.split,
-                state.partials.len(),
-            ));
-            state.shard = Some(ShardWriter::create(&path)?);
+        // The episode's rows, staged: this file's presence marks the episode as done.
+        let staged = self
+            .root
+            .join(layout::staged_episode_path(&episode.split, episode.id));
+        if let Some(parent) = staged.parent() {
+            fsutil::create_dir_all(parent)?;
         }
-        let shard = state.shard.as_mut().expect("opened above");
+        let partial = fsutil::partial_path(&staged);
+        let mut shard = ShardWriter::create(&partial)?;
         shard.write_episode(&rows)?;
-        if shard.episodes() >= self.options.max_episodes_per_shard
-            || shard.bytes_written() >= self.options.target_shard_bytes
-        {
-            let path = state.shard.take().expect("open").finish()?;
-            state.partials.push(path);
-        }
-        for f in &episode.frames {
-            state.stats.add_frame(episode.id, f.phase, f.count, &f.rgb);
-        }
-        state.episodes.push(episode.id);
-        self.seen.insert(episode.id);
-        self.frames += rows.len();
+        shard.finish()?;
+        fsutil::rename(&partial, &staged)?;
+        self.staged.insert(episode.id, episode.split);
         Ok(())
     }
 
-    /// Closes the shards, names them, writes stats, info, card and, last, the manifest.
+    /// Copies an episode staged by another writer (a slice) into this one: its staged rows and
+    /// its episode log, verbatim.
+    pub fn import_staged(&mut self, slice: &Path, split: &str, episode: u64) -> Result<()> {
+        layout::check_split_name(split)?;
+        if self.staged.contains_key(&episode) {
+            return Err(DatasetError::invalid(
+                format!("episode {episode}"),
+                format!("staged twice (again from {})", slice.display()),
+            ));
+        }
+        for rel in [
+            layout::episode_path(split, episode),
+            layout::staged_episode_path(split, episode),
+        ] {
+            let (from, to) = (slice.join(&rel), self.root.join(&rel));
+            if let Some(parent) = to.parent() {
+                fsutil::create_dir_all(parent)?;
+            }
+            let partial = fsutil::partial_path(&to);
+            std::fs::copy(&from, &partial).map_err(|e| DatasetError::io(&from, e))?;
+            fsutil::rename(&partial, &to)?;
+        }
+        self.staged.insert(episode, split.to_string());
+        Ok(())
+    }
+
+    /// Ends a slice of a larger job: leaves the staging area in place and records that the slice
+    /// staged every episode it was asked for, for `merge`.
+    pub fn finish_slice(self, index: u32, count: u32) -> Result<SliceRecord> {
+        let record = SliceRecord {
+            index,
+            count,
+            episodes: self.completed().into_iter().collect(),
+        };
+        fsutil::write_json_atomic(&self.root.join(SLICE_COMPLETE_PATH), &record)?;
+        Ok(record)
+    }
+
+    /// Assembles the staged episodes into shards (per split, in episode order, sizes bounded),
+    /// writes stats, info and card, removes the staging area and writes, last, the manifest.
+    /// The result depends only on the staged episodes, not on how or in how many processes
+    /// they were produced.
     pub fn finish(mut self) -> Result<WriteSummary> {
+        let mut by_split: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+        for (&id, split) in &self.staged {
+            by_split.entry(split.clone()).or_default().push(id);
+        }
+        let (width, height) = (self.info.image.width, self.info.image.height);
         let mut stats = DatasetStats {
             splits: BTreeMap::new(),
         };
-        for (split, state) in &mut self.splits {
-            if let Some(shard) = state.shard.take() {
-                state.partials.push(shard.finish()?);
+        let mut frames = 0usize;
+        for (split, episodes) in &by_split {
+            fsutil::create_dir_all(&self.root.join(DATA_DIR).join(split))?;
+            let mut partials: Vec<PathBuf> = Vec::new();
+            let mut shard: Option<ShardWriter> = None;
+            let mut acc = SplitAccumulator::default();
+            for &id in episodes {
+                let staged = self.root.join(layout::staged_episode_path(split, id));
+                let mut rows = Vec::new();
+                for group in ShardReader::open(&staged)? {
+                    rows.extend(group?);
+                }
+                let pixels: Vec<Vec<u8>> = rows
+                    .par_iter()
+                    .map(|r| crate::image::decode_png(&r.png, width, height))
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(|message| DatasetError::Image {
+                        location: staged.display().to_string(),
+                        message,
+                    })?;
+                for (row, px) in rows.iter().zip(&pixels) {
+                    acc.add_frame(row.episode_id, row.phase, row.count, px);
+                }
+                if shard.is_none() {
+                    let path = self
+                        .root
+                        .join(layout::shard_partial_path(split, partials.len()));
+                    shard = Some(ShardWriter::create(&path)?);
+                }
+                let writer = shard.as_mut().expect("opened above");
+                writer.write_episode(&rows)?;
+                frames += rows.len();
+                if writer.episodes() >= self.options.max_episodes_per_shard
+                    || writer.bytes_written() >= self.options.target_shard_bytes
+                {
+                    partials.push(shard.take().expect("open").finish()?);
+                }
             }
-            let count = state.partials.len();
-            for (index, partial) in state.partials.iter().enumerate() {
+            if let Some(writer) = shard.take() {
+                partials.push(writer.finish()?);
+            }
+            let count = partials.len();
+            for (index, partial) in partials.iter().enumerate() {
                 fsutil::rename(
                     partial,
                     &self.root.join(layout::shard_path(split, index, count)),
                 )?;
             }
-            let mut episodes = state.episodes.clone();
-            episodes.sort_unstable();
-            self.info
-                .splits
-                .insert(split.clone(), SplitInfo { episodes });
+            self.info.splits.insert(
+                split.clone(),
+                SplitInfo {
+                    episodes: episodes.clone(),
+                },
+            );
             stats
                 .splits
-                .insert(split.clone(), state.stats.finish(self.info.num_phases));
+                .insert(split.clone(), acc.finish(self.info.num_phases));
         }
         fsutil::write_json_atomic(&self.root.join(STATS_PATH), &stats)?;
         fsutil::write_json_atomic(&self.root.join(INFO_PATH), &self.info)?;
@@ -363,12 +541,14 @@ impl DatasetWriter {
             &self.root.join(CARD_PATH),
             render_card(&self.info, &stats).as_bytes(),
         )?;
+        let staging = self.root.join(STAGING_DIR);
+        std::fs::remove_dir_all(&staging).map_err(|e| DatasetError::io(&staging, e))?;
         let manifest = Manifest::build(&self.root)?;
         manifest.write(&self.root)?;
         Ok(WriteSummary {
             root: self.root,
-            episodes: self.seen.len(),
-            frames: self.frames,
+            episodes: self.staged.len(),
+            frames,
             files: manifest.files.len(),
             bytes: manifest.files.iter().map(|e| e.bytes).sum(),
         })

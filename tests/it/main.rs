@@ -2,6 +2,7 @@
 
 mod cli;
 mod corrupt;
+mod datagen;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

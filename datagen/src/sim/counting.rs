@@ -320,12 +320,17 @@ impl CountingWorld {
             });
         }
         self.settle();
-        // Like a person setting up the scene: whatever rolled out of C is put back in.
+        self.return_strays(rng);
+    }
+
+    /// Like a person keeping the scene tidy: whatever rolled out of C (and is not in storage) is
+    /// put back into C, so that phase k always has exactly k objects moved.
+    fn return_strays(&mut self, rng: &mut ChaCha8Rng) {
         for _ in 0..5 {
             let strays: Vec<usize> = self
                 .states()
                 .iter()
-                .filter(|s| !s.in_area)
+                .filter(|s| !s.in_area && !s.in_storage)
                 .map(|s| s.id)
                 .collect();
             if strays.is_empty() {
@@ -381,12 +386,14 @@ impl CountingWorld {
             self.place(index, at, rng);
             self.settle();
         }
+        self.return_strays(rng);
     }
 
     /// Takes object `index` (from storage) and drops it at `point` in C, then settles.
     pub fn move_to_area(&mut self, index: usize, point: [f32; 2], rng: &mut ChaCha8Rng) {
         self.place(index, Vec3::new(point[0], point[1], 0.3), rng);
         self.settle();
+        self.return_strays(rng);
     }
 
     /// Objects, by index.

@@ -12,7 +12,7 @@ pub(crate) fn settle(world: &mut PhysicsWorld, min_steps: usize, max_steps: usiz
         world.bodies.iter().all(|(_, b)| {
             !b.is_dynamic()
                 || b.is_sleeping()
-                || (b.linvel().length() < 0.02 && b.angvel().length() < 0.2)
+                || (b.linvel().length() < 0.01 && b.angvel().length() < 0.1)
         })
     };
     for step in 0..max_steps {

@@ -1,3 +1,4 @@
 //! Integration tests of the simulator, renderer and generator.
 
 mod render;
+mod resume;
