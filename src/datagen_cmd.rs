@@ -73,6 +73,9 @@ struct GenerateArgs {
     /// Image width and height in pixels (16-1024).
     #[arg(long, default_value_t = 96)]
     resolution: u32,
+    /// Multisampling: 4 or 1 (about twice as fast on a CPU adapter, aliased edges).
+    #[arg(long, default_value_t = 4)]
+    msaa: u32,
     /// Master seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -98,6 +101,10 @@ struct GenerateArgs {
     /// Slices in the array job.
     #[arg(long, requires = "shard_index")]
     num_shards: Option<u32>,
+    /// Physics worker threads (rendering and writing run beside them). The output does not
+    /// depend on it.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
 }
 
 #[derive(Debug, Args)]
@@ -131,6 +138,7 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
         episodes: args.episodes.context("--episodes is required")?,
         ood_episodes: args.ood_episodes,
         resolution: args.resolution,
+        msaa: args.msaa,
         seed: args.seed,
         val_fraction: args.val_fraction,
         test_fraction: args.test_fraction,
@@ -152,6 +160,7 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
             _ => None,
         },
         provenance: provenance(),
+        workers: args.workers,
     };
     let (summary, timings, adapter) = generate(&config, out, &options, |p| {
         bar.set_position(u64::from(p.done));
@@ -172,7 +181,7 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
         adapter.device_type
     );
     eprintln!(
-        "time: simulate {:.2} s (worker thread, {} physics steps), render {:.2} s, encode+write {:.2} s, waiting for physics {:.2} s",
+        "time: simulate {:.2} s (summed over workers, {} physics steps), render {:.2} s, encode+write {:.2} s, waiting for physics {:.2} s",
         timings.simulate_s,
         timings.physics_steps,
         timings.render_s,
@@ -189,6 +198,7 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
         episodes: 1,
         ood_episodes: 0,
         resolution: scene.resolution,
+        msaa: 4,
         seed: scene.seed,
         val_fraction: 0.0,
         test_fraction: 0.0,

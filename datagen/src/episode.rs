@@ -55,8 +55,12 @@ pub struct SimulatedEpisode {
 }
 
 fn mesh_detail(resolution: u32) -> (u32, u32) {
-    // (objects, particles): segments around; tiny images need few triangles.
-    if resolution <= 128 { (12, 6) } else { (20, 10) }
+    // (objects, particles): segments around. A particle covers about resolution / 40 pixels, so
+    // small images need very few triangles per particle.
+    (
+        resolution.div_ceil(8).clamp(8, 24),
+        resolution.div_ceil(20).clamp(5, 12),
+    )
 }
 
 fn cameras(views: &[Nominal], rng: &mut ChaCha8Rng, resolution: u32) -> Vec<Vec<Camera>> {

@@ -29,6 +29,8 @@ pub struct GenConfig {
     pub ood_episodes: u32,
     /// Image width and height.
     pub resolution: u32,
+    /// Multisampling: 4 (default) or 1 (faster, aliased edges).
+    pub msaa: u32,
     /// Master seed; episode `i` uses `derive_seed(seed, i)`.
     pub seed: u64,
     /// Fraction of in-distribution episodes in `val`.
@@ -181,6 +183,8 @@ pub struct GenOptions {
     pub slice: Option<Slice>,
     /// Written into `info.json`.
     pub provenance: Provenance,
+    /// Physics worker threads (0 or 1: one).
+    pub workers: usize,
 }
 
 /// Where the time went.
@@ -190,7 +194,7 @@ pub struct GenTimings {
     pub frames: usize,
     /// Physics steps simulated.
     pub physics_steps: usize,
-    /// Simulation (worker thread), seconds.
+    /// Simulation, summed over worker threads, seconds.
     pub simulate_s: f64,
     /// Rendering, seconds.
     pub render_s: f64,
@@ -215,7 +219,11 @@ pub struct Progress {
 
 /// Opens a renderer for `config`, or says why there is none.
 pub fn open_renderer(config: &GenConfig) -> Result<Renderer, GenError> {
-    Ok(Renderer::new(config.resolution, config.resolution)?)
+    Ok(Renderer::new(
+        config.resolution,
+        config.resolution,
+        config.msaa,
+    )?)
 }
 
 /// Generates the whole dataset of `config` into `out`.
@@ -260,26 +268,47 @@ pub fn generate(
         .filter(|id| !done_before.contains(id))
         .collect();
     let total = u32::try_from(ids.len()).unwrap_or(u32::MAX);
+    // Physics runs on worker threads, a few episodes ahead; rendering and writing stay on this
+    // thread, in episode order. Episodes are independent (each has its own seed), so the
+    // result does not depend on how many workers there are.
+    let workers = options.workers.max(1).min(ids.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|scope| -> Result<(), GenError> {
-        let (sender, receiver) = std::sync::mpsc::sync_channel(2);
-        let task = config.task;
-        let (seed, resolution) = (config.seed, config.resolution);
-        let config_ref = &config;
-        let ids_ref = &ids;
-        scope.spawn(move || {
-            for &id in ids_ref {
-                let (_, preset) = config_ref.assignment(id);
-                let t = Instant::now();
-                let sim = episode::simulate(task, id, derive_seed(seed, id), preset, resolution);
-                if sender.send((sim, t.elapsed())).is_err() {
-                    return; // the writer stopped
+        let (sender, receiver) = std::sync::mpsc::sync_channel(2 * workers);
+        for _ in 0..workers {
+            let sender = sender.clone();
+            let (next, ids) = (&next, &ids);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&id) = ids.get(i) else { return };
+                    let (_, preset) = config.assignment(id);
+                    let t = Instant::now();
+                    let sim = episode::simulate(
+                        config.task,
+                        id,
+                        derive_seed(config.seed, id),
+                        preset,
+                        config.resolution,
+                    );
+                    if sender.send((i, sim, t.elapsed())).is_err() {
+                        return; // the writer stopped
+                    }
                 }
-            }
-        });
+            });
+        }
+        drop(sender);
+        let mut ready = std::collections::BTreeMap::new();
         for (done, &id) in ids.iter().enumerate() {
             let t = Instant::now();
-            let Ok((sim, sim_time)) = receiver.recv() else {
-                break;
+            let (sim, sim_time) = loop {
+                if let Some(item) = ready.remove(&done) {
+                    break item;
+                }
+                let Ok((i, sim, time)) = receiver.recv() else {
+                    return Ok(());
+                };
+                ready.insert(i, (sim, time));
             };
             timings.wait_s += t.elapsed().as_secs_f64();
             timings.simulate_s += sim_time.as_secs_f64();

@@ -343,3 +343,30 @@ fn preview_writes_a_contact_sheet() {
         (16 * 16 + 17 * 2, 4 * 16 + 5 * 2)
     );
 }
+
+#[test]
+fn no_graphics_adapter_is_a_clear_error_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    // Ask wgpu for a backend this platform does not have.
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_phasebench"))
+        .args([
+            "datagen",
+            "--task",
+            "counting",
+            "--episodes",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let t = text(&output);
+    assert!(
+        t.contains("no graphics adapter found") && t.contains("apt-get install"),
+        "{t}"
+    );
+    assert!(!out.exists(), "nothing written");
+}

@@ -271,10 +271,15 @@ pub struct AdapterDescription {
 
 impl Renderer {
     /// Opens the best adapter (honouring `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`) for
-    /// `width`x`height` images.
-    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
+    /// `width`x`height` images with `samples`-times multisampling (1 or 4).
+    pub fn new(width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
         if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
             return Err(RenderError::Invalid(format!("image size {width}x{height}")));
+        }
+        if samples != 1 && samples != 4 {
+            return Err(RenderError::Invalid(format!(
+                "{samples}x multisampling (use 1 or 4)"
+            )));
         }
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
@@ -301,13 +306,15 @@ impl Renderer {
         })?;
         let color_flags = adapter.get_texture_format_features(COLOR_FORMAT).flags;
         let depth_flags = adapter.get_texture_format_features(DEPTH_FORMAT).flags;
-        let samples = if std::env::var("PHASEBENCH_MSAA").as_deref() == Ok("1") {
-            1
-        } else if color_flags.sample_count_supported(4) && depth_flags.sample_count_supported(4) {
-            4
-        } else {
-            1
-        };
+        if samples > 1
+            && !(color_flags.sample_count_supported(samples)
+                && depth_flags.sample_count_supported(samples))
+        {
+            return Err(RenderError::Invalid(format!(
+                "the adapter {} does not support {samples}x multisampling; use 1",
+                info.name
+            )));
+        }
         let max_atlas = limits.max_texture_dimension_2d.min(4096);
 
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {

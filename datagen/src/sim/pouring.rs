@@ -81,6 +81,7 @@ impl PouringWorld {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
         physics.integration_parameters.length_unit = 0.01;
+        physics.integration_parameters.num_solver_iterations = 2;
         let table = physics.insert_body(RigidBodyBuilder::fixed());
         physics.insert_collider(
             ColliderBuilder::cuboid(2.0, 2.0, 0.05)
@@ -209,7 +210,9 @@ impl PouringWorld {
 
     /// Steps until everything is still.
     pub fn settle(&mut self) {
-        self.steps += super::settle(&mut self.physics, 20, 400);
+        // Granular piles keep jiggling: one second of simulated time is enough for the poured
+        // particles to land, and counting only asks that they are inside the cup.
+        self.steps += super::settle(&mut self.physics, 20, 60);
     }
 
     /// Particle positions.

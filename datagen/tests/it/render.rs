@@ -98,7 +98,7 @@ fn scene() -> RenderScene {
 #[test]
 fn renders_the_scene_from_several_cameras() {
     let size = 64;
-    let mut renderer = Renderer::new(size, size).expect("an adapter (llvmpipe on CPU machines)");
+    let mut renderer = Renderer::new(size, size, 4).expect("an adapter (llvmpipe on CPU machines)");
     let scene = scene();
     let cameras = [
         look_at(Vec3::new(2.0, -2.0, 1.5), Vec3::ZERO, size),

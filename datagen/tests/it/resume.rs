@@ -12,6 +12,7 @@ fn config() -> GenConfig {
         episodes: 4,
         ood_episodes: 0,
         resolution: 16,
+        msaa: 4,
         seed: 21,
         val_fraction: 0.25,
         test_fraction: 0.0,
