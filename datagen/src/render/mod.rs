@@ -248,7 +248,10 @@ pub struct Renderer {
     samples: u32,
     max_atlas: u32,
     opaque: wgpu::RenderPipeline,
-    transparent: wgpu::RenderPipeline,
+    /// Transparent surfaces: back faces first, then front faces, so that a single
+    /// transparent mesh (the cup) blends its far side under its near side.
+    transparent_back: wgpu::RenderPipeline,
+    transparent_front: wgpu::RenderPipeline,
     bind_layout: wgpu::BindGroupLayout,
     meshes: Option<GpuMeshes>,
     targets: Option<Targets>,
@@ -356,7 +359,7 @@ impl Renderer {
                 attributes: &instance_attributes,
             }),
         ];
-        let pipeline = |transparent: bool| {
+        let pipeline = |transparent: bool, cull_mode: Option<wgpu::Face>| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(if transparent { "transparent" } else { "opaque" }),
                 layout: Some(&layout),
@@ -368,7 +371,7 @@ impl Renderer {
                 },
                 primitive: wgpu::PrimitiveState {
                     topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
+                    cull_mode,
                     ..wgpu::PrimitiveState::default()
                 },
                 depth_stencil: Some(wgpu::DepthStencilState {
@@ -396,8 +399,9 @@ impl Renderer {
                 cache: None,
             })
         };
-        let opaque = pipeline(false);
-        let transparent = pipeline(true);
+        let opaque = pipeline(false, None);
+        let transparent_back = pipeline(true, Some(wgpu::Face::Front));
+        let transparent_front = pipeline(true, Some(wgpu::Face::Back));
         Ok(Self {
             device,
             queue,
@@ -407,7 +411,8 @@ impl Renderer {
             samples,
             max_atlas,
             opaque,
-            transparent,
+            transparent_back,
+            transparent_front,
             bind_layout,
             meshes: None,
             targets: None,
@@ -783,21 +788,24 @@ impl Renderer {
                     &bind_group,
                     &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
                 );
-                let mut current_transparent = None;
+                let mut current = None;
                 for draw in shot_draws {
-                    if current_transparent != Some(draw.transparent) {
-                        pass.set_pipeline(if draw.transparent {
-                            &self.transparent
-                        } else {
-                            &self.opaque
-                        });
-                        current_transparent = Some(draw.transparent);
-                    }
                     let start = u64::from(draw.first_instance) * stride;
                     let end = start + u64::from(draw.instances) * stride;
                     pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
                     let (first, count, base) = meshes.ranges[draw.mesh];
-                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
+                    let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
+                        &[(1, &self.transparent_back), (2, &self.transparent_front)]
+                    } else {
+                        &[(0, &self.opaque)]
+                    };
+                    for &(kind, pipeline) in passes {
+                        if current != Some(kind) {
+                            pass.set_pipeline(pipeline);
+                            current = Some(kind);
+                        }
+                        pass.draw_indexed(first..first + count, base, 0..draw.instances);
+                    }
                 }
             }
             // The GL backend resolves multisampling with a blit that honours the scissor state:
