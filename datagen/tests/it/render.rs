@@ -8,21 +8,8 @@ use phasebench_datagen::render::{
 };
 use phasebench_dataset::Camera;
 
-/// A camera at `eye` looking at `target` (world z up), OpenCV axes.
 fn look_at(eye: Vec3, target: Vec3, size: u32) -> Camera {
-    let forward = (target - eye).normalize();
-    let right = forward.cross(Vec3::Z).normalize();
-    let down = forward.cross(right);
-    let m = Mat4::from_cols(
-        right.extend(0.0),
-        down.extend(0.0),
-        forward.extend(0.0),
-        eye.extend(1.0),
-    );
-    Camera {
-        world_from_camera: m.transpose().to_cols_array(),
-        intrinsics: Camera::pinhole_intrinsics(size, size, 0.9),
-    }
+    phasebench_datagen::cameras::look_at(eye, target, 0.0, 0.9, size, size)
 }
 
 fn scene() -> RenderScene {
