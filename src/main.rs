@@ -3,6 +3,7 @@
 
 mod datagen_cmd;
 mod dataset_cmd;
+mod train_cmd;
 
 use std::process::ExitCode;
 
@@ -23,6 +24,11 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// Simulate, render and write a randomized multi-view dataset (counting or pouring).
     Datagen(datagen_cmd::DatagenArgs),
+    /// Train a TCN embedder on a dataset (learning curves, checkpoints, --resume). In progress
+    /// (issue #4): runs, records and resumes, but does not yet learn reliably.
+    Train(train_cmd::TrainArgs),
+    /// Measure training-step throughput (compare with benchmarks/pytorch/tcn_train_bench.py).
+    TrainBench(train_cmd::TrainBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +36,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Dataset(cmd) => dataset_cmd::run(cmd),
         Command::Datagen(args) => datagen_cmd::run(args),
+        Command::Train(args) => train_cmd::run(&args),
+        Command::TrainBench(args) => train_cmd::bench(&args),
     };
     match result {
         Ok(code) => code,

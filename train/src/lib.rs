@@ -1,6 +1,16 @@
-//! TCN training in burn: the paper's network and its variants, triplet and n-pairs losses,
-//! negative samplers (random, adjacent-phase, semi-hard, hard), the training loop with learning
-//! curves and checkpoints, and an inference API that embeds images.
+//! TCN training in burn: the paper's network and its variants (`model`), triplet and n-pairs
+//! losses (`loss`), negative samplers (`data`), the training loop with learning curves and
+//! checkpoints (`training`), offline metrics (`metrics`) and an inference API (`inference`).
 //!
-//! Not built yet (issue #4). It reads datasets through `phasebench-dataset`; it does not
-//! simulate or render.
+//! It reads datasets through `phasebench-dataset`; it does not simulate or render.
+
+pub mod bench;
+pub mod data;
+pub mod inference;
+pub mod loss;
+pub mod metrics;
+pub mod model;
+pub mod training;
+
+/// The burn device type, re-exported so that callers need not depend on burn.
+pub use burn::tensor::Device;

@@ -1,0 +1,79 @@
+//! Training-step throughput benchmark, matched to `benchmarks/pytorch/tcn_train_bench.py`: the
+//! paper's network, one step = 16 triplets = 48 images, Adam, float32.
+
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Distribution, Tensor};
+
+use crate::loss::triplet_loss;
+use crate::model::ModelConfig;
+
+/// Timings of the benchmark (medians over the measured steps).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StepTimings {
+    /// Image size.
+    pub resolution: usize,
+    /// Whole step, ms.
+    pub step_ms: f64,
+    /// Forward pass and loss (synchronized), ms.
+    pub forward_ms: f64,
+    /// Backward pass and optimizer update, ms.
+    pub backward_ms: f64,
+    /// Images per second.
+    pub images_per_s: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs `warmup + steps` training steps of `model` on random `[48, 3, r, r]` input.
+pub fn train_step_benchmark(
+    model: &ModelConfig,
+    base: &Device,
+    resolution: usize,
+    steps: usize,
+    warmup: usize,
+) -> StepTimings {
+    let device = base.clone().autodiff();
+    device.seed(0);
+    let mut net = model.init(&device);
+    let mut optim = AdamConfig::new().with_epsilon(1e-8).init();
+    let x = Tensor::<4>::random(
+        [48, 3, resolution, resolution],
+        Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    let (mut total, mut fwd, mut bwd) = (Vec::new(), Vec::new(), Vec::new());
+    for step in 0..warmup + steps.max(1) {
+        let t0 = Instant::now();
+        let e = net.forward(x.clone());
+        let loss = triplet_loss(
+            e.clone().narrow(0, 0, 16),
+            e.clone().narrow(0, 16, 16),
+            e.narrow(0, 32, 16),
+            0.2,
+        );
+        let _ = loss.clone().into_scalar::<f32>(); // synchronize: the forward pass is done
+        let t1 = Instant::now();
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(1e-3, net, grads);
+        // flex executes eagerly: when `step` returns, the update is done.
+        let t2 = Instant::now();
+        if step >= warmup {
+            fwd.push((t1 - t0).as_secs_f64() * 1e3);
+            bwd.push((t2 - t1).as_secs_f64() * 1e3);
+            total.push((t2 - t0).as_secs_f64() * 1e3);
+        }
+    }
+    let step_ms = median(total);
+    StepTimings {
+        resolution,
+        step_ms,
+        forward_ms: median(fwd),
+        backward_ms: median(bwd),
+        images_per_s: 48.0 / (step_ms / 1e3),
+    }
+}

@@ -1,0 +1,434 @@
+//! Samplers: who is the anchor, the positive and the negative, over a decoded split.
+//!
+//! A *sequence* is one (episode, view): 16 phase-aligned pictures. Anchor = (sequence s, phase
+//! p); positive = phase p of another sequence (another view of the same episode, or with
+//! probability `other_episode` another episode); negative = another phase of the anchor's own
+//! sequence, chosen by the sampler:
+//! - `random` (the paper): any other phase, uniformly;
+//! - `adjacent` (the paper's proposed improvement): phase p - 1 or p + 1;
+//! - `semi-hard` / `hard`: mined in the batch from the embeddings (FaceNet, original TCN);
+//! - `npairs`: a batch of (anchor, positive) pairs of distinct phases; every other positive is a
+//!   negative (multi-view n-pairs loss).
+
+use std::collections::BTreeMap;
+
+use phasebench_dataset::FrameKey;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Negative selection strategy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SamplerKind {
+    /// Any other phase, uniformly (the paper).
+    Random,
+    /// Phase p +- 1 only.
+    Adjacent,
+    /// In-batch semi-hard mining: the closest negative farther than the positive.
+    SemiHard,
+    /// In-batch hard mining: the closest negative.
+    Hard,
+    /// Multi-view n-pairs loss.
+    Npairs,
+}
+
+impl SamplerKind {
+    /// Every sampler, for `--help` and loops.
+    pub const ALL: [Self; 5] = [
+        Self::Random,
+        Self::Adjacent,
+        Self::SemiHard,
+        Self::Hard,
+        Self::Npairs,
+    ];
+
+    /// Name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Random => "random",
+            Self::Adjacent => "adjacent",
+            Self::SemiHard => "semi-hard",
+            Self::Hard => "hard",
+            Self::Npairs => "npairs",
+        }
+    }
+}
+
+impl std::str::FromStr for SamplerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown sampler {s:?} (expected random, adjacent, semi-hard, hard or npairs)"
+                )
+            })
+    }
+}
+
+/// One sequence: an (episode, view) and the image index of each phase.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Sequence {
+    /// Episode id.
+    pub episode: u64,
+    /// View index.
+    pub view: u16,
+    /// Image index per phase (`None` where the split lacks it).
+    pub frames: Vec<Option<usize>>,
+}
+
+/// A triplet of image indices into the split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Triplet {
+    /// Anchor image.
+    pub anchor: usize,
+    /// Positive image (same phase, another sequence).
+    pub positive: usize,
+    /// Negative image (another phase of the anchor's sequence).
+    pub negative: usize,
+}
+
+/// An (anchor, positive) pair and its phase, for in-batch mining and n-pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pair {
+    /// Anchor image.
+    pub anchor: usize,
+    /// Positive image.
+    pub positive: usize,
+    /// Their phase.
+    pub phase: u16,
+    /// The anchor's sequence.
+    pub sequence: usize,
+}
+
+/// Phase-aligned sequences of a split.
+#[derive(Debug, Clone)]
+pub struct PhaseIndex {
+    /// Phases per sequence.
+    pub num_phases: u16,
+    /// Sequences, sorted by (episode, view).
+    pub sequences: Vec<Sequence>,
+    by_episode: BTreeMap<u64, Vec<usize>>,
+    /// (key of each image), as given.
+    pub keys: Vec<FrameKey>,
+}
+
+impl PhaseIndex {
+    /// Indexes `keys` (one per image of the split).
+    pub fn new(keys: &[FrameKey], num_phases: u16) -> Self {
+        let mut map: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
+        for (i, k) in keys.iter().enumerate() {
+            let frames = map
+                .entry((k.episode, k.view))
+                .or_insert_with(|| vec![None; usize::from(num_phases)]);
+            if let Some(slot) = frames.get_mut(usize::from(k.phase)) {
+                *slot = Some(i);
+            }
+        }
+        let sequences: Vec<Sequence> = map
+            .into_iter()
+            .map(|((episode, view), frames)| Sequence {
+                episode,
+                view,
+                frames,
+            })
+            .collect();
+        let mut by_episode: BTreeMap<u64, Vec<usize>> = BTreeMap::new();
+        for (s, seq) in sequences.iter().enumerate() {
+            by_episode.entry(seq.episode).or_default().push(s);
+        }
+        Self {
+            num_phases,
+            sequences,
+            by_episode,
+            keys: keys.to_vec(),
+        }
+    }
+
+    /// Episodes in the split.
+    pub fn episodes(&self) -> usize {
+        self.by_episode.len()
+    }
+
+    fn frame(&self, sequence: usize, phase: u16) -> Option<usize> {
+        self.sequences[sequence]
+            .frames
+            .get(usize::from(phase))
+            .copied()
+            .flatten()
+    }
+
+    /// A positive for (sequence, phase): another view of the same episode, or with probability
+    /// `other_episode` (or when the episode has one view) a sequence of another episode.
+    fn positive(
+        &self,
+        rng: &mut ChaCha8Rng,
+        sequence: usize,
+        phase: u16,
+        other_episode: f64,
+    ) -> Option<usize> {
+        let episode = self.sequences[sequence].episode;
+        let same: Vec<usize> = self.by_episode[&episode]
+            .iter()
+            .copied()
+            .filter(|&s| s != sequence)
+            .collect();
+        let use_other = same.is_empty() || (self.episodes() > 1 && rng.random_bool(other_episode));
+        let candidates: Vec<usize> = if use_other {
+            (0..self.sequences.len())
+                .filter(|&s| self.sequences[s].episode != episode)
+                .collect()
+        } else {
+            same
+        };
+        for _ in 0..8 {
+            if candidates.is_empty() {
+                return None;
+            }
+            let s = candidates[rng.random_range(0..candidates.len())];
+            if let Some(f) = self.frame(s, phase) {
+                return Some(f);
+            }
+        }
+        None
+    }
+
+    /// An anchor-positive pair at a random sequence and phase.
+    pub fn pair(&self, rng: &mut ChaCha8Rng, other_episode: f64) -> Pair {
+        loop {
+            let sequence = rng.random_range(0..self.sequences.len());
+            let phase = rng.random_range(0..self.num_phases);
+            if let (Some(anchor), Some(positive)) = (
+                self.frame(sequence, phase),
+                self.positive(rng, sequence, phase, other_episode),
+            ) {
+                return Pair {
+                    anchor,
+                    positive,
+                    phase,
+                    sequence,
+                };
+            }
+        }
+    }
+
+    /// A triplet for the `random` or `adjacent` sampler.
+    pub fn triplet(&self, rng: &mut ChaCha8Rng, kind: SamplerKind, other_episode: f64) -> Triplet {
+        loop {
+            let pair = self.pair(rng, other_episode);
+            let p = pair.phase;
+            let negative_phase = match kind {
+                SamplerKind::Adjacent => {
+                    let options: Vec<u16> =
+                        [p.checked_sub(1), (p + 1 < self.num_phases).then_some(p + 1)]
+                            .into_iter()
+                            .flatten()
+                            .collect();
+                    options[rng.random_range(0..options.len())]
+                }
+                _ => {
+                    let q = rng.random_range(0..self.num_phases - 1);
+                    if q >= p { q + 1 } else { q }
+                }
+            };
+            if let Some(negative) = self.frame(pair.sequence, negative_phase) {
+                return Triplet {
+                    anchor: pair.anchor,
+                    positive: pair.positive,
+                    negative,
+                };
+            }
+        }
+    }
+
+    /// `n` pairs of distinct phases (n <= num_phases), for n-pairs and mining batches.
+    pub fn distinct_phase_pairs(
+        &self,
+        rng: &mut ChaCha8Rng,
+        n: usize,
+        other_episode: f64,
+    ) -> Vec<Pair> {
+        let mut phases: Vec<u16> = (0..self.num_phases).collect();
+        for i in (1..phases.len()).rev() {
+            phases.swap(i, rng.random_range(0..=i));
+        }
+        phases.truncate(n.min(phases.len()));
+        phases
+            .into_iter()
+            .map(|phase| {
+                loop {
+                    let sequence = rng.random_range(0..self.sequences.len());
+                    if let (Some(anchor), Some(positive)) = (
+                        self.frame(sequence, phase),
+                        self.positive(rng, sequence, phase, other_episode),
+                    ) {
+                        break Pair {
+                            anchor,
+                            positive,
+                            phase,
+                            sequence,
+                        };
+                    }
+                }
+            })
+            .collect()
+    }
+}
+
+/// In-batch negative mining. `d[i][j]` is the squared distance from anchor `i` to candidate `j`,
+/// `candidate_phase[j]` its phase, `d_ap[i]` the anchor-positive distance. Returns, per anchor,
+/// the chosen candidate (of a different phase), or `None` if the batch has none.
+pub fn mine(
+    d: &[Vec<f32>],
+    candidate_phase: &[u16],
+    anchor_phase: &[u16],
+    d_ap: &[f32],
+    kind: SamplerKind,
+) -> Vec<Option<usize>> {
+    d.iter()
+        .enumerate()
+        .map(|(i, row)| {
+            let negatives = row
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| candidate_phase[*j] != anchor_phase[i]);
+            let hardest = negatives
+                .clone()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(j, _)| j);
+            match kind {
+                SamplerKind::SemiHard => negatives
+                    .filter(|(_, dist)| **dist > d_ap[i])
+                    .min_by(|a, b| a.1.total_cmp(b.1))
+                    .map(|(j, _)| j)
+                    .or(hardest),
+                _ => hardest,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    fn index() -> PhaseIndex {
+        let mut keys = Vec::new();
+        for episode in [3u64, 5, 8] {
+            for view in 0..4 {
+                for phase in 0..16 {
+                    keys.push(FrameKey {
+                        episode,
+                        view,
+                        phase,
+                    });
+                }
+            }
+        }
+        PhaseIndex::new(&keys, 16)
+    }
+
+    #[test]
+    fn triplets_are_valid_over_many_draws() {
+        let index = index();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for kind in [SamplerKind::Random, SamplerKind::Adjacent] {
+            let mut negative_gaps = std::collections::BTreeSet::new();
+            for i in 0..5000 {
+                let other = if i % 2 == 0 { 0.0 } else { 0.5 };
+                let t = index.triplet(&mut rng, kind, other);
+                let (a, p, n) = (
+                    index.keys[t.anchor],
+                    index.keys[t.positive],
+                    index.keys[t.negative],
+                );
+                assert_eq!(a.phase, p.phase, "positive has the anchor's phase");
+                assert_ne!(
+                    (a.episode, a.view),
+                    (p.episode, p.view),
+                    "positive is another sequence"
+                );
+                if other == 0.0 {
+                    assert_eq!(
+                        a.episode, p.episode,
+                        "positive is another view of the same episode"
+                    );
+                }
+                assert_ne!(a.phase, n.phase, "negative has another phase");
+                assert_eq!(
+                    (a.episode, a.view),
+                    (n.episode, n.view),
+                    "negative is from the anchor's sequence"
+                );
+                let gap = a.phase.abs_diff(n.phase);
+                if kind == SamplerKind::Adjacent {
+                    assert_eq!(gap, 1);
+                }
+                negative_gaps.insert(gap);
+            }
+            if kind == SamplerKind::Random {
+                assert_eq!(
+                    negative_gaps.len(),
+                    15,
+                    "random negatives reach every phase gap"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn other_episode_positives_happen_when_asked() {
+        let index = index();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let cross = (0..2000)
+            .map(|_| index.pair(&mut rng, 0.5))
+            .filter(|p| index.keys[p.anchor].episode != index.keys[p.positive].episode)
+            .count();
+        assert!((800..1200).contains(&cross), "{cross}");
+    }
+
+    #[test]
+    fn npairs_batches_have_distinct_phases() {
+        let index = index();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..200 {
+            let pairs = index.distinct_phase_pairs(&mut rng, 12, 0.0);
+            let phases: std::collections::BTreeSet<u16> = pairs.iter().map(|p| p.phase).collect();
+            assert_eq!(phases.len(), 12);
+            for p in &pairs {
+                assert_eq!(index.keys[p.anchor].phase, p.phase);
+                assert_eq!(index.keys[p.positive].phase, p.phase);
+                assert_ne!(index.keys[p.anchor], index.keys[p.positive]);
+            }
+        }
+    }
+
+    #[test]
+    fn mining_picks_hard_and_semi_hard_negatives_of_other_phases() {
+        // Candidates: phases [0, 1, 2, 3]; anchor 0 has phase 0, d_ap = 0.5.
+        let d = vec![vec![0.1, 0.3, 0.6, 0.9]];
+        let phases = [0, 1, 2, 3];
+        assert_eq!(
+            mine(&d, &phases, &[0], &[0.5], SamplerKind::Hard),
+            [Some(1)]
+        );
+        assert_eq!(
+            mine(&d, &phases, &[0], &[0.5], SamplerKind::SemiHard),
+            [Some(2)]
+        );
+        // No semi-hard candidate: fall back to the hardest.
+        assert_eq!(
+            mine(&d, &phases, &[0], &[2.0], SamplerKind::SemiHard),
+            [Some(1)]
+        );
+        assert_eq!(
+            mine(&[vec![0.1]], &[0], &[0], &[0.5], SamplerKind::Hard),
+            [None]
+        );
+    }
+}

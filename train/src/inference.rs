@@ -1,0 +1,81 @@
+//! Inference for the evaluation crate: load a trained run, embed images.
+
+use std::path::Path;
+
+use burn::tensor::Device;
+use phasebench_dataset::DecodedSplit;
+
+use crate::model::Tcn;
+use crate::training::{
+    Normalization, TrainConfig, TrainError, batch_tensor, embed_split, load_model,
+};
+
+/// Which checkpoint of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    /// Best validation 1-NN accuracy.
+    Best,
+    /// Last epoch.
+    Latest,
+}
+
+/// A trained embedder.
+pub struct Embedder {
+    model: Tcn,
+    device: Device,
+    /// The run's configuration.
+    pub config: TrainConfig,
+}
+
+impl Embedder {
+    /// Loads `run/checkpoints/{best,latest}` with the run's config.
+    pub fn load(run: &Path, which: Which) -> Result<Self, TrainError> {
+        let config_path = run.join("config.json");
+        let bytes = std::fs::read(&config_path).map_err(|e| TrainError::Checkpoint {
+            path: config_path.clone(),
+            message: e.to_string(),
+        })?;
+        let config: TrainConfig =
+            serde_json::from_slice(&bytes).map_err(|e| TrainError::Checkpoint {
+                path: config_path.clone(),
+                message: e.to_string(),
+            })?;
+        let device = config.device.device()?;
+        let dir = run.join("checkpoints").join(match which {
+            Which::Best => "best",
+            Which::Latest => "latest",
+        });
+        let model = load_model(&dir, config.model.init(&device))?;
+        Ok(Self {
+            model,
+            device,
+            config,
+        })
+    }
+
+    fn norm(&self) -> Normalization {
+        self.config.normalization.unwrap_or(Normalization::IDENTITY)
+    }
+
+    /// Embedding width.
+    pub fn dim(&self) -> usize {
+        self.config.model.embedding
+    }
+
+    /// Embeds a whole split: `[N, dim]`, row-major, deterministic.
+    pub fn embed_split(&self, split: &DecodedSplit) -> Vec<f32> {
+        embed_split(&self.model, split, &self.norm(), &self.device, 64)
+    }
+
+    /// Embeds images `indices` of `split`: `[len, dim]`.
+    pub fn embed(&self, split: &DecodedSplit, indices: &[usize]) -> Vec<f32> {
+        let mut out = Vec::new();
+        for chunk in indices.chunks(64) {
+            let e =
+                self.model
+                    .forward(batch_tensor(split, chunk, &self.norm(), &self.device, None));
+            out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
+        }
+        out
+    }
+}

@@ -1,0 +1,105 @@
+//! Offline metrics on embeddings: margin violations of triplets and cross-episode 1-NN phase
+//! accuracy.
+
+use phasebench_dataset::FrameKey;
+
+use crate::data::Triplet;
+
+/// Squared L2 distance of two embeddings.
+pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over
+/// `embeddings` (`[N, dim]`, row-major).
+pub fn triplet_stats(
+    embeddings: &[f32],
+    dim: usize,
+    triplets: &[Triplet],
+    margin: f32,
+) -> (f64, f64) {
+    if triplets.is_empty() {
+        return (0.0, 0.0);
+    }
+    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
+    let mut loss = 0.0f64;
+    let mut violations = 0usize;
+    for t in triplets {
+        let term = sq_dist(row(t.anchor), row(t.positive))
+            - sq_dist(row(t.anchor), row(t.negative))
+            + margin;
+        if term > 0.0 {
+            violations += 1;
+            loss += f64::from(term);
+        }
+    }
+    let n = triplets.len() as f64;
+    (loss / n, violations as f64 / n)
+}
+
+/// Fraction of images whose nearest neighbour among the images of *other* episodes has the
+/// same phase (ties broken by the lower index). `[N, dim]` embeddings, one key per image.
+pub fn nn_phase_accuracy(embeddings: &[f32], dim: usize, keys: &[FrameKey]) -> f64 {
+    let n = keys.len();
+    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
+    let mut correct = 0usize;
+    let mut queries = 0usize;
+    for i in 0..n {
+        let mut best: Option<(f32, usize)> = None;
+        for j in 0..n {
+            if keys[j].episode == keys[i].episode {
+                continue;
+            }
+            let d = sq_dist(row(i), row(j));
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, j));
+            }
+        }
+        if let Some((_, j)) = best {
+            queries += 1;
+            correct += usize::from(keys[j].phase == keys[i].phase);
+        }
+    }
+    if queries == 0 {
+        0.0
+    } else {
+        correct as f64 / queries as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nn_accuracy_of_known_embeddings() {
+        let key = |episode, phase| FrameKey {
+            episode,
+            view: 0,
+            phase,
+        };
+        let keys = [key(0, 0), key(0, 1), key(1, 0), key(1, 1)];
+        // 1-d embeddings: episode 1's phases are swapped relative to episode 0's.
+        let good = [0.0, 1.0, 0.1, 1.1];
+        assert_eq!(nn_phase_accuracy(&good, 1, &keys), 1.0);
+        let swapped = [0.0, 1.0, 1.1, 0.1];
+        assert_eq!(nn_phase_accuracy(&swapped, 1, &keys), 0.0);
+    }
+
+    #[test]
+    fn triplet_stats_of_a_known_case() {
+        let e = [
+            0.0, 0.0, /* p */ 0.1, 0.0, /* n */ 1.0, 0.0, /* close n */ 0.2, 0.0,
+        ];
+        let t = |negative| Triplet {
+            anchor: 0,
+            positive: 1,
+            negative,
+        };
+        // d_ap = 0.01; far negative d_an = 1.0 -> no violation; close negative d_an = 0.04 ->
+        // term = 0.01 - 0.04 + 0.2 = 0.17.
+        let (loss, rate) = triplet_stats(&e, 2, &[t(2), t(3)], 0.2);
+        assert!((loss - 0.17 / 2.0).abs() < 1e-6, "{loss}");
+        assert_eq!(rate, 0.5);
+    }
+}

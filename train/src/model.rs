@@ -1,0 +1,267 @@
+//! The TCN embedding network (paper section III) and its configurable variants.
+//!
+//! Default ("paper"): six padded convolutions with (32, 32, 64, 64, 128, 128) channels, a 10x10
+//! kernel on the first and 3x3 on the rest, ReLU after each, 2x2 max-pool after layers 2-5, a
+//! spatial softmax turning each channel into its expected (x, y) feature point, a 32-wide fully
+//! connected layer, and an L2-normalized 32-d output.
+
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
+use burn::tensor::activation::{relu, softmax};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// One convolution layer of a variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConvLayer {
+    /// Output channels.
+    pub channels: usize,
+    /// Square kernel size.
+    pub kernel: usize,
+    /// Stride.
+    pub stride: usize,
+    /// 2x2 max-pool after this layer.
+    pub pool: bool,
+}
+
+/// The architecture of a TCN variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    /// Preset name (or "custom").
+    pub name: String,
+    /// Convolutions, in order (input: 3 channels).
+    pub convs: Vec<ConvLayer>,
+    /// Width of the fully connected output layer = embedding size.
+    pub embedding: usize,
+    /// Initial value of the spatial softmax's learned temperature (it multiplies the features
+    /// before the softmax, as in Levine et al.'s spatial softmax). Freshly initialized
+    /// convolutions give activations of order 0.1, for which a unit temperature makes the
+    /// softmax nearly uniform and every image embeds alike.
+    pub softmax_temperature: f32,
+}
+
+impl ModelConfig {
+    /// The paper's network.
+    pub fn paper() -> Self {
+        let layer = |channels, kernel, pool| ConvLayer {
+            channels,
+            kernel,
+            stride: 1,
+            pool,
+        };
+        Self {
+            name: "paper".into(),
+            convs: vec![
+                layer(32, 10, false),
+                layer(32, 3, true),
+                layer(64, 3, true),
+                layer(64, 3, true),
+                layer(128, 3, true),
+                layer(128, 3, false),
+            ],
+            embedding: 32,
+            softmax_temperature: 30.0,
+        }
+    }
+
+    /// A quarter-width variant that pools only after layers 2 and 4, for small images
+    /// (down to 16x16), quick experiments and tests.
+    pub fn small() -> Self {
+        let mut c = Self::paper();
+        c.name = "small".into();
+        for (i, layer) in c.convs.iter_mut().enumerate() {
+            layer.channels /= 4;
+            layer.pool = i == 1 || i == 3;
+        }
+        c
+    }
+
+    /// Side of the feature maps the spatial softmax sees for `input`-pixel images.
+    pub fn feature_size(&self, input: usize) -> usize {
+        self.convs.iter().fold(input, |s, l| {
+            let s = s.div_ceil(l.stride);
+            if l.pool { s / 2 } else { s }
+        })
+    }
+
+    /// Checks that the network can embed `width`x`height` images: the spatial softmax needs
+    /// feature maps of at least 2x2.
+    pub fn check_input(&self, width: usize, height: usize) -> Result<(), String> {
+        let (w, h) = (self.feature_size(width), self.feature_size(height));
+        if w < 2 || h < 2 {
+            return Err(format!(
+                "the {:?} network reduces {width}x{height} images to {w}x{h} feature maps; the spatial softmax needs at least 2x2: use larger images or --model small",
+                self.name
+            ));
+        }
+        Ok(())
+    }
+
+    /// A variant that subsamples early (stride-2 first layer) instead of pooling after layer 2:
+    /// roughly 4x cheaper at the same receptive field.
+    pub fn fast() -> Self {
+        let mut c = Self::paper();
+        c.name = "fast".into();
+        c.convs[0].stride = 2;
+        c.convs[1].pool = false;
+        c
+    }
+
+    /// A named preset.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "small" => Some(Self::small()),
+            "fast" => Some(Self::fast()),
+            _ => None,
+        }
+    }
+
+    /// Names of the presets.
+    pub const PRESETS: [&'static str; 3] = ["paper", "small", "fast"];
+
+    /// Builds the network on `device`.
+    pub fn init(&self, device: &Device) -> Tcn {
+        let mut convs = Vec::new();
+        let mut c_in = 3;
+        for layer in &self.convs {
+            convs.push(
+                Conv2dConfig::new([c_in, layer.channels], [layer.kernel, layer.kernel])
+                    .with_stride([layer.stride, layer.stride])
+                    .with_padding(PaddingConfig2d::Same)
+                    .init(device),
+            );
+            c_in = layer.channels;
+        }
+        Tcn {
+            convs,
+            pool: MaxPool2dConfig::new([2, 2]).init(),
+            fc: LinearConfig::new(2 * c_in, self.embedding)
+                .with_bias(false)
+                .init(device),
+            log_temperature: Param::from_tensor(Tensor::from_floats(
+                [self.softmax_temperature.max(1e-3).ln()],
+                device,
+            )),
+            pool_after: self.convs.iter().map(|l| l.pool).collect(),
+        }
+    }
+}
+
+/// The network.
+#[derive(Module, Debug)]
+pub struct Tcn {
+    convs: Vec<Conv2d>,
+    pool: MaxPool2d,
+    fc: Linear,
+    /// Log of the spatial softmax temperature, learned.
+    log_temperature: Param<Tensor<1>>,
+    #[module(skip)]
+    pool_after: Vec<bool>,
+}
+
+/// Spatial softmax: each channel becomes the expected (x, y) position of its activation,
+/// coordinates in [-1, 1] (pixel centres).
+///
+/// `[batch, channels, height, width]` -> `[batch, 2 * channels]` laid out as
+/// `(x_0 .. x_{C-1}, y_0 .. y_{C-1})`.
+pub fn spatial_softmax(features: Tensor<4>) -> Tensor<2> {
+    let [b, c, h, w] = features.dims();
+    let device = features.device();
+    let coords = |n: usize| -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                if n == 1 {
+                    0.0
+                } else {
+                    -1.0 + 2.0 * i as f32 / (n - 1) as f32
+                }
+            })
+            .collect()
+    };
+    let (xs, ys) = (coords(w), coords(h));
+    let mut grid_x = Vec::with_capacity(h * w);
+    let mut grid_y = Vec::with_capacity(h * w);
+    for y in &ys {
+        for x in &xs {
+            grid_x.push(*x);
+            grid_y.push(*y);
+        }
+    }
+    let grid_x = Tensor::<3>::from_data(TensorData::new(grid_x, [1, 1, h * w]), &device);
+    let grid_y = Tensor::<3>::from_data(TensorData::new(grid_y, [1, 1, h * w]), &device);
+    let p = softmax(features.reshape([b, c, h * w]), 2); // [b, c, h*w]
+    let ex = (p.clone() * grid_x).sum_dim(2).reshape([b, c]);
+    let ey = (p * grid_y).sum_dim(2).reshape([b, c]);
+    Tensor::cat(vec![ex, ey], 1)
+}
+
+/// Row-wise L2 normalization of `[batch, dim]`.
+pub fn l2_normalize(x: Tensor<2>) -> Tensor<2> {
+    let norm = (x.clone() * x.clone()).sum_dim(1).sqrt().clamp_min(1e-12);
+    x / norm
+}
+
+impl Tcn {
+    /// `[batch, 3, height, width]` images in [0, 1] -> `[batch, embedding]` unit vectors.
+    pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
+        let mut x = images;
+        for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
+            x = relu(conv.forward(x));
+            if pool {
+                x = self.pool.forward(x);
+            }
+        }
+        let temperature = self.log_temperature.val().exp().reshape([1, 1, 1, 1]);
+        l2_normalize(self.fc.forward(spatial_softmax(x * temperature)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spatial_softmax_of_a_hand_computed_example() {
+        let device = Device::flex();
+        // Channel 0: [[0, 0], [0, ln 3]] -> p = [1/6, 1/6, 1/6, 1/2] over (x, y) = (-1,-1),
+        // (1,-1), (-1,1), (1,1) -> E[x] = E[y] = 1/3. Channel 1: uniform -> (0, 0).
+        let v = vec![0.0, 0.0, 0.0, 3f32.ln(), 5.0, 5.0, 5.0, 5.0];
+        let x = Tensor::<4>::from_data(TensorData::new(v, [1, 2, 2, 2]), &device);
+        let out = spatial_softmax(x).into_data().try_to_vec::<f32>().unwrap();
+        let expected = [1.0 / 3.0, 0.0, 1.0 / 3.0, 0.0];
+        for (o, e) in out.iter().zip(expected) {
+            assert!((o - e).abs() < 1e-6, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn the_paper_network_has_the_paper_shape() {
+        let device = Device::flex();
+        let config = ModelConfig::paper();
+        let channels: Vec<usize> = config.convs.iter().map(|c| c.channels).collect();
+        assert_eq!(channels, [32, 32, 64, 64, 128, 128]);
+        let kernels: Vec<usize> = config.convs.iter().map(|c| c.kernel).collect();
+        assert_eq!(kernels, [10, 3, 3, 3, 3, 3]);
+        let pools: Vec<bool> = config.convs.iter().map(|c| c.pool).collect();
+        assert_eq!(pools, [false, true, true, true, true, false]);
+        assert_eq!(config.feature_size(64), 4);
+        assert!(
+            config.check_input(24, 24).is_err(),
+            "24 px collapses to 1x1"
+        );
+        assert_eq!(ModelConfig::small().feature_size(24), 6);
+        let model = ModelConfig::small().init(&device);
+        let x = Tensor::<4>::zeros([2, 3, 32, 32], &device);
+        let e = model.forward(x);
+        assert_eq!(e.dims(), [2, 32]);
+        let norms = (e.clone() * e)
+            .sum_dim(1)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{norms:?}");
+    }
+}
