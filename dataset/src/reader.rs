@@ -142,22 +142,25 @@ impl Dataset {
     /// Loads `split` into one contiguous decoded array, decoding in parallel. Rows are sorted by
     /// (episode, view, phase).
     pub fn load_split(&self, split: &str) -> Result<DecodedSplit> {
-        let mut rows = Vec::new();
-        for episode in self.episodes(split)? {
-            rows.extend(episode?);
+        // (row, index of the shard it came from), so that a bad image is reported by file.
+        let shards = self.shard_paths(split)?;
+        let mut rows: Vec<(FrameRow, usize)> = Vec::new();
+        for (s, path) in shards.iter().enumerate() {
+            for group in ShardReader::open(path)? {
+                rows.extend(group?.into_iter().map(|r| (r, s)));
+            }
         }
-        rows.sort_unstable_by_key(FrameRow::key);
+        rows.sort_unstable_by_key(|(r, _)| r.key());
         let (width, height) = (self.info.image.width, self.info.image.height);
         let frame_len = rgb_len(width, height);
         let mut images = vec![0u8; rows.len() * frame_len];
-        let shards = self.shard_paths(split)?;
         images
             .par_chunks_mut(frame_len)
             .zip(rows.par_iter())
-            .try_for_each(|(out, row)| {
+            .try_for_each(|(out, (row, shard))| {
                 decode_png_into(&row.png, width, height, out).map_err(|message| {
                     DatasetError::Image {
-                        location: format!("{} {}", describe_shards(&shards), row.key()),
+                        location: format!("{} {}", shards[*shard].display(), row.key()),
                         message,
                     }
                 })
@@ -165,26 +168,11 @@ impl Dataset {
         Ok(DecodedSplit {
             width,
             height,
-            keys: rows.iter().map(FrameRow::key).collect(),
-            counts: rows.iter().map(|r| r.count).collect(),
-            is_robot_view: rows.iter().map(|r| r.is_robot_view).collect(),
+            keys: rows.iter().map(|(r, _)| r.key()).collect(),
+            counts: rows.iter().map(|(r, _)| r.count).collect(),
+            is_robot_view: rows.iter().map(|(r, _)| r.is_robot_view).collect(),
             images,
         })
-    }
-}
-
-fn describe_shards(shards: &[PathBuf]) -> String {
-    match shards {
-        [one] => one.display().to_string(),
-        _ => format!(
-            "{} shards under {}",
-            shards.len(),
-            shards
-                .first()
-                .and_then(|p| p.parent())
-                .map(|p| p.display().to_string())
-                .unwrap_or_default()
-        ),
     }
 }
 

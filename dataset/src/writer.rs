@@ -1,9 +1,12 @@
 //! Streaming dataset writer: episodes in, a complete dataset out.
 //!
-//! Atomicity: shards are written under `.partial` names and renamed when their final name (which
-//! includes the shard count) is known; episode logs and metadata are written to `.partial` and
-//! renamed; the manifest is written last. A crash at any point leaves a directory with no
-//! manifest, which readers and `validate` report as incomplete.
+//! Each added episode is encoded (PNG), its MCAP log written to its final place and its rows
+//! staged as `.staging/<split>/episode-N.parquet`, each through a `.partial` name and a rename,
+//! the staged file last: its presence marks the episode done. `finish` assembles the staged
+//! episodes into bounded shards (in episode order, so the result does not depend on how the
+//! episodes were produced), writes stats, info and card, removes the staging area and writes
+//! the manifest last. A crash at any point leaves a directory with no manifest, which readers
+//! and `validate` report as incomplete, and which [`DatasetWriter::resume`] continues.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
