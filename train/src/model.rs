@@ -5,7 +5,7 @@
 //! spatial softmax turning each channel into its expected (x, y) feature point, a 32-wide fully
 //! connected layer, and an L2-normalized 32-d output.
 
-use burn::module::{Module, Param};
+use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
@@ -35,10 +35,11 @@ pub struct ModelConfig {
     pub convs: Vec<ConvLayer>,
     /// Width of the fully connected output layer = embedding size.
     pub embedding: usize,
-    /// Initial value of the spatial softmax's learned temperature (it multiplies the features
-    /// before the softmax, as in Levine et al.'s spatial softmax). Freshly initialized
-    /// convolutions give activations of order 0.1, for which a unit temperature makes the
-    /// softmax nearly uniform and every image embeds alike.
+    /// Spatial softmax temperature: it multiplies the features before the softmax (Levine et
+    /// al.'s spatial softmax). Freshly initialized convolutions give activations of order 0.1,
+    /// for which a unit temperature makes the softmax nearly uniform and every image embeds
+    /// alike. Fixed here (Levine et al. learn it); a learned temperature made no difference to the
+    /// collapse described in the session notes of issue #4.
     pub softmax_temperature: f32,
 }
 
@@ -141,10 +142,7 @@ impl ModelConfig {
             fc: LinearConfig::new(2 * c_in, self.embedding)
                 .with_bias(false)
                 .init(device),
-            log_temperature: Param::from_tensor(Tensor::from_floats(
-                [self.softmax_temperature.max(1e-3).ln()],
-                device,
-            )),
+            temperature: self.softmax_temperature,
             pool_after: self.convs.iter().map(|l| l.pool).collect(),
         }
     }
@@ -156,8 +154,8 @@ pub struct Tcn {
     convs: Vec<Conv2d>,
     pool: MaxPool2d,
     fc: Linear,
-    /// Log of the spatial softmax temperature, learned.
-    log_temperature: Param<Tensor<1>>,
+    #[module(skip)]
+    temperature: f32,
     #[module(skip)]
     pool_after: Vec<bool>,
 }
@@ -214,8 +212,10 @@ impl Tcn {
                 x = self.pool.forward(x);
             }
         }
-        let temperature = self.log_temperature.val().exp().reshape([1, 1, 1, 1]);
-        l2_normalize(self.fc.forward(spatial_softmax(x * temperature)))
+        l2_normalize(
+            self.fc
+                .forward(spatial_softmax(x.mul_scalar(self.temperature))),
+        )
     }
 }
 
