@@ -93,6 +93,13 @@ pub struct Surface {
     pub scale: f32,
 }
 
+impl Surface {
+    /// Shader parameters: (pattern code, period), padded to a vec4.
+    fn params(&self) -> [f32; 4] {
+        [self.pattern.code(), self.scale.max(1e-3), 0.0, 0.0]
+    }
+}
+
 /// A directional light plus ambient light.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Light {
@@ -609,20 +616,10 @@ impl Renderer {
                 ambient: rgb(scene.light.ambient, 0.0),
                 floor_a: rgb(scene.floor.color_a, 1.0),
                 floor_b: rgb(scene.floor.color_b, 1.0),
-                floor_params: [
-                    scene.floor.pattern.code(),
-                    scene.floor.scale.max(1e-3),
-                    0.0,
-                    0.0,
-                ],
+                floor_params: scene.floor.params(),
                 bg_a: rgb(scene.background.color_a, 1.0),
                 bg_b: rgb(scene.background.color_b, 1.0),
-                bg_params: [
-                    scene.background.pattern.code(),
-                    scene.background.scale.max(1e-3),
-                    0.0,
-                    0.0,
-                ],
+                bg_params: scene.background.params(),
             };
             let offset = s * UNIFORM_STRIDE as usize;
             uniforms[offset..offset + size_of::<ShotUniform>()]

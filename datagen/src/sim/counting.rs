@@ -159,6 +159,27 @@ pub struct UnitMeshes {
 }
 
 impl UnitMeshes {
+    /// The floor (a square of half side `half` at z = 0, floor pattern) and the walls around it
+    /// (a box `height` high, background pattern), seen from inside.
+    pub fn room(&self, half: f32, height: f32) -> [Instance; 2] {
+        [
+            Instance {
+                mesh: self.quad.clone(),
+                transform: Mat4::from_scale(Vec3::new(half, half, 1.0)),
+                material: Material::Floor,
+            },
+            Instance {
+                mesh: self.cube.clone(),
+                transform: Mat4::from_scale_rotation_translation(
+                    Vec3::new(half, half, height),
+                    Quat::IDENTITY,
+                    Vec3::new(0.0, 0.0, height - 0.01),
+                ),
+                material: Material::Background,
+            },
+        ]
+    }
+
     /// Builds them with `detail` segments around.
     pub fn new(detail: u32) -> Self {
         Self {
@@ -445,22 +466,7 @@ impl CountingWorld {
     /// What to draw: floor, walls, storage tray and objects.
     pub fn instances(&self) -> Vec<Instance> {
         let unit = &self.unit;
-        let mut out = vec![
-            Instance {
-                mesh: unit.quad.clone(),
-                transform: Mat4::from_scale(Vec3::new(8.0, 8.0, 1.0)),
-                material: Material::Floor,
-            },
-            Instance {
-                mesh: unit.cube.clone(),
-                transform: Mat4::from_scale_rotation_translation(
-                    Vec3::new(8.0, 8.0, 4.0),
-                    Quat::IDENTITY,
-                    Vec3::new(0.0, 0.0, 3.99),
-                ),
-                material: Material::Background,
-            },
-        ];
+        let mut out = unit.room(8.0, 4.0).to_vec();
         let [cx, cy] = STORAGE_CENTER;
         let [hx, hy] = STORAGE_HALF;
         let tray = self.storage_color;

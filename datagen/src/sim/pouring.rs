@@ -241,27 +241,12 @@ impl PouringWorld {
     /// What to draw: table, walls, cup and particles.
     pub fn instances(&self) -> Vec<Instance> {
         let unit = &self.unit;
-        let mut out = vec![
-            Instance {
-                mesh: unit.quad.clone(),
-                transform: Mat4::from_scale(Vec3::new(1.5, 1.5, 1.0)),
-                material: Material::Floor,
-            },
-            Instance {
-                mesh: unit.cube.clone(),
-                transform: Mat4::from_scale_rotation_translation(
-                    Vec3::new(1.5, 1.5, 1.0),
-                    Quat::IDENTITY,
-                    Vec3::new(0.0, 0.0, 0.99),
-                ),
-                material: Material::Background,
-            },
-            Instance {
-                mesh: self.cup_mesh.clone(),
-                transform: Mat4::from_rotation_z(self.cup.yaw),
-                material: Material::Color(self.cup.color),
-            },
-        ];
+        let mut out = unit.room(1.5, 1.0).to_vec();
+        out.extend([Instance {
+            mesh: self.cup_mesh.clone(),
+            transform: Mat4::from_rotation_z(self.cup.yaw),
+            material: Material::Color(self.cup.color),
+        }]);
         let scale = Vec3::splat(PARTICLE_RADIUS);
         for &h in &self.particles {
             out.push(Instance {
