@@ -68,14 +68,18 @@ pub struct TrainArgs {
     force: bool,
 }
 
-pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let model = ModelConfig::preset(&args.model).with_context(|| {
+/// The `--model` preset named `name`.
+fn model_preset(name: &str) -> Result<ModelConfig> {
+    ModelConfig::preset(name).with_context(|| {
         format!(
-            "--model {:?}: expected one of {:?}",
-            args.model,
+            "--model {name:?}: expected one of {:?}",
             ModelConfig::PRESETS
         )
-    })?;
+    })
+}
+
+pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    let model = model_preset(&args.model)?;
     let mut config = TrainConfig::new(args.data.clone(), args.sampler);
     config.model = model;
     config.epochs = args.epochs;
@@ -152,13 +156,7 @@ pub struct TrainBenchArgs {
 
 /// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images).
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
-    let model = ModelConfig::preset(&args.model).with_context(|| {
-        format!(
-            "--model {:?}: expected one of {:?}",
-            args.model,
-            ModelConfig::PRESETS
-        )
-    })?;
+    let model = model_preset(&args.model)?;
     let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     for &r in &args.resolution {
         let t =

@@ -196,21 +196,31 @@ impl PhaseIndex {
         None
     }
 
+    /// The pair anchored at (sequence, phase), if that frame and a positive for it exist.
+    fn pair_at(
+        &self,
+        rng: &mut ChaCha8Rng,
+        sequence: usize,
+        phase: u16,
+        other_episode: f64,
+    ) -> Option<Pair> {
+        let anchor = self.frame(sequence, phase)?;
+        let positive = self.positive(rng, sequence, phase, other_episode)?;
+        Some(Pair {
+            anchor,
+            positive,
+            phase,
+            sequence,
+        })
+    }
+
     /// An anchor-positive pair at a random sequence and phase.
     pub fn pair(&self, rng: &mut ChaCha8Rng, other_episode: f64) -> Pair {
         loop {
             let sequence = rng.random_range(0..self.sequences.len());
             let phase = rng.random_range(0..self.num_phases);
-            if let (Some(anchor), Some(positive)) = (
-                self.frame(sequence, phase),
-                self.positive(rng, sequence, phase, other_episode),
-            ) {
-                return Pair {
-                    anchor,
-                    positive,
-                    phase,
-                    sequence,
-                };
+            if let Some(pair) = self.pair_at(rng, sequence, phase, other_episode) {
+                return pair;
             }
         }
     }
@@ -261,16 +271,8 @@ impl PhaseIndex {
             .map(|phase| {
                 loop {
                     let sequence = rng.random_range(0..self.sequences.len());
-                    if let (Some(anchor), Some(positive)) = (
-                        self.frame(sequence, phase),
-                        self.positive(rng, sequence, phase, other_episode),
-                    ) {
-                        break Pair {
-                            anchor,
-                            positive,
-                            phase,
-                            sequence,
-                        };
+                    if let Some(pair) = self.pair_at(rng, sequence, phase, other_episode) {
+                        break pair;
                     }
                 }
             })

@@ -234,6 +234,20 @@ pub struct CountingWorld {
     pub steps: usize,
 }
 
+/// The storage tray's four walls as (half extents, centre) boxes: the colliders and what is
+/// drawn.
+fn storage_walls() -> [(Vec3, Vec3); 4] {
+    let [cx, cy] = STORAGE_CENTER;
+    let [hx, hy] = STORAGE_HALF;
+    let (t, z) = (0.01, STORAGE_WALL / 2.0);
+    [
+        (Vec3::new(hx + t, t, z), Vec3::new(cx, cy - hy - t, z)),
+        (Vec3::new(hx + t, t, z), Vec3::new(cx, cy + hy + t, z)),
+        (Vec3::new(t, hy, z), Vec3::new(cx - hx - t, cy, z)),
+        (Vec3::new(t, hy, z), Vec3::new(cx + hx + t, cy, z)),
+    ]
+}
+
 /// Whether a point is inside area C.
 pub fn in_area(p: Vec3) -> bool {
     p.x.abs() <= AREA_HALF && p.y.abs() <= AREA_HALF
@@ -264,29 +278,9 @@ impl CountingWorld {
             Vec3::new(20.0, 20.0, 0.5),
             Vec3::new(0.0, 0.0, -0.5),
         );
-        let [cx, cy] = STORAGE_CENTER;
-        let [hx, hy] = STORAGE_HALF;
-        let t = 0.01;
-        fixed(
-            &mut physics,
-            Vec3::new(hx + t, t, STORAGE_WALL / 2.0),
-            Vec3::new(cx, cy - hy - t, STORAGE_WALL / 2.0),
-        );
-        fixed(
-            &mut physics,
-            Vec3::new(hx + t, t, STORAGE_WALL / 2.0),
-            Vec3::new(cx, cy + hy + t, STORAGE_WALL / 2.0),
-        );
-        fixed(
-            &mut physics,
-            Vec3::new(t, hy, STORAGE_WALL / 2.0),
-            Vec3::new(cx - hx - t, cy, STORAGE_WALL / 2.0),
-        );
-        fixed(
-            &mut physics,
-            Vec3::new(t, hy, STORAGE_WALL / 2.0),
-            Vec3::new(cx + hx + t, cy, STORAGE_WALL / 2.0),
-        );
+        for (half, at) in storage_walls() {
+            fixed(&mut physics, half, at);
+        }
         Self {
             physics,
             objects: Vec::new(),
@@ -471,26 +465,8 @@ impl CountingWorld {
         let [hx, hy] = STORAGE_HALF;
         let tray = self.storage_color;
         let tray_color = Material::Color([tray[0], tray[1], tray[2], 1.0]);
-        let t = 0.01;
-        for (half, at) in [
-            (Vec3::new(hx, hy, 0.002), Vec3::new(cx, cy, 0.002)),
-            (
-                Vec3::new(hx + t, t, STORAGE_WALL / 2.0),
-                Vec3::new(cx, cy - hy - t, STORAGE_WALL / 2.0),
-            ),
-            (
-                Vec3::new(hx + t, t, STORAGE_WALL / 2.0),
-                Vec3::new(cx, cy + hy + t, STORAGE_WALL / 2.0),
-            ),
-            (
-                Vec3::new(t, hy, STORAGE_WALL / 2.0),
-                Vec3::new(cx - hx - t, cy, STORAGE_WALL / 2.0),
-            ),
-            (
-                Vec3::new(t, hy, STORAGE_WALL / 2.0),
-                Vec3::new(cx + hx + t, cy, STORAGE_WALL / 2.0),
-            ),
-        ] {
+        let base = (Vec3::new(hx, hy, 0.002), Vec3::new(cx, cy, 0.002));
+        for (half, at) in std::iter::once(base).chain(storage_walls()) {
             out.push(Instance {
                 mesh: unit.cube.clone(),
                 transform: Mat4::from_scale_rotation_translation(half, Quat::IDENTITY, at),
