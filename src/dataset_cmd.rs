@@ -28,6 +28,11 @@ pub enum DatasetCommand {
     Merge(MergeArgs),
     /// Write a tiny procedural counting dataset (no physics, no GPU), e.g. the test fixture.
     Fixture(FixtureArgs),
+    /// Publish a dataset (or a training run) to object storage under an immutable revision;
+    /// the manifest goes last, then the tag (default `latest`) moves.
+    Publish(crate::remote_cmd::PublishArgs),
+    /// Download URL[@REVISION] into a directory: parallel, verified, resumable.
+    Download(crate::remote_cmd::DownloadArgs),
 }
 
 #[derive(Debug, Args)]
@@ -115,6 +120,8 @@ pub fn run(cmd: DatasetCommand) -> Result<ExitCode> {
         DatasetCommand::Preview(args) => preview(&args),
         DatasetCommand::Merge(args) => merge(&args),
         DatasetCommand::Fixture(args) => fixture(&args),
+        DatasetCommand::Publish(args) => crate::remote_cmd::publish(&args),
+        DatasetCommand::Download(args) => crate::remote_cmd::download(&args),
     }
 }
 

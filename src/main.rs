@@ -3,7 +3,9 @@
 
 mod datagen_cmd;
 mod dataset_cmd;
+mod remote_cmd;
 mod train_cmd;
+mod viz_cmd;
 
 use std::process::ExitCode;
 
@@ -24,11 +26,12 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// Simulate, render and write a randomized multi-view dataset (counting or pouring).
     Datagen(datagen_cmd::DatagenArgs),
-    /// Train a TCN embedder on a dataset (learning curves, checkpoints, --resume). In progress
-    /// (issue #4): runs, records and resumes, but does not yet learn reliably.
+    /// Train a TCN embedder on a dataset (learning curves, checkpoints, --resume).
     Train(train_cmd::TrainArgs),
     /// Measure training-step throughput (compare with benchmarks/pytorch/tcn_train_bench.py).
     TrainBench(train_cmd::TrainBenchArgs),
+    /// Turn dataset episodes or MCAP episode logs into a rerun recording (.rrd or a viewer).
+    Viz(viz_cmd::VizArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +41,7 @@ fn main() -> ExitCode {
         Command::Datagen(args) => datagen_cmd::run(args),
         Command::Train(args) => train_cmd::run(&args),
         Command::TrainBench(args) => train_cmd::bench(&args),
+        Command::Viz(args) => viz_cmd::run(&args),
     };
     match result {
         Ok(code) => code,

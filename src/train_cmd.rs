@@ -7,20 +7,29 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_train::data::SamplerKind;
-use phasebench_train::model::ModelConfig;
-use phasebench_train::training::{DeviceKind, TrainConfig, TrainProgress, train};
+use phasebench_train::model::{ConvInit, ModelConfig};
+use phasebench_train::training::{DeviceKind, EpochMetrics, TrainConfig, TrainProgress, train};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Dataset directory.
+    /// Dataset directory, or URL[@REVISION] (downloaded and verified into the cache).
     #[arg(long)]
-    data: PathBuf,
+    data: String,
     /// Negative sampler: random (the paper), adjacent, semi-hard, hard, npairs.
     #[arg(long, default_value = "random")]
     sampler: SamplerKind,
     /// Network preset: paper, small, fast.
     #[arg(long, default_value = "paper")]
     model: String,
+    /// Spatial softmax temperature (overrides the preset's).
+    #[arg(long)]
+    softmax_temperature: Option<f32>,
+    /// Drop the bias of the fully connected layer (the paper's network has one).
+    #[arg(long)]
+    no_fc_bias: bool,
+    /// Convolution initialization: torch (PyTorch's default, the default) or he.
+    #[arg(long, value_parser = ["torch", "he"])]
+    conv_init: Option<String>,
     /// Epochs.
     #[arg(long, default_value_t = 10)]
     epochs: usize,
@@ -31,7 +40,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 16)]
     batch: usize,
     /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-4)]
     lr: f64,
     /// Triplet margin.
     #[arg(long, default_value_t = 0.2)]
@@ -79,8 +88,22 @@ fn model_preset(name: &str) -> Result<ModelConfig> {
 }
 
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let model = model_preset(&args.model)?;
-    let mut config = TrainConfig::new(args.data.clone(), args.sampler);
+    let mut model = model_preset(&args.model)?;
+    if let Some(t) = args.softmax_temperature {
+        anyhow::ensure!(
+            t.is_finite() && t > 0.0,
+            "--softmax-temperature must be positive, got {t}"
+        );
+        model.softmax_temperature = t;
+    }
+    model.fc_bias &= !args.no_fc_bias;
+    match args.conv_init.as_deref() {
+        Some("he") => model.conv_init = ConvInit::He,
+        Some("torch") => model.conv_init = ConvInit::Torch,
+        _ => {}
+    }
+    let data = crate::remote_cmd::resolve_data(&args.data)?;
+    let mut config = TrainConfig::new(data, args.sampler);
     config.model = model;
     config.epochs = args.epochs;
     config.steps_per_epoch = args.steps_per_epoch;
@@ -106,6 +129,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         )
         .expect("valid template"),
     );
+    eprintln!("{EPOCH_HEADER}");
     let summary = train(&config, &args.out, args.resume, args.force, |p| match p {
         TrainProgress::Step {
             epoch,
@@ -118,22 +142,9 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
                 "epoch {epoch}, loss {loss:.4}, {images_per_s:.0} images/s"
             ));
         }
-        TrainProgress::Epoch(_) => {}
+        TrainProgress::Epoch(m) => bar.suspend(|| eprintln!("{}", epoch_line(&m))),
     })?;
     bar.finish_and_clear();
-    eprintln!("epoch  train_loss  val_loss  val_violation  val_1nn_acc  images/s  epoch_s");
-    for m in &summary.metrics {
-        eprintln!(
-            "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>8.1}  {:>7.1}",
-            m.epoch,
-            m.train_loss,
-            m.val_loss,
-            m.val_violation_rate,
-            m.val_nn_accuracy,
-            m.images_per_s,
-            m.epoch_s
-        );
-    }
     eprintln!(
         "run: {} (metrics.csv, checkpoints/best, checkpoints/latest)",
         summary.run.display()
@@ -171,4 +182,21 @@ pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
 
 fn burn_device() -> phasebench_train::Device {
     phasebench_train::Device::flex()
+}
+
+const EPOCH_HEADER: &str =
+    "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_spread  images/s  epoch_s";
+
+fn epoch_line(m: &EpochMetrics) -> String {
+    format!(
+        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
+        m.epoch,
+        m.train_loss,
+        m.val_loss,
+        m.val_violation_rate,
+        m.val_nn_accuracy,
+        m.val_spread,
+        m.images_per_s,
+        m.epoch_s
+    )
 }

@@ -8,7 +8,7 @@ use serde_json::json;
 use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
-use crate::sim::counting::{CountingWorld, UnitMeshes};
+use crate::sim::counting::{AREA_HALF, CountingWorld, STORAGE_CENTER, STORAGE_HALF, UnitMeshes};
 use crate::sim::pouring::{Cup, PER_PHASE, PouringWorld};
 
 /// Phases per sequence for both tasks.
@@ -101,7 +101,13 @@ fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> Sim
         phases.push(PhaseState {
             instances: world.instances(),
             count,
-            scene: json!({"phase": phase, "objects_in_area": count, "objects": world.states()}),
+            scene: json!({
+                "phase": phase,
+                "objects_in_area": count,
+                "objects": world.states(),
+                "area": {"center": [0.0, 0.0], "half_size": [AREA_HALF, AREA_HALF]},
+                "storage": {"center": STORAGE_CENTER, "half_size": STORAGE_HALF},
+            }),
         });
         if phase + 1 < NUM_PHASES {
             let in_area = world.indices_in_area();

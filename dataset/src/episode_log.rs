@@ -85,6 +85,9 @@ pub struct EpisodeLogInput<'a> {
     pub ground_truth: Vec<GroundTruth>,
     /// Scene state, one per phase.
     pub scene: &'a [serde_json::Value],
+    /// The episode's randomization record (shapes, colours, ...), stored in the metadata so that
+    /// a log alone can be visualized.
+    pub randomization: &'a serde_json::Value,
 }
 
 fn timestamp(phase: u16) -> Timestamp {
@@ -216,6 +219,10 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
         ("num_views".to_string(), info.views.len().to_string()),
         ("dataset".to_string(), info.name.clone()),
         ("format_version".to_string(), FORMAT_VERSION.to_string()),
+        (
+            "randomization".to_string(),
+            serde_json::to_string(input.randomization).expect("JSON serializes"),
+        ),
     ]);
     writer
         .write_metadata(&mcap::records::Metadata {
@@ -354,12 +361,25 @@ pub struct EpisodeLog {
     pub ground_truth: BTreeMap<u16, u32>,
     /// Scene state per phase.
     pub scene: BTreeMap<u16, serde_json::Value>,
+    /// Camera poses per (view, phase): world translation and rotation quaternion (x, y, z, w)
+    /// of the OpenCV camera frame.
+    pub poses: BTreeMap<(u16, u16), ([f64; 3], [f64; 4])>,
+    /// Camera intrinsics per (view, phase): row-major K, width, height.
+    pub intrinsics: BTreeMap<(u16, u16), ([f64; 9], u32, u32)>,
 }
 
 impl EpisodeLog {
     /// The episode id from the metadata record.
     pub fn episode_id(&self) -> Option<u64> {
         self.metadata.get("episode_id")?.parse().ok()
+    }
+
+    /// The randomization record from the metadata (`Null` in logs written before it was added).
+    pub fn randomization(&self) -> serde_json::Value {
+        self.metadata
+            .get("randomization")
+            .and_then(|s| serde_json::from_str(s).ok())
+            .unwrap_or(serde_json::Value::Null)
     }
 }
 
@@ -405,7 +425,10 @@ pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
             }
             log.images.insert((view, phase), image.data.to_vec());
         } else if let Some(view) = parse_view(topic, "/calibration") {
-            CameraCalibration::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
+            let c = CameraCalibration::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
+            if let Ok(k) = <[f64; 9]>::try_from(c.k.as_slice()) {
+                log.intrinsics.insert((view, phase), (k, c.width, c.height));
+            }
             log.calibrations.insert((view, phase));
         } else if topic == TF_TOPIC {
             let tf = FrameTransform::decode(message.data.as_ref()).map_err(|e| decode_err(&e))?;
@@ -414,6 +437,11 @@ pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
                 .strip_prefix("camera_")
                 .and_then(|v| v.parse().ok())
             {
+                let t = tf.translation.map_or([0.0; 3], |t| [t.x, t.y, t.z]);
+                let q = tf
+                    .rotation
+                    .map_or([0.0, 0.0, 0.0, 1.0], |q| [q.x, q.y, q.z, q.w]);
+                log.poses.insert((view, phase), (t, q));
                 log.transforms.insert((view, phase));
             }
         } else if topic == GROUND_TRUTH_TOPIC {

@@ -3,7 +3,8 @@
 //! This crate owns the on-disk layout ([`layout`]), the metadata ([`info`], [`stats`],
 //! [`manifest`], the dataset card), the Parquet shard schema ([`schema`], [`shard`]), the MCAP
 //! episode logs ([`episode_log`]), a streaming [`writer`], lazy and bulk [`reader`]s, and
-//! [`validate`]. It also ships a tiny procedural [`fixture`] generator for tests.
+//! [`validate`], and [`remote`]: publishing and downloading datasets (and training runs) to and
+//! from object storage, manifest-driven and checksummed. It also ships a tiny procedural [`fixture`] generator for tests.
 //!
 //! It does not simulate, render or train: it never depends on rapier, wgpu or burn (CI checks
 //! this with `cargo tree`), so anything that only reads or writes data stays light.
@@ -30,6 +31,7 @@ pub mod manifest;
 pub mod merge;
 pub mod preview;
 pub mod reader;
+pub mod remote;
 pub mod schema;
 pub mod shard;
 pub mod stats;

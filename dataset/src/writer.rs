@@ -409,6 +409,7 @@ impl DatasetWriter {
                     .map(|(&phase, &count)| GroundTruth { phase, count })
                     .collect(),
                 scene: &episode.scene,
+                randomization: &episode.randomization,
             },
         )?;
         fsutil::rename(&partial, &log_path)?;

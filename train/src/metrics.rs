@@ -67,6 +67,30 @@ pub fn nn_phase_accuracy(embeddings: &[f32], dim: usize, keys: &[FrameKey]) -> f
     }
 }
 
+/// Mean squared distance of `[N, dim]` embeddings to their centroid (0: all alike).
+pub fn spread(embeddings: &[f32], dim: usize) -> f64 {
+    let n = embeddings.len() / dim.max(1);
+    if n == 0 {
+        return 0.0;
+    }
+    let mut mean = vec![0f64; dim];
+    for row in embeddings.chunks_exact(dim) {
+        for (m, v) in mean.iter_mut().zip(row) {
+            *m += f64::from(*v) / n as f64;
+        }
+    }
+    embeddings
+        .chunks_exact(dim)
+        .map(|row| {
+            row.iter()
+                .zip(&mean)
+                .map(|(v, m)| (f64::from(*v) - m).powi(2))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -84,6 +108,13 @@ mod tests {
         assert_eq!(nn_phase_accuracy(&good, 1, &keys), 1.0);
         let swapped = [0.0, 1.0, 1.1, 0.1];
         assert_eq!(nn_phase_accuracy(&swapped, 1, &keys), 0.0);
+    }
+
+    #[test]
+    fn spread_is_zero_for_a_collapse() {
+        assert_eq!(spread(&[0.6, 0.8, 0.6, 0.8], 2), 0.0);
+        // (1, 0) and (-1, 0): centroid 0, each at squared distance 1.
+        assert!((spread(&[1.0, 0.0, -1.0, 0.0], 2) - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //! spatial softmax turning each channel into its expected (x, y) feature point, a 32-wide fully
 //! connected layer, and an L2-normalized 32-d output.
 
-use burn::module::Module;
+use burn::module::{Module, Param};
+use burn::nn::Initializer;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
@@ -41,6 +42,24 @@ pub struct ModelConfig {
     /// alike. Fixed here (Levine et al. learn it); a learned temperature made no difference to the
     /// collapse described in the session notes of issue #4.
     pub softmax_temperature: f32,
+    /// Whether the fully connected layer has a bias.
+    pub fc_bias: bool,
+    /// How convolution weights are initialized (the paper does not say).
+    pub conv_init: ConvInit,
+}
+
+/// Initialization of the convolution weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConvInit {
+    /// He et al. (2015) for ReLU: normal with std sqrt(2 / fan_in), zero biases. Activations keep
+    /// their scale through the six layers, so the spatial softmax starts from distinct feature
+    /// points; on counting data this start collapsed faster (see issue #4's note).
+    He,
+    /// PyTorch's and burn's default (Kaiming uniform with a = sqrt(5), i.e. std sqrt(1/(3 fan_in)),
+    /// biases alike), the default: the same start as the PyTorch reference. Activations shrink
+    /// ~3x per layer, so the untrained network embeds every image almost alike (spread ~1e-4).
+    Torch,
 }
 
 impl ModelConfig {
@@ -63,7 +82,9 @@ impl ModelConfig {
                 layer(128, 3, false),
             ],
             embedding: 32,
-            softmax_temperature: 30.0,
+            softmax_temperature: 1.0,
+            fc_bias: true,
+            conv_init: ConvInit::Torch,
         }
     }
 
@@ -128,19 +149,28 @@ impl ModelConfig {
         let mut convs = Vec::new();
         let mut c_in = 3;
         for layer in &self.convs {
-            convs.push(
+            let mut config =
                 Conv2dConfig::new([c_in, layer.channels], [layer.kernel, layer.kernel])
                     .with_stride([layer.stride, layer.stride])
-                    .with_padding(PaddingConfig2d::Same)
-                    .init(device),
-            );
+                    .with_padding(PaddingConfig2d::Same);
+            if self.conv_init == ConvInit::He {
+                config = config.with_initializer(Initializer::KaimingNormal {
+                    gain: std::f64::consts::SQRT_2,
+                    fan_out_only: false,
+                });
+            }
+            let mut conv = config.init(device);
+            if self.conv_init == ConvInit::He {
+                conv.bias = Some(Param::from_tensor(Tensor::zeros([layer.channels], device)));
+            }
+            convs.push(conv);
             c_in = layer.channels;
         }
         Tcn {
             convs,
             pool: MaxPool2dConfig::new([2, 2]).init(),
             fc: LinearConfig::new(2 * c_in, self.embedding)
-                .with_bias(false)
+                .with_bias(self.fc_bias)
                 .init(device),
             temperature: self.softmax_temperature,
             pool_after: self.convs.iter().map(|l| l.pool).collect(),
@@ -263,5 +293,194 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{norms:?}");
+    }
+}
+
+#[cfg(test)]
+mod gradcheck {
+    use super::*;
+
+    fn lcg(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+            })
+            .collect()
+    }
+
+    /// Compares d(sum(f(x) * r))/dx from autodiff with central differences at a few inputs.
+    fn check(name: &str, shape: [usize; 4], f: impl Fn(Tensor<4>) -> Tensor<2>) {
+        let ad = Device::flex().autodiff();
+        let n: usize = shape.iter().product();
+        let xv = lcg(n, 1);
+        let x = Tensor::<4>::from_data(TensorData::new(xv.clone(), shape), &ad).require_grad();
+        let out = f(x.clone());
+        let [b, d] = out.dims();
+        let r = Tensor::<2>::from_data(TensorData::new(lcg(b * d, 2), [b, d]), &ad);
+        let loss = (out * r.clone()).sum();
+        let grads = loss.backward();
+        let g = x
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let eval = |v: Vec<f32>| -> f64 {
+            let x = Tensor::<4>::from_data(TensorData::new(v, shape), &ad);
+            f64::from((f(x) * r.clone()).sum().into_scalar::<f32>())
+        };
+        let eps = 1e-2f32;
+        let mut worst = 0.0f64;
+        for i in (0..n).step_by((n / 23).max(1)) {
+            let (mut p, mut m) = (xv.clone(), xv.clone());
+            p[i] += eps;
+            m[i] -= eps;
+            let fd = (eval(p) - eval(m)) / (2.0 * f64::from(eps));
+            let err = (fd - f64::from(g[i])).abs() / (fd.abs() + f64::from(g[i]).abs() + 1e-3);
+            worst = worst.max(err);
+        }
+        assert!(worst < 0.05, "{name}: worst relative error {worst}");
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let ad = Device::flex().autodiff();
+        let conv10 = Conv2dConfig::new([2, 3], [10, 10])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&ad);
+        check("conv10", [1, 2, 12, 12], |x| {
+            let y = conv10.forward(x);
+            let [b, c, h, w] = y.dims();
+            y.reshape([b, c * h * w])
+        });
+        let conv3 = Conv2dConfig::new([2, 3], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&ad);
+        check("conv3", [1, 2, 8, 8], |x| {
+            let y = conv3.forward(x);
+            let [b, c, h, w] = y.dims();
+            y.reshape([b, c * h * w])
+        });
+        let pool = MaxPool2dConfig::new([2, 2]).init();
+        check("maxpool", [1, 2, 8, 8], |x| {
+            let y = pool.forward(x);
+            let [b, c, h, w] = y.dims();
+            y.reshape([b, c * h * w])
+        });
+        check("spatial_softmax", [2, 3, 5, 5], |x| {
+            spatial_softmax(x.mul_scalar(3.0))
+        });
+        check("l2", [2, 1, 2, 4], |x| l2_normalize(x.reshape([2, 8])));
+        let model = ModelConfig::small().init(&ad);
+        check("tcn", [2, 3, 16, 16], |x| model.forward(x));
+    }
+}
+
+#[cfg(test)]
+mod wgradcheck {
+    use super::*;
+    use burn::module::Param;
+
+    fn lcg(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+            })
+            .collect()
+    }
+
+    fn check_conv(k: usize, cin: usize, cout: usize, hw: usize, batch: usize) {
+        let ad = Device::flex().autodiff();
+        let mut conv = Conv2dConfig::new([cin, cout], [k, k])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&ad);
+        let wshape = [cout, cin, k, k];
+        let wn: usize = wshape.iter().product();
+        let wv = lcg(wn, 5);
+        let shape = [batch, cin, hw, hw];
+        let x = Tensor::<4>::from_data(TensorData::new(lcg(shape.iter().product(), 1), shape), &ad);
+        let r = Tensor::<4>::from_data(
+            TensorData::new(lcg(batch * cout * hw * hw, 2), [batch, cout, hw, hw]),
+            &ad,
+        );
+        let set = |conv: &mut Conv2d, v: Vec<f32>| {
+            conv.weight = Param::from_tensor(
+                Tensor::<4>::from_data(TensorData::new(v, wshape), &ad).require_grad(),
+            );
+        };
+        set(&mut conv, wv.clone());
+        let loss = (conv.forward(x.clone()) * r.clone()).sum();
+        let grads = loss.backward();
+        let g = conv
+            .weight
+            .val()
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let bias_g = conv
+            .bias
+            .as_ref()
+            .unwrap()
+            .val()
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let r_sum: Vec<f32> = {
+            let rv = r.clone().into_data().try_to_vec::<f32>().unwrap();
+            (0..cout)
+                .map(|c| {
+                    (0..batch)
+                        .map(|b| {
+                            rv[(b * cout + c) * hw * hw..(b * cout + c + 1) * hw * hw]
+                                .iter()
+                                .sum::<f32>()
+                        })
+                        .sum()
+                })
+                .collect()
+        };
+        for (g, e) in bias_g.iter().zip(&r_sum) {
+            assert!(
+                (g - e).abs() < 1e-3 * (1.0 + e.abs()),
+                "bias {bias_g:?} vs {r_sum:?}"
+            );
+        }
+        let mut worst = 0.0f64;
+        for i in (0..wn).step_by((wn / 17).max(1)) {
+            let eval = |v: Vec<f32>| {
+                let mut c2 = conv.clone();
+                set(&mut c2, v);
+                f64::from(
+                    (c2.forward(x.clone()) * r.clone())
+                        .sum()
+                        .into_scalar::<f32>(),
+                )
+            };
+            let (mut p, mut m) = (wv.clone(), wv.clone());
+            p[i] += 1e-2;
+            m[i] -= 1e-2;
+            let fd = (eval(p) - eval(m)) / 2e-2;
+            let err = (fd - f64::from(g[i])).abs() / (fd.abs() + f64::from(g[i]).abs() + 1e-3);
+            worst = worst.max(err);
+        }
+        assert!(worst < 0.05, "conv k{k}: worst {worst}");
+    }
+
+    #[test]
+    fn conv_weight_gradients() {
+        check_conv(3, 4, 5, 8, 3);
+        check_conv(10, 3, 4, 12, 2);
     }
 }

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{PhaseIndex, SamplerKind, Triplet, mine};
 use crate::loss::{npairs_loss, triplet_loss};
-use crate::metrics::{nn_phase_accuracy, triplet_stats};
+use crate::metrics::{nn_phase_accuracy, spread, triplet_stats};
 use crate::model::{ModelConfig, Tcn};
 
 /// Compute device.
@@ -125,7 +125,7 @@ impl TrainConfig {
             model: ModelConfig::paper(),
             sampler,
             margin: 0.2,
-            lr: 1e-3,
+            lr: 1e-4,
             adam_epsilon: 1e-8,
             batch: 16,
             epochs: 10,
@@ -195,25 +195,28 @@ pub struct EpochMetrics {
     pub val_violation_rate: f64,
     /// Cross-episode 1-NN phase accuracy on the validation split.
     pub val_nn_accuracy: f64,
+    /// Mean squared distance of the validation embeddings to their centroid: 1 for unit
+    /// vectors spread evenly, 0 when every image embeds alike (collapse).
+    pub val_spread: f64,
     /// Training images per second this epoch.
     pub images_per_s: f64,
     /// Wall-clock seconds of this epoch (training + validation).
     pub epoch_s: f64,
 }
 
-const METRICS_HEADER: &str =
-    "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,images_per_s,epoch_s";
+const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_spread,images_per_s,epoch_s";
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3}",
+            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3}",
             self.epoch,
             self.steps,
             self.train_loss,
             self.val_loss,
             self.val_violation_rate,
             self.val_nn_accuracy,
+            self.val_spread,
             self.images_per_s,
             self.epoch_s
         )
@@ -228,8 +231,9 @@ impl EpochMetrics {
             val_loss: f.get(3)?.parse().ok()?,
             val_violation_rate: f.get(4)?.parse().ok()?,
             val_nn_accuracy: f.get(5)?.parse().ok()?,
-            images_per_s: f.get(6)?.parse().ok()?,
-            epoch_s: f.get(7)?.parse().ok()?,
+            val_spread: f.get(6)?.parse().ok()?,
+            images_per_s: f.get(7)?.parse().ok()?,
+            epoch_s: f.get(8)?.parse().ok()?,
         })
     }
 }
@@ -411,7 +415,7 @@ pub struct TrainSummary {
 }
 
 /// Progress events.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum TrainProgress {
     /// A step finished.
     Step {
@@ -424,8 +428,8 @@ pub enum TrainProgress {
         /// Images per second so far this epoch.
         images_per_s: f64,
     },
-    /// An epoch finished.
-    Epoch(usize),
+    /// An epoch finished (epoch 0: the untrained baseline was evaluated).
+    Epoch(EpochMetrics),
 }
 
 fn save_checkpoint(
@@ -601,11 +605,12 @@ pub fn train(
             loss,
             violation,
             nn_phase_accuracy(&embeddings, dim, &val_split.keys),
+            spread(&embeddings, dim),
         )
     };
     if metrics.is_empty() {
         // Epoch 0: the untrained network, the baseline of every learning curve.
-        let (val_loss, val_violation_rate, val_nn_accuracy) = evaluate(&model.valid());
+        let (val_loss, val_violation_rate, val_nn_accuracy, val_spread) = evaluate(&model.valid());
         let m = EpochMetrics {
             epoch: 0,
             steps: 0,
@@ -613,12 +618,14 @@ pub fn train(
             val_loss,
             val_violation_rate,
             val_nn_accuracy,
+            val_spread,
             images_per_s: 0.0,
             epoch_s: 0.0,
         };
         csv.push_str(&m.csv());
         csv.push('\n');
         std::fs::write(&metrics_path, &csv).map_err(|e| ckpt_err(&metrics_path, e))?;
+        progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
     }
     let mut best_accuracy = metrics
@@ -668,7 +675,7 @@ pub fn train(
             });
         }
         let train_time = started.elapsed().as_secs_f64();
-        let (val_loss, val_violation_rate, val_nn_accuracy) = evaluate(&model.valid());
+        let (val_loss, val_violation_rate, val_nn_accuracy, val_spread) = evaluate(&model.valid());
         let m = EpochMetrics {
             epoch,
             steps,
@@ -676,6 +683,7 @@ pub fn train(
             val_loss,
             val_violation_rate,
             val_nn_accuracy,
+            val_spread,
             images_per_s: images as f64 / train_time.max(1e-9),
             epoch_s: started.elapsed().as_secs_f64(),
         };
@@ -692,8 +700,8 @@ pub fn train(
         csv.push_str(&m.csv());
         csv.push('\n');
         std::fs::write(&metrics_path, &csv).map_err(|e| ckpt_err(&metrics_path, e))?;
+        progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
-        progress(TrainProgress::Epoch(epoch));
     }
     Ok(TrainSummary {
         metrics,

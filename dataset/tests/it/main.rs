@@ -1,5 +1,6 @@
 //! Integration tests of the dataset crate: write, read back, validate.
 
+mod remote;
 mod roundtrip;
 mod writer;
 

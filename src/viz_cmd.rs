@@ -1,0 +1,91 @@
+//! `phasebench viz`: episodes as a rerun recording.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use phasebench_viz::{EpisodeView, Recorder, Sink};
+
+#[derive(Debug, Args)]
+pub struct VizArgs {
+    /// Dataset directories (with --episode) or MCAP episode logs (`episodes/<split>/episode-N.mcap`).
+    /// Several open side by side.
+    #[arg(required = true)]
+    sources: Vec<PathBuf>,
+    /// Episode ids to show from each dataset source (repeatable; default: the first episode).
+    #[arg(long)]
+    episode: Vec<u64>,
+    /// Write the recording to this `.rrd` file.
+    #[arg(long, required_unless_present = "connect", conflicts_with = "connect")]
+    out: Option<PathBuf>,
+    /// Stream to a running viewer instead, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long)]
+    connect: Option<String>,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: &VizArgs) -> Result<ExitCode> {
+    let sink = match (&args.out, &args.connect) {
+        (Some(path), _) => {
+            if path.exists() && !args.force {
+                anyhow::bail!(
+                    "{}: already exists; pass --force to replace it",
+                    path.display()
+                );
+            }
+            Sink::File(path.clone())
+        }
+        (None, Some(url)) => Sink::Viewer(url.clone()),
+        (None, None) => unreachable!("clap requires --out or --connect"),
+    };
+    let mut views = Vec::new();
+    for source in &args.sources {
+        if source.is_dir() {
+            let ids = if args.episode.is_empty() {
+                let ds = phasebench_dataset::Dataset::open(source)?;
+                let first = ds
+                    .info()
+                    .splits
+                    .keys()
+                    .find_map(|s| {
+                        ds.episodes(s)
+                            .ok()?
+                            .next()?
+                            .ok()?
+                            .first()
+                            .map(|r| r.episode_id)
+                    })
+                    .with_context(|| {
+                        format!("{}: the dataset has no episodes", source.display())
+                    })?;
+                vec![first]
+            } else {
+                args.episode.clone()
+            };
+            for id in ids {
+                views.push(EpisodeView::from_dataset(source, id)?);
+            }
+        } else {
+            views.push(EpisodeView::from_mcap(source)?);
+        }
+    }
+    let recorder = Recorder::new("phasebench", &sink)?;
+    for view in &views {
+        recorder.log_episode(view)?;
+    }
+    recorder.finish()?;
+    let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+    match &sink {
+        Sink::File(path) => println!(
+            "wrote {} ({}): open it with `rerun {}`",
+            path.display(),
+            names.join(", "),
+            path.display()
+        ),
+        Sink::Viewer(url) => println!("streamed {} to {url}", names.join(", ")),
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,764 @@
+//! Visualization in rerun: dataset episodes, MCAP episode logs and (later) closed-loop rollouts
+//! become rerun recordings (`.rrd` files, or a stream to a running viewer).
+//!
+//! Everything is logged through one [`Recorder`]: an episode is first turned into a
+//! format-neutral [`EpisodeView`] (from a dataset with [`EpisodeView::from_dataset`], from an
+//! MCAP log with [`EpisodeView::from_mcap`]) and then logged by [`Recorder::log_episode`] on the
+//! `phase` timeline. Rollouts log with the same camera and scene helpers on the `robot_step`
+//! timeline ([`Recorder::log_rollout_step`]). Several episodes go side by side under
+//! `episodes/<name>/`.
+//!
+//! Entities of an episode (under `episodes/<name>/`):
+//! - `world`: z-up world; `world/cameras/view_<v>`: the camera's pose (Transform3D), its pinhole
+//!   (OpenCV axes: the 3D view shows the frustum) and its image;
+//! - `world/objects/{boxes,cylinders,spheres,capsules,hulls}`, `world/area`, `world/storage`
+//!   (counting); `world/cup`, `world/particles` (pouring);
+//! - `ground_truth/count`: a scalar per phase.
+//!
+//! It reads data through `phasebench-dataset`; it does not simulate, train or evaluate.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use phasebench_dataset::episode_log::{self, EpisodeLog};
+use phasebench_dataset::{Dataset, DatasetError, layout};
+use rerun::RecordingStream;
+use serde_json::Value;
+
+/// Errors of this crate, naming the file or episode at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum VizError {
+    /// Reading the dataset or the log failed.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The episode is not in the dataset.
+    #[error("{}: no episode {episode} in any split", dataset.display())]
+    NoSuchEpisode {
+        /// The dataset.
+        dataset: PathBuf,
+        /// The episode id asked for.
+        episode: u64,
+    },
+    /// rerun refused to open the sink or log.
+    #[error("{target}: rerun: {message}")]
+    Rerun {
+        /// The `.rrd` path or viewer URL.
+        target: String,
+        /// What rerun said.
+        message: String,
+    },
+}
+
+/// Result alias.
+pub type Result<T, E = VizError> = std::result::Result<T, E>;
+
+/// One camera picture with its pose and intrinsics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraShot {
+    /// View index.
+    pub view: u16,
+    /// PNG bytes.
+    pub png: Vec<u8>,
+    /// Camera position in the world.
+    pub translation: [f32; 3],
+    /// World-from-camera rotation, row-major, OpenCV camera axes (x right, y down, z forward).
+    pub rotation: [[f32; 3]; 3],
+    /// Row-major pinhole matrix K.
+    pub k: [f32; 9],
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+}
+
+/// One phase of an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseView {
+    /// Phase index.
+    pub phase: u16,
+    /// Ground-truth count (objects in the area, particles in the cup).
+    pub count: Option<u32>,
+    /// The simulator's scene state (`/scene` of the log), if known.
+    pub scene: Option<Value>,
+    /// The pictures of this phase, by view.
+    pub shots: Vec<CameraShot>,
+}
+
+/// An episode, ready to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeView {
+    /// Name under `episodes/`.
+    pub name: String,
+    /// `counting` or `pouring`.
+    pub task: String,
+    /// Randomization record (object shapes, cup, colours), `Null` if unknown.
+    pub randomization: Value,
+    /// Phases in order.
+    pub phases: Vec<PhaseView>,
+}
+
+fn quaternion_to_rows(q: [f64; 4]) -> [[f32; 3]; 3] {
+    let [x, y, z, w] = q;
+    let n = (x * x + y * y + z * z + w * w).sqrt().max(1e-12);
+    let (x, y, z, w) = (x / n, y / n, z / n, w / n);
+    #[allow(clippy::cast_possible_truncation)] // poses are stored as f32 everywhere else
+    let f = |v: f64| v as f32;
+    [
+        [
+            f(1.0 - 2.0 * (y * y + z * z)),
+            f(2.0 * (x * y - z * w)),
+            f(2.0 * (x * z + y * w)),
+        ],
+        [
+            f(2.0 * (x * y + z * w)),
+            f(1.0 - 2.0 * (x * x + z * z)),
+            f(2.0 * (y * z - x * w)),
+        ],
+        [
+            f(2.0 * (x * z - y * w)),
+            f(2.0 * (y * z + x * w)),
+            f(1.0 - 2.0 * (x * x + y * y)),
+        ],
+    ]
+}
+
+impl EpisodeView {
+    /// Episode `episode` of the dataset at `root` (any split): images and cameras from the
+    /// Parquet shards, scene states from its MCAP log.
+    pub fn from_dataset(root: &Path, episode: u64) -> Result<Self> {
+        let ds = Dataset::open(root)?;
+        for split in ds.info().splits.keys() {
+            for rows in ds.episodes(split)? {
+                let rows = rows?;
+                if rows.first().is_none_or(|r| r.episode_id != episode) {
+                    continue;
+                }
+                let log_path = root.join(layout::episode_path(split, episode));
+                let log = episode_log::read_episode_log(&log_path)?;
+                let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
+                for r in &rows {
+                    let m = &r.camera.world_from_camera;
+                    let k = r.camera.intrinsics;
+                    let phase = phases.entry(r.phase).or_insert_with(|| PhaseView {
+                        phase: r.phase,
+                        count: Some(r.count),
+                        scene: log.scene.get(&r.phase).cloned(),
+                        shots: Vec::new(),
+                    });
+                    phase.shots.push(CameraShot {
+                        view: r.view,
+                        png: r.png.clone(),
+                        translation: [m[3], m[7], m[11]],
+                        rotation: [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]],
+                        k,
+                        width: r.width,
+                        height: r.height,
+                    });
+                }
+                let randomization = rows
+                    .first()
+                    .and_then(|r| serde_json::from_str(&r.randomization).ok())
+                    .unwrap_or(Value::Null);
+                return Ok(Self {
+                    name: format!("episode_{episode:06}"),
+                    task: ds.info().task.as_str().to_string(),
+                    randomization,
+                    phases: phases.into_values().collect(),
+                });
+            }
+        }
+        Err(VizError::NoSuchEpisode {
+            dataset: root.to_path_buf(),
+            episode,
+        })
+    }
+
+    /// An MCAP episode log on its own: images, calibrations and poses, ground truth and scene.
+    pub fn from_mcap(path: &Path) -> Result<Self> {
+        let log = episode_log::read_episode_log(path)?;
+        Ok(Self::from_log(&log, path))
+    }
+
+    fn from_log(log: &EpisodeLog, path: &Path) -> Self {
+        let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
+        for (&(view, phase), png) in &log.images {
+            let entry = phases.entry(phase).or_insert_with(|| PhaseView {
+                phase,
+                count: log.ground_truth.get(&phase).copied(),
+                scene: log.scene.get(&phase).cloned(),
+                shots: Vec::new(),
+            });
+            let (t, q) = log
+                .poses
+                .get(&(view, phase))
+                .copied()
+                .unwrap_or(([0.0; 3], [0.0, 0.0, 0.0, 1.0]));
+            let (k, width, height) = log.intrinsics.get(&(view, phase)).copied().unwrap_or((
+                [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                1,
+                1,
+            ));
+            #[allow(clippy::cast_possible_truncation)]
+            entry.shots.push(CameraShot {
+                view,
+                png: png.clone(),
+                translation: t.map(|v| v as f32),
+                rotation: quaternion_to_rows(q),
+                k: k.map(|v| v as f32),
+                width,
+                height,
+            });
+        }
+        let name = log.episode_id().map_or_else(
+            || {
+                path.file_stem().map_or_else(
+                    || "episode".into(),
+                    |s| s.to_string_lossy().replace('.', "_"),
+                )
+            },
+            |id| format!("episode_{id:06}"),
+        );
+        Self {
+            name,
+            task: log.metadata.get("task").cloned().unwrap_or_default(),
+            randomization: log.randomization(),
+            phases: phases.into_values().collect(),
+        }
+    }
+}
+
+/// One step of a closed-loop rollout (logged by the evaluation crate).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutStep {
+    /// Step index (the `robot_step` timeline).
+    pub step: i64,
+    /// Robot base position in the world.
+    pub robot_position: [f32; 3],
+    /// The action taken ("next", "previous", "stay", or a planner command).
+    pub action: String,
+    /// Index of the nearest neighbour in the reference sequence.
+    pub nn_index: usize,
+    /// Distance (in phases) still to go to the goal.
+    pub distance_to_goal: f32,
+    /// The robot camera's picture, if any.
+    pub shot: Option<CameraShot>,
+    /// The scene state after the step, if known.
+    pub scene: Option<Value>,
+}
+
+/// Where a recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Sink {
+    /// An `.rrd` file (written to a temporary name, renamed when finished).
+    File(PathBuf),
+    /// A running viewer's gRPC URL, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Viewer(String),
+}
+
+/// A rerun recording being written.
+pub struct Recorder {
+    rec: RecordingStream,
+    target: String,
+    file: Option<(PathBuf, PathBuf)>,
+}
+
+const TIMELINE_PHASE: &str = "phase";
+const TIMELINE_STEP: &str = "robot_step";
+
+impl Recorder {
+    /// Opens a recording named `application` going to `sink`.
+    pub fn new(application: &'static str, sink: &Sink) -> Result<Self> {
+        let builder = rerun::RecordingStreamBuilder::new(application);
+        let (rec, target, file) = match sink {
+            Sink::File(path) => {
+                let partial = phasebench_dataset::fsutil::partial_path(path);
+                let rec = builder.save(&partial).map_err(|e| VizError::Rerun {
+                    target: path.display().to_string(),
+                    message: e.to_string(),
+                })?;
+                (
+                    rec,
+                    path.display().to_string(),
+                    Some((partial, path.clone())),
+                )
+            }
+            Sink::Viewer(url) => {
+                let rec = builder
+                    .connect_grpc_opts(url.clone())
+                    .map_err(|e| VizError::Rerun {
+                        target: url.clone(),
+                        message: e.to_string(),
+                    })?;
+                (rec, url.clone(), None)
+            }
+        };
+        let r = Self { rec, target, file };
+        r.log_static("episodes", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        Ok(r)
+    }
+
+    fn err(&self, e: impl std::fmt::Display) -> VizError {
+        VizError::Rerun {
+            target: self.target.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    fn log(&self, path: &str, what: &impl rerun::AsComponents) -> Result<()> {
+        self.rec.log(path, what).map_err(|e| self.err(e))
+    }
+
+    fn log_static(&self, path: &str, what: &impl rerun::AsComponents) -> Result<()> {
+        self.rec.log_static(path, what).map_err(|e| self.err(e))
+    }
+
+    /// Logs a whole episode under `episodes/<name>/`, one `phase` tick per phase.
+    pub fn log_episode(&self, episode: &EpisodeView) -> Result<()> {
+        let root = format!("episodes/{}", episode.name);
+        self.log_static(
+            &format!("{root}/world"),
+            &rerun::ViewCoordinates::RIGHT_HAND_Z_UP(),
+        )?;
+        for phase in &episode.phases {
+            self.rec
+                .set_time_sequence(TIMELINE_PHASE, i64::from(phase.phase));
+            for shot in &phase.shots {
+                self.log_camera(&format!("{root}/world/cameras/view_{}", shot.view), shot)?;
+            }
+            if let Some(count) = phase.count {
+                self.log(
+                    &format!("{root}/ground_truth/count"),
+                    &rerun::Scalars::single(f64::from(count)),
+                )?;
+            }
+            if let Some(scene) = &phase.scene {
+                self.log_scene(
+                    &format!("{root}/world"),
+                    &episode.task,
+                    &episode.randomization,
+                    scene,
+                )?;
+            }
+        }
+        self.rec.reset_time();
+        Ok(())
+    }
+
+    /// Logs one rollout step under `rollouts/<name>/` on the `robot_step` timeline: the robot,
+    /// its path so far, its camera, the scene and the policy's scalars.
+    pub fn log_rollout_step(
+        &self,
+        name: &str,
+        task: &str,
+        randomization: &Value,
+        step: &RolloutStep,
+        path_so_far: &[[f32; 3]],
+    ) -> Result<()> {
+        let root = format!("rollouts/{name}");
+        self.rec.set_time_sequence(TIMELINE_STEP, step.step);
+        self.log(
+            &format!("{root}/world/robot"),
+            &rerun::Points3D::new([step.robot_position])
+                .with_radii([0.15])
+                .with_labels([step.action.clone()]),
+        )?;
+        if path_so_far.len() >= 2 {
+            self.log(
+                &format!("{root}/world/robot_path"),
+                &rerun::LineStrips3D::new([path_so_far.to_vec()]),
+            )?;
+        }
+        if let Some(shot) = &step.shot {
+            self.log_camera(&format!("{root}/world/cameras/robot"), shot)?;
+        }
+        if let Some(scene) = &step.scene {
+            self.log_scene(&format!("{root}/world"), task, randomization, scene)?;
+        }
+        #[allow(clippy::cast_precision_loss)]
+        self.log(
+            &format!("{root}/policy/nn_index"),
+            &rerun::Scalars::single(step.nn_index as f64),
+        )?;
+        self.log(
+            &format!("{root}/policy/distance_to_goal"),
+            &rerun::Scalars::single(f64::from(step.distance_to_goal)),
+        )?;
+        self.log(
+            &format!("{root}/policy/action"),
+            &rerun::TextLog::new(step.action.clone()),
+        )?;
+        Ok(())
+    }
+
+    fn log_camera(&self, path: &str, shot: &CameraShot) -> Result<()> {
+        let r = shot.rotation;
+        // rerun's Mat3x3 is column-major.
+        let cols = [
+            r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1], r[0][2], r[1][2], r[2][2],
+        ];
+        self.log(
+            path,
+            &rerun::Transform3D::from_translation_mat3x3(
+                shot.translation,
+                rerun::datatypes::Mat3x3(cols),
+            ),
+        )?;
+        #[allow(clippy::cast_precision_loss)]
+        let resolution = [shot.width as f32, shot.height as f32];
+        self.log(
+            path,
+            &rerun::Pinhole::from_focal_length_and_resolution([shot.k[0], shot.k[4]], resolution)
+                .with_principal_point([shot.k[2], shot.k[5]])
+                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+                .with_image_plane_distance(0.3),
+        )?;
+        self.log(
+            path,
+            &rerun::EncodedImage::from_file_contents(shot.png.clone())
+                .with_media_type(rerun::MediaType::PNG),
+        )
+    }
+
+    fn log_scene(
+        &self,
+        world: &str,
+        task: &str,
+        randomization: &Value,
+        scene: &Value,
+    ) -> Result<()> {
+        match task {
+            "counting" => self.log_counting(world, randomization, scene),
+            "pouring" => self.log_pouring(world, randomization, scene),
+            _ => Ok(()),
+        }
+    }
+
+    fn log_counting(&self, world: &str, randomization: &Value, scene: &Value) -> Result<()> {
+        let rect = |v: &Value| -> Option<([f32; 2], [f32; 2])> {
+            let c = f32s(v.get("center")?)?;
+            let h = f32s(v.get("half_size")?)?;
+            Some(([*c.first()?, *c.get(1)?], [*h.first()?, *h.get(1)?]))
+        };
+        if let Some((c, h)) = scene.get("area").and_then(rect) {
+            let corners = [
+                (-1.0, -1.0),
+                (1.0, -1.0),
+                (1.0, 1.0),
+                (-1.0, 1.0),
+                (-1.0, -1.0),
+            ]
+            .map(|(sx, sy)| [c[0] + sx * h[0], c[1] + sy * h[1], 0.002]);
+            self.log(
+                &format!("{world}/area"),
+                &rerun::LineStrips3D::new([corners.to_vec()])
+                    .with_colors([rerun::Color::from_rgb(255, 200, 0)])
+                    .with_labels(["area C"]),
+            )?;
+        }
+        if let Some((c, h)) = scene.get("storage").and_then(rect) {
+            self.log(
+                &format!("{world}/storage"),
+                &rerun::Boxes3D::from_centers_and_half_sizes(
+                    [[c[0], c[1], 0.05]],
+                    [[h[0], h[1], 0.05]],
+                )
+                .with_labels(["storage"]),
+            )?;
+        }
+        // Shapes and colours from the randomization record, poses from the scene state.
+        let infos: BTreeMap<u64, &Value> = randomization
+            .get("objects")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|o| Some((o.get("id")?.as_u64()?, o)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut boxes = Shapes::default();
+        let mut cylinders = Shapes::default();
+        let mut spheres = Shapes::default();
+        let mut capsules = Shapes::default();
+        let mut hulls: Vec<[f32; 3]> = Vec::new();
+        let mut hull_colors = Vec::new();
+        for state in scene
+            .get("objects")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
+            let (Some(id), Some(p), Some(q)) = (
+                state.get("id").and_then(Value::as_u64),
+                state.get("position").and_then(f32s),
+                state.get("rotation").and_then(f32s),
+            ) else {
+                continue;
+            };
+            let (Some(p), Some(q)) = (to3(&p), to4(&q)) else {
+                continue;
+            };
+            let info = infos.get(&id);
+            let color = info.and_then(|i| i.get("color")).and_then(f32s).map_or(
+                rerun::Color::from_rgb(200, 200, 200),
+                |c| {
+                    let u = |v: Option<&f32>| {
+                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                        let b = (v.copied().unwrap_or(1.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+                        b
+                    };
+                    rerun::Color::from_unmultiplied_rgba(
+                        u(c.first()),
+                        u(c.get(1)),
+                        u(c.get(2)),
+                        u(c.get(3)),
+                    )
+                },
+            );
+            let shape = info.and_then(|i| i.get("shape"));
+            let kind = shape.and_then(|s| s.get("kind")).and_then(Value::as_str);
+            let num = |k: &str| {
+                #[allow(clippy::cast_possible_truncation)]
+                let v = shape
+                    .and_then(|s| s.get(k))
+                    .and_then(Value::as_f64)
+                    .map(|v| v as f32);
+                v
+            };
+            match kind {
+                Some("box") => {
+                    let half = shape
+                        .and_then(|s| s.get("half"))
+                        .and_then(f32s)
+                        .and_then(|h| to3(&h));
+                    boxes.push(p, q, color, half.unwrap_or([0.05; 3]), 0.0);
+                }
+                Some("cylinder") => {
+                    let (r, hh) = (
+                        num("radius").unwrap_or(0.05),
+                        num("half_height").unwrap_or(0.05),
+                    );
+                    cylinders.push(p, q, color, [r, r, hh], 2.0 * hh);
+                }
+                Some("sphere") => {
+                    let r = num("radius").unwrap_or(0.05);
+                    spheres.push(p, q, color, [r, r, r], 0.0);
+                }
+                Some("capsule") => {
+                    let (r, hh) = (
+                        num("radius").unwrap_or(0.05),
+                        num("half_height").unwrap_or(0.05),
+                    );
+                    // rerun capsules run from the origin along +z: start at the lower cap centre.
+                    let down = rotate(q, [0.0, 0.0, -hh]);
+                    capsules.push(
+                        [p[0] + down[0], p[1] + down[1], p[2] + down[2]],
+                        q,
+                        color,
+                        [r, r, r],
+                        2.0 * hh,
+                    );
+                }
+                _ => {
+                    let points = shape
+                        .and_then(|s| s.get("points"))
+                        .and_then(Value::as_array)
+                        .map(|a| {
+                            a.iter()
+                                .filter_map(|v| f32s(v).and_then(|v| to3(&v)))
+                                .collect::<Vec<_>>()
+                        })
+                        .unwrap_or_default();
+                    for v in points {
+                        let w = rotate(q, v);
+                        hulls.push([p[0] + w[0], p[1] + w[1], p[2] + w[2]]);
+                        hull_colors.push(color);
+                    }
+                }
+            }
+        }
+        self.log(
+            &format!("{world}/objects/boxes"),
+            &rerun::Boxes3D::from_centers_and_half_sizes(
+                boxes.centers.clone(),
+                boxes.sizes.clone(),
+            )
+            .with_quaternions(boxes.quats())
+            .with_colors(boxes.colors.clone()),
+        )?;
+        self.log(
+            &format!("{world}/objects/cylinders"),
+            &rerun::Cylinders3D::from_lengths_and_radii(
+                cylinders.lengths.clone(),
+                cylinders.sizes.iter().map(|s| s[0]),
+            )
+            .with_centers(cylinders.centers.clone())
+            .with_quaternions(cylinders.quats())
+            .with_colors(cylinders.colors.clone()),
+        )?;
+        self.log(
+            &format!("{world}/objects/spheres"),
+            &rerun::Ellipsoids3D::from_centers_and_half_sizes(
+                spheres.centers.clone(),
+                spheres.sizes.clone(),
+            )
+            .with_colors(spheres.colors.clone()),
+        )?;
+        self.log(
+            &format!("{world}/objects/capsules"),
+            &rerun::Capsules3D::from_lengths_and_radii(
+                capsules.lengths.clone(),
+                capsules.sizes.iter().map(|s| s[0]),
+            )
+            .with_translations(capsules.centers.clone())
+            .with_quaternions(capsules.quats())
+            .with_colors(capsules.colors.clone()),
+        )?;
+        self.log(
+            &format!("{world}/objects/hulls"),
+            &rerun::Points3D::new(hulls)
+                .with_colors(hull_colors)
+                .with_radii([0.01]),
+        )?;
+        Ok(())
+    }
+
+    fn log_pouring(&self, world: &str, randomization: &Value, scene: &Value) -> Result<()> {
+        let particles: Vec<[f32; 3]> = scene
+            .get("particles")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|v| f32s(v).and_then(|v| to3(&v)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        #[allow(clippy::cast_possible_truncation)]
+        let radius = randomization
+            .get("particle_radius")
+            .and_then(Value::as_f64)
+            .map_or(0.0045, |r| r as f32);
+        self.log(
+            &format!("{world}/particles"),
+            &rerun::Points3D::new(particles).with_radii([radius]),
+        )?;
+        if let Some(cup) = randomization.get("cup") {
+            let get = |k: &str| {
+                #[allow(clippy::cast_possible_truncation)]
+                let v = cup.get(k).and_then(Value::as_f64).map(|v| v as f32);
+                v
+            };
+            if let (Some(rx), Some(ry), Some(h), Some(yaw)) =
+                (get("rx"), get("ry"), get("height"), get("yaw"))
+            {
+                let ring = |z: f32| -> Vec<[f32; 3]> {
+                    (0..=48)
+                        .map(|i| {
+                            #[allow(clippy::cast_precision_loss)]
+                            let a = i as f32 / 48.0 * std::f32::consts::TAU;
+                            let (x, y) = (rx * a.cos(), ry * a.sin());
+                            [
+                                x * yaw.cos() - y * yaw.sin(),
+                                x * yaw.sin() + y * yaw.cos(),
+                                z,
+                            ]
+                        })
+                        .collect()
+                };
+                let mut strips = vec![ring(0.0), ring(h)];
+                for i in 0..8 {
+                    let top = ring(h)[i * 6];
+                    strips.push(vec![[top[0], top[1], 0.0], top]);
+                }
+                self.log(
+                    &format!("{world}/cup"),
+                    &rerun::LineStrips3D::new(strips).with_labels(["cup"]),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Flushes and closes the recording; an `.rrd` file appears under its final name only now.
+    pub fn finish(self) -> Result<()> {
+        self.rec.flush_blocking().map_err(|e| self.err(e))?;
+        let Self { rec, file, target } = self;
+        drop(rec);
+        if let Some((partial, path)) = file {
+            phasebench_dataset::fsutil::rename(&partial, &path).map_err(|e| VizError::Rerun {
+                target,
+                message: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Default)]
+struct Shapes {
+    centers: Vec<[f32; 3]>,
+    quats: Vec<[f32; 4]>,
+    colors: Vec<rerun::Color>,
+    sizes: Vec<[f32; 3]>,
+    lengths: Vec<f32>,
+}
+
+impl Shapes {
+    fn push(&mut self, c: [f32; 3], q: [f32; 4], color: rerun::Color, size: [f32; 3], length: f32) {
+        self.centers.push(c);
+        self.quats.push(q);
+        self.colors.push(color);
+        self.sizes.push(size);
+        self.lengths.push(length);
+    }
+
+    fn quats(&self) -> Vec<rerun::Quaternion> {
+        self.quats
+            .iter()
+            .map(|&q| rerun::Quaternion::from_xyzw(q))
+            .collect()
+    }
+}
+
+fn f32s(v: &Value) -> Option<Vec<f32>> {
+    #[allow(clippy::cast_possible_truncation)]
+    v.as_array()?
+        .iter()
+        .map(|x| x.as_f64().map(|x| x as f32))
+        .collect()
+}
+
+fn to3(v: &[f32]) -> Option<[f32; 3]> {
+    v.try_into().ok()
+}
+
+fn to4(v: &[f32]) -> Option<[f32; 4]> {
+    v.try_into().ok()
+}
+
+/// Rotates `v` by the unit quaternion `q` (x, y, z, w).
+fn rotate(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
+    let m = quaternion_to_rows(q.map(f64::from));
+    [
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quaternions_become_rotation_matrices() {
+        let identity = quaternion_to_rows([0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(
+            identity,
+            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        );
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        // 90 degrees about z takes x to y.
+        let v = rotate([0.0, 0.0, h as f32, h as f32], [1.0, 0.0, 0.0]);
+        assert!((v[0]).abs() < 1e-6 && (v[1] - 1.0).abs() < 1e-6, "{v:?}");
+    }
+}
