@@ -3,6 +3,7 @@
 mod cli;
 mod corrupt;
 mod datagen;
+mod viz;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -1,0 +1,109 @@
+//! `phasebench viz` (issue #5): dataset episodes and MCAP logs become `.rrd` recordings that
+//! rerun's own decoder reads back with the expected entities.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::LogMsg;
+
+use crate::{phasebench, text};
+
+/// Entity path -> archetypes logged on it, read back with rerun's decoder.
+fn entities(rrd: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    let file = std::io::BufReader::new(std::fs::File::open(rrd).unwrap());
+    let mut out: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for msg in DecoderApp::decode_eager(file).expect("an .rrd rerun decodes") {
+        if let LogMsg::ArrowMsg(_, arrow) = msg.expect("every message decodes") {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+            let path = chunk.entity_path().to_string();
+            let set = out.entry(path.trim_start_matches('/').to_string()).or_default();
+            for d in chunk.component_descriptors() {
+                if let Some(a) = d.archetype {
+                    set.insert(a.short_name().to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+fn generate(task: &str, out: &Path) {
+    let o = out.to_str().unwrap();
+    let run = phasebench(&[
+        "datagen", "--task", task, "--episodes", "2", "--resolution", "24", "--seed", "3",
+        "--val-fraction", "0.5", "--out", o,
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+}
+
+fn has(e: &BTreeMap<String, BTreeSet<String>>, path: &str, archetype: &str) {
+    assert!(
+        e.get(path).is_some_and(|s| s.contains(archetype)),
+        "{path} lacks {archetype}: {:#?}",
+        e.keys().collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn viz_writes_recordings_rerun_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let counting = dir.path().join("counting");
+    let pouring = dir.path().join("pouring");
+    generate("counting", &counting);
+    generate("pouring", &pouring);
+
+    // Two dataset episodes side by side.
+    let rrd = dir.path().join("counting.rrd");
+    let run = phasebench(&[
+        "viz", counting.to_str().unwrap(), "--episode", "0", "--episode", "1", "--out",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let e = entities(&rrd);
+    for ep in ["episodes/episode_000000", "episodes/episode_000001"] {
+        for view in 0..4 {
+            let cam = format!("{ep}/world/cameras/view_{view}");
+            has(&e, &cam, "Pinhole");
+            has(&e, &cam, "EncodedImage");
+            has(&e, &cam, "Transform3D");
+        }
+        has(&e, &format!("{ep}/ground_truth/count"), "Scalars");
+        has(&e, &format!("{ep}/world/area"), "LineStrips3D");
+        has(&e, &format!("{ep}/world/storage"), "Boxes3D");
+        has(&e, &format!("{ep}/world/objects/boxes"), "Boxes3D");
+        has(&e, &format!("{ep}/world/objects/spheres"), "Ellipsoids3D");
+        has(&e, &format!("{ep}/world/objects/capsules"), "Capsules3D");
+        has(&e, &format!("{ep}/world/objects/cylinders"), "Cylinders3D");
+    }
+    assert!(!dir.path().join("counting.rrd.partial").exists());
+
+    // An MCAP log alone (no dataset around it), pouring.
+    let log = std::fs::read_dir(pouring.join("episodes/train"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let rrd = dir.path().join("pouring.rrd");
+    let run = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run));
+    let e = entities(&rrd);
+    let ep = e
+        .keys()
+        .find_map(|k| k.strip_prefix("episodes/").and_then(|r| r.split('/').next()))
+        .expect("an episode entity")
+        .to_string();
+    let root = format!("episodes/{ep}");
+    has(&e, &format!("{root}/world/cameras/view_0"), "Pinhole");
+    has(&e, &format!("{root}/world/cameras/view_3"), "EncodedImage");
+    has(&e, &format!("{root}/world/particles"), "Points3D");
+    has(&e, &format!("{root}/world/cup"), "LineStrips3D");
+    has(&e, &format!("{root}/ground_truth/count"), "Scalars");
+
+    // An existing recording is kept without --force; a missing source is named.
+    let again = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
+    assert!(!again.status.success() && text(&again).contains("--force"), "{}", text(&again));
+    let missing = phasebench(&["viz", "/nonexistent/episode.mcap", "--out", dir.path().join("x.rrd").to_str().unwrap()]);
+    assert!(!missing.status.success() && text(&missing).contains("/nonexistent/episode.mcap"), "{}", text(&missing));
+}
