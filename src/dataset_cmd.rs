@@ -37,9 +37,9 @@ pub enum DatasetCommand {
 
 #[derive(Debug, Args)]
 pub struct MergeArgs {
-    /// The slice directories.
+    /// The slice directories, or URLs[@REVISION] of published slices (fetched into the cache).
     #[arg(required = true)]
-    slices: Vec<PathBuf>,
+    slices: Vec<String>,
     /// Output dataset directory.
     #[arg(long)]
     out: PathBuf,
@@ -131,7 +131,12 @@ fn merge(args: &MergeArgs) -> Result<ExitCode> {
         provenance: provenance(),
         ..WriterOptions::default()
     };
-    let summary = phasebench_dataset::merge::merge_slices(&args.out, &args.slices, options)?;
+    let slices = args
+        .slices
+        .iter()
+        .map(|s| crate::remote_cmd::resolve_data(s))
+        .collect::<Result<Vec<PathBuf>>>()?;
+    let summary = phasebench_dataset::merge::merge_slices(&args.out, &slices, options)?;
     eprintln!(
         "merged {} slices into {}: {} episodes, {} frames, {} files",
         args.slices.len(),

@@ -77,16 +77,24 @@ fn transfer_bar(verb: &'static str) -> (ProgressBar, impl Fn(Progress) + Sync) {
     (bar, on_progress)
 }
 
-/// A training run has no manifest of its own: build one over its files before publishing.
+/// A training run or a finished slice of an array job has no manifest of its own: build one
+/// over its files before publishing.
 fn ensure_manifest(dir: &Path) -> Result<()> {
     if Manifest::path_in(dir).exists() {
         return Ok(());
     }
-    if dir.join("config.json").is_file() && dir.join("checkpoints").is_dir() {
+    let kind = if dir.join("config.json").is_file() && dir.join("checkpoints").is_dir() {
+        Some("training run")
+    } else if dir.join(".staging/slice.json").is_file() {
+        Some("finished slice")
+    } else {
+        None
+    };
+    if let Some(kind) = kind {
         let manifest = Manifest::build(dir)?;
         manifest.write(dir)?;
         eprintln!(
-            "{}: wrote manifest.json for this training run ({} files)",
+            "{}: wrote manifest.json for this {kind} ({} files)",
             dir.display(),
             manifest.files.len()
         );

@@ -48,6 +48,9 @@ pub struct TrainArgs {
     /// Probability of drawing the positive from another episode (else another view).
     #[arg(long, default_value_t = 0.0)]
     positive_other_episode: f64,
+    /// Positives from another episode keep the anchor's view.
+    #[arg(long)]
+    positive_same_view: bool,
     /// Brightness/contrast jitter and horizontal flips.
     #[arg(long)]
     augment: bool,
@@ -111,6 +114,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     config.lr = args.lr;
     config.margin = args.margin;
     config.positive_other_episode = args.positive_other_episode;
+    config.positive_same_view = args.positive_same_view;
     config.augment = args.augment;
     config.val_triplets = args.val_triplets;
     config.seed = args.seed;

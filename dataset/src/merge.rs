@@ -78,12 +78,8 @@ pub fn merge_slices(
     }
     let mut writer = DatasetWriter::create(out, info, options)?;
     for (slice, record) in &records {
-        let staged = DatasetWriter::resume(
-            slice,
-            read_json(&slice.join(STAGING_INFO_PATH))?,
-            WriterOptions::default(),
-        )?;
-        let splits = staged.staged_splits();
+        // Read-only: a published (and downloaded) slice also carries a manifest.
+        let splits = crate::writer::scan_staging(slice)?;
         for id in &record.episodes {
             let split = splits.get(id).ok_or_else(|| {
                 DatasetError::invalid(

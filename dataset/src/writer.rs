@@ -176,7 +176,7 @@ fn read_staged_info(root: &Path) -> Result<DatasetInfo> {
 }
 
 /// Staged episodes under `root`: id -> split, removing leftovers of interrupted writes.
-fn scan_staging(root: &Path) -> Result<BTreeMap<u64, String>> {
+pub(crate) fn scan_staging(root: &Path) -> Result<BTreeMap<u64, String>> {
     let mut staged = BTreeMap::new();
     let dir = root.join(STAGING_DIR);
     let Ok(splits) = std::fs::read_dir(&dir) else {

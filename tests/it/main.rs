@@ -3,6 +3,7 @@
 mod cli;
 mod corrupt;
 mod datagen;
+mod publish;
 mod viz;
 
 use std::path::{Path, PathBuf};

@@ -17,7 +17,9 @@ fn entities(rrd: &Path) -> BTreeMap<String, BTreeSet<String>> {
         if let LogMsg::ArrowMsg(_, arrow) = msg.expect("every message decodes") {
             let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
             let path = chunk.entity_path().to_string();
-            let set = out.entry(path.trim_start_matches('/').to_string()).or_default();
+            let set = out
+                .entry(path.trim_start_matches('/').to_string())
+                .or_default();
             for d in chunk.component_descriptors() {
                 if let Some(a) = d.archetype {
                     set.insert(a.short_name().to_string());
@@ -31,8 +33,19 @@ fn entities(rrd: &Path) -> BTreeMap<String, BTreeSet<String>> {
 fn generate(task: &str, out: &Path) {
     let o = out.to_str().unwrap();
     let run = phasebench(&[
-        "datagen", "--task", task, "--episodes", "2", "--resolution", "24", "--seed", "3",
-        "--val-fraction", "0.5", "--out", o,
+        "datagen",
+        "--task",
+        task,
+        "--episodes",
+        "2",
+        "--resolution",
+        "24",
+        "--seed",
+        "3",
+        "--val-fraction",
+        "0.5",
+        "--out",
+        o,
     ]);
     assert!(run.status.success(), "{}", text(&run));
 }
@@ -56,7 +69,13 @@ fn viz_writes_recordings_rerun_reads_back() {
     // Two dataset episodes side by side.
     let rrd = dir.path().join("counting.rrd");
     let run = phasebench(&[
-        "viz", counting.to_str().unwrap(), "--episode", "0", "--episode", "1", "--out",
+        "viz",
+        counting.to_str().unwrap(),
+        "--episode",
+        "0",
+        "--episode",
+        "1",
+        "--out",
         rrd.to_str().unwrap(),
     ]);
     assert!(run.status.success(), "{}", text(&run));
@@ -91,7 +110,10 @@ fn viz_writes_recordings_rerun_reads_back() {
     let e = entities(&rrd);
     let ep = e
         .keys()
-        .find_map(|k| k.strip_prefix("episodes/").and_then(|r| r.split('/').next()))
+        .find_map(|k| {
+            k.strip_prefix("episodes/")
+                .and_then(|r| r.split('/').next())
+        })
         .expect("an episode entity")
         .to_string();
     let root = format!("episodes/{ep}");
@@ -103,7 +125,20 @@ fn viz_writes_recordings_rerun_reads_back() {
 
     // An existing recording is kept without --force; a missing source is named.
     let again = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
-    assert!(!again.status.success() && text(&again).contains("--force"), "{}", text(&again));
-    let missing = phasebench(&["viz", "/nonexistent/episode.mcap", "--out", dir.path().join("x.rrd").to_str().unwrap()]);
-    assert!(!missing.status.success() && text(&missing).contains("/nonexistent/episode.mcap"), "{}", text(&missing));
+    assert!(
+        !again.status.success() && text(&again).contains("--force"),
+        "{}",
+        text(&again)
+    );
+    let missing = phasebench(&[
+        "viz",
+        "/nonexistent/episode.mcap",
+        "--out",
+        dir.path().join("x.rrd").to_str().unwrap(),
+    ]);
+    assert!(
+        !missing.status.success() && text(&missing).contains("/nonexistent/episode.mcap"),
+        "{}",
+        text(&missing)
+    );
 }

@@ -114,6 +114,9 @@ pub struct PhaseIndex {
     by_episode: BTreeMap<u64, Vec<usize>>,
     /// (key of each image), as given.
     pub keys: Vec<FrameKey>,
+    /// Positives drawn from another episode keep the anchor's view (the same nominal camera
+    /// in another randomized world) instead of any view.
+    pub same_view_positives: bool,
 }
 
 impl PhaseIndex {
@@ -145,6 +148,7 @@ impl PhaseIndex {
             sequences,
             by_episode,
             keys: keys.to_vec(),
+            same_view_positives: false,
         }
     }
 
@@ -177,9 +181,13 @@ impl PhaseIndex {
             .filter(|&s| s != sequence)
             .collect();
         let use_other = same.is_empty() || (self.episodes() > 1 && rng.random_bool(other_episode));
+        let view = self.sequences[sequence].view;
         let candidates: Vec<usize> = if use_other {
             (0..self.sequences.len())
-                .filter(|&s| self.sequences[s].episode != episode)
+                .filter(|&s| {
+                    self.sequences[s].episode != episode
+                        && (!self.same_view_positives || self.sequences[s].view == view)
+                })
                 .collect()
         } else {
             same

@@ -85,6 +85,9 @@ pub struct TrainConfig {
     pub steps_per_epoch: usize,
     /// Probability that a positive comes from another episode instead of another view.
     pub positive_other_episode: f64,
+    /// Positives from another episode keep the anchor's view (validation triplets do not).
+    #[serde(default)]
+    pub positive_same_view: bool,
     /// Random brightness/contrast jitter and horizontal flips.
     pub augment: bool,
     /// Fixed validation triplets (random sampler) for loss and violation rate.
@@ -131,6 +134,7 @@ impl TrainConfig {
             epochs: 10,
             steps_per_epoch: 100,
             positive_other_episode: 0.0,
+            positive_same_view: false,
             augment: false,
             val_triplets: 512,
             seed: 0,
@@ -552,7 +556,8 @@ pub fn train(
         .model
         .check_input(train_split.width as usize, train_split.height as usize)
         .map_err(|e| TrainError::Config(format!("{}: {e}", config.data.display())))?;
-    let train_index = PhaseIndex::new(&train_split.keys, num_phases);
+    let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
+    train_index.same_view_positives = config.positive_same_view;
     let val_index = PhaseIndex::new(&val_split.keys, num_phases);
     let mut val_rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, u64::MAX));
     let val_triplets: Vec<Triplet> = (0..config.val_triplets)
