@@ -23,12 +23,14 @@ check() {
 }
 
 heavy='burn|burn-[a-z0-9-]+|wgpu|wgpu-[a-z0-9-]+|rapier3d|rapier3d-[a-z0-9-]+'
-check phasebench-dataset "$heavy|phasebench-(datagen|train|eval|benchmarks|site)" \
-  "the format crate stays light: no GPU, physics or learning, no other phasebench crate"
+check phasebench-dataset "$heavy|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
+  "the format crate stays light: no GPU, physics, learning or viewer, no other phasebench crate"
 check phasebench-datagen "burn|burn-[a-z0-9-]+|phasebench-(train|eval|benchmarks|site)" \
   "the simulator knows nothing of learning or evaluation"
-check phasebench-train "wgpu|rapier3d|rapier3d-[a-z0-9-]+|phasebench-(datagen|eval|benchmarks|site)" \
+check phasebench-train "wgpu|rapier3d|rapier3d-[a-z0-9-]+|phasebench-(datagen|viz|eval|benchmarks|site)" \
   "training reads datasets; it does not simulate"
+check phasebench-viz "$heavy|phasebench-(datagen|train|eval|benchmarks|site)" \
+  "visualization reads datasets and logs; it does not simulate, render or train"
 check phasebench-eval "phasebench-(benchmarks|site)" "evaluation does not know the suites built on it"
 check phasebench-benchmarks "phasebench-site" "results do not know how they are displayed"
 
