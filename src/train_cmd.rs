@@ -51,6 +51,9 @@ pub struct TrainArgs {
     /// Positives from another episode keep the anchor's view.
     #[arg(long)]
     positive_same_view: bool,
+    /// Warm start from the best checkpoint of this run (weights only; same --model).
+    #[arg(long)]
+    init_from: Option<PathBuf>,
     /// Brightness/contrast jitter and horizontal flips.
     #[arg(long)]
     augment: bool,
@@ -115,6 +118,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     config.margin = args.margin;
     config.positive_other_episode = args.positive_other_episode;
     config.positive_same_view = args.positive_same_view;
+    config.init_from.clone_from(&args.init_from);
     config.augment = args.augment;
     config.val_triplets = args.val_triplets;
     config.seed = args.seed;
@@ -188,17 +192,17 @@ fn burn_device() -> phasebench_train::Device {
     phasebench_train::Device::flex()
 }
 
-const EPOCH_HEADER: &str =
-    "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_spread  images/s  epoch_s";
+const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_spread  images/s  epoch_s";
 
 fn epoch_line(m: &EpochMetrics) -> String {
     format!(
-        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
+        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
         m.epoch,
         m.train_loss,
         m.val_loss,
         m.val_violation_rate,
         m.val_nn_accuracy,
+        m.val_nn_phase_error,
         m.val_spread,
         m.images_per_s,
         m.epoch_s

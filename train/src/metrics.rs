@@ -37,33 +37,57 @@ pub fn triplet_stats(
     (loss / n, violations as f64 / n)
 }
 
-/// Fraction of images whose nearest neighbour among the images of *other* episodes has the
-/// same phase (ties broken by the lower index). `[N, dim]` embeddings, one key per image.
-pub fn nn_phase_accuracy(embeddings: &[f32], dim: usize, keys: &[FrameKey]) -> f64 {
+/// For each image, its nearest neighbour among the images of *other* episodes (ties broken by
+/// the lower index); `None` when there is no other episode. `[N, dim]` embeddings, one key per
+/// image.
+pub fn cross_episode_nn(embeddings: &[f32], dim: usize, keys: &[FrameKey]) -> Vec<Option<usize>> {
     let n = keys.len();
     let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
+    (0..n)
+        .map(|i| {
+            let mut best: Option<(f32, usize)> = None;
+            for j in 0..n {
+                if keys[j].episode == keys[i].episode {
+                    continue;
+                }
+                let d = sq_dist(row(i), row(j));
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, j));
+                }
+            }
+            best.map(|(_, j)| j)
+        })
+        .collect()
+}
+
+/// Fraction of images whose cross-episode nearest neighbour has the same phase.
+pub fn nn_phase_accuracy(embeddings: &[f32], dim: usize, keys: &[FrameKey]) -> f64 {
+    let nn = cross_episode_nn(embeddings, dim, keys);
+    nn_accuracy_and_error(&nn, keys).0
+}
+
+/// (exact-phase accuracy, mean |phase difference|) of cross-episode nearest neighbours `nn`.
+/// The error says how far off the progress estimate is; for 16 phases, guessing uniformly at
+/// random gives about 5.3.
+pub fn nn_accuracy_and_error(nn: &[Option<usize>], keys: &[FrameKey]) -> (f64, f64) {
     let mut correct = 0usize;
+    let mut error = 0u64;
     let mut queries = 0usize;
-    for i in 0..n {
-        let mut best: Option<(f32, usize)> = None;
-        for j in 0..n {
-            if keys[j].episode == keys[i].episode {
-                continue;
-            }
-            let d = sq_dist(row(i), row(j));
-            if best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, j));
-            }
-        }
-        if let Some((_, j)) = best {
+    for (i, j) in nn.iter().enumerate() {
+        if let Some(j) = *j {
             queries += 1;
             correct += usize::from(keys[j].phase == keys[i].phase);
+            error += u64::from(keys[j].phase.abs_diff(keys[i].phase));
         }
     }
     if queries == 0 {
-        0.0
+        (0.0, 0.0)
     } else {
-        correct as f64 / queries as f64
+        #[allow(clippy::cast_precision_loss)]
+        (
+            correct as f64 / queries as f64,
+            error as f64 / queries as f64,
+        )
     }
 }
 
@@ -108,6 +132,9 @@ mod tests {
         assert_eq!(nn_phase_accuracy(&good, 1, &keys), 1.0);
         let swapped = [0.0, 1.0, 1.1, 0.1];
         assert_eq!(nn_phase_accuracy(&swapped, 1, &keys), 0.0);
+        let nn = cross_episode_nn(&swapped, 1, &keys);
+        assert_eq!(nn, [Some(3), Some(2), Some(1), Some(0)]);
+        assert_eq!(nn_accuracy_and_error(&nn, &keys), (0.0, 1.0));
     }
 
     #[test]

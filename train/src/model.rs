@@ -242,10 +242,11 @@ impl Tcn {
                 x = self.pool.forward(x);
             }
         }
-        l2_normalize(
-            self.fc
-                .forward(spatial_softmax(x.mul_scalar(self.temperature))),
-        )
+        // [batch, channels, h, w] -> [batch, 2 * channels] feature points -> [batch, embedding]
+        if self.temperature != 1.0 {
+            x = x.mul_scalar(self.temperature);
+        }
+        l2_normalize(self.fc.forward(spatial_softmax(x)))
     }
 }
 

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{PhaseIndex, SamplerKind, Triplet, mine};
 use crate::loss::{npairs_loss, triplet_loss};
-use crate::metrics::{nn_phase_accuracy, spread, triplet_stats};
+use crate::metrics::{cross_episode_nn, nn_accuracy_and_error, spread, triplet_stats};
 use crate::model::{ModelConfig, Tcn};
 
 /// Compute device.
@@ -88,6 +88,10 @@ pub struct TrainConfig {
     /// Positives from another episode keep the anchor's view (validation triplets do not).
     #[serde(default)]
     pub positive_same_view: bool,
+    /// Start from the best checkpoint of this run (same architecture) instead of a fresh
+    /// initialization.
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
     /// Random brightness/contrast jitter and horizontal flips.
     pub augment: bool,
     /// Fixed validation triplets (random sampler) for loss and violation rate.
@@ -135,6 +139,7 @@ impl TrainConfig {
             steps_per_epoch: 100,
             positive_other_episode: 0.0,
             positive_same_view: false,
+            init_from: None,
             augment: false,
             val_triplets: 512,
             seed: 0,
@@ -199,6 +204,9 @@ pub struct EpochMetrics {
     pub val_violation_rate: f64,
     /// Cross-episode 1-NN phase accuracy on the validation split.
     pub val_nn_accuracy: f64,
+    /// Mean |phase difference| of the cross-episode 1-NN on the validation split.
+    #[serde(default)]
+    pub val_nn_phase_error: f64,
     /// Mean squared distance of the validation embeddings to their centroid: 1 for unit
     /// vectors spread evenly, 0 when every image embeds alike (collapse).
     pub val_spread: f64,
@@ -208,18 +216,19 @@ pub struct EpochMetrics {
     pub epoch_s: f64,
 }
 
-const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_spread,images_per_s,epoch_s";
+const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s";
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3}",
+            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3}",
             self.epoch,
             self.steps,
             self.train_loss,
             self.val_loss,
             self.val_violation_rate,
             self.val_nn_accuracy,
+            self.val_nn_phase_error,
             self.val_spread,
             self.images_per_s,
             self.epoch_s
@@ -235,9 +244,10 @@ impl EpochMetrics {
             val_loss: f.get(3)?.parse().ok()?,
             val_violation_rate: f.get(4)?.parse().ok()?,
             val_nn_accuracy: f.get(5)?.parse().ok()?,
-            val_spread: f.get(6)?.parse().ok()?,
-            images_per_s: f.get(7)?.parse().ok()?,
-            epoch_s: f.get(8)?.parse().ok()?,
+            val_nn_phase_error: f.get(6)?.parse().ok()?,
+            val_spread: f.get(7)?.parse().ok()?,
+            images_per_s: f.get(8)?.parse().ok()?,
+            epoch_s: f.get(9)?.parse().ok()?,
         })
     }
 }
@@ -574,6 +584,10 @@ pub fn train(
     let device = base.clone().autodiff();
     device.seed(config.seed);
     let mut model = config.model.init(&device);
+    if let Some(from) = &config.init_from {
+        // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
+        model = load_model(&from.join("checkpoints/best"), model)?;
+    }
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
     let mut metrics: Vec<EpochMetrics> = Vec::new();
     let mut start_epoch = 0;
@@ -606,16 +620,20 @@ pub fn train(
         let embeddings = embed_split(model, &val_split, &norm, &base, 64);
         let dim = config.model.embedding;
         let (loss, violation) = triplet_stats(&embeddings, dim, &val_triplets, config.margin);
+        let nn = cross_episode_nn(&embeddings, dim, &val_split.keys);
+        let (accuracy, phase_error) = nn_accuracy_and_error(&nn, &val_split.keys);
         (
             loss,
             violation,
-            nn_phase_accuracy(&embeddings, dim, &val_split.keys),
+            accuracy,
+            phase_error,
             spread(&embeddings, dim),
         )
     };
     if metrics.is_empty() {
         // Epoch 0: the untrained network, the baseline of every learning curve.
-        let (val_loss, val_violation_rate, val_nn_accuracy, val_spread) = evaluate(&model.valid());
+        let (val_loss, val_violation_rate, val_nn_accuracy, val_nn_phase_error, val_spread) =
+            evaluate(&model.valid());
         let m = EpochMetrics {
             epoch: 0,
             steps: 0,
@@ -623,6 +641,7 @@ pub fn train(
             val_loss,
             val_violation_rate,
             val_nn_accuracy,
+            val_nn_phase_error,
             val_spread,
             images_per_s: 0.0,
             epoch_s: 0.0,
@@ -680,7 +699,8 @@ pub fn train(
             });
         }
         let train_time = started.elapsed().as_secs_f64();
-        let (val_loss, val_violation_rate, val_nn_accuracy, val_spread) = evaluate(&model.valid());
+        let (val_loss, val_violation_rate, val_nn_accuracy, val_nn_phase_error, val_spread) =
+            evaluate(&model.valid());
         let m = EpochMetrics {
             epoch,
             steps,
@@ -688,6 +708,7 @@ pub fn train(
             val_loss,
             val_violation_rate,
             val_nn_accuracy,
+            val_nn_phase_error,
             val_spread,
             images_per_s: images as f64 / train_time.max(1e-9),
             epoch_s: started.elapsed().as_secs_f64(),

@@ -38,7 +38,7 @@ fn config(data: &Path, sampler: SamplerKind, epochs: usize) -> TrainConfig {
 }
 
 #[test]
-#[ignore = "issue #4 (open): triplet training still collapses to a constant embedding (loss = margin) on this data; see the session note"]
+#[ignore = "issue #4 (open): at test scale (small network, 24-48 px, a few hundred steps) no sampler yet lifts 1-NN phase accuracy above chance; on 64 px data `random` learns slowly (see the issue notes)"]
 fn a_short_run_learns_phases() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
