@@ -297,11 +297,14 @@ mod tests {
     }
 }
 
+/// Regression for issue #4: when training collapsed, the gradients were suspected; autodiff
+/// agrees with central differences for every operation of the network.
 #[cfg(test)]
 mod gradcheck {
     use super::*;
 
-    fn lcg(n: usize, seed: u64) -> Vec<f32> {
+    /// Deterministic values in [-0.5, 0.5).
+    pub(super) fn lcg(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed;
         (0..n)
             .map(|_| {
@@ -383,20 +386,9 @@ mod gradcheck {
 
 #[cfg(test)]
 mod wgradcheck {
+    use super::gradcheck::lcg;
     use super::*;
     use burn::module::Param;
-
-    fn lcg(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-            })
-            .collect()
-    }
 
     fn check_conv(k: usize, cin: usize, cout: usize, hw: usize, batch: usize) {
         let ad = Device::flex().autodiff();
