@@ -123,6 +123,47 @@ fn viz_writes_recordings_rerun_reads_back() {
     has(&e, &format!("{root}/world/cup"), "LineStrips3D");
     has(&e, &format!("{root}/ground_truth/count"), "Scalars");
 
+    // Closed-loop rollouts log through the same code, on the robot_step timeline.
+    let episode = phasebench_viz::EpisodeView::from_dataset(&counting, 0).unwrap();
+    let rollout = dir.path().join("rollout.rrd");
+    let recorder = phasebench_viz::Recorder::new(
+        "phasebench-test",
+        &phasebench_viz::Sink::File(rollout.clone()),
+    )
+    .unwrap();
+    let mut path = Vec::new();
+    for (step, phase) in episode.phases.iter().take(3).enumerate() {
+        let position = [0.1 * step as f32, 1.2, 0.0];
+        path.push(position);
+        let shot = phase.shots.iter().find(|s| s.view == 3).cloned();
+        recorder
+            .log_rollout_step(
+                "test",
+                &episode.task,
+                &episode.randomization,
+                &phasebench_viz::RolloutStep {
+                    step: step as i64,
+                    robot_position: position,
+                    action: "next".into(),
+                    nn_index: step,
+                    distance_to_goal: 3.0 - step as f32,
+                    shot,
+                    scene: phase.scene.clone(),
+                },
+                &path,
+            )
+            .unwrap();
+    }
+    recorder.finish().unwrap();
+    let e = entities(&rollout);
+    has(&e, "rollouts/test/world/robot", "Points3D");
+    has(&e, "rollouts/test/world/robot_path", "LineStrips3D");
+    has(&e, "rollouts/test/world/cameras/robot", "Pinhole");
+    has(&e, "rollouts/test/world/objects/boxes", "Boxes3D");
+    has(&e, "rollouts/test/policy/nn_index", "Scalars");
+    has(&e, "rollouts/test/policy/distance_to_goal", "Scalars");
+    has(&e, "rollouts/test/policy/action", "TextLog");
+
     // An existing recording is kept without --force; a missing source is named.
     let again = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
     assert!(
