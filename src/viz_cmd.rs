@@ -46,18 +46,11 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
         if source.is_dir() {
             let ids = if args.episode.is_empty() {
                 let ds = phasebench_dataset::Dataset::open(source)?;
-                let first = ds
+                let first = *ds
                     .info()
                     .splits
-                    .keys()
-                    .find_map(|s| {
-                        ds.episodes(s)
-                            .ok()?
-                            .next()?
-                            .ok()?
-                            .first()
-                            .map(|r| r.episode_id)
-                    })
+                    .values()
+                    .find_map(|s| s.episodes.first())
                     .with_context(|| {
                         format!("{}: the dataset has no episodes", source.display())
                     })?;

@@ -225,6 +225,8 @@ impl Remote {
             .with_allow_http(true)
             .with_connect_timeout(Duration::from_secs(10))
             .with_timeout(Duration::from_secs(300));
+        // The object prefix of the HTTP and S3 stores: the URL's path.
+        let url_prefix = || StorePath::from_url_path(parsed.path()).map_err(|e| bad(e.to_string()));
         let (store, prefix): (Arc<dyn ObjectStore>, StorePath) = match parsed.scheme() {
             "http" | "https" => {
                 let base = &parsed[..url::Position::BeforePath];
@@ -234,9 +236,7 @@ impl Remote {
                     .with_retry(retry)
                     .build()
                     .map_err(|e| bad(e.to_string()))?;
-                let prefix =
-                    StorePath::from_url_path(parsed.path()).map_err(|e| bad(e.to_string()))?;
-                (Arc::new(store), prefix)
+                (Arc::new(store), url_prefix()?)
             }
             "s3" | "s3a" => {
                 let store = object_store::aws::AmazonS3Builder::from_env()
@@ -245,9 +245,7 @@ impl Remote {
                     .with_retry(retry)
                     .build()
                     .map_err(|e| bad(e.to_string()))?;
-                let prefix =
-                    StorePath::from_url_path(parsed.path()).map_err(|e| bad(e.to_string()))?;
-                (Arc::new(store), prefix)
+                (Arc::new(store), url_prefix()?)
             }
             "file" => {
                 let dir = parsed
@@ -532,6 +530,23 @@ pub fn download(
     let remote = Remote::parse(url, options)?;
     let rt = runtime();
     let revision = rt.block_on(remote.resolve(name))?;
+    download_revision(&remote, &rt, name, revision, dir, force, options, progress)
+}
+
+/// Downloads the already resolved `revision` of `remote` (`name`: what the user asked for, for
+/// messages) into `dir`.
+#[allow(clippy::too_many_arguments)] // one private step of `download` and `resolve`
+fn download_revision(
+    remote: &Remote,
+    rt: &tokio::runtime::Runtime,
+    name: Option<&str>,
+    revision: String,
+    dir: &Path,
+    force: bool,
+    options: &TransferOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Downloaded> {
+    let url = remote.url.as_str();
     let manifest_rel = Remote::revision_file(&revision, MANIFEST_PATH);
     let manifest_bytes = rt
         .block_on(remote.get_optional(&manifest_rel))?
@@ -576,7 +591,6 @@ pub fn download(
     let fetched = todo.len();
     rt.block_on(
         futures::stream::iter(todo.into_iter().map(|entry| {
-            let remote = &remote;
             let revision = &revision;
             async move { fetch_verified(remote, revision, &entry, dir, options, progress).await }
         }))
@@ -775,7 +789,8 @@ pub fn resolve(
     }
     let (url, name) = split_revision(spec);
     let remote = Remote::parse(url, options)?;
-    let revision = runtime().block_on(remote.resolve(name))?;
+    let rt = runtime();
+    let revision = rt.block_on(remote.resolve(name))?;
     let key = hex::encode(Sha256::digest(url.trim_end_matches('/').as_bytes()));
     let dir = cache_root().join(&key[..16]).join(&revision);
     if Manifest::path_in(&dir).exists() {
@@ -789,7 +804,7 @@ pub fn resolve(
             return Ok(dir);
         }
     }
-    download(&format!("{url}@{revision}"), &dir, true, options, progress)?;
+    download_revision(&remote, &rt, name, revision, &dir, true, options, progress)?;
     Ok(dir)
 }
 

@@ -350,31 +350,25 @@ mod gradcheck {
         assert!(worst < 0.05, "{name}: worst relative error {worst}");
     }
 
+    /// `[b, c, h, w]` -> `[b, c * h * w]`.
+    fn flat(y: Tensor<4>) -> Tensor<2> {
+        let [b, c, h, w] = y.dims();
+        y.reshape([b, c * h * w])
+    }
+
     #[test]
     fn gradients_match_finite_differences() {
         let ad = Device::flex().autodiff();
         let conv10 = Conv2dConfig::new([2, 3], [10, 10])
             .with_padding(PaddingConfig2d::Same)
             .init(&ad);
-        check("conv10", [1, 2, 12, 12], |x| {
-            let y = conv10.forward(x);
-            let [b, c, h, w] = y.dims();
-            y.reshape([b, c * h * w])
-        });
+        check("conv10", [1, 2, 12, 12], |x| flat(conv10.forward(x)));
         let conv3 = Conv2dConfig::new([2, 3], [3, 3])
             .with_padding(PaddingConfig2d::Same)
             .init(&ad);
-        check("conv3", [1, 2, 8, 8], |x| {
-            let y = conv3.forward(x);
-            let [b, c, h, w] = y.dims();
-            y.reshape([b, c * h * w])
-        });
+        check("conv3", [1, 2, 8, 8], |x| flat(conv3.forward(x)));
         let pool = MaxPool2dConfig::new([2, 2]).init();
-        check("maxpool", [1, 2, 8, 8], |x| {
-            let y = pool.forward(x);
-            let [b, c, h, w] = y.dims();
-            y.reshape([b, c * h * w])
-        });
+        check("maxpool", [1, 2, 8, 8], |x| flat(pool.forward(x)));
         check("spatial_softmax", [2, 3, 5, 5], |x| {
             spatial_softmax(x.mul_scalar(3.0))
         });

@@ -127,50 +127,51 @@ impl EpisodeView {
     /// Parquet shards, scene states from its MCAP log.
     pub fn from_dataset(root: &Path, episode: u64) -> Result<Self> {
         let ds = Dataset::open(root)?;
-        for split in ds.info().splits.keys() {
-            for rows in ds.episodes(split)? {
-                let rows = rows?;
-                if rows.first().is_none_or(|r| r.episode_id != episode) {
-                    continue;
-                }
-                let log_path = root.join(layout::episode_path(split, episode));
-                let log = episode_log::read_episode_log(&log_path)?;
-                let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
-                for r in &rows {
-                    let m = &r.camera.world_from_camera;
-                    let k = r.camera.intrinsics;
-                    let phase = phases.entry(r.phase).or_insert_with(|| PhaseView {
-                        phase: r.phase,
-                        count: Some(r.count),
-                        scene: log.scene.get(&r.phase).cloned(),
-                        shots: Vec::new(),
-                    });
-                    phase.shots.push(CameraShot {
-                        view: r.view,
-                        png: r.png.clone(),
-                        translation: [m[3], m[7], m[11]],
-                        rotation: [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]],
-                        k,
-                        width: r.width,
-                        height: r.height,
-                    });
-                }
-                let randomization = rows
-                    .first()
-                    .and_then(|r| serde_json::from_str(&r.randomization).ok())
-                    .unwrap_or(Value::Null);
-                return Ok(Self {
-                    name: format!("episode_{episode:06}"),
-                    task: ds.info().task.as_str().to_string(),
-                    randomization,
-                    phases: phases.into_values().collect(),
-                });
-            }
-        }
-        Err(VizError::NoSuchEpisode {
+        let no_such = || VizError::NoSuchEpisode {
             dataset: root.to_path_buf(),
             episode,
-        })
+        };
+        // info.json says which split holds the episode: read only that split's row groups.
+        let split = ds.info().split_of(episode).ok_or_else(no_such)?.to_string();
+        for rows in ds.episodes(&split)? {
+            let rows = rows?;
+            if rows.first().is_none_or(|r| r.episode_id != episode) {
+                continue;
+            }
+            let log_path = root.join(layout::episode_path(&split, episode));
+            let log = episode_log::read_episode_log(&log_path)?;
+            let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
+            for r in &rows {
+                let m = &r.camera.world_from_camera;
+                let k = r.camera.intrinsics;
+                let phase = phases.entry(r.phase).or_insert_with(|| PhaseView {
+                    phase: r.phase,
+                    count: Some(r.count),
+                    scene: log.scene.get(&r.phase).cloned(),
+                    shots: Vec::new(),
+                });
+                phase.shots.push(CameraShot {
+                    view: r.view,
+                    png: r.png.clone(),
+                    translation: [m[3], m[7], m[11]],
+                    rotation: [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]],
+                    k,
+                    width: r.width,
+                    height: r.height,
+                });
+            }
+            let randomization = rows
+                .first()
+                .and_then(|r| serde_json::from_str(&r.randomization).ok())
+                .unwrap_or(Value::Null);
+            return Ok(Self {
+                name: format!("episode_{episode:06}"),
+                task: ds.info().task.as_str().to_string(),
+                randomization,
+                phases: phases.into_values().collect(),
+            });
+        }
+        Err(no_such())
     }
 
     /// An MCAP episode log on its own: images, calibrations and poses, ground truth and scene.
