@@ -1,5 +1,6 @@
 //! Where a training step's time goes, layer by layer: forward and backward of each
-//! convolution (+ ReLU, + pool) of a model preset at one resolution, batch 48, on burn flex.
+//! convolution (+ ReLU, + pool) of a model preset at one resolution, batch 48, on burn flex,
+//! with burn's own convolution and with ours (`phasebench_train::conv`).
 //!
 //!     cargo run -p phasebench-train --example layer_profile -- 64
 //!
@@ -21,48 +22,56 @@ fn main() {
     let device = Device::flex().autodiff();
     let config = ModelConfig::paper();
     let pool = MaxPool2dConfig::new([2, 2]).init();
-    let (mut c_in, mut side) = (3, res);
-    println!("layer  in -> out  kernel  side  forward_ms  backward_ms");
-    for (i, l) in config.convs.iter().enumerate() {
-        let conv = Conv2dConfig::new([c_in, l.channels], [l.kernel, l.kernel])
-            .with_padding(PaddingConfig2d::Same)
-            .init(&device);
-        let x = Tensor::<4>::random(
-            [48, c_in, side, side],
-            burn::tensor::Distribution::Default,
-            &device,
-        )
-        .require_grad();
-        let (mut f, mut b) = (Vec::new(), Vec::new());
-        for _ in 0..4 {
-            let t = Instant::now();
-            let mut y = relu(conv.forward(x.clone()));
-            if l.pool {
-                y = pool.forward(y);
+    println!("kernel  layer  in -> out  kernel  side  forward_ms  backward_ms");
+    for ours in [false, true] {
+        let (mut c_in, mut side) = (3, res);
+        for (i, l) in config.convs.iter().enumerate() {
+            let conv = Conv2dConfig::new([c_in, l.channels], [l.kernel, l.kernel])
+                .with_padding(PaddingConfig2d::Same)
+                .init(&device);
+            let x = Tensor::<4>::random(
+                [48, c_in, side, side],
+                burn::tensor::Distribution::Default,
+                &device,
+            )
+            .require_grad();
+            let (mut f, mut b) = (Vec::new(), Vec::new());
+            for _ in 0..4 {
+                let t = Instant::now();
+                let y = if ours {
+                    phasebench_train::conv::apply(&conv, x.clone())
+                } else {
+                    conv.forward(x.clone())
+                };
+                let mut y = relu(y);
+                if l.pool {
+                    y = pool.forward(y);
+                }
+                let loss = y.sum();
+                let _ = loss.clone().into_scalar::<f32>();
+                f.push(t.elapsed().as_secs_f64() * 1e3);
+                let t = Instant::now();
+                let g = loss.backward();
+                let _ = x.grad(&g).unwrap().sum().into_scalar::<f32>();
+                b.push(t.elapsed().as_secs_f64() * 1e3);
             }
-            let loss = y.sum();
-            let _ = loss.clone().into_scalar::<f32>();
-            f.push(t.elapsed().as_secs_f64() * 1e3);
-            let t = Instant::now();
-            let g = loss.backward();
-            let _ = x.grad(&g).unwrap().sum().into_scalar::<f32>();
-            b.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        f.sort_by(f64::total_cmp);
-        b.sort_by(f64::total_cmp);
-        println!(
-            "{:>5}  {:>3} -> {:<3}  {:>6}  {:>4}  {:>10.1}  {:>11.1}",
-            i + 1,
-            c_in,
-            l.channels,
-            l.kernel,
-            side,
-            f[1],
-            b[1]
-        );
-        c_in = l.channels;
-        if l.pool {
-            side /= 2;
+            f.sort_by(f64::total_cmp);
+            b.sort_by(f64::total_cmp);
+            println!(
+                "{:>6}  {:>5}  {:>3} -> {:<3}  {:>6}  {:>4}  {:>10.1}  {:>11.1}",
+                if ours { "ours" } else { "burn" },
+                i + 1,
+                c_in,
+                l.channels,
+                l.kernel,
+                side,
+                f[1],
+                b[1]
+            );
+            c_in = l.channels;
+            if l.pool {
+                side /= 2;
+            }
         }
     }
 }

@@ -5,6 +5,7 @@
 //! It reads datasets through `phasebench-dataset`; it does not simulate or render.
 
 pub mod bench;
+pub mod conv;
 pub mod data;
 pub mod inference;
 pub mod loss;

@@ -237,7 +237,8 @@ impl Tcn {
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
         let mut x = images;
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
-            x = relu(conv.forward(x));
+            // burn's convolution where ours does not apply (see `conv`).
+            x = relu(crate::conv::apply(conv, x));
             if pool {
                 x = self.pool.forward(x);
             }

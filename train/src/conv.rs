@@ -1,0 +1,792 @@
+//! A faster 2-D convolution for burn's flex (CPU) backend, forward and backward.
+//!
+//! Why: burn-flex computes a convolution's weight gradient as a convolution of the input with
+//! the output gradient used as a kernel (batch and channels swapped), and its input gradient as
+//! a transposed convolution. For the paper's network at 64x64 that made the two full-resolution
+//! layers ~85 % of a training step (see `examples/layer_profile.rs`). Here all three passes are
+//! one im2col per image and one GEMM each (matrixmultiply's, about twice the FLOP/s of the
+//! `gemm` crate burn-flex uses on these shapes here):
+//!
+//! ```text
+//! col[b]  = im2col(x[b])              [c_in*kh*kw, ho*wo]
+//! y[b]    = W · col[b] + bias         W: [c_out, c_in*kh*kw]   y[b]: [c_out, ho*wo]
+//! dW      = Σ_b dy[b] · col[b]ᵀ       (col recomputed, not stored: bounded memory)
+//! dbias   = Σ_b Σ_p dy[b, :, p]
+//! dx      = the correlation of dy with the flipped, transposed kernel (a forward pass again)
+//! ```
+//!
+//! Images are split across rayon's threads (one scratch buffer per thread). Only stride 1, dilation 1, one group and f32 go
+//! this way (every layer of the paper's network); anything else, and every non-flex device
+//! (wgpu, cuda), uses burn's own `conv2d`, so results never depend on which path ran beyond
+//! float rounding (tests compare the two).
+use burn::module::Param;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::tensor::module::conv2d as burn_conv2d;
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{Tensor, TensorData};
+use burn_autodiff::checkpoint::base::Checkpointer;
+use burn_autodiff::checkpoint::strategy::NoCheckpointing;
+use burn_autodiff::grads::Gradients;
+use burn_autodiff::ops::{Backward, Ops, OpsKind};
+use burn_autodiff::{Autodiff, NodeId};
+use burn_flex::{Flex, FlexTensor};
+use rayon::prelude::*;
+
+type Ad = Autodiff<Flex, NoCheckpointing>;
+
+/// The geometry of one convolution (stride 1, dilation 1, one group).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Input height and width.
+    pub input: [usize; 2],
+    /// Zero padding before the first row and column (top, left).
+    pub pad_begin: [usize; 2],
+    /// Output height and width.
+    pub output: [usize; 2],
+}
+
+impl ConvGeometry {
+    /// Rows of the im2col matrix: `c_in * kh * kw`.
+    pub fn patch(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+    /// Output pixels per image: `ho * wo`.
+    pub fn pixels(&self) -> usize {
+        self.output[0] * self.output[1]
+    }
+    fn input_len(&self) -> usize {
+        self.c_in * self.input[0] * self.input[1]
+    }
+    fn output_len(&self) -> usize {
+        self.c_out * self.pixels()
+    }
+}
+
+/// For kernel column `j`: the output columns `lo..hi` whose input column `ox + j - pad` lies
+/// inside the image, and the shift `j - pad`.
+fn column_span(g: &ConvGeometry, j: usize) -> (usize, usize, isize) {
+    let (w, wo) = (g.input[1] as isize, g.output[1] as isize);
+    let shift = j as isize - g.pad_begin[1] as isize;
+    let lo = (-shift).clamp(0, wo);
+    let hi = (w - shift).clamp(lo, wo);
+    (lo as usize, hi as usize, shift)
+}
+
+/// `x`: `[c_in, h, w]` of one image -> `col`: `[c_in*kh*kw, ho*wo]`.
+pub fn im2col(g: &ConvGeometry, x: &[f32], col: &mut [f32]) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let [ho, wo] = g.output;
+    let p = g.pixels();
+    for c in 0..g.c_in {
+        let plane = &x[c * h * w..(c + 1) * h * w];
+        for i in 0..kh {
+            for j in 0..kw {
+                let row = &mut col[((c * kh + i) * kw + j) * p..][..p];
+                let (lo, hi, shift) = column_span(g, j);
+                for oy in 0..ho {
+                    let dst = &mut row[oy * wo..(oy + 1) * wo];
+                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                    if iy < 0 || iy >= h as isize || lo == hi {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[iy as usize * w..(iy as usize + 1) * w];
+                    dst[..lo].fill(0.0);
+                    dst[hi..].fill(0.0);
+                    let (s0, s1) = (
+                        (lo as isize + shift) as usize,
+                        (hi as isize + shift) as usize,
+                    );
+                    dst[lo..hi].copy_from_slice(&src[s0..s1]);
+                }
+            }
+        }
+    }
+}
+
+/// The adjoint of [`im2col`]: `col` `[c_in*kh*kw, ho*wo]` summed back into `x` `[c_in, h, w]`
+/// (which the caller zeroes).
+pub fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let [ho, wo] = g.output;
+    let p = g.pixels();
+    for c in 0..g.c_in {
+        let plane = &mut x[c * h * w..(c + 1) * h * w];
+        for i in 0..kh {
+            for j in 0..kw {
+                let row = &col[((c * kh + i) * kw + j) * p..][..p];
+                let (lo, hi, shift) = column_span(g, j);
+                if lo == hi {
+                    continue;
+                }
+                for oy in 0..ho {
+                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                    if iy < 0 || iy >= h as isize {
+                        continue;
+                    }
+                    let src = &row[oy * wo + lo..oy * wo + hi];
+                    let start = iy as usize * w + (lo as isize + shift) as usize;
+                    for (d, s) in plane[start..start + (hi - lo)].iter_mut().zip(src) {
+                        *d += s;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[ho*wo, kh*kw*c_in]`, each
+/// pixel's patch contiguous in (row, column, channel) order: per pixel and kernel row one copy
+/// of `kw * c_in` contiguous floats.
+pub fn im2col_pixel_major(g: &ConvGeometry, xt: &[f32], col: &mut [f32]) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let [ho, wo] = g.output;
+    let (c, kk) = (g.c_in, g.patch());
+    for oy in 0..ho {
+        for ox in 0..wo {
+            let patch = &mut col[(oy * wo + ox) * kk..][..kk];
+            let x0 = ox as isize - g.pad_begin[1] as isize;
+            // Kernel columns j with 0 <= x0 + j < w.
+            let j_lo = (-x0).clamp(0, kw as isize) as usize;
+            let j_hi = (w as isize - x0).clamp(j_lo as isize, kw as isize) as usize;
+            for i in 0..kh {
+                let dst = &mut patch[i * kw * c..(i + 1) * kw * c];
+                let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                if iy < 0 || iy >= h as isize || j_lo == j_hi {
+                    dst.fill(0.0);
+                    continue;
+                }
+                dst[..j_lo * c].fill(0.0);
+                dst[j_hi * c..].fill(0.0);
+                let start = ((iy as usize * w) as isize + x0 + j_lo as isize) as usize * c;
+                dst[j_lo * c..j_hi * c].copy_from_slice(&xt[start..start + (j_hi - j_lo) * c]);
+            }
+        }
+    }
+}
+
+/// `src` `[rows, cols]` row-major -> `dst` `[cols, rows]`.
+fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    const T: usize = 16;
+    for r0 in (0..rows).step_by(T) {
+        for c0 in (0..cols).step_by(T) {
+            for r in r0..(r0 + T).min(rows) {
+                for c in c0..(c0 + T).min(cols) {
+                    dst[c * rows + r] = src[r * cols + c];
+                }
+            }
+        }
+    }
+}
+
+/// A matrix view: a slice and its (row, column) strides in elements.
+#[derive(Clone, Copy)]
+struct View<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+    strides: (usize, usize),
+}
+
+impl<'a> View<'a> {
+    /// `data` read as a `rows x cols` row-major matrix.
+    fn rows(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Self {
+            data,
+            rows,
+            cols,
+            strides: (cols, 1),
+        }
+    }
+    /// The transpose (no copy).
+    fn t(self) -> Self {
+        Self {
+            data: self.data,
+            rows: self.cols,
+            cols: self.rows,
+            strides: (self.strides.1, self.strides.0),
+        }
+    }
+    fn reach(&self) -> usize {
+        if self.rows == 0 || self.cols == 0 {
+            0
+        } else {
+            (self.rows - 1) * self.strides.0 + (self.cols - 1) * self.strides.1 + 1
+        }
+    }
+}
+
+/// `dst (+)= lhs · rhs`, `dst` given as a `lhs.rows x rhs.cols` matrix with strides
+/// `dst_strides`. One thread (the callers split images across threads).
+#[allow(unsafe_code)]
+fn matmul(
+    dst: &mut [f32],
+    dst_strides: (usize, usize),
+    accumulate: bool,
+    lhs: View<'_>,
+    rhs: View<'_>,
+) {
+    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
+    assert_eq!(rhs.rows, k, "matmul: inner dimensions");
+    let reach = View {
+        data: &[],
+        rows: m,
+        cols: n,
+        strides: dst_strides,
+    }
+    .reach();
+    assert!(dst.len() >= reach, "matmul: destination too small");
+    assert!(lhs.data.len() >= lhs.reach() && rhs.data.len() >= rhs.reach());
+    // The crate's one unsafe call: matrixmultiply takes raw pointers and strides.
+    // SAFETY: the asserts above keep every element the strides reach inside its slice, and
+    // `dst` (a `&mut` borrow) cannot alias `lhs` or `rhs`.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            lhs.data.as_ptr(),
+            lhs.strides.0 as isize,
+            lhs.strides.1 as isize,
+            rhs.data.as_ptr(),
+            rhs.strides.0 as isize,
+            rhs.strides.1 as isize,
+            if accumulate { 1.0 } else { 0.0 },
+            dst.as_mut_ptr(),
+            dst_strides.0 as isize,
+            dst_strides.1 as isize,
+        );
+    }
+}
+
+/// Runs `one(scratch, (image, chunk))` for every image's chunk of `out`, images split across
+/// rayon's threads, one zeroed scratch buffer of `scratch` floats per thread.
+fn per_image(
+    out: &mut [f32],
+    chunk: usize,
+    scratch: usize,
+    one: impl Fn(&mut Vec<f32>, (usize, &mut [f32])) + Sync + Send,
+) {
+    out.par_chunks_mut(chunk)
+        .enumerate()
+        .for_each_init(|| vec![0.0f32; scratch], one);
+}
+
+/// Forward: `x` `[b, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
+/// `[b, c_out, ho, wo]`.
+pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    let (kk, p) = (g.patch(), g.pixels());
+    let mut out = vec![0.0f32; g.batch * g.output_len()];
+    // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the one
+    // matrixmultiply runs fastest (m = pixels is the long side; see examples/conv_kernels.rs).
+    let w = View::rows(weight, g.c_out, kk).t();
+    per_image(&mut out, g.output_len(), kk * p, |col, (b, y)| {
+        im2col(g, &x[b * g.input_len()..(b + 1) * g.input_len()], col);
+        if let Some(bias) = bias {
+            for (row, &v) in y.chunks_mut(p).zip(bias) {
+                row.fill(v);
+            }
+        }
+        matmul(y, (1, p), bias.is_some(), View::rows(col, kk, p).t(), w);
+    });
+    out
+}
+
+/// Weight gradient `[c_out, c_in, kh, kw]` from `x` `[b, c_in, h, w]` and the output gradient
+/// `dy` `[b, c_out, ho, wo]`.
+pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (kk, p) = (g.patch(), g.pixels());
+    // One partial dW per group of GROUP images, summed in order at the end: the grouping is
+    // fixed, so the result does not depend on the thread count or scheduling (byte-identical
+    // runs on any machine).
+    const GROUP: usize = 4;
+    let partials: Vec<Vec<f32>> = (0..g.batch.div_ceil(GROUP))
+        .into_par_iter()
+        .map(|group| {
+            let mut dw = vec![0.0f32; g.c_out * kk];
+            let mut col = vec![0.0f32; p * kk];
+            let mut dyt = vec![0.0f32; p * g.c_out];
+            let mut xt = vec![0.0f32; g.input_len()];
+            let hw = g.input[0] * g.input[1];
+            for b in group * GROUP..((group + 1) * GROUP).min(g.batch) {
+                // dW' [c_out, K'] += dy[b] [c_out, p] · col[b]ᵀ [p, K'], both operands laid
+                // out pixel-major (the layout matrixmultiply runs ~3x faster than the
+                // channel-major one here); K' is (row, column, channel), permuted back below.
+                transpose(
+                    &x[b * g.input_len()..(b + 1) * g.input_len()],
+                    g.c_in,
+                    hw,
+                    &mut xt,
+                );
+                im2col_pixel_major(g, &xt, &mut col);
+                let dyb = &dy[b * g.output_len()..(b + 1) * g.output_len()];
+                transpose(dyb, g.c_out, p, &mut dyt);
+                matmul(
+                    &mut dw,
+                    (kk, 1),
+                    true,
+                    View::rows(&dyt, p, g.c_out).t(),
+                    View::rows(&col, p, kk),
+                );
+            }
+            dw
+        })
+        .collect();
+    // Sum the partials and permute [c_out, kh, kw, c_in] -> [c_out, c_in, kh, kw].
+    let [kh, kw] = g.kernel;
+    let mut dw = vec![0.0f32; g.c_out * kk];
+    for co in 0..g.c_out {
+        for i in 0..kh {
+            for j in 0..kw {
+                for c in 0..g.c_in {
+                    let src = co * kk + (i * kw + j) * g.c_in + c;
+                    dw[co * kk + (c * kh + i) * kw + j] = partials.iter().map(|d| d[src]).sum();
+                }
+            }
+        }
+    }
+    dw
+}
+
+/// Bias gradient `[c_out]`: `dy` `[b, c_out, ho, wo]` summed over images and pixels.
+pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
+    let p = g.pixels();
+    let mut db = vec![0.0f64; g.c_out];
+    for image in dy.chunks(g.output_len()) {
+        for (acc, row) in db.iter_mut().zip(image.chunks(p)) {
+            *acc += row.iter().map(|&v| v as f64).sum::<f64>();
+        }
+    }
+    db.into_iter().map(|v| v as f32).collect()
+}
+
+/// Input gradient `[b, c_in, h, w]` from `weight` `[c_out, c_in, kh, kw]` and `dy`.
+///
+/// The correlation of `dy` with the flipped, transposed kernel
+/// (`W'[c, co, i, j] = W[co, c, kh-1-i, kw-1-j]`, padding `kh-1-pad` before): a forward
+/// convolution, so it runs the same (fast) GEMM shape as [`forward`].
+pub fn input_grad(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    if g.c_in < 8 {
+        // The correlation below would be a GEMM with c_in columns: slow when that is a few
+        // (the first layer's 3). Scatter Wᵀ · dy back with col2im instead.
+        return input_grad_col2im(g, weight, dy);
+    }
+    let [kh, kw] = g.kernel;
+    let mut flipped = vec![0.0f32; weight.len()];
+    for co in 0..g.c_out {
+        for c in 0..g.c_in {
+            for i in 0..kh {
+                for j in 0..kw {
+                    flipped[((c * g.c_out + co) * kh + (kh - 1 - i)) * kw + (kw - 1 - j)] =
+                        weight[((co * g.c_in + c) * kh + i) * kw + j];
+                }
+            }
+        }
+    }
+    let back = ConvGeometry {
+        batch: g.batch,
+        c_in: g.c_out,
+        c_out: g.c_in,
+        kernel: g.kernel,
+        input: g.output,
+        pad_begin: [kh - 1 - g.pad_begin[0], kw - 1 - g.pad_begin[1]],
+        output: g.input,
+    };
+    forward(&back, dy, &flipped, None)
+}
+
+/// [`input_grad`] as `col2im(Wᵀ · dy[b])` per image.
+fn input_grad_col2im(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (kk, p) = (g.patch(), g.pixels());
+    let mut dx = vec![0.0f32; g.batch * g.input_len()];
+    let w = View::rows(weight, g.c_out, kk);
+    per_image(&mut dx, g.input_len(), kk * p, |dcol, (b, dxb)| {
+        // dcol[b]ᵀ [p, K] = dy[b]ᵀ [p, c_out] · W [c_out, K]
+        let dyb = View::rows(
+            &dy[b * g.output_len()..(b + 1) * g.output_len()],
+            g.c_out,
+            p,
+        );
+        matmul(dcol, (1, p), false, dyb.t(), w);
+        col2im(g, dcol, dxb);
+    });
+    dx
+}
+
+/// The padding and geometry when `conv` runs on `x` the fast way; `None` when burn's own
+/// convolution must (stride or dilation other than 1, groups).
+fn geometry(options: &ConvOptions<2>, x: [usize; 4], w: [usize; 4]) -> Option<ConvGeometry> {
+    if options.stride != [1, 1] || options.dilation != [1, 1] || options.groups != 1 {
+        return None;
+    }
+    let [batch, c_in, h, wi] = x;
+    let [c_out, wc_in, kh, kw] = w;
+    if wc_in != c_in {
+        return None;
+    }
+    let begin = options.padding_begin();
+    let end = options.padding_end();
+    let ho = (h + begin[0] + end[0]).checked_sub(kh)? + 1;
+    let wo = (wi + begin[1] + end[1]).checked_sub(kw)? + 1;
+    Some(ConvGeometry {
+        batch,
+        c_in,
+        c_out,
+        kernel: [kh, kw],
+        input: [h, wi],
+        pad_begin: begin,
+        output: [ho, wo],
+    })
+}
+
+fn contiguous_f32(t: &FlexTensor) -> Option<Vec<f32>> {
+    if t.dtype() != burn::tensor::DType::F32 {
+        return None;
+    }
+    match t.as_slice::<f32>() {
+        Some(s) => Some(s.to_vec()),
+        None => t.to_contiguous().as_slice::<f32>().map(<[f32]>::to_vec),
+    }
+}
+
+fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
+    if t.dtype() != burn::tensor::DType::F32 {
+        return None;
+    }
+    match t.as_slice::<f32>() {
+        Some(s) => Some(f(s)),
+        None => t.to_contiguous().as_slice::<f32>().map(f),
+    }
+}
+
+fn flex(data: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(data, shape))
+}
+
+fn flex_shape<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(data, shape))
+}
+
+#[derive(Debug)]
+struct FastConv2dBackward;
+
+impl Backward<Flex, 3> for FastConv2dBackward {
+    /// (x, weight, geometry, weight shape, bias shape)
+    type State = (NodeId, NodeId, ConvGeometry, [usize; 4], usize);
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, cp: &mut Checkpointer) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let dy: FlexTensor = grads.consume::<Flex>(&ops.node);
+        let (x_id, w_id, g, w_shape, b_len) = ops.state;
+        let dy = contiguous_f32(&dy).expect("conv2d: the output gradient is f32");
+        if let Some(node) = node_x {
+            let w: FlexTensor = cp.retrieve_node_output(w_id);
+            let dx = with_f32(&w, |w| input_grad(&g, w, &dy)).expect("f32 weight");
+            grads.register::<Flex>(node.id, flex(dx, [g.batch, g.c_in, g.input[0], g.input[1]]));
+        }
+        if let Some(node) = node_w {
+            let x: FlexTensor = cp.retrieve_node_output(x_id);
+            let dw = with_f32(&x, |x| weight_grad(&g, x, &dy)).expect("f32 input");
+            grads.register::<Flex>(node.id, flex(dw, w_shape));
+        }
+        if let Some(node) = node_b {
+            grads.register::<Flex>(node.id, flex_shape(bias_grad(&g, &dy), [b_len]));
+        }
+    }
+}
+
+/// `conv2d` of burn's signature, the fast way on flex (training or inference) when the
+/// geometry allows, else burn's own.
+///
+/// `x`: `[batch, c_in, h, w]`, `weight`: `[c_out, c_in, kh, kw]`, `bias`: `[c_out]` ->
+/// `[batch, c_out, ho, wo]`.
+pub fn conv2d(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    match geometry(&options, x.dims(), weight.dims()) {
+        Some(g) => fast(&g, x.clone(), weight.clone(), bias.clone()),
+        None => None,
+    }
+    .unwrap_or_else(|| burn_conv2d(x, weight, bias, options))
+}
+
+fn fast(
+    g: &ConvGeometry,
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+) -> Option<Tensor<4>> {
+    let out_shape = [g.batch, g.c_out, g.output[0], g.output[1]];
+    // Inference on flex.
+    if let (Ok(xp), Ok(wp)) = (
+        x.clone().try_into_primitive::<Flex>(),
+        weight.clone().try_into_primitive::<Flex>(),
+    ) {
+        let bp = match bias {
+            Some(b) => Some(b.try_into_primitive::<Flex>().ok()?),
+            None => None,
+        };
+        let b = match &bp {
+            Some(b) => Some(contiguous_f32(b)?),
+            None => None,
+        };
+        let y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
+        return Some(Tensor::from_primitive::<Flex>(flex(y, out_shape)));
+    }
+    // Training on flex + autodiff.
+    let w_shape: [usize; 4] = [g.c_out, g.c_in, g.kernel[0], g.kernel[1]];
+    // A convolution without a bias gets an untracked zero one (no gradient flows to it).
+    let bias = bias.unwrap_or_else(|| Tensor::zeros([g.c_out], &weight.device()));
+    let xa = x.try_into_primitive::<Ad>().ok()?;
+    let wa = weight.try_into_primitive::<Ad>().ok()?;
+    let ba = bias.try_into_primitive::<Ad>().ok()?;
+    let y = {
+        let b = contiguous_f32(ba.primitive())?;
+        with_f32(xa.primitive(), |x| {
+            with_f32(wa.primitive(), |w| forward(g, x, w, Some(&b)))
+        })??
+    };
+    let y = flex(y, out_shape);
+    let out = match FastConv2dBackward
+        .prepare::<NoCheckpointing>([xa.node(), wa.node(), ba.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(mut prep) => {
+            let x_id = prep.checkpoint(&xa);
+            let w_id = prep.checkpoint(&wa);
+            prep.finish((x_id, w_id, *g, w_shape, g.c_out), y)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(y),
+    };
+    Some(Tensor::from_primitive::<Ad>(out))
+}
+
+/// (before, after) padding of axis `axis` (0 rows, 1 columns), as `Conv2d::forward` computes
+/// it: `Same` pads an even kernel one more after than before (PyTorch's `padding='same'`).
+fn padding_pair(
+    padding: &PaddingConfig2d,
+    axis: usize,
+    size: usize,
+    kernel: usize,
+    stride: usize,
+) -> (usize, usize) {
+    match *padding {
+        PaddingConfig2d::Valid => (0, 0),
+        PaddingConfig2d::Same => {
+            let out = size.div_ceil(stride);
+            let total = if out > 0 {
+                ((out - 1) * stride + kernel).saturating_sub(size)
+            } else {
+                0
+            };
+            (total / 2, total - total / 2)
+        }
+        PaddingConfig2d::Explicit(top, left, bottom, right) => {
+            if axis == 0 {
+                (top, bottom)
+            } else {
+                (left, right)
+            }
+        }
+    }
+}
+
+/// `conv` applied to `x` through [`conv2d`]: the fast path where it applies, else burn's.
+pub fn apply(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    match try_fast(conv, x.clone()) {
+        Some(y) => y,
+        None => conv.forward(x),
+    }
+}
+
+/// `conv` applied to `x` the fast way, or `None` where it does not apply (another device,
+/// stride or dilation other than 1, groups, a dtype other than f32).
+pub fn try_fast(conv: &Conv2d, x: Tensor<4>) -> Option<Tensor<4>> {
+    let [_, _, h, w] = x.dims();
+    let options = ConvOptions::new_with_padding(
+        conv.stride,
+        [
+            padding_pair(&conv.padding, 0, h, conv.kernel_size[0], conv.stride[0]),
+            padding_pair(&conv.padding, 1, w, conv.kernel_size[1], conv.stride[1]),
+        ],
+        conv.dilation,
+        conv.groups,
+    );
+    let g = geometry(&options, x.dims(), conv.weight.dims())?;
+    fast(&g, x, conv.weight.val(), conv.bias.as_ref().map(Param::val))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::conv::Conv2dConfig;
+    use burn::tensor::{Device, Distribution};
+
+    /// Largest |a - b| relative to the largest |b|.
+    fn rel_err(a: &Tensor<4>, b: &Tensor<4>) -> f32 {
+        let a = a.to_data().try_to_vec::<f32>().unwrap();
+        let b = b.to_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+        a.iter()
+            .zip(&b)
+            .fold(0f32, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    }
+
+    fn rel_err_n<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
+        let n = a.shape().num_elements();
+        rel_err(&a.reshape([1, 1, 1, n]), &b.reshape([1, 1, 1, n]))
+    }
+
+    /// Forward and all three gradients of `conv::apply` against burn's own `Conv2d::forward`.
+    fn check(
+        batch: usize,
+        c_in: usize,
+        c_out: usize,
+        k: usize,
+        hw: [usize; 2],
+        pad: PaddingConfig2d,
+        bias: bool,
+    ) {
+        let device = Device::flex().autodiff();
+        let conv = Conv2dConfig::new([c_in, c_out], [k, k])
+            .with_padding(pad.clone())
+            .with_bias(bias)
+            .init(&device);
+        let x = Tensor::<4>::random(
+            [batch, c_in, hw[0], hw[1]],
+            Distribution::Normal(0.0, 1.0),
+            &device,
+        )
+        .require_grad();
+        let ours = try_fast(&conv, x.clone()).expect("the fast path applies");
+        let theirs = conv.forward(x.clone());
+        assert_eq!(ours.dims(), theirs.dims(), "{pad:?} k{k}");
+        let e = rel_err(&ours, &theirs);
+        assert!(e < 1e-5, "forward k{k} {pad:?}: {e}");
+        // A loss that weights every output differently.
+        let r = Tensor::<4>::random(theirs.dims(), Distribution::Normal(0.0, 1.0), &device);
+        let g_ours = (ours * r.clone()).sum().backward();
+        let g_theirs = (theirs * r).sum().backward();
+        let e = rel_err(&x.grad(&g_ours).unwrap(), &x.grad(&g_theirs).unwrap());
+        assert!(e < 1e-5, "input grad k{k} {pad:?}: {e}");
+        let w = conv.weight.val();
+        let e = rel_err(&w.grad(&g_ours).unwrap(), &w.grad(&g_theirs).unwrap());
+        assert!(e < 1e-5, "weight grad k{k} {pad:?}: {e}");
+        if let Some(b) = &conv.bias {
+            let b = b.val();
+            let e = rel_err_n(b.grad(&g_ours).unwrap(), b.grad(&g_theirs).unwrap());
+            assert!(e < 1e-5, "bias grad k{k} {pad:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn matches_burn_conv2d_forward_and_backward() {
+        // The paper's layers: 10x10 'same' (pads 4 before, 5 after) and 3x3 'same'.
+        check(3, 3, 4, 10, [12, 12], PaddingConfig2d::Same, true);
+        check(3, 5, 6, 3, [8, 8], PaddingConfig2d::Same, true);
+        // One image (parallel GEMMs instead of images across threads), no bias.
+        check(1, 2, 3, 3, [7, 9], PaddingConfig2d::Same, false);
+        // Valid, explicit asymmetric padding, a non-square image.
+        check(2, 2, 3, 3, [6, 5], PaddingConfig2d::Valid, true);
+        check(
+            2,
+            3,
+            2,
+            4,
+            [5, 7],
+            PaddingConfig2d::Explicit(0, 2, 3, 1),
+            true,
+        );
+        // A kernel wider than the padded image leaves some columns with nothing to read.
+        check(
+            2,
+            1,
+            2,
+            5,
+            [3, 3],
+            PaddingConfig2d::Explicit(2, 2, 2, 2),
+            true,
+        );
+    }
+
+    #[test]
+    fn inference_device_and_other_geometries() {
+        // Plain flex (no autodiff), as `Tcn::valid()` runs.
+        let device = Device::flex();
+        let conv = Conv2dConfig::new([3, 4], [10, 10])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&device);
+        let x = Tensor::<4>::random([2, 3, 11, 13], Distribution::Default, &device);
+        let ours = try_fast(&conv, x.clone()).expect("the fast path applies");
+        assert!(rel_err(&ours, &conv.forward(x.clone())) < 1e-5);
+        // Stride 2 is not ours: burn's convolution runs, same answer by construction.
+        let conv = Conv2dConfig::new([3, 4], [3, 3])
+            .with_stride([2, 2])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&device);
+        assert!(try_fast(&conv, x.clone()).is_none());
+        assert!(rel_err(&apply(&conv, x.clone()), &conv.forward(x)) < 1e-6);
+    }
+
+    #[test]
+    fn im2col_and_col2im_are_adjoint() {
+        // <im2col(x), c> == <x, col2im(c)> for any x, c.
+        let g = ConvGeometry {
+            batch: 1,
+            c_in: 2,
+            c_out: 1,
+            kernel: [3, 4],
+            input: [5, 6],
+            pad_begin: [1, 2],
+            output: [4, 5],
+        };
+        let x: Vec<f32> = (0..g.input_len())
+            .map(|i| ((i * 7 % 11) as f32) - 5.0)
+            .collect();
+        let c: Vec<f32> = (0..g.patch() * g.pixels())
+            .map(|i| ((i * 5 % 13) as f32) - 6.0)
+            .collect();
+        let mut col = vec![0.0; c.len()];
+        im2col(&g, &x, &mut col);
+        let mut back = vec![0.0; x.len()];
+        col2im(&g, &c, &mut back);
+        let lhs: f64 = col.iter().zip(&c).map(|(a, b)| (a * b) as f64).sum();
+        let rhs: f64 = x.iter().zip(&back).map(|(a, b)| (a * b) as f64).sum();
+        assert_eq!(lhs, rhs);
+        // The pixel-major layout holds the same numbers: col[(c, i, j), p] == pm[p, (i, j, c)].
+        let mut xt = vec![0.0; x.len()];
+        transpose(&x, g.c_in, g.input[0] * g.input[1], &mut xt);
+        let mut pm = vec![0.0; c.len()];
+        im2col_pixel_major(&g, &xt, &mut pm);
+        let [kh, kw] = g.kernel;
+        for p in 0..g.pixels() {
+            for ch in 0..g.c_in {
+                for i in 0..kh {
+                    for j in 0..kw {
+                        let a = col[((ch * kh + i) * kw + j) * g.pixels() + p];
+                        assert_eq!(a, pm[p * g.patch() + (i * kw + j) * g.c_in + ch]);
+                    }
+                }
+            }
+        }
+    }
+}
