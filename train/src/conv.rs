@@ -663,7 +663,7 @@ mod tests {
         c_out: usize,
         k: usize,
         hw: [usize; 2],
-        pad: PaddingConfig2d,
+        pad: &PaddingConfig2d,
         bias: bool,
     ) {
         let device = Device::flex().autodiff();
@@ -701,19 +701,19 @@ mod tests {
     #[test]
     fn matches_burn_conv2d_forward_and_backward() {
         // The paper's layers: 10x10 'same' (pads 4 before, 5 after) and 3x3 'same'.
-        check(3, 3, 4, 10, [12, 12], PaddingConfig2d::Same, true);
-        check(3, 5, 6, 3, [8, 8], PaddingConfig2d::Same, true);
+        check(3, 3, 4, 10, [12, 12], &PaddingConfig2d::Same, true);
+        check(3, 5, 6, 3, [8, 8], &PaddingConfig2d::Same, true);
         // One image (parallel GEMMs instead of images across threads), no bias.
-        check(1, 2, 3, 3, [7, 9], PaddingConfig2d::Same, false);
+        check(1, 2, 3, 3, [7, 9], &PaddingConfig2d::Same, false);
         // Valid, explicit asymmetric padding, a non-square image.
-        check(2, 2, 3, 3, [6, 5], PaddingConfig2d::Valid, true);
+        check(2, 2, 3, 3, [6, 5], &PaddingConfig2d::Valid, true);
         check(
             2,
             3,
             2,
             4,
             [5, 7],
-            PaddingConfig2d::Explicit(0, 2, 3, 1),
+            &PaddingConfig2d::Explicit(0, 2, 3, 1),
             true,
         );
         // A kernel wider than the padded image leaves some columns with nothing to read.
@@ -723,7 +723,7 @@ mod tests {
             2,
             5,
             [3, 3],
-            PaddingConfig2d::Explicit(2, 2, 2, 2),
+            &PaddingConfig2d::Explicit(2, 2, 2, 2),
             true,
         );
     }
