@@ -89,6 +89,9 @@ pub struct FixtureArgs {
     /// Master seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Objects per episode (phases: objects + 1); fewer objects are drawn larger.
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u16).range(1..=15))]
+    objects: u16,
     /// Replace an existing dataset at --out.
     #[arg(long)]
     force: bool,
@@ -327,6 +330,7 @@ fn fixture(args: &FixtureArgs) -> Result<ExitCode> {
         val_episodes: args.val_episodes,
         resolution: args.resolution,
         seed: args.seed,
+        objects: args.objects,
     };
     let options = WriterOptions {
         force: args.force,

@@ -1,10 +1,11 @@
 //! A procedural fixture generator: tiny counting datasets drawn in 2D, with no physics and no GPU.
 //!
 //! It exists so that the format, its tools and the training code can be tested before (and
-//! independently of) the simulator. Each episode scatters 15 discs and squares of random colour
-//! and size on a textured floor inside an (undrawn) 2 m x 2 m area, beside a drawn storage area.
-//! Phase `k` has the first `k` objects moved into storage, so the ground-truth count (objects in
-//! the area) is `15 - k`. Cameras look straight down from randomized heights, headings and
+//! independently of) the simulator. Each episode scatters N (default 15) discs and squares of
+//! random colour and size on a textured floor inside an (undrawn) 2 m x 2 m area, beside a drawn
+//! storage area. Phase `k` has the first `k` objects moved into storage, so the ground-truth
+//! count (objects in the area) is `N - k` and there are `N + 1` phases. Fewer objects are drawn
+//! larger (size x sqrt(15 / N)). Cameras look straight down from randomized heights, headings and
 //! offsets; because the floor is flat this is an exact pinhole projection, and the extrinsics and
 //! intrinsics written for every frame are the ones the pixels were drawn with.
 
@@ -15,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::frame::{Camera, Episode, Frame};
 use crate::info::{DatasetInfo, GeneratorInfo, ImageInfo, Provenance, Task, ViewInfo};
 
-/// Objects per episode (phase 0 has all of them in the area).
+/// Objects per episode by default (phase 0 has all of them in the area); at most this many.
 pub const FIXTURE_OBJECTS: u16 = 15;
 /// Views per episode; the last is the robot's camera.
 pub const FIXTURE_VIEWS: u16 = 4;
@@ -31,6 +32,13 @@ pub struct FixtureConfig {
     pub resolution: u32,
     /// Master seed.
     pub seed: u64,
+    /// Objects per episode, 1..=15 (phases: objects + 1).
+    #[serde(default = "default_objects")]
+    pub objects: u16,
+}
+
+fn default_objects() -> u16 {
+    FIXTURE_OBJECTS
 }
 
 impl Default for FixtureConfig {
@@ -40,6 +48,7 @@ impl Default for FixtureConfig {
             val_episodes: 1,
             resolution: 32,
             seed: 0,
+            objects: FIXTURE_OBJECTS,
         }
     }
 }
@@ -60,7 +69,7 @@ pub fn fixture_info(config: &FixtureConfig) -> DatasetInfo {
         name: "phasebench-fixture-counting".to_string(),
         version: "0.1.0".to_string(),
         task: Task::Counting,
-        num_phases: FIXTURE_OBJECTS + 1,
+        num_phases: config.objects + 1,
         views: (0..FIXTURE_VIEWS)
             .map(|index| ViewInfo {
                 index,
@@ -129,13 +138,14 @@ fn random_color(rng: &mut ChaCha8Rng) -> [u8; 3] {
     [rng.random(), rng.random(), rng.random()]
 }
 
-fn randomize(rng: &mut ChaCha8Rng) -> Randomization {
+fn randomize(rng: &mut ChaCha8Rng, n_objects: u16) -> Randomization {
+    let scale = (f32::from(FIXTURE_OBJECTS) / f32::from(n_objects.max(1))).sqrt();
     let floor_texture = match rng.random_range(0..3) {
         0 => Texture::Solid,
         1 => Texture::Checker,
         _ => Texture::Stripes,
     };
-    let objects = (0..FIXTURE_OBJECTS)
+    let objects = (0..n_objects)
         .map(|id| {
             let row = f32::from(id / 3);
             let col = f32::from(id % 3);
@@ -146,7 +156,7 @@ fn randomize(rng: &mut ChaCha8Rng) -> Randomization {
                 } else {
                     Shape::Square
                 },
-                size: rng.random_range(0.07..0.13),
+                size: scale * rng.random_range(0.07..0.13),
                 color: random_color(rng),
                 area_xy: [rng.random_range(-0.85..0.85), rng.random_range(-0.85..0.85)],
                 storage_xy: [STORAGE_X0 + 0.15 + 0.25 * col, -0.8 + 0.38 * row],
@@ -244,12 +254,16 @@ fn draw(r: &Randomization, phase: u16, camera: &Camera, resolution: u32) -> Vec<
 pub fn fixture_episode(config: &FixtureConfig, id: u64, split: &str) -> Episode {
     let seed = derive_seed(config.seed, id);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let randomization = randomize(&mut rng);
+    assert!(
+        (1..=FIXTURE_OBJECTS).contains(&config.objects),
+        "fixture objects must be 1..={FIXTURE_OBJECTS}"
+    );
+    let randomization = randomize(&mut rng, config.objects);
     let res = config.resolution;
     let mut frames = Vec::new();
     let mut scene = Vec::new();
-    for phase in 0..=FIXTURE_OBJECTS {
-        let count = u32::from(FIXTURE_OBJECTS - phase);
+    for phase in 0..=config.objects {
+        let count = u32::from(config.objects - phase);
         for view in 0..FIXTURE_VIEWS {
             // Nominal poses differ per view; every picture is jittered slightly.
             let robot = view == FIXTURE_VIEWS - 1;
@@ -333,5 +347,24 @@ mod tests {
         let first = &a.frames[0].rgb;
         let last = &a.frames[a.frames.len() - 4].rgb;
         assert_ne!(first, last, "moving objects changes the picture");
+    }
+
+    #[test]
+    fn fewer_objects_give_fewer_phases() {
+        let config = FixtureConfig {
+            resolution: 24,
+            objects: 4,
+            ..FixtureConfig::default()
+        };
+        assert_eq!(fixture_info(&config).num_phases, 5);
+        let e = fixture_episode(&config, 0, "train");
+        let counts: Vec<u32> = e
+            .frames
+            .iter()
+            .filter(|f| f.view == 0)
+            .map(|f| f.count)
+            .collect();
+        assert_eq!(counts, vec![4, 3, 2, 1, 0]);
+        assert_eq!(e.scene.len(), 5);
     }
 }

@@ -1,6 +1,6 @@
 //! Where a training step's time goes, layer by layer: forward and backward of each
 //! convolution (+ ReLU, + pool) of a model preset at one resolution, batch 48, on burn flex,
-//! with burn's own convolution and with ours (`phasebench_train::conv`).
+//! with burn's own convolution and pooling and with ours (`phasebench_train::{conv, pool}`).
 //!
 //!     cargo run -p phasebench-train --example layer_profile -- 64
 //!

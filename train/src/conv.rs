@@ -33,7 +33,8 @@ use burn_autodiff::{Autodiff, NodeId};
 use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
 
-type Ad = Autodiff<Flex, NoCheckpointing>;
+/// burn's autodiff over flex, as `Device::flex().autodiff()` builds it.
+pub(crate) type Ad = Autodiff<Flex, NoCheckpointing>;
 
 /// The geometry of one convolution (stride 1, dilation 1, one group).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -462,7 +463,7 @@ fn contiguous_f32(t: &FlexTensor) -> Option<Vec<f32>> {
     }
 }
 
-fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
+pub(crate) fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
     if t.dtype() != burn::tensor::DType::F32 {
         return None;
     }
@@ -476,7 +477,7 @@ fn flex(data: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(data, shape))
 }
 
-fn flex_shape<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+pub(crate) fn flex_tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(data, shape))
 }
 
@@ -503,7 +504,7 @@ impl Backward<Flex, 3> for FastConv2dBackward {
             grads.register::<Flex>(node.id, flex(dw, w_shape));
         }
         if let Some(node) = node_b {
-            grads.register::<Flex>(node.id, flex_shape(bias_grad(&g, &dy), [b_len]));
+            grads.register::<Flex>(node.id, flex_tensor(bias_grad(&g, &dy), [b_len]));
         }
     }
 }

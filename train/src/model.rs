@@ -238,10 +238,13 @@ impl Tcn {
         let mut x = images;
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
             // burn's convolution where ours does not apply (see `conv`).
-            x = relu(crate::conv::apply(conv, x));
+            x = crate::conv::apply(conv, x);
+            // max-pool and ReLU commute (both monotone); pooling first gives ReLU a quarter
+            // of the elements.
             if pool {
-                x = self.pool.forward(x);
+                x = crate::pool::apply(&self.pool, x);
             }
+            x = relu(x);
         }
         // [batch, channels, h, w] -> [batch, 2 * channels] feature points -> [batch, embedding]
         if self.temperature != 1.0 {

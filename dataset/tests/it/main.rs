@@ -16,6 +16,7 @@ pub fn small_config() -> FixtureConfig {
         val_episodes: 1,
         resolution: 20,
         seed: 7,
+        ..FixtureConfig::default()
     }
 }
 
