@@ -57,7 +57,7 @@ fn main() {
         let t_col = time(|| {
             for b in 0..48 {
                 let n = c_in * side * side;
-                conv::im2col(&g, &x[b * n..(b + 1) * n], &mut col.clone());
+                conv::im2col(&g, &x[b * n..(b + 1) * n], 0..side, &mut col.clone());
             }
         });
         col.clear();

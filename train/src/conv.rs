@@ -15,10 +15,12 @@
 //! dx      = the correlation of dy with the flipped, transposed kernel (a forward pass again)
 //! ```
 //!
-//! Images are split across rayon's threads (one scratch buffer per thread). Only stride 1, dilation 1, one group and f32 go
-//! this way (every layer of the paper's network); anything else, and every non-flex device
-//! (wgpu, cuda), uses burn's own `conv2d`, so results never depend on which path ran beyond
-//! float rounding (tests compare the two).
+//! im2col runs in tiles of output rows (~1 MiB, still in L2 when the GEMM reads them), images
+//! are split across rayon's threads with one scratch buffer per thread, and the weight gradient
+//! sums per-group partials in a fixed order, so results do not depend on the thread count. Only
+//! stride 1, dilation 1, one group and f32 go this way (every layer of the paper's network);
+//! anything else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
+//! never depend on which path ran beyond float rounding (tests compare the two).
 use burn::module::Param;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
@@ -32,6 +34,7 @@ use burn_autodiff::ops::{Backward, Ops, OpsKind};
 use burn_autodiff::{Autodiff, NodeId};
 use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// burn's autodiff over flex, as `Device::flex().autodiff()` builds it.
 pub(crate) type Ad = Autodiff<Flex, NoCheckpointing>;
@@ -82,20 +85,21 @@ fn column_span(g: &ConvGeometry, j: usize) -> (usize, usize, isize) {
     (lo as usize, hi as usize, shift)
 }
 
-/// `x`: `[c_in, h, w]` of one image -> `col`: `[c_in*kh*kw, ho*wo]`.
-pub fn im2col(g: &ConvGeometry, x: &[f32], col: &mut [f32]) {
+/// `x`: `[c_in, h, w]` of one image -> `col`: `[c_in*kh*kw, rows.len()*wo]`, the patches of
+/// output rows `rows` (all of them: `[c_in*kh*kw, ho*wo]`).
+pub fn im2col(g: &ConvGeometry, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
     let [h, w] = g.input;
     let [kh, kw] = g.kernel;
-    let [ho, wo] = g.output;
-    let p = g.pixels();
+    let wo = g.output[1];
+    let p = rows.len() * wo;
     for c in 0..g.c_in {
         let plane = &x[c * h * w..(c + 1) * h * w];
         for i in 0..kh {
             for j in 0..kw {
                 let row = &mut col[((c * kh + i) * kw + j) * p..][..p];
                 let (lo, hi, shift) = column_span(g, j);
-                for oy in 0..ho {
-                    let dst = &mut row[oy * wo..(oy + 1) * wo];
+                for (r, oy) in rows.clone().enumerate() {
+                    let dst = &mut row[r * wo..(r + 1) * wo];
                     let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
                     if iy < 0 || iy >= h as isize || lo == hi {
                         dst.fill(0.0);
@@ -147,17 +151,17 @@ pub fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
     }
 }
 
-/// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[ho*wo, kh*kw*c_in]`, each
-/// pixel's patch contiguous in (row, column, channel) order: per pixel and kernel row one copy
-/// of `kw * c_in` contiguous floats.
-pub fn im2col_pixel_major(g: &ConvGeometry, xt: &[f32], col: &mut [f32]) {
+/// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[rows.len()*wo, kh*kw*c_in]`,
+/// the patches of output rows `rows`, each pixel's contiguous in (row, column, channel) order:
+/// per pixel and kernel row one copy of `kw * c_in` contiguous floats.
+pub fn im2col_pixel_major(g: &ConvGeometry, xt: &[f32], rows: Range<usize>, col: &mut [f32]) {
     let [h, w] = g.input;
     let [kh, kw] = g.kernel;
-    let [ho, wo] = g.output;
+    let wo = g.output[1];
     let (c, kk) = (g.c_in, g.patch());
-    for oy in 0..ho {
+    for (r, oy) in rows.enumerate() {
         for ox in 0..wo {
-            let patch = &mut col[(oy * wo + ox) * kk..][..kk];
+            let patch = &mut col[(r * wo + ox) * kk..][..kk];
             let x0 = ox as isize - g.pad_begin[1] as isize;
             // Kernel columns j with 0 <= x0 + j < w.
             let j_lo = (-x0).clamp(0, kw as isize) as usize;
@@ -286,6 +290,13 @@ fn per_image(
         .for_each_init(|| vec![0.0f32; scratch], one);
 }
 
+/// Output rows per im2col tile: about 1 MiB of patches, so that a tile is still in the core's
+/// L2 cache when the GEMM reads it (instead of a whole image's im2col going through memory).
+fn tile_rows(g: &ConvGeometry) -> usize {
+    const TILE_FLOATS: usize = 1 << 18;
+    (TILE_FLOATS / (g.patch() * g.output[1]).max(1)).clamp(1, g.output[0].max(1))
+}
+
 /// Forward: `x` `[b, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
 /// `[b, c_out, ho, wo]`.
 pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
@@ -294,14 +305,22 @@ pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>
     // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the one
     // matrixmultiply runs fastest (m = pixels is the long side; see examples/conv_kernels.rs).
     let w = View::rows(weight, g.c_out, kk).t();
-    per_image(&mut out, g.output_len(), kk * p, |col, (b, y)| {
-        im2col(g, &x[b * g.input_len()..(b + 1) * g.input_len()], col);
+    let (tile, wo) = (tile_rows(g), g.output[1]);
+    per_image(&mut out, g.output_len(), kk * tile * wo, |col, (b, y)| {
+        let xb = &x[b * g.input_len()..(b + 1) * g.input_len()];
         if let Some(bias) = bias {
             for (row, &v) in y.chunks_mut(p).zip(bias) {
                 row.fill(v);
             }
         }
-        matmul(y, (1, p), bias.is_some(), View::rows(col, kk, p).t(), w);
+        for oy in (0..g.output[0]).step_by(tile) {
+            let rows = oy..(oy + tile).min(g.output[0]);
+            let tp = rows.len() * wo;
+            im2col(g, xb, rows, col);
+            // This tile's pixels of y[b]ᵀ: rows oy*wo.., row stride 1, column stride p.
+            let lhs = View::rows(&col[..kk * tp], kk, tp).t();
+            matmul(&mut y[oy * wo..], (1, p), bias.is_some(), lhs, w);
+        }
     });
     out
 }
@@ -318,7 +337,8 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
         .into_par_iter()
         .map(|group| {
             let mut dw = vec![0.0f32; g.c_out * kk];
-            let mut col = vec![0.0f32; p * kk];
+            let (tile, wo) = (tile_rows(g), g.output[1]);
+            let mut col = vec![0.0f32; tile * wo * kk];
             let mut dyt = vec![0.0f32; p * g.c_out];
             let mut xt = vec![0.0f32; g.input_len()];
             let hw = g.input[0] * g.input[1];
@@ -326,22 +346,22 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
                 // dW' [c_out, K'] += dy[b] [c_out, p] · col[b]ᵀ [p, K'], both operands laid
                 // out pixel-major (the layout matrixmultiply runs ~3x faster than the
                 // channel-major one here); K' is (row, column, channel), permuted back below.
-                transpose(
-                    &x[b * g.input_len()..(b + 1) * g.input_len()],
-                    g.c_in,
-                    hw,
-                    &mut xt,
-                );
-                im2col_pixel_major(g, &xt, &mut col);
+                let xb = &x[b * g.input_len()..(b + 1) * g.input_len()];
+                transpose(xb, g.c_in, hw, &mut xt);
                 let dyb = &dy[b * g.output_len()..(b + 1) * g.output_len()];
                 transpose(dyb, g.c_out, p, &mut dyt);
-                matmul(
-                    &mut dw,
-                    (kk, 1),
-                    true,
-                    View::rows(&dyt, p, g.c_out).t(),
-                    View::rows(&col, p, kk),
-                );
+                for oy in (0..g.output[0]).step_by(tile) {
+                    let rows = oy..(oy + tile).min(g.output[0]);
+                    let (p0, tp) = (oy * wo, rows.len() * wo);
+                    im2col_pixel_major(g, &xt, rows, &mut col);
+                    matmul(
+                        &mut dw,
+                        (kk, 1),
+                        true,
+                        View::rows(&dyt[p0 * g.c_out..(p0 + tp) * g.c_out], tp, g.c_out).t(),
+                        View::rows(&col[..tp * kk], tp, kk),
+                    );
+                }
             }
             dw
         })
@@ -362,16 +382,21 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     dw
 }
 
-/// Bias gradient `[c_out]`: `dy` `[b, c_out, ho, wo]` summed over images and pixels.
+/// Bias gradient `[c_out]`: `dy` `[b, c_out, ho, wo]` summed over images and pixels, each
+/// channel in f64 and in a fixed order (channels split across threads).
 pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
     let p = g.pixels();
-    let mut db = vec![0.0f64; g.c_out];
-    for image in dy.chunks(g.output_len()) {
-        for (acc, row) in db.iter_mut().zip(image.chunks(p)) {
-            *acc += row.iter().map(|&v| v as f64).sum::<f64>();
-        }
-    }
-    db.into_iter().map(|v| v as f32).collect()
+    (0..g.c_out)
+        .into_par_iter()
+        .map(|co| {
+            let mut acc = 0.0f64;
+            for b in 0..g.batch {
+                let row = &dy[b * g.output_len() + co * p..][..p];
+                acc += row.iter().map(|&v| f64::from(v)).sum::<f64>();
+            }
+            acc as f32
+        })
+        .collect()
 }
 
 /// Input gradient `[b, c_in, h, w]` from `weight` `[c_out, c_in, kh, kw]` and `dy`.
@@ -473,10 +498,6 @@ pub(crate) fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option
     }
 }
 
-fn flex(data: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(data, shape))
-}
-
 pub(crate) fn flex_tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(data, shape))
 }
@@ -492,20 +513,25 @@ impl Backward<Flex, 3> for FastConv2dBackward {
         let [node_x, node_w, node_b] = ops.parents;
         let dy: FlexTensor = grads.consume::<Flex>(&ops.node);
         let (x_id, w_id, g, w_shape, b_len) = ops.state;
-        let dy = contiguous_f32(&dy).expect("conv2d: the output gradient is f32");
-        if let Some(node) = node_x {
-            let w: FlexTensor = cp.retrieve_node_output(w_id);
-            let dx = with_f32(&w, |w| input_grad(&g, w, &dy)).expect("f32 weight");
-            grads.register::<Flex>(node.id, flex(dx, [g.batch, g.c_in, g.input[0], g.input[1]]));
-        }
-        if let Some(node) = node_w {
-            let x: FlexTensor = cp.retrieve_node_output(x_id);
-            let dw = with_f32(&x, |x| weight_grad(&g, x, &dy)).expect("f32 input");
-            grads.register::<Flex>(node.id, flex(dw, w_shape));
-        }
-        if let Some(node) = node_b {
-            grads.register::<Flex>(node.id, flex_tensor(bias_grad(&g, &dy), [b_len]));
-        }
+        // The forward pass only took this path for f32 tensors, so these are f32.
+        let f32_only = "conv2d backward: f32 tensors";
+        with_f32(&dy, |dy| {
+            if let Some(node) = node_x {
+                let w: FlexTensor = cp.retrieve_node_output(w_id);
+                let dx = with_f32(&w, |w| input_grad(&g, w, dy)).expect(f32_only);
+                let shape = [g.batch, g.c_in, g.input[0], g.input[1]];
+                grads.register::<Flex>(node.id, flex_tensor(dx, shape));
+            }
+            if let Some(node) = node_w {
+                let x: FlexTensor = cp.retrieve_node_output(x_id);
+                let dw = with_f32(&x, |x| weight_grad(&g, x, dy)).expect(f32_only);
+                grads.register::<Flex>(node.id, flex_tensor(dw, w_shape));
+            }
+            if let Some(node) = node_b {
+                grads.register::<Flex>(node.id, flex_tensor(bias_grad(&g, dy), [b_len]));
+            }
+        })
+        .expect(f32_only);
     }
 }
 
@@ -548,7 +574,7 @@ fn fast(
             None => None,
         };
         let y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
-        return Some(Tensor::from_primitive::<Flex>(flex(y, out_shape)));
+        return Some(Tensor::from_primitive::<Flex>(flex_tensor(y, out_shape)));
     }
     // Training on flex + autodiff.
     let w_shape: [usize; 4] = [g.c_out, g.c_in, g.kernel[0], g.kernel[1]];
@@ -563,7 +589,7 @@ fn fast(
             with_f32(wa.primitive(), |w| forward(g, x, w, Some(&b)))
         })??
     };
-    let y = flex(y, out_shape);
+    let y = flex_tensor(y, out_shape);
     let out = match FastConv2dBackward
         .prepare::<NoCheckpointing>([xa.node(), wa.node(), ba.node()])
         .compute_bound()
@@ -704,7 +730,10 @@ mod tests {
         // The paper's layers: 10x10 'same' (pads 4 before, 5 after) and 3x3 'same'.
         check(3, 3, 4, 10, [12, 12], &PaddingConfig2d::Same, true);
         check(3, 5, 6, 3, [8, 8], &PaddingConfig2d::Same, true);
-        // One image (parallel GEMMs instead of images across threads), no bias.
+        // Big patches: 2 output rows per im2col tile, 20 tiles (and an odd last one below).
+        check(1, 40, 2, 9, [40, 40], &PaddingConfig2d::Same, true);
+        check(5, 40, 3, 9, [39, 41], &PaddingConfig2d::Same, true);
+        // One image, no bias.
         check(1, 2, 3, 3, [7, 9], &PaddingConfig2d::Same, false);
         // Valid, explicit asymmetric padding, a non-square image.
         check(2, 2, 3, 3, [6, 5], &PaddingConfig2d::Valid, true);
@@ -767,7 +796,7 @@ mod tests {
             .map(|i| ((i * 5 % 13) as f32) - 6.0)
             .collect();
         let mut col = vec![0.0; c.len()];
-        im2col(&g, &x, &mut col);
+        im2col(&g, &x, 0..g.output[0], &mut col);
         let mut back = vec![0.0; x.len()];
         col2im(&g, &c, &mut back);
         let lhs: f64 = col.iter().zip(&c).map(|(a, b)| (a * b) as f64).sum();
@@ -777,7 +806,7 @@ mod tests {
         let mut xt = vec![0.0; x.len()];
         transpose(&x, g.c_in, g.input[0] * g.input[1], &mut xt);
         let mut pm = vec![0.0; c.len()];
-        im2col_pixel_major(&g, &xt, &mut pm);
+        im2col_pixel_major(&g, &xt, 0..g.output[0], &mut pm);
         let [kh, kw] = g.kernel;
         for p in 0..g.pixels() {
             for ch in 0..g.c_in {
