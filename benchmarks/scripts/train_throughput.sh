@@ -20,8 +20,8 @@ export RAYON_NUM_THREADS=$THREADS
 results=$(mktemp)
 for round in $(seq "$ROUNDS"); do
   for res in 64 96; do
-    ours=$("$BIN" train-bench --resolution "$res" --steps "$STEPS" | sed -n 's/.*, \([0-9.]*\) images\/s$/\1/p')
-    theirs=$(python3 benchmarks/pytorch/tcn_train_bench.py --resolution "$res" --threads "$THREADS" --steps "$STEPS" | sed -n 's/.*, \([0-9.]*\) images\/s$/\1/p')
+    ours=$("$BIN" train-bench --resolution "$res" --steps "$STEPS" 2>/dev/null | sed -n 's/.*, \([0-9.]*\) images\/s$/\1/p')
+    theirs=$(python3 benchmarks/pytorch/tcn_train_bench.py --resolution "$res" --threads "$THREADS" --steps "$STEPS" 2>/dev/null | sed -n 's/.*, \([0-9.]*\) images\/s$/\1/p')
     echo "round $round ${res}x${res}: phasebench $ours images/s, pytorch $theirs images/s"
     echo "$res $ours $theirs" >> "$results"
   done
