@@ -24,7 +24,6 @@
 use burn::module::Param;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
-use burn::tensor::module::conv2d as burn_conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Tensor, TensorData};
 use burn_autodiff::checkpoint::base::Checkpointer;
@@ -535,24 +534,11 @@ impl Backward<Flex, 3> for FastConv2dBackward {
     }
 }
 
-/// `conv2d` of burn's signature, the fast way on flex (training or inference) when the
-/// geometry allows, else burn's own.
+/// The fast forward of one convolution with geometry `g` on flex (training or inference), or
+/// `None` when the tensors live elsewhere (then the caller runs burn's own).
 ///
 /// `x`: `[batch, c_in, h, w]`, `weight`: `[c_out, c_in, kh, kw]`, `bias`: `[c_out]` ->
 /// `[batch, c_out, ho, wo]`.
-pub fn conv2d(
-    x: Tensor<4>,
-    weight: Tensor<4>,
-    bias: Option<Tensor<1>>,
-    options: ConvOptions<2>,
-) -> Tensor<4> {
-    match geometry(&options, x.dims(), weight.dims()) {
-        Some(g) => fast(&g, x.clone(), weight.clone(), bias.clone()),
-        None => None,
-    }
-    .unwrap_or_else(|| burn_conv2d(x, weight, bias, options))
-}
-
 fn fast(
     g: &ConvGeometry,
     x: Tensor<4>,
