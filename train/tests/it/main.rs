@@ -10,6 +10,16 @@ use phasebench_train::inference::{Embedder, Which};
 use phasebench_train::model::ModelConfig;
 use phasebench_train::training::{TrainConfig, TrainError, TrainProgress, read_metrics, train};
 
+/// Writes the procedural fixture of `config` to `root`.
+fn write_fixture(root: &Path, config: &FixtureConfig) {
+    let mut writer =
+        DatasetWriter::create(root, fixture_info(config), WriterOptions::default()).unwrap();
+    for e in fixture_episodes(config) {
+        writer.add_episode(e).unwrap();
+    }
+    writer.finish().unwrap();
+}
+
 fn dataset(root: &Path) {
     let config = FixtureConfig {
         train_episodes: 6,
@@ -18,12 +28,7 @@ fn dataset(root: &Path) {
         seed: 3,
         ..FixtureConfig::default()
     };
-    let mut writer =
-        DatasetWriter::create(root, fixture_info(&config), WriterOptions::default()).unwrap();
-    for e in fixture_episodes(&config) {
-        writer.add_episode(e).unwrap();
-    }
-    writer.finish().unwrap();
+    write_fixture(root, &config);
 }
 
 fn config(data: &Path, sampler: SamplerKind, epochs: usize) -> TrainConfig {
@@ -48,12 +53,7 @@ fn learnable_dataset(root: &Path) {
         seed: 3,
         objects: 4,
     };
-    let mut writer =
-        DatasetWriter::create(root, fixture_info(&config), WriterOptions::default()).unwrap();
-    for e in fixture_episodes(&config) {
-        writer.add_episode(e).unwrap();
-    }
-    writer.finish().unwrap();
+    write_fixture(root, &config);
 }
 
 #[test]
