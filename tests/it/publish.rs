@@ -30,27 +30,35 @@ fn array_job_slices_publish_merge_and_download() {
         assert!(out.status.success(), "{args:?}: {}", text(&out));
         text(&out)
     };
+    // The generation job, split into two array tasks (each generates and publishes its slice)
+    // and, for comparison, run whole.
+    const JOB: &[&str] = &[
+        "datagen",
+        "--task",
+        "counting",
+        "--episodes",
+        "4",
+        "--resolution",
+        "24",
+        "--seed",
+        "5",
+    ];
     // Two array tasks: each generates its slice and publishes it.
     for i in 0..2 {
         let slice = dir.path().join(format!("slice-{i}"));
         let index = i.to_string();
         ok(&[
-            "datagen",
-            "--task",
-            "counting",
-            "--episodes",
-            "4",
-            "--resolution",
-            "24",
-            "--seed",
-            "5",
-            "--shard-index",
-            &index,
-            "--num-shards",
-            "2",
-            "--out",
-            s(&slice),
-        ]);
+            JOB,
+            &[
+                "--shard-index",
+                &index,
+                "--num-shards",
+                "2",
+                "--out",
+                s(&slice),
+            ],
+        ]
+        .concat());
         let url = format!("{store}/job/slice-{i}");
         let printed = ok(&["dataset", "publish", s(&slice), &url]);
         assert!(
@@ -88,19 +96,7 @@ fn array_job_slices_publish_merge_and_download() {
     ok(&["dataset", "validate", s(&copy)]);
     // The same as a single run of the whole job.
     let single = dir.path().join("single");
-    ok(&[
-        "datagen",
-        "--task",
-        "counting",
-        "--episodes",
-        "4",
-        "--resolution",
-        "24",
-        "--seed",
-        "5",
-        "--out",
-        s(&single),
-    ]);
+    ok(&[JOB, &["--out", s(&single)]].concat());
     for split in ["train", "val"] {
         let shard = format!("data/{split}/shard-00000-of-00001.parquet");
         if single.join(&shard).exists() {

@@ -477,16 +477,6 @@ fn geometry(options: &ConvOptions<2>, x: [usize; 4], w: [usize; 4]) -> Option<Co
     })
 }
 
-fn contiguous_f32(t: &FlexTensor) -> Option<Vec<f32>> {
-    if t.dtype() != burn::tensor::DType::F32 {
-        return None;
-    }
-    match t.as_slice::<f32>() {
-        Some(s) => Some(s.to_vec()),
-        None => t.to_contiguous().as_slice::<f32>().map(<[f32]>::to_vec),
-    }
-}
-
 pub(crate) fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
     if t.dtype() != burn::tensor::DType::F32 {
         return None;
@@ -556,7 +546,7 @@ fn fast(
             None => None,
         };
         let b = match &bp {
-            Some(b) => Some(contiguous_f32(b)?),
+            Some(b) => Some(with_f32(b, <[f32]>::to_vec)?),
             None => None,
         };
         let y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
@@ -570,7 +560,7 @@ fn fast(
     let wa = weight.try_into_primitive::<Ad>().ok()?;
     let ba = bias.try_into_primitive::<Ad>().ok()?;
     let y = {
-        let b = contiguous_f32(ba.primitive())?;
+        let b = with_f32(ba.primitive(), <[f32]>::to_vec)?;
         with_f32(xa.primitive(), |x| {
             with_f32(wa.primitive(), |w| forward(g, x, w, Some(&b)))
         })??

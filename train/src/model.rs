@@ -410,24 +410,9 @@ mod wgradcheck {
         set(&mut conv, wv.clone());
         let loss = (conv.forward(x.clone()) * r.clone()).sum();
         let grads = loss.backward();
-        let g = conv
-            .weight
-            .val()
-            .grad(&grads)
-            .unwrap()
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let bias_g = conv
-            .bias
-            .as_ref()
-            .unwrap()
-            .val()
-            .grad(&grads)
-            .unwrap()
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
+        let values = |t: Tensor<1>| t.into_data().try_to_vec::<f32>().unwrap();
+        let g = values(conv.weight.val().grad(&grads).unwrap().flatten(0, 3));
+        let bias_g = values(conv.bias.as_ref().unwrap().val().grad(&grads).unwrap());
         let r_sum: Vec<f32> = {
             let rv = r.clone().into_data().try_to_vec::<f32>().unwrap();
             (0..cout)
