@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Dependency direction (STYLE.md): dataset <- datagen, train <- eval <- benchmarks <- site.
+# Dependency direction (STYLE.md): dataset <- datagen, train <- eval <- benchmarks <- site; the
+# network (phasebench-hub: object_store, tokio) only under the CLI.
 # Reads `cargo tree` (normal and build dependencies, not dev) and fails if a crate depends on
 # something it must not. rerun keeps its layering with exactly such a check.
 set -euo pipefail
@@ -23,22 +24,30 @@ check() {
 }
 
 heavy='burn|burn-[a-z0-9-]+|wgpu|wgpu-[a-z0-9-]+|rapier3d|rapier3d-[a-z0-9-]+'
-check phasebench-dataset "$heavy|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
-  "the format crate stays light: no GPU, physics, learning or viewer, no other phasebench crate"
-check phasebench-datagen "burn|burn-[a-z0-9-]+|phasebench-(train|eval|benchmarks|site)" \
-  "the simulator knows nothing of learning or evaluation"
-check phasebench-train "wgpu|rapier3d|rapier3d-[a-z0-9-]+|phasebench-(datagen|viz|eval|benchmarks|site)" \
-  "training reads datasets; it does not simulate"
-check phasebench-viz "$heavy|phasebench-(datagen|train|eval|benchmarks|site)" \
-  "visualization reads datasets and logs; it does not simulate, render or train"
-check phasebench-eval "phasebench-(benchmarks|site)" "evaluation does not know the suites built on it"
+network='phasebench-hub|object_store|tokio|reqwest|hyper|rustls|aws-lc-rs|aws-lc-sys'
+check phasebench-dataset "$heavy|$network|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
+  "the format crate stays light: no GPU, physics, learning, viewer or network, no other phasebench crate"
+check phasebench-hub "$heavy|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
+  "publishing moves files; it does not simulate, train or visualize"
+check phasebench-datagen "burn|burn-[a-z0-9-]+|$network|phasebench-(train|eval|benchmarks|site)" \
+  "the simulator knows nothing of learning, evaluation or the network"
+check phasebench-train "wgpu|rapier3d|rapier3d-[a-z0-9-]+|$network|phasebench-(datagen|viz|eval|benchmarks|site)" \
+  "training reads datasets; it does not simulate or download"
+check phasebench-viz "$heavy|phasebench-hub|object_store|phasebench-(datagen|train|eval|benchmarks|site)" \
+  "visualization reads datasets and logs; it does not simulate, render, train or download"
+check phasebench-eval "phasebench-hub|object_store|phasebench-(benchmarks|site)" \
+  "evaluation does not know the suites built on it, nor the network"
 check phasebench-benchmarks "phasebench-site" "results do not know how they are displayed"
 
-# Self-test: the check must see a dependency we know is there, or it proves nothing.
+# Self-test: the check must see dependencies we know are there, or it proves nothing.
 if ! tree phasebench-dataset | grep -qx 'arrow'; then
   echo "layering: self-test failed: cargo tree does not show arrow under phasebench-dataset" >&2
   fail=1
 fi
+if ! tree phasebench-hub | grep -qx 'object_store'; then
+  echo "layering: self-test failed: cargo tree does not show object_store under phasebench-hub" >&2
+  fail=1
+fi
 
 if [ "$fail" -ne 0 ]; then exit 1; fi
-echo "layering: ok (dataset has no burn/wgpu/rapier3d; dependencies point one way)"
+echo "layering: ok (dataset has no burn/wgpu/rapier3d/network; only the CLI reaches the network; dependencies point one way)"

@@ -4,31 +4,18 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_datagen::episode::{self, NUM_PHASES, NUM_VIEWS};
 use phasebench_datagen::generate::{GenConfig, GenOptions, Slice, generate, open_renderer};
 use phasebench_dataset::Task;
-use phasebench_dataset::fixture::derive_seed;
 use phasebench_dataset::preview::contact_sheet_rgb;
 
 use crate::dataset_cmd::provenance;
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum TaskArg {
-    /// Floor cleaning: objects moved from area C into storage.
-    Counting,
-    /// Particles poured into a cup.
-    Pouring,
-}
-
-impl From<TaskArg> for Task {
-    fn from(t: TaskArg) -> Self {
-        match t {
-            TaskArg::Counting => Task::Counting,
-            TaskArg::Pouring => Task::Pouring,
-        }
-    }
+/// The defaults of every generation option: those of [`GenConfig::new`], not repeated here.
+fn defaults() -> GenConfig {
+    GenConfig::new(Task::Counting, 1)
 }
 
 #[derive(Debug, Args)]
@@ -50,40 +37,41 @@ enum DatagenCommand {
 struct SceneArgs {
     /// Which task to simulate.
     #[arg(long, value_enum)]
-    task: TaskArg,
+    task: Task,
     /// Image width and height in pixels (16-1024).
-    #[arg(long, default_value_t = 96)]
+    #[arg(long, default_value_t = defaults().resolution)]
     resolution: u32,
     /// Master seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = defaults().seed)]
     seed: u64,
 }
 
 #[derive(Debug, Args)]
 struct GenerateArgs {
+    /// Which task to simulate.
     #[arg(long, value_enum, required = true)]
-    task: Option<TaskArg>,
+    task: Option<Task>,
     /// In-distribution episodes (split into train/val/test).
     #[arg(long, required = true)]
     episodes: Option<u32>,
     /// Additional out-of-distribution episodes (split test_ood): unseen palettes and
     /// patterns, cameras rolled up to 20 degrees.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = defaults().ood_episodes)]
     ood_episodes: u32,
     /// Image width and height in pixels (16-1024).
-    #[arg(long, default_value_t = 96)]
+    #[arg(long, default_value_t = defaults().resolution)]
     resolution: u32,
     /// Multisampling: 4 or 1 (about twice as fast on a CPU adapter, aliased edges).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = defaults().msaa)]
     msaa: u32,
     /// Master seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = defaults().seed)]
     seed: u64,
     /// Fraction of in-distribution episodes in the val split.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = defaults().val_fraction)]
     val_fraction: f64,
     /// Fraction of in-distribution episodes in the test split.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = defaults().test_fraction)]
     test_fraction: f64,
     /// Output dataset directory.
     #[arg(long, required = true)]
@@ -132,9 +120,13 @@ pub fn run(args: DatagenArgs) -> Result<ExitCode> {
     }
 }
 
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
     let config = GenConfig {
-        task: args.task.context("--task is required")?.into(),
+        task: args.task.context("--task is required")?,
         episodes: args.episodes.context("--episodes is required")?,
         ood_episodes: args.ood_episodes,
         resolution: args.resolution,
@@ -194,14 +186,11 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
 fn preview(args: &PreviewArgs) -> Result<ExitCode> {
     let scene = &args.scene;
     let config = GenConfig {
-        task: scene.task.into(),
-        episodes: 1,
-        ood_episodes: 0,
         resolution: scene.resolution,
-        msaa: 4,
         seed: scene.seed,
         val_fraction: 0.0,
         test_fraction: 0.0,
+        ..GenConfig::new(scene.task, 1)
     };
     config.check()?;
     if args.out.exists() && !args.force {
@@ -219,7 +208,7 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
     let sim = episode::simulate(
         config.task,
         args.episode,
-        derive_seed(scene.seed, args.episode),
+        config.episode_seed(args.episode),
         preset,
         scene.resolution,
     );

@@ -6,11 +6,11 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use phasebench_dataset::fixture::{FixtureConfig, fixture_episodes, fixture_info};
+use phasebench_dataset::fixture::{FIXTURE_OBJECTS, FixtureConfig, write_fixture};
 use phasebench_dataset::info::Provenance;
 use phasebench_dataset::preview::contact_sheet;
 use phasebench_dataset::validate::validate;
-use phasebench_dataset::{Dataset, DatasetWriter, WriterOptions};
+use phasebench_dataset::{Dataset, WriterOptions};
 
 #[derive(Debug, Subcommand)]
 pub enum DatasetCommand {
@@ -31,13 +31,13 @@ pub enum DatasetCommand {
     /// Publish a dataset (or a training run) to object storage under an immutable revision;
     /// the manifest goes last, then the tag (default `latest`) moves.
     Publish(crate::remote_cmd::PublishArgs),
-    /// Download URL[@REVISION] into a directory: parallel, verified, resumable.
+    /// Download URL (or URL@REVISION) into a directory: parallel, verified, resumable.
     Download(crate::remote_cmd::DownloadArgs),
 }
 
 #[derive(Debug, Args)]
 pub struct MergeArgs {
-    /// The slice directories, or URLs[@REVISION] of published slices (fetched into the cache).
+    /// The slice directories, or URLs (URL@REVISION) of published slices (fetched into the cache).
     #[arg(required = true)]
     slices: Vec<String>,
     /// Output dataset directory.
@@ -78,19 +78,23 @@ pub struct FixtureArgs {
     #[arg(long)]
     out: PathBuf,
     /// Episodes in the train split.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    #[arg(long, default_value_t = FixtureConfig::default().train_episodes,
+          value_parser = clap::value_parser!(u32).range(1..=1000))]
     train_episodes: u32,
     /// Episodes in the val split.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    #[arg(long, default_value_t = FixtureConfig::default().val_episodes,
+          value_parser = clap::value_parser!(u32).range(1..=1000))]
     val_episodes: u32,
     /// Image width and height in pixels.
-    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(16..=1024))]
+    #[arg(long, default_value_t = FixtureConfig::default().resolution,
+          value_parser = clap::value_parser!(u32).range(16..=1024))]
     resolution: u32,
     /// Master seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = FixtureConfig::default().seed)]
     seed: u64,
     /// Objects per episode (phases: objects + 1); fewer objects are drawn larger.
-    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u16).range(1..=15))]
+    #[arg(long, default_value_t = FIXTURE_OBJECTS,
+          value_parser = clap::value_parser!(u16).range(1..=i64::from(FIXTURE_OBJECTS)))]
     objects: u16,
     /// Replace an existing dataset at --out.
     #[arg(long)]
@@ -162,20 +166,12 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
             .find_map(|s| s.episodes.first())
             .context("the dataset has no episodes")?,
     };
-    let split = info.split_of(episode).with_context(|| {
+    let rows = ds.episode_rows(episode).with_context(|| {
         format!(
             "--episode {episode}: no such episode in {}",
             args.dir.display()
         )
     })?;
-    let mut rows = Vec::new();
-    for group in ds.episodes(split)? {
-        let group = group?;
-        if group.first().is_some_and(|r| r.episode_id == episode) {
-            rows = group;
-            break;
-        }
-    }
     let png = contact_sheet(&rows, u16::try_from(info.views.len())?, info.num_phases)?;
     if args.out.exists() && !args.force {
         anyhow::bail!(
@@ -193,6 +189,10 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 fn info(args: &DirArgs) -> Result<ExitCode> {
     let ds = Dataset::open(&args.dir)?;
     let info = ds.info();
@@ -324,6 +324,10 @@ fn stats(args: &DirArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 fn fixture(args: &FixtureArgs) -> Result<ExitCode> {
     let config = FixtureConfig {
         train_episodes: args.train_episodes,
@@ -337,14 +341,7 @@ fn fixture(args: &FixtureArgs) -> Result<ExitCode> {
         provenance: provenance(),
         ..WriterOptions::default()
     };
-    let mut writer = DatasetWriter::create(&args.out, fixture_info(&config), options)?;
-    for episode in fixture_episodes(&config) {
-        let id = episode.id;
-        writer
-            .add_episode(episode)
-            .with_context(|| format!("writing episode {id}"))?;
-    }
-    let summary = writer.finish()?;
+    let summary = write_fixture(&args.out, &config, options)?;
     eprintln!(
         "wrote {}: {} episodes, {} frames, {} files, {:.1} KiB",
         summary.root.display(),

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_dataset::manifest::Manifest;
-use phasebench_dataset::remote::{self, Progress, TransferOptions};
+use phasebench_hub::{self as remote, Progress, TransferOptions};
 
 #[derive(Debug, Args)]
 pub struct PublishArgs {
@@ -26,13 +26,13 @@ pub struct PublishArgs {
     #[arg(long, conflicts_with = "tag")]
     no_tag: bool,
     /// Files uploaded at once.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = TransferOptions::default().jobs)]
     jobs: usize,
 }
 
 #[derive(Debug, Args)]
 pub struct DownloadArgs {
-    /// URL[@REVISION or TAG] (default tag: latest).
+    /// URL, URL@REVISION or URL@TAG (default tag: latest).
     url: String,
     /// Target directory.
     dir: PathBuf,
@@ -40,10 +40,10 @@ pub struct DownloadArgs {
     #[arg(long)]
     force: bool,
     /// Files fetched at once.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = TransferOptions::default().jobs)]
     jobs: usize,
     /// Retries of a failed transfer (exponential backoff).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = TransferOptions::default().retries)]
     retries: usize,
 }
 

@@ -3,50 +3,57 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_train::data::SamplerKind;
-use phasebench_train::model::{ConvInit, ModelConfig};
-use phasebench_train::training::{DeviceKind, EpochMetrics, TrainConfig, TrainProgress, train};
+use phasebench_train::model::{ConvInit, ModelPreset};
+use phasebench_train::training::{
+    DeviceKind, EpochMetrics, RunMode, TrainConfig, TrainProgress, train,
+};
+
+/// The defaults of every training option: those of [`TrainConfig::new`], not repeated here.
+fn defaults() -> TrainConfig {
+    TrainConfig::new(PathBuf::new(), SamplerKind::Random)
+}
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Dataset directory, or URL[@REVISION] (downloaded and verified into the cache).
+    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache.
     #[arg(long)]
     data: String,
-    /// Negative sampler: random (the paper), adjacent, semi-hard, hard, npairs.
-    #[arg(long, default_value = "random")]
+    /// Negative sampler (random: the paper's).
+    #[arg(long, value_enum, default_value_t = defaults().sampler)]
     sampler: SamplerKind,
-    /// Network preset: paper, small, fast.
-    #[arg(long, default_value = "paper")]
-    model: String,
+    /// Network preset.
+    #[arg(long, value_enum, default_value_t = ModelPreset::Paper)]
+    model: ModelPreset,
     /// Spatial softmax temperature (overrides the preset's).
     #[arg(long)]
     softmax_temperature: Option<f32>,
     /// Drop the bias of the fully connected layer (the paper's network has one).
     #[arg(long)]
     no_fc_bias: bool,
-    /// Convolution initialization: torch (PyTorch's default, the default) or he.
-    #[arg(long, value_parser = ["torch", "he"])]
-    conv_init: Option<String>,
+    /// Convolution initialization (overrides the preset's: torch, PyTorch's default).
+    #[arg(long, value_enum)]
+    conv_init: Option<ConvInit>,
     /// Epochs.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = defaults().epochs)]
     epochs: usize,
     /// Optimizer steps per epoch.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = defaults().steps_per_epoch)]
     steps_per_epoch: usize,
     /// Triplets (or pairs) per step.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = defaults().batch)]
     batch: usize,
     /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = defaults().lr)]
     lr: f64,
     /// Triplet margin.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = defaults().margin)]
     margin: f32,
     /// Probability of drawing the positive from another episode (else another view).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = defaults().positive_other_episode)]
     positive_other_episode: f64,
     /// Positives from another episode keep the anchor's view.
     #[arg(long)]
@@ -58,20 +65,20 @@ pub struct TrainArgs {
     #[arg(long)]
     augment: bool,
     /// Validation triplets.
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = defaults().val_triplets)]
     val_triplets: usize,
     /// Seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = defaults().seed)]
     seed: u64,
     /// Training split.
-    #[arg(long, default_value = "train")]
+    #[arg(long, default_value_t = defaults().train_split)]
     train_split: String,
     /// Validation split.
-    #[arg(long, default_value = "val")]
+    #[arg(long, default_value_t = defaults().val_split)]
     val_split: String,
-    /// Device: flex (CPU), wgpu, cuda (GPU backends need the matching cargo feature).
-    #[arg(long, default_value = "flex", value_parser = ["flex", "wgpu", "cuda"])]
-    device: String,
+    /// Device (GPU backends need phasebench built with the matching cargo feature).
+    #[arg(long, value_enum, default_value_t = defaults().device)]
+    device: DeviceKind,
     /// Run directory (config, metrics.csv, checkpoints).
     #[arg(long)]
     out: PathBuf,
@@ -83,18 +90,8 @@ pub struct TrainArgs {
     force: bool,
 }
 
-/// The `--model` preset named `name`.
-fn model_preset(name: &str) -> Result<ModelConfig> {
-    ModelConfig::preset(name).with_context(|| {
-        format!(
-            "--model {name:?}: expected one of {:?}",
-            ModelConfig::PRESETS
-        )
-    })
-}
-
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let mut model = model_preset(&args.model)?;
+    let mut model = args.model.config();
     if let Some(t) = args.softmax_temperature {
         anyhow::ensure!(
             t.is_finite() && t > 0.0,
@@ -103,10 +100,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         model.softmax_temperature = t;
     }
     model.fc_bias &= !args.no_fc_bias;
-    match args.conv_init.as_deref() {
-        Some("he") => model.conv_init = ConvInit::He,
-        Some("torch") => model.conv_init = ConvInit::Torch,
-        _ => {}
+    if let Some(init) = args.conv_init {
+        model.conv_init = init;
     }
     let data = crate::remote_cmd::resolve_data(&args.data)?;
     let mut config = TrainConfig::new(data, args.sampler);
@@ -124,10 +119,13 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     config.seed = args.seed;
     config.train_split = args.train_split.clone();
     config.val_split = args.val_split.clone();
-    config.device = match args.device.as_str() {
-        "wgpu" => DeviceKind::Wgpu,
-        "cuda" => DeviceKind::Cuda,
-        _ => DeviceKind::Flex,
+    config.device = args.device;
+    let mode = if args.resume {
+        RunMode::Resume
+    } else if args.force {
+        RunMode::Replace
+    } else {
+        RunMode::New
     };
     let total = (config.epochs * config.steps_per_epoch) as u64;
     let bar = ProgressBar::new(total);
@@ -138,7 +136,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         .expect("valid template"),
     );
     eprintln!("{EPOCH_HEADER}");
-    let summary = train(&config, &args.out, args.resume, args.force, |p| match p {
+    let summary = train(&config, &args.out, mode, |p| match p {
         TrainProgress::Step {
             epoch,
             step,
@@ -169,13 +167,13 @@ pub struct TrainBenchArgs {
     #[arg(long, default_value_t = 10)]
     steps: usize,
     /// Network preset.
-    #[arg(long, default_value = "paper")]
-    model: String,
+    #[arg(long, value_enum, default_value_t = ModelPreset::Paper)]
+    model: ModelPreset,
 }
 
 /// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images).
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
-    let model = model_preset(&args.model)?;
+    let model = args.model.config();
     let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     for &r in &args.resolution {
         let t =

@@ -41,6 +41,11 @@ pub struct Appearance {
 }
 
 /// HSV (all in [0, 1]) to RGB.
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss,
+    reason = "the hue sector h6 is in [0, 6): its truncation is the sector index 0..=5"
+)]
 pub fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
     let h6 = (h.rem_euclid(1.0)) * 6.0;
     let c = v * s;

@@ -73,6 +73,12 @@ impl Nominal {
 
 /// Counting: three elevated views around area C and storage, and the robot's head camera
 /// (about 1 m high) at a random point on C's perimeter looking at C's centre.
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_precision_loss,
+    clippy::cast_sign_loss,
+    reason = "the perimeter side index of t in [0, 8 half) is 0..=3; view indices are tiny"
+)]
 pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
     let base = rng.random_range(0.0..std::f32::consts::TAU);
     let target = [0.35, 0.0, 0.0];
@@ -117,6 +123,10 @@ pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
 }
 
 /// Pouring: three views around the cup and a fixed view of the cup held in the robot's hand.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 pub fn pouring_views(rng: &mut ChaCha8Rng, roll: f32, cup_height: f32) -> Vec<Nominal> {
     let base = rng.random_range(0.0..std::f32::consts::TAU);
     let target = [0.0, 0.0, cup_height * 0.45];

@@ -1,5 +1,6 @@
 //! One episode: simulate the task's phases, place the cameras, render every (phase, view).
 
+use phasebench_dataset::scene::{RobotPose, SceneState};
 use phasebench_dataset::{Camera, Episode, Frame, Task};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -8,8 +9,8 @@ use serde_json::json;
 use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
-use crate::sim::counting::{AREA_HALF, CountingWorld, STORAGE_CENTER, STORAGE_HALF, UnitMeshes};
-use crate::sim::pouring::{Cup, PER_PHASE, PouringWorld};
+use crate::sim::counting::{CountingWorld, UnitMeshes};
+use crate::sim::pouring::{PER_PHASE, PouringWorld, random_cup};
 
 /// Phases per sequence for both tasks.
 pub const NUM_PHASES: u16 = 16;
@@ -33,7 +34,7 @@ pub struct PhaseState {
     /// Ground truth counted in the world: objects in C / particles in the cup.
     pub count: u32,
     /// Scene state for the episode log.
-    pub scene: serde_json::Value,
+    pub scene: SceneState,
 }
 
 /// A simulated episode, ready to render.
@@ -95,19 +96,19 @@ fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> Sim
     let unit = UnitMeshes::new(mesh_detail(resolution).0);
     let mut world = CountingWorld::new(&mut rng, preset, unit);
     world.drop_objects(&mut rng, preset, COUNTING_OBJECTS);
+    // The robot stands where its head camera is, facing C's centre (the camera does not move).
+    let head = views[usize::from(NUM_VIEWS - 1)];
+    let robot = RobotPose {
+        position: [head.eye[0], head.eye[1]],
+        heading: (head.target[1] - head.eye[1]).atan2(head.target[0] - head.eye[0]),
+    };
     let mut phases = Vec::new();
     for phase in 0..NUM_PHASES {
-        let count = world.count_in_area();
+        let scene = world.scene(phase, Some(robot));
         phases.push(PhaseState {
             instances: world.instances(),
-            count,
-            scene: json!({
-                "phase": phase,
-                "objects_in_area": count,
-                "objects": world.states(),
-                "area": {"center": [0.0, 0.0], "half_size": [AREA_HALF, AREA_HALF]},
-                "storage": {"center": STORAGE_CENTER, "half_size": STORAGE_HALF},
-            }),
+            count: scene.objects_in_area,
+            scene: SceneState::Counting(scene),
         });
         if phase + 1 < NUM_PHASES {
             let in_area = world.indices_in_area();
@@ -139,7 +140,7 @@ fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> Simu
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let appearance = appearance(&mut rng, preset, 0.04..0.15);
     let cup_color = color(&mut rng, preset);
-    let cup = Cup::random(&mut rng, cup_color);
+    let cup = random_cup(&mut rng, cup_color);
     let particle = contrasting_color(&mut rng, preset, cup_color, 0.2);
     let alpha = if rng.random_bool(0.7) {
         1.0
@@ -152,17 +153,11 @@ fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> Simu
     let mut world = PouringWorld::new(cup, particle_color, unit);
     let mut phases = Vec::new();
     for phase in 0..NUM_PHASES {
-        let count = world.count_in_cup();
-        let round = |v: f32| (v * 1e5).round() / 1e5;
-        let particles: Vec<[f32; 3]> = world
-            .particle_positions()
-            .iter()
-            .map(|p| p.map(round))
-            .collect();
+        let scene = world.scene(phase);
         phases.push(PhaseState {
             instances: world.instances(),
-            count,
-            scene: json!({"phase": phase, "particles_in_cup": count, "particles": particles}),
+            count: scene.particles_in_cup,
+            scene: SceneState::Pouring(scene),
         });
         if phase + 1 < NUM_PHASES {
             world.pour_in(PER_PHASE, &mut rng);

@@ -4,7 +4,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use phasebench_dataset::fixture::derive_seed;
 use phasebench_dataset::info::{DatasetInfo, GeneratorInfo, ImageInfo, Provenance, ViewInfo};
 use phasebench_dataset::{DatasetWriter, Task, WriteSummary, WriterOptions};
 use serde::{Deserialize, Serialize};
@@ -31,7 +30,7 @@ pub struct GenConfig {
     pub resolution: u32,
     /// Multisampling: 4 (default) or 1 (faster, aliased edges).
     pub msaa: u32,
-    /// Master seed; episode `i` uses `derive_seed(seed, i)`.
+    /// Master seed; episode `i` uses [`GenConfig::episode_seed`]`(i)`.
     pub seed: u64,
     /// Fraction of in-distribution episodes in `val`.
     pub val_fraction: f64,
@@ -59,6 +58,26 @@ pub enum GenError {
 }
 
 impl GenConfig {
+    /// `episodes` episodes of `task` with the defaults: 96x96, 4x multisampling, seed 0, 10 %
+    /// validation and 10 % test episodes, no out-of-distribution episodes.
+    pub fn new(task: Task, episodes: u32) -> Self {
+        Self {
+            task,
+            episodes,
+            ood_episodes: 0,
+            resolution: 96,
+            msaa: 4,
+            seed: 0,
+            val_fraction: 0.1,
+            test_fraction: 0.1,
+        }
+    }
+
+    /// The seed episode `id` is simulated from ([`phasebench_dataset::seed::episode_seed`]).
+    pub fn episode_seed(&self, id: u64) -> u64 {
+        phasebench_dataset::seed::episode_seed(self.seed, id)
+    }
+
     /// Checks every value before any work starts.
     pub fn check(&self) -> Result<(), GenError> {
         let bad = |argument, message: String| Err(GenError::Config { argument, message });
@@ -102,7 +121,11 @@ impl GenConfig {
     /// Episodes of each in-distribution split: (train, val, test).
     pub fn split_sizes(&self) -> (u32, u32, u32) {
         let n = f64::from(self.episodes);
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // within 0..=episodes
+        #[expect(
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss,
+            reason = "within 0..=episodes"
+        )]
         let (val, test) = (
             (n * self.val_fraction).round() as u32,
             (n * self.test_fraction).round() as u32,
@@ -226,6 +249,31 @@ pub fn open_renderer(config: &GenConfig) -> Result<Renderer, GenError> {
     )?)
 }
 
+impl Slice {
+    /// Whether episode `id` belongs to this slice (`id % count == index`).
+    pub fn holds(self, id: u64) -> bool {
+        id % u64::from(self.count) == u64::from(self.index)
+    }
+}
+
+impl GenOptions {
+    /// Checks the slice before any work starts.
+    fn check(&self) -> Result<(), GenError> {
+        match self.slice {
+            Some(slice) if slice.count == 0 || slice.index >= slice.count => {
+                Err(GenError::Config {
+                    argument: "shard-index",
+                    message: format!(
+                        "{} is not in 0..{} (--num-shards)",
+                        slice.index, slice.count
+                    ),
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Generates the whole dataset of `config` into `out`.
 pub fn generate(
     config: &GenConfig,
@@ -234,17 +282,7 @@ pub fn generate(
     mut progress: impl FnMut(Progress),
 ) -> Result<(WriteSummary, GenTimings, AdapterDescription), GenError> {
     config.check()?;
-    if let Some(slice) = options.slice
-        && (slice.count == 0 || slice.index >= slice.count)
-    {
-        return Err(GenError::Config {
-            argument: "shard-index",
-            message: format!(
-                "{} is not in 0..{} (--num-shards)",
-                slice.index, slice.count
-            ),
-        });
-    }
+    options.check()?;
     let mut renderer = open_renderer(config)?;
     let writer_options = WriterOptions {
         force: options.force,
@@ -260,12 +298,7 @@ pub fn generate(
     let mut timings = GenTimings::default();
     let done_before = writer.completed();
     let ids: Vec<u64> = (0..u64::from(config.total()))
-        .filter(|id| {
-            options
-                .slice
-                .is_none_or(|s| id % u64::from(s.count) == u64::from(s.index))
-        })
-        .filter(|id| !done_before.contains(id))
+        .filter(|&id| options.slice.is_none_or(|s| s.holds(id)) && !done_before.contains(&id))
         .collect();
     let total = u32::try_from(ids.len()).unwrap_or(u32::MAX);
     // Physics runs on worker threads, a few episodes ahead; rendering and writing stay on this
@@ -287,7 +320,7 @@ pub fn generate(
                     let sim = episode::simulate(
                         config.task,
                         id,
-                        derive_seed(config.seed, id),
+                        config.episode_seed(id),
                         preset,
                         config.resolution,
                     );

@@ -5,7 +5,9 @@
 //! - `/camera_<v>/calibration`: `foxglove.CameraCalibration`, one per phase;
 //! - `/tf`: `foxglove.FrameTransform` `world -> camera_<v>`, one per view and phase;
 //! - `/ground_truth`: JSON (`phasebench.GroundTruth`), `{phase, count}` per phase;
-//! - `/scene`: JSON (`phasebench.SceneState`), the generator's scene state per phase.
+//! - `/scene`: JSON (`phasebench.SceneState`, [`crate::scene::SceneState`] with its JSON Schema),
+//!   the generator's scene state per phase. A log whose scene does not parse is an error naming
+//!   the file.
 //!
 //! Log time of phase `p` is `p` seconds (synthetic, so that files are reproducible). A metadata
 //! record `phasebench.episode` names the episode. Chunked, zstd-compressed.
@@ -23,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DatasetError, Result};
 use crate::frame::{Camera, FrameKey};
 use crate::info::{DatasetInfo, FORMAT_VERSION};
+use crate::scene::{SCENE_SCHEMA_NAME, SceneState, scene_json_schema};
 
 /// Name of the metadata record that identifies the episode.
 pub const EPISODE_METADATA: &str = "phasebench.episode";
@@ -84,7 +87,7 @@ pub struct EpisodeLogInput<'a> {
     /// Ground truth, one per phase.
     pub ground_truth: Vec<GroundTruth>,
     /// Scene state, one per phase.
-    pub scene: &'a [serde_json::Value],
+    pub scene: &'a [SceneState],
     /// The episode's randomization record (shapes, colours, ...), stored in the metadata so that
     /// a log alone can be visualized.
     pub randomization: &'a serde_json::Value,
@@ -198,17 +201,8 @@ impl Channels {
     }
 }
 
-/// Writes the episode log to `path` (the caller renames it into place).
-pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()> {
-    let err = |e: mcap::McapError| DatasetError::mcap(path, e);
-    let file = std::fs::File::create(path).map_err(|e| DatasetError::io(path, e))?;
-    let options = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .profile("")
-        .library(format!("phasebench-dataset format {FORMAT_VERSION}"));
-    let mut writer = options.create(BufWriter::new(file)).map_err(err)?;
-
+/// The `phasebench.episode` metadata record of a log.
+fn episode_metadata(input: &EpisodeLogInput<'_>) -> mcap::records::Metadata {
     let info = input.info;
     let metadata = BTreeMap::from([
         ("episode_id".to_string(), input.episode.to_string()),
@@ -224,31 +218,29 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
             serde_json::to_string(input.randomization).expect("JSON serializes"),
         ),
     ]);
-    writer
-        .write_metadata(&mcap::records::Metadata {
-            name: EPISODE_METADATA.to_string(),
-            metadata,
-        })
-        .map_err(err)?;
-
-    let mut channels = Channels {
-        ids: BTreeMap::new(),
-        sequence: 0,
-    };
-    for view in &info.views {
-        channels
-            .add::<CompressedImage, _>(&mut writer, &image_topic(view.index))
-            .map_err(err)?;
-        channels
-            .add::<CameraCalibration, _>(&mut writer, &calibration_topic(view.index))
-            .map_err(err)?;
+    mcap::records::Metadata {
+        name: EPISODE_METADATA.to_string(),
+        metadata,
     }
-    channels
-        .add::<FrameTransform, _>(&mut writer, TF_TOPIC)
-        .map_err(err)?;
-    channels
-        .add_json(
-            &mut writer,
+}
+
+impl Channels {
+    /// Registers every channel of an episode log of `info`'s views.
+    fn register<W: std::io::Write + std::io::Seek>(
+        writer: &mut mcap::Writer<W>,
+        info: &DatasetInfo,
+    ) -> mcap::McapResult<Self> {
+        let mut channels = Self {
+            ids: BTreeMap::new(),
+            sequence: 0,
+        };
+        for view in &info.views {
+            channels.add::<CompressedImage, _>(writer, &image_topic(view.index))?;
+            channels.add::<CameraCalibration, _>(writer, &calibration_topic(view.index))?;
+        }
+        channels.add::<FrameTransform, _>(writer, TF_TOPIC)?;
+        channels.add_json(
+            writer,
             GROUND_TRUTH_TOPIC,
             "phasebench.GroundTruth",
             &serde_json::json!({
@@ -256,72 +248,92 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
                 "properties": {"phase": {"type": "integer"}, "count": {"type": "integer"}},
                 "required": ["phase", "count"]
             }),
-        )
+        )?;
+        channels.add_json(writer, SCENE_TOPIC, SCENE_SCHEMA_NAME, &scene_json_schema())?;
+
+        Ok(channels)
+    }
+
+    /// The transform, calibration and image of one picture.
+    fn write_camera<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        image: &LoggedImage<'_>,
+        info: &DatasetInfo,
+    ) -> mcap::McapResult<()> {
+        let phase = image.key.phase;
+        let view = image.key.view;
+        let frame_id = camera_frame(view);
+        let m = &image.camera.world_from_camera;
+        let tf = FrameTransform {
+            timestamp: Some(timestamp(phase)),
+            parent_frame_id: WORLD_FRAME.to_string(),
+            child_frame_id: frame_id.clone(),
+            translation: Some(Vector3 {
+                x: f64::from(m[3]),
+                y: f64::from(m[7]),
+                z: f64::from(m[11]),
+            }),
+            rotation: Some(rotation_to_quaternion(m)),
+        };
+        self.write(writer, TF_TOPIC, phase, &encode(&tf))?;
+        let k: Vec<f64> = image
+            .camera
+            .intrinsics
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        let calibration = CameraCalibration {
+            timestamp: Some(timestamp(phase)),
+            frame_id: frame_id.clone(),
+            width: info.image.width,
+            height: info.image.height,
+            distortion_model: "plumb_bob".to_string(),
+            d: vec![0.0; 5],
+            r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: vec![
+                k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0,
+            ],
+            k,
+        };
+        self.write(
+            writer,
+            &calibration_topic(view),
+            phase,
+            &encode(&calibration),
+        )?;
+        let compressed = CompressedImage {
+            timestamp: Some(timestamp(phase)),
+            frame_id,
+            data: image.png.to_vec().into(),
+            format: "png".to_string(),
+        };
+        self.write(writer, &image_topic(view), phase, &encode(&compressed))?;
+        Ok(())
+    }
+}
+
+/// Writes the episode log to `path` (the caller renames it into place).
+pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()> {
+    let err = |e: mcap::McapError| DatasetError::mcap(path, e);
+    let file = std::fs::File::create(path).map_err(|e| DatasetError::io(path, e))?;
+    let options = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .profile("")
+        .library(format!("phasebench-dataset format {FORMAT_VERSION}"));
+    let mut writer = options.create(BufWriter::new(file)).map_err(err)?;
+    writer
+        .write_metadata(&episode_metadata(input))
         .map_err(err)?;
-    channels
-        .add_json(
-            &mut writer,
-            SCENE_TOPIC,
-            "phasebench.SceneState",
-            &serde_json::json!({"type": "object"}),
-        )
-        .map_err(err)?;
+    let info = input.info;
+    let mut channels = Channels::register(&mut writer, info).map_err(err)?;
 
     // Messages in log-time order: per phase, every camera, then ground truth and scene.
     for phase in 0..info.num_phases {
         for image in input.images.iter().filter(|i| i.key.phase == phase) {
-            let view = image.key.view;
-            let frame_id = camera_frame(view);
-            let m = &image.camera.world_from_camera;
-            let tf = FrameTransform {
-                timestamp: Some(timestamp(phase)),
-                parent_frame_id: WORLD_FRAME.to_string(),
-                child_frame_id: frame_id.clone(),
-                translation: Some(Vector3 {
-                    x: f64::from(m[3]),
-                    y: f64::from(m[7]),
-                    z: f64::from(m[11]),
-                }),
-                rotation: Some(rotation_to_quaternion(m)),
-            };
             channels
-                .write(&mut writer, TF_TOPIC, phase, &encode(&tf))
-                .map_err(err)?;
-            let k: Vec<f64> = image
-                .camera
-                .intrinsics
-                .iter()
-                .map(|&v| f64::from(v))
-                .collect();
-            let calibration = CameraCalibration {
-                timestamp: Some(timestamp(phase)),
-                frame_id: frame_id.clone(),
-                width: info.image.width,
-                height: info.image.height,
-                distortion_model: "plumb_bob".to_string(),
-                d: vec![0.0; 5],
-                r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                p: vec![
-                    k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0,
-                ],
-                k,
-            };
-            channels
-                .write(
-                    &mut writer,
-                    &calibration_topic(view),
-                    phase,
-                    &encode(&calibration),
-                )
-                .map_err(err)?;
-            let compressed = CompressedImage {
-                timestamp: Some(timestamp(phase)),
-                frame_id,
-                data: image.png.to_vec().into(),
-                format: "png".to_string(),
-            };
-            channels
-                .write(&mut writer, &image_topic(view), phase, &encode(&compressed))
+                .write_camera(&mut writer, image, info)
                 .map_err(err)?;
         }
         if let Some(gt) = input.ground_truth.iter().find(|g| g.phase == phase) {
@@ -331,7 +343,7 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
                 .map_err(err)?;
         }
         if let Some(scene) = input.scene.get(usize::from(phase)) {
-            let json = serde_json::to_vec(scene).expect("JSON value");
+            let json = serde_json::to_vec(scene).expect("plain struct");
             channels
                 .write(&mut writer, SCENE_TOPIC, phase, &json)
                 .map_err(err)?;
@@ -360,7 +372,7 @@ pub struct EpisodeLog {
     /// Ground truth per phase.
     pub ground_truth: BTreeMap<u16, u32>,
     /// Scene state per phase.
-    pub scene: BTreeMap<u16, serde_json::Value>,
+    pub scene: BTreeMap<u16, SceneState>,
     /// Camera poses per (view, phase): world translation and rotation quaternion (x, y, z, w)
     /// of the OpenCV camera frame.
     pub poses: BTreeMap<(u16, u16), ([f64; 3], [f64; 4])>,
@@ -449,7 +461,20 @@ pub fn read_episode_log(path: &Path) -> Result<EpisodeLog> {
                 serde_json::from_slice(&message.data).map_err(|e| decode_err(&e))?;
             log.ground_truth.insert(gt.phase, gt.count);
         } else if topic == SCENE_TOPIC {
-            let scene = serde_json::from_slice(&message.data).map_err(|e| decode_err(&e))?;
+            let scene: SceneState = serde_json::from_slice(&message.data).map_err(|e| {
+                let written = log
+                    .metadata
+                    .get("format_version")
+                    .map_or("?", String::as_str);
+                err(
+                    &format!(
+                        "{topic}: phase {phase} is not a {SCENE_SCHEMA_NAME} of format \
+                         {FORMAT_VERSION} (the log was written in format {written}; scenes are \
+                         typed since 1.1: regenerate older data)"
+                    ),
+                    &e,
+                )
+            })?;
             log.scene.insert(phase, scene);
         }
     }

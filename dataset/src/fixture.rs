@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::frame::{Camera, Episode, Frame};
 use crate::info::{DatasetInfo, GeneratorInfo, ImageInfo, Provenance, Task, ViewInfo};
+use crate::scene::{self, CountingScene, ObjectInfo, Rect, SceneObject, SceneState};
 
 /// Objects per episode by default (phase 0 has all of them in the area); at most this many.
 pub const FIXTURE_OBJECTS: u16 = 15;
@@ -53,15 +54,6 @@ impl Default for FixtureConfig {
     }
 }
 
-/// SplitMix64: derives independent per-episode seeds from the master seed.
-pub fn derive_seed(master: u64, stream: u64) -> u64 {
-    let mut z = master ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// The dataset metadata of a fixture.
 pub fn fixture_info(config: &FixtureConfig) -> DatasetInfo {
     DatasetInfo {
@@ -92,14 +84,13 @@ pub fn fixture_info(config: &FixtureConfig) -> DatasetInfo {
     }
 }
 
-#[derive(Debug, Clone, Copy, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy)]
 enum Shape {
     Disc,
     Square,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 struct Object {
     id: u16,
     shape: Shape,
@@ -120,6 +111,9 @@ enum Texture {
     Stripes,
 }
 
+/// An episode's randomization, as drawn and as recorded: its objects are recorded as the same
+/// [`ObjectInfo`] records as the simulator's (flat discs are cylinders, flat squares boxes,
+/// [`FLAT_HALF_HEIGHT`] thick); where they lie is in the scene records.
 #[derive(Debug, Clone, Serialize)]
 struct Randomization {
     floor_texture: Texture,
@@ -127,8 +121,72 @@ struct Randomization {
     texture_scale_m: f32,
     storage_color: [u8; 3],
     brightness: f32,
+    #[serde(serialize_with = "object_infos")]
     objects: Vec<Object>,
 }
+
+fn object_infos<S: serde::Serializer>(objects: &[Object], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(objects.iter().map(Object::info))
+}
+
+/// Half the thickness of the fixture's flat objects in the scene records, metres.
+pub const FLAT_HALF_HEIGHT: f32 = 0.005;
+
+/// Area C of the fixture.
+pub const FIXTURE_AREA: Rect = Rect {
+    center: [0.0, 0.0],
+    half_size: [1.0, 1.0],
+};
+
+/// The fixture's storage area.
+pub const FIXTURE_STORAGE: Rect = Rect {
+    center: [0.5 * (STORAGE_X0 + STORAGE_X1), 0.0],
+    half_size: [0.5 * (STORAGE_X1 - STORAGE_X0), 1.0],
+};
+
+impl Object {
+    fn info(&self) -> ObjectInfo {
+        ObjectInfo {
+            id: u32::from(self.id),
+            shape: match self.shape {
+                Shape::Disc => scene::Shape::Cylinder {
+                    radius: self.size,
+                    half_height: FLAT_HALF_HEIGHT,
+                },
+                Shape::Square => scene::Shape::Box {
+                    half: [self.size, self.size, FLAT_HALF_HEIGHT],
+                },
+            },
+            color: [
+                f32::from(self.color[0]) / 255.0,
+                f32::from(self.color[1]) / 255.0,
+                f32::from(self.color[2]) / 255.0,
+                1.0,
+            ],
+        }
+    }
+
+    /// The object at `phase`: in storage once `phase` has passed its id.
+    fn at(&self, phase: u16) -> SceneObject {
+        let in_area = self.id >= phase;
+        let [x, y] = if in_area {
+            self.area_xy
+        } else {
+            self.storage_xy
+        };
+        let info = self.info();
+        SceneObject {
+            id: info.id,
+            shape: info.shape,
+            color: info.color,
+            position: [x, y, FLAT_HALF_HEIGHT],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            in_area: FIXTURE_AREA.contains(x, y),
+            in_storage: FIXTURE_STORAGE.contains(x, y),
+        }
+    }
+}
+
 
 /// Storage area: x in [STORAGE_X0, STORAGE_X1], y in [-1, 1].
 const STORAGE_X0: f32 = 1.3;
@@ -204,15 +262,24 @@ fn floor_point(camera: &Camera, u: f32, v: f32) -> [f32; 2] {
 }
 
 fn shade(color: [u8; 3], brightness: f32) -> [u8; 3] {
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // clamped to 0..=255
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "clamped to 0..=255"
+    )]
     color.map(|c| (f32::from(c) * brightness).round().clamp(0.0, 255.0) as u8)
 }
 
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss,
+    clippy::cast_precision_loss,
+    reason = "rem_euclid(2.0) of a floor is 0.0 or 1.0; pixel indices are far below 2^23"
+)]
 fn draw(r: &Randomization, phase: u16, camera: &Camera, resolution: u32) -> Vec<u8> {
     let mut rgb = Vec::with_capacity(crate::image::rgb_len(resolution, resolution));
     for v in 0..resolution {
         for u in 0..resolution {
-            #[allow(clippy::cast_precision_loss)]
             let [x, y] = floor_point(camera, u as f32 + 0.5, v as f32 + 0.5);
             let cell = |scale: f32, coord: f32| (coord / scale).floor().rem_euclid(2.0) as u8;
             let floor = match r.floor_texture {
@@ -252,7 +319,7 @@ fn draw(r: &Randomization, phase: u16, camera: &Camera, resolution: u32) -> Vec<
 
 /// Generates episode `id` of a fixture. Deterministic in (`config.seed`, `id`).
 pub fn fixture_episode(config: &FixtureConfig, id: u64, split: &str) -> Episode {
-    let seed = derive_seed(config.seed, id);
+    let seed = crate::seed::episode_seed(config.seed, id);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     assert!(
         (1..=FIXTURE_OBJECTS).contains(&config.objects),
@@ -284,18 +351,14 @@ pub fn fixture_episode(config: &FixtureConfig, id: u64, split: &str) -> Episode 
                 camera,
             });
         }
-        let objects: Vec<serde_json::Value> = randomization
-            .objects
-            .iter()
-            .map(|o| {
-                let in_area = o.id >= phase;
-                let xy = if in_area { o.area_xy } else { o.storage_xy };
-                serde_json::json!({"id": o.id, "in_area": in_area, "x": xy[0], "y": xy[1]})
-            })
-            .collect();
-        scene.push(
-            serde_json::json!({"phase": phase, "objects_in_area": count, "objects": objects}),
-        );
+        scene.push(SceneState::Counting(CountingScene {
+            phase,
+            objects_in_area: count,
+            area: FIXTURE_AREA,
+            storage: FIXTURE_STORAGE,
+            objects: randomization.objects.iter().map(|o| o.at(phase)).collect(),
+            robot: None,
+        }));
     }
     Episode {
         id,
@@ -312,6 +375,20 @@ pub fn fixture_episodes(config: &FixtureConfig) -> impl Iterator<Item = Episode>
     let train = u64::from(config.train_episodes);
     let total = train + u64::from(config.val_episodes);
     (0..total).map(move |id| fixture_episode(config, id, if id < train { "train" } else { "val" }))
+}
+
+/// Writes the fixture of `config` as a dataset at `root` (what `phasebench dataset fixture`
+/// runs).
+pub fn write_fixture(
+    root: &std::path::Path,
+    config: &FixtureConfig,
+    options: crate::WriterOptions,
+) -> crate::Result<crate::WriteSummary> {
+    let mut writer = crate::DatasetWriter::create(root, fixture_info(config), options)?;
+    for episode in fixture_episodes(config) {
+        writer.add_episode(episode)?;
+    }
+    writer.finish()
 }
 
 #[cfg(test)]
@@ -347,6 +424,31 @@ mod tests {
         let first = &a.frames[0].rgb;
         let last = &a.frames[a.frames.len() - 4].rgb;
         assert_ne!(first, last, "moving objects changes the picture");
+    }
+
+    #[test]
+    fn scene_records_place_every_object_where_it_is_drawn() {
+        let config = FixtureConfig {
+            resolution: 16,
+            objects: 6,
+            ..FixtureConfig::default()
+        };
+        let e = fixture_episode(&config, 2, "train");
+        for (phase, scene) in e.scene.iter().enumerate() {
+            let SceneState::Counting(s) = scene else {
+                panic!("a fixture scene is a counting scene");
+            };
+            assert_eq!(usize::from(s.phase), phase);
+            assert_eq!(s.objects.len(), 6);
+            let in_area = s.objects.iter().filter(|o| o.in_area).count();
+            assert_eq!(in_area, 6 - phase, "phase {phase}");
+            assert_eq!(s.objects_in_area as usize, in_area);
+            assert!(s.objects.iter().all(|o| o.in_area != o.in_storage));
+        }
+        let record = &e.randomization["objects"];
+        assert_eq!(record.as_array().unwrap().len(), 6);
+        let info: ObjectInfo = serde_json::from_value(record[0].clone()).unwrap();
+        assert_eq!(info, e.scene[0].as_counting().unwrap().objects[0].info());
     }
 
     #[test]

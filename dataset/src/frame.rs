@@ -19,7 +19,7 @@ pub struct Camera {
 impl Camera {
     /// Pinhole intrinsics for an image of `width`x`height` with the given vertical field of view.
     pub fn pinhole_intrinsics(width: u32, height: u32, fov_y_radians: f32) -> [f32; 9] {
-        #[allow(clippy::cast_precision_loss)] // image sizes are far below 2^24
+        #[expect(clippy::cast_precision_loss, reason = "image sizes are far below 2^24")]
         let (w, h) = (width as f32, height as f32);
         let fy = 0.5 * h / (0.5 * fov_y_radians).tan();
         [fy, 0.0, 0.5 * w, 0.0, fy, 0.5 * h, 0.0, 0.0, 1.0]
@@ -60,8 +60,9 @@ pub struct Episode {
     pub randomization: serde_json::Value,
     /// One picture per (view, phase); any order.
     pub frames: Vec<Frame>,
-    /// Scene state per phase (object poses, particle positions...), `num_phases` entries.
-    pub scene: Vec<serde_json::Value>,
+    /// Scene state per phase (objects and their poses, the cup and its particles...),
+    /// `num_phases` entries in phase order.
+    pub scene: Vec<crate::scene::SceneState>,
 }
 
 /// The key of a row: which episode, camera and phase it shows.

@@ -78,7 +78,9 @@ mod tests {
     #[test]
     fn png_round_trip_and_size_check() {
         let (w, h) = (5, 3);
-        let rgb: Vec<u8> = (0..rgb_len(w, h)).map(|i| (i * 7 % 256) as u8).collect();
+        let rgb: Vec<u8> = (0..rgb_len(w, h))
+            .map(|i| u8::try_from(i * 7 % 256).unwrap())
+            .collect();
         let png = encode_png(&rgb, w, h).unwrap();
         assert_eq!(
             encode_png(&rgb, w, h).unwrap(),

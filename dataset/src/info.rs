@@ -8,14 +8,17 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DatasetError, Result};
 
 /// Major version of the on-disk format this build reads and writes. A reader refuses a dataset
-/// with a newer major version; minor versions only add optional fields.
+/// with a newer major version.
 pub const FORMAT_MAJOR: u32 = 1;
-/// Minor version of the on-disk format this build writes.
-pub const FORMAT_MINOR: u32 = 0;
+/// Minor version of the on-disk format this build writes. 1.1: the episode logs' scene states
+/// are typed records ([`crate::scene`]) with a real JSON Schema on their channel; a 1.0 log's
+/// untyped scene is reported by file, with the version that wrote it.
+pub const FORMAT_MINOR: u32 = 1;
 /// The full format version string written into `info.json` and the Parquet schema metadata.
-pub const FORMAT_VERSION: &str = "1.0";
+pub const FORMAT_VERSION: &str = "1.1";
 
 /// The task a dataset's sequences show.
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Task {
@@ -242,7 +245,7 @@ mod tests {
     #[test]
     fn format_versions() {
         let p = Path::new("meta/info.json");
-        assert_eq!(check_format_version(p, FORMAT_VERSION).unwrap(), (1, 0));
+        assert_eq!(check_format_version(p, FORMAT_VERSION).unwrap(), (1, 1));
         assert_eq!(check_format_version(p, "1.7").unwrap(), (1, 7));
         let err = check_format_version(p, "2.0").unwrap_err().to_string();
         assert!(err.contains("2.0") && err.contains("1.x"), "{err}");

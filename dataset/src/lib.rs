@@ -3,11 +3,13 @@
 //! This crate owns the on-disk layout ([`layout`]), the metadata ([`info`], [`stats`],
 //! [`manifest`], the dataset card), the Parquet shard schema ([`schema`], [`shard`]), the MCAP
 //! episode logs ([`episode_log`]), a streaming [`writer`], lazy and bulk [`reader`]s, and
-//! [`validate`], and [`remote`]: publishing and downloading datasets (and training runs) to and
-//! from object storage, manifest-driven and checksummed. It also ships a tiny procedural [`fixture`] generator for tests.
+//! [`validate`], the typed [`scene`] records of the episode logs, the [`seed`] rule every random
+//! stream follows, and a tiny procedural [`fixture`] generator for tests. Publishing and
+//! downloading (object storage, the network) live in `phasebench-hub`.
 //!
-//! It does not simulate, render or train: it never depends on rapier, wgpu or burn (CI checks
-//! this with `cargo tree`), so anything that only reads or writes data stays light.
+//! It does not simulate, render, train or talk to the network: it never depends on rapier, wgpu,
+//! burn, tokio or object_store (CI checks this with `cargo tree`), so anything that only reads
+//! or writes data stays light.
 //!
 //! ```no_run
 //! use phasebench_dataset::{Dataset, validate::validate};
@@ -31,8 +33,9 @@ pub mod manifest;
 pub mod merge;
 pub mod preview;
 pub mod reader;
-pub mod remote;
+pub mod scene;
 pub mod schema;
+pub mod seed;
 pub mod shard;
 pub mod stats;
 pub mod validate;
@@ -42,4 +45,5 @@ pub use error::{DatasetError, Result};
 pub use frame::{Camera, Episode, Frame, FrameKey, FrameRow};
 pub use info::{DatasetInfo, FORMAT_VERSION, Task};
 pub use reader::{Dataset, DecodedSplit};
+pub use scene::SceneState;
 pub use writer::{DatasetWriter, WriteSummary, WriterOptions};

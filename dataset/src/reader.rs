@@ -128,14 +128,33 @@ impl Dataset {
         }))
     }
 
-    /// Reads the MCAP log of `episode`.
-    pub fn episode_log(&self, episode: u64) -> Result<EpisodeLog> {
-        let split = self.info.split_of(episode).ok_or_else(|| {
+    /// The rows of episode `episode` (every view and phase), read from its split's shards only.
+    pub fn episode_rows(&self, episode: u64) -> Result<Vec<FrameRow>> {
+        let split = self.split_of(episode)?;
+        for rows in self.episodes(split)? {
+            let rows = rows?;
+            if rows.first().is_some_and(|r| r.episode_id == episode) {
+                return Ok(rows);
+            }
+        }
+        Err(DatasetError::invalid(
+            format!("episode {episode}"),
+            format!("info.json puts it in split {split:?}, but no shard of that split holds it"),
+        ))
+    }
+
+    fn split_of(&self, episode: u64) -> Result<&str> {
+        self.info.split_of(episode).ok_or_else(|| {
             DatasetError::invalid(
                 format!("episode {episode}"),
                 "not in any split of this dataset",
             )
-        })?;
+        })
+    }
+
+    /// Reads the MCAP log of `episode`.
+    pub fn episode_log(&self, episode: u64) -> Result<EpisodeLog> {
+        let split = self.split_of(episode)?;
         episode_log::read_episode_log(&self.root.join(layout::episode_path(split, episode)))
     }
 

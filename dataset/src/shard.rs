@@ -8,7 +8,7 @@ use arrow::array::{
     Array, ArrayRef, AsArray, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array,
     RecordBatch, StringArray, StructArray, UInt16Array, UInt32Array, UInt64Array,
 };
-use arrow::datatypes::{Float32Type, UInt16Type, UInt32Type, UInt64Type};
+use arrow::datatypes::{ArrowPrimitiveType, Float32Type, UInt16Type, UInt32Type, UInt64Type};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
 use parquet::basic::{Compression, ZstdLevel};
@@ -134,9 +134,8 @@ pub fn rows_to_batch(
     RecordBatch::try_new(frame_schema(), columns)
 }
 
-/// Converts a record batch (of a compatible schema) back into rows.
-pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, String> {
-    // The schema declares every field nullable (for Hugging Face); the format allows no nulls.
+/// The schema declares every field nullable (for Hugging Face); the format allows no nulls.
+fn check_no_nulls(batch: &RecordBatch) -> std::result::Result<(), String> {
     for (field, column) in batch.schema().fields().iter().zip(batch.columns()) {
         let nulls = match column.as_struct_opt() {
             Some(image) => {
@@ -154,32 +153,35 @@ pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, 
             ));
         }
     }
+    Ok(())
+}
+
+/// The values of the primitive column `name` (of Arrow type `T`, named `kind` in errors).
+fn primitives<T: ArrowPrimitiveType>(
+    batch: &RecordBatch,
+    name: &str,
+    kind: &str,
+) -> std::result::Result<Vec<T::Native>, String> {
+    let c = batch
+        .column_by_name(name)
+        .ok_or_else(|| format!("missing column {name:?}"))?;
+    let a = c
+        .as_primitive_opt::<T>()
+        .ok_or_else(|| format!("column {name:?} is not {kind}"))?;
+    Ok(a.values().to_vec())
+}
+
+/// Converts a record batch (of a compatible schema) back into rows.
+pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, String> {
+    check_no_nulls(batch)?;
     let column = |name: &str| {
         batch
             .column_by_name(name)
             .ok_or_else(|| format!("missing column {name:?}"))
     };
-    let u64s = |name: &str| -> std::result::Result<Vec<u64>, String> {
-        let c = column(name)?;
-        let a = c
-            .as_primitive_opt::<UInt64Type>()
-            .ok_or_else(|| format!("column {name:?} is not u64"))?;
-        Ok(a.values().to_vec())
-    };
-    let u32s = |name: &str| -> std::result::Result<Vec<u32>, String> {
-        let c = column(name)?;
-        let a = c
-            .as_primitive_opt::<UInt32Type>()
-            .ok_or_else(|| format!("column {name:?} is not u32"))?;
-        Ok(a.values().to_vec())
-    };
-    let u16s = |name: &str| -> std::result::Result<Vec<u16>, String> {
-        let c = column(name)?;
-        let a = c
-            .as_primitive_opt::<UInt16Type>()
-            .ok_or_else(|| format!("column {name:?} is not u16"))?;
-        Ok(a.values().to_vec())
-    };
+    let u64s = |name: &str| primitives::<UInt64Type>(batch, name, "u64");
+    let u32s = |name: &str| primitives::<UInt32Type>(batch, name, "u32");
+    let u16s = |name: &str| primitives::<UInt16Type>(batch, name, "u16");
     let strings = |name: &str| -> std::result::Result<Vec<String>, String> {
         let c = column(name)?;
         let a = c
@@ -193,7 +195,7 @@ pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, 
         let c = column(name)?;
         let a = c
             .as_fixed_size_list_opt()
-            .filter(|a| a.value_length() as usize == len)
+            .filter(|a| usize::try_from(a.value_length()) == Ok(len))
             .ok_or_else(|| format!("column {name:?} is not a list of {len} f32"))?;
         let values = a
             .values()

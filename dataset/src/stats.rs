@@ -92,7 +92,7 @@ impl SplitAccumulator {
     }
 
     /// The statistics, with `num_phases` entries in the per-phase lists.
-    #[allow(clippy::cast_precision_loss)] // counts far below 2^52
+    #[expect(clippy::cast_precision_loss, reason = "counts far below 2^52")]
     pub fn finish(&self, num_phases: u16) -> SplitStats {
         let phases = usize::from(num_phases);
         let mut frames_per_phase = self.frames_per_phase.clone();

@@ -15,7 +15,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 
-use crate::episode_log::read_episode_log;
+use crate::episode_log::{EpisodeLog, read_episode_log};
 use crate::error::DatasetError;
 use crate::frame::{FrameKey, FrameRow};
 use crate::image::decode_png;
@@ -257,7 +257,6 @@ fn split_shards(c: &mut Checker<'_>, split: &str) -> Vec<String> {
     shards
 }
 
-#[allow(clippy::too_many_lines)] // one pass over every row, with every per-row check
 fn check_shards(
     c: &mut Checker<'_>,
     info: &DatasetInfo,
@@ -305,72 +304,7 @@ fn check_shards(
                 for (i, (row, pixels)) in group.iter().zip(decoded).enumerate() {
                     let at = format!("row {} {}", row_offset + i, row.key());
                     c.report.rows += 1;
-                    let mut field = |name: &str, found: String, expected: String| {
-                        if found != expected {
-                            c.problem(
-                                &file,
-                                format!("{at}: column {name} is {found}, expected {expected}"),
-                            );
-                        }
-                    };
-                    field("split", row.split.clone(), split.clone());
-                    field("task", row.task.clone(), info.task.to_string());
-                    field(
-                        "num_phases",
-                        row.num_phases.to_string(),
-                        info.num_phases.to_string(),
-                    );
-                    field("width", row.width.to_string(), width.to_string());
-                    field("height", row.height.to_string(), height.to_string());
-                    if let Some(view) = info.views.get(usize::from(row.view)) {
-                        field(
-                            "is_robot_view",
-                            row.is_robot_view.to_string(),
-                            view.is_robot_view.to_string(),
-                        );
-                    } else {
-                        c.problem(
-                            &file,
-                            format!(
-                                "{at}: view {} does not exist ({} views)",
-                                row.view,
-                                info.views.len()
-                            ),
-                        );
-                    }
-                    if row.phase >= info.num_phases {
-                        c.problem(
-                            &file,
-                            format!(
-                                "{at}: phase {} out of range (num_phases {})",
-                                row.phase, info.num_phases
-                            ),
-                        );
-                    }
-                    if !episodes.contains(&row.episode_id) {
-                        c.problem(
-                            &file,
-                            format!(
-                                "{at}: episode {} is not in split {split:?} of info.json",
-                                row.episode_id
-                            ),
-                        );
-                    }
-                    if let Err(e) = serde_json::from_str::<serde_json::Value>(&row.randomization) {
-                        c.problem(&file, format!("{at}: randomization is not JSON: {e}"));
-                    }
-                    if row
-                        .camera
-                        .world_from_camera
-                        .iter()
-                        .chain(&row.camera.intrinsics)
-                        .any(|v| !v.is_finite())
-                    {
-                        c.problem(
-                            &file,
-                            format!("{at}: camera extrinsics/intrinsics are not finite"),
-                        );
-                    }
+                    check_row_columns(c, &file, &at, row, (split, &episodes), info);
                     match pixels {
                         Ok(pixels) => {
                             c.report.images += 1;
@@ -401,6 +335,85 @@ fn check_shards(
         }
     }
     (rows, stats)
+}
+
+/// The checks of one row's columns against `info.json`: split, task, sizes, view, phase,
+/// episode, randomization and camera.
+fn check_row_columns(
+    c: &mut Checker<'_>,
+    file: &str,
+    at: &str,
+    row: &FrameRow,
+    (split, episodes): (&str, &BTreeSet<u64>),
+    info: &DatasetInfo,
+) {
+    let (width, height) = (info.image.width, info.image.height);
+    let mut field = |name: &str, found: String, expected: String| {
+        if found != expected {
+            c.problem(
+                file,
+                format!("{at}: column {name} is {found}, expected {expected}"),
+            );
+        }
+    };
+    field("split", row.split.clone(), split.to_string());
+    field("task", row.task.clone(), info.task.to_string());
+    field(
+        "num_phases",
+        row.num_phases.to_string(),
+        info.num_phases.to_string(),
+    );
+    field("width", row.width.to_string(), width.to_string());
+    field("height", row.height.to_string(), height.to_string());
+    if let Some(view) = info.views.get(usize::from(row.view)) {
+        field(
+            "is_robot_view",
+            row.is_robot_view.to_string(),
+            view.is_robot_view.to_string(),
+        );
+    } else {
+        c.problem(
+            file,
+            format!(
+                "{at}: view {} does not exist ({} views)",
+                row.view,
+                info.views.len()
+            ),
+        );
+    }
+    if row.phase >= info.num_phases {
+        c.problem(
+            file,
+            format!(
+                "{at}: phase {} out of range (num_phases {})",
+                row.phase, info.num_phases
+            ),
+        );
+    }
+    if !episodes.contains(&row.episode_id) {
+        c.problem(
+            file,
+            format!(
+                "{at}: episode {} is not in split {split:?} of info.json",
+                row.episode_id
+            ),
+        );
+    }
+    if let Err(e) = serde_json::from_str::<serde_json::Value>(&row.randomization) {
+        c.problem(file, format!("{at}: randomization is not JSON: {e}"));
+    }
+    if row
+        .camera
+        .world_from_camera
+        .iter()
+        .chain(&row.camera.intrinsics)
+        .any(|v| !v.is_finite())
+    {
+        c.problem(
+            file,
+            format!("{at}: camera extrinsics/intrinsics are not finite"),
+        );
+    }
 }
 
 fn check_completeness(
@@ -518,6 +531,62 @@ fn check_stats(
     }
 }
 
+/// The per-phase records of one episode log: ground truth against the Parquet rows, and a
+/// scene state of the dataset's task and phase that counts what the ground truth says.
+fn check_log_phases(
+    c: &mut Checker<'_>,
+    file: &str,
+    log: &EpisodeLog,
+    episode: u64,
+    info: &DatasetInfo,
+    rows: &BTreeMap<FrameKey, RowFacts>,
+) {
+    for phase in 0..info.num_phases {
+        let parquet_count = rows
+            .get(&FrameKey {
+                episode,
+                view: 0,
+                phase,
+            })
+            .map(|f| f.count);
+        match (log.ground_truth.get(&phase), parquet_count) {
+            (None, _) => c.problem(file, format!("no ground truth for phase {phase}")),
+            (Some(&logged), Some(count)) if logged != count => c.problem(
+                file,
+                format!("ground truth of phase {phase} is {logged}, the Parquet rows say {count}"),
+            ),
+            _ => {}
+        }
+        match log.scene.get(&phase) {
+            None => c.problem(file, format!("no scene state for phase {phase}")),
+            Some(scene) if scene.task() != info.task || scene.phase() != phase => c.problem(
+                file,
+                format!(
+                    "scene state at phase {phase} is a {} scene of phase {}",
+                    scene.task(),
+                    scene.phase()
+                ),
+            ),
+            Some(scene)
+                if log
+                    .ground_truth
+                    .get(&phase)
+                    .is_some_and(|&g| g != scene.count()) =>
+            {
+                c.problem(
+                    file,
+                    format!(
+                        "scene state of phase {phase} counts {}, the ground truth says {}",
+                        scene.count(),
+                        log.ground_truth[&phase]
+                    ),
+                );
+            }
+            Some(_) => {}
+        }
+    }
+}
+
 fn check_episode_logs(
     c: &mut Checker<'_>,
     info: &DatasetInfo,
@@ -600,28 +669,7 @@ fn check_episode_logs(
                 }
             }
         }
-        for phase in 0..info.num_phases {
-            let parquet_count = rows
-                .get(&FrameKey {
-                    episode,
-                    view: 0,
-                    phase,
-                })
-                .map(|f| f.count);
-            match (log.ground_truth.get(&phase), parquet_count) {
-                (None, _) => c.problem(&file, format!("no ground truth for phase {phase}")),
-                (Some(&logged), Some(count)) if logged != count => c.problem(
-                    &file,
-                    format!(
-                        "ground truth of phase {phase} is {logged}, the Parquet rows say {count}"
-                    ),
-                ),
-                _ => {}
-            }
-            if !log.scene.contains_key(&phase) {
-                c.problem(&file, format!("no scene state for phase {phase}"));
-            }
-        }
+        check_log_phases(c, &file, &log, episode, info, rows);
     }
     // Logs on disk for episodes the dataset does not have.
     if let Ok(files) = list_files(c.root) {

@@ -303,6 +303,34 @@ impl DatasetWriter {
                 ),
             ));
         }
+        for (phase, scene) in episode.scene.iter().enumerate() {
+            if scene.task() != self.info.task || usize::from(scene.phase()) != phase {
+                return Err(DatasetError::invalid(
+                    what(),
+                    format!(
+                        "scene state {phase} is a {} scene of phase {}, expected {} phase {phase}",
+                        scene.task(),
+                        scene.phase(),
+                        self.info.task
+                    ),
+                ));
+            }
+            let frame_count = episode
+                .frames
+                .iter()
+                .find(|f| usize::from(f.phase) == phase)
+                .map(|f| f.count);
+            if frame_count.is_some_and(|c| c != scene.count()) {
+                return Err(DatasetError::invalid(
+                    what(),
+                    format!(
+                        "scene state of phase {phase} counts {}, its frames {}",
+                        scene.count(),
+                        frame_count.unwrap_or_default()
+                    ),
+                ));
+            }
+        }
         let mut keys = BTreeSet::new();
         let expected_len = rgb_len(self.info.image.width, self.info.image.height);
         for frame in &episode.frames {

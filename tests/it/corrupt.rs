@@ -141,12 +141,10 @@ fn image_of_the_wrong_size() {
 fn newer_major_format_version() {
     let (_dir, root) = fixture_copy();
     let path = root.join("meta/info.json");
-    let text = std::fs::read_to_string(&path).unwrap();
-    std::fs::write(
-        &path,
-        text.replace("\"format_version\": \"1.0\"", "\"format_version\": \"2.0\""),
-    )
-    .unwrap();
+    let mut info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    info["format_version"] = "2.0".into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&info).unwrap()).unwrap();
     Manifest::build(&root).unwrap().write(&root).unwrap();
     let t = validate_fails(&root);
     assert_line(
@@ -239,4 +237,58 @@ fn episode_log_that_disagrees_with_the_shards() {
         "episodes/train/episode-000000.mcap",
         &["differs from the Parquet row"],
     );
+}
+
+/// A scene state that does not parse as the typed record is an error naming the log, for
+/// `validate` and for `viz` (issue #10: viz used to skip what it could not read).
+#[test]
+fn malformed_scene_state_is_reported_by_file() {
+    let (_dir, root) = fixture_copy();
+    let file = "episodes/train/episode-000001.mcap";
+    let path = root.join(file);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut out = std::io::Cursor::new(Vec::new());
+    {
+        let mut writer = mcap::Writer::new(&mut out).unwrap();
+        for index in &summary.metadata_indexes {
+            writer
+                .write_metadata(&mcap::read::metadata(&bytes, index).unwrap())
+                .unwrap();
+        }
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let mut message = message.unwrap();
+            if message.channel.topic == "/scene" && message.log_time == 3_000_000_000 {
+                // Valid JSON, but an object shape no simulator makes.
+                let mut scene: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+                scene["objects"][0]["shape"]["kind"] = "torus".into();
+                message.data = serde_json::to_vec(&scene).unwrap().into();
+            }
+            writer.write(&message).unwrap();
+        }
+        writer.finish().unwrap();
+    }
+    std::fs::write(&path, out.into_inner()).unwrap();
+    Manifest::build(&root).unwrap().write(&root).unwrap();
+    let t = validate_fails(&root);
+    assert_line(
+        &t,
+        &root,
+        file,
+        &["/scene", "phase 3", "phasebench.SceneState", "torus"],
+    );
+    let rrd = root.join("x.rrd");
+    let viz = crate::phasebench(&[
+        "viz",
+        path.to_str().unwrap(),
+        "--out",
+        rrd.to_str().unwrap(),
+    ]);
+    let t = text_of(&viz);
+    assert!(!viz.status.success(), "{t}");
+    assert!(
+        t.contains(path.to_str().unwrap()) && t.contains("torus"),
+        "{t}"
+    );
+    assert!(!rrd.exists());
 }

@@ -70,17 +70,19 @@ fn counting_dataset_is_valid_and_counts_match_the_world() {
                     row.phase
                 );
                 // Recount from the logged object positions with the area's definition.
-                let scene = &log.scene[&row.phase];
-                let in_c = scene["objects"]
-                    .as_array()
-                    .unwrap()
+                let scene = log.scene[&row.phase].as_counting().unwrap();
+                let in_c = scene
+                    .objects
                     .iter()
-                    .filter(|o| {
-                        let p = o["position"].as_array().unwrap();
-                        p[0].as_f64().unwrap().abs() <= 1.0 && p[1].as_f64().unwrap().abs() <= 1.0
-                    })
+                    .filter(|o| o.position[0].abs() <= 1.0 && o.position[1].abs() <= 1.0)
                     .count();
-                assert_eq!(in_c as u32, row.count);
+                assert_eq!(in_c, row.count as usize);
+                assert_eq!(scene.objects_in_area, row.count);
+                assert!(scene.objects.iter().all(|o| !(o.in_area && o.in_storage)));
+                // The robot stands on C's perimeter where its head camera is.
+                let robot = scene.robot.expect("counting scenes record the robot");
+                let [x, y] = robot.position;
+                assert!((x.abs().max(y.abs()) - 1.0).abs() < 1e-5, "{robot:?}");
             }
             // Views differ, and phases differ.
             let png = |v: u16, p: u16| {
@@ -125,8 +127,13 @@ fn pouring_dataset_is_valid_and_counts_match_the_cup() {
     for row in ds.frames("train").unwrap() {
         let row = row.unwrap();
         assert_eq!(row.count, 23 * u32::from(row.phase));
-        let logged = log.scene[&row.phase]["particles"].as_array().unwrap().len();
-        assert_eq!(logged as u32, row.count, "no particle spilled");
+        let scene = log.scene[&row.phase].as_pouring().unwrap();
+        assert_eq!(
+            scene.particles.len(),
+            row.count as usize,
+            "no particle spilled"
+        );
+        assert_eq!(scene.particles_in_cup, row.count);
     }
 }
 
@@ -183,6 +190,10 @@ fn same_config_and_seed_give_the_same_bytes_and_slices_merge_to_them() {
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one table of bad arguments, each with the message it must print"
+)]
 fn bad_arguments_fail_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");

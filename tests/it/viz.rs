@@ -59,6 +59,12 @@ fn has(e: &BTreeMap<String, BTreeSet<String>>, path: &str, archetype: &str) {
 }
 
 #[test]
+#[expect(
+    clippy::cast_possible_wrap,
+    clippy::cast_precision_loss,
+    clippy::too_many_lines,
+    reason = "one scenario per sink (dataset, log, rollout); step indices are tiny"
+)]
 fn viz_writes_recordings_rerun_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let counting = dir.path().join("counting");
@@ -94,6 +100,7 @@ fn viz_writes_recordings_rerun_reads_back() {
         has(&e, &format!("{ep}/world/objects/spheres"), "Ellipsoids3D");
         has(&e, &format!("{ep}/world/objects/capsules"), "Capsules3D");
         has(&e, &format!("{ep}/world/objects/cylinders"), "Cylinders3D");
+        has(&e, &format!("{ep}/world/robot_base"), "Arrows3D");
     }
     assert!(!dir.path().join("counting.rrd.partial").exists());
 
@@ -139,8 +146,6 @@ fn viz_writes_recordings_rerun_reads_back() {
         recorder
             .log_rollout_step(
                 "test",
-                &episode.task,
-                &episode.randomization,
                 &phasebench_viz::RolloutStep {
                     step: step as i64,
                     robot_position: position,
@@ -182,4 +187,61 @@ fn viz_writes_recordings_rerun_reads_back() {
         "{}",
         text(&missing)
     );
+}
+
+/// The typed scene records round-trip: what the simulator recorded is what the log holds and
+/// what viz reads back (issue #10).
+#[test]
+fn scene_records_round_trip_from_the_simulator_through_mcap_to_viz() {
+    let dir = tempfile::tempdir().unwrap();
+    let counting = dir.path().join("counting");
+    generate("counting", &counting);
+    let config: phasebench_datagen::generate::GenConfig = serde_json::from_value(
+        phasebench_dataset::Dataset::open(&counting)
+            .unwrap()
+            .info()
+            .generator
+            .config
+            .clone(),
+    )
+    .unwrap();
+    for id in [0, 1] {
+        let (_, preset) = config.assignment(id);
+        let sim = phasebench_datagen::episode::simulate(
+            config.task,
+            id,
+            config.episode_seed(id),
+            preset,
+            config.resolution,
+        );
+        let view = phasebench_viz::EpisodeView::from_dataset(&counting, id).unwrap();
+        assert_eq!(view.phases.len(), sim.phases.len());
+        for (read, simulated) in view.phases.iter().zip(&sim.phases) {
+            assert_eq!(read.scene.as_ref(), Some(&simulated.scene), "episode {id}");
+        }
+    }
+}
+
+/// The procedural fixture's flat discs and squares are drawn too (issue #10: viz drew none).
+#[test]
+fn viz_draws_the_fixture_objects() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("fixture.rrd");
+    let run = phasebench(&[
+        "viz",
+        crate::fixture().to_str().unwrap(),
+        "--episode",
+        "2",
+        "--out",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let e = entities(&rrd);
+    has(&e, "episodes/episode_000002/world/objects/boxes", "Boxes3D");
+    has(
+        &e,
+        "episodes/episode_000002/world/objects/cylinders",
+        "Cylinders3D",
+    );
+    has(&e, "episodes/episode_000002/world/area", "LineStrips3D");
 }

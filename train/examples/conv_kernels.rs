@@ -5,7 +5,7 @@
 //!     cargo run -p phasebench-train --example conv_kernels -- 64
 use std::time::Instant;
 
-use phasebench_train::conv::{self, ConvGeometry};
+use phasebench_train::kernels::conv::{self, ConvGeometry};
 
 fn time(f: impl Fn()) -> f64 {
     let mut t: Vec<f64> = (0..5)
@@ -19,6 +19,10 @@ fn time(f: impl Fn()) -> f64 {
     t[2]
 }
 
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 fn main() {
     let res: usize = std::env::args()
         .nth(1)

@@ -39,7 +39,7 @@ fn main() {
             for _ in 0..4 {
                 let t = Instant::now();
                 let y = if ours {
-                    phasebench_train::conv::apply(&conv, x.clone())
+                    phasebench_train::kernels::conv::apply(&conv, x.clone())
                 } else {
                     conv.forward(x.clone())
                 };

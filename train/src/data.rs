@@ -9,16 +9,20 @@
 //! - `semi-hard` / `hard`: mined in the batch from the embeddings (FaceNet, original TCN);
 //! - `npairs`: a batch of (anchor, positive) pairs of distinct phases; every other positive is a
 //!   negative (multi-view n-pairs loss).
+//!
+//! And the batcher: decoded images to normalized input tensors ([`batch_tensor`]).
 
 use std::collections::BTreeMap;
 
-use phasebench_dataset::FrameKey;
+use burn::tensor::{Device, Tensor, TensorData};
+use phasebench_dataset::{DecodedSplit, FrameKey};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// Negative selection strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum SamplerKind {
     /// Any other phase, uniformly (the paper).
@@ -319,6 +323,60 @@ pub fn mine(
             }
         })
         .collect()
+}
+
+/// Per-channel input normalization.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    /// RGB mean.
+    pub mean: [f32; 3],
+    /// RGB standard deviation.
+    pub std: [f32; 3],
+}
+
+impl Normalization {
+    /// No normalization.
+    pub const IDENTITY: Self = Self {
+        mean: [0.0; 3],
+        std: [1.0; 3],
+    };
+}
+
+/// Converts images `[N, H, W, 3]` u8 (selected by `indices`) into `[B, 3, H, W]` floats,
+/// normalized per channel, optionally jittered (before normalization).
+pub fn batch_tensor(
+    split: &DecodedSplit,
+    indices: &[usize],
+    norm: &Normalization,
+    device: &Device,
+    augment: Option<&mut ChaCha8Rng>,
+) -> Tensor<4> {
+    let (h, w) = (split.height as usize, split.width as usize);
+    let mut data = vec![0f32; indices.len() * 3 * h * w];
+    let mut rng = augment;
+    for (b, &i) in indices.iter().enumerate() {
+        let img = split.image(i);
+        let (gain, bias, flip) = match rng.as_deref_mut() {
+            Some(r) => (
+                r.random_range(0.8f32..1.2),
+                r.random_range(-0.1f32..0.1),
+                r.random_bool(0.5),
+            ),
+            None => (1.0, 0.0, false),
+        };
+        let out = &mut data[b * 3 * h * w..(b + 1) * 3 * h * w];
+        for y in 0..h {
+            for x in 0..w {
+                let sx = if flip { w - 1 - x } else { x };
+                let px = &img[(y * w + sx) * 3..(y * w + sx) * 3 + 3];
+                for c in 0..3 {
+                    let v = (f32::from(px[c]) / 255.0 * gain + bias).clamp(0.0, 1.0);
+                    out[c * h * w + y * w + x] = (v - norm.mean[c]) / norm.std[c];
+                }
+            }
+        }
+    }
+    Tensor::from_data(TensorData::new(data, [indices.len(), 3, h, w]), device)
 }
 
 #[cfg(test)]

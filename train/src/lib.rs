@@ -5,13 +5,12 @@
 //! It reads datasets through `phasebench-dataset`; it does not simulate or render.
 
 pub mod bench;
-pub mod conv;
 pub mod data;
 pub mod inference;
+pub mod kernels;
 pub mod loss;
 pub mod metrics;
 pub mod model;
-pub mod pool;
 pub mod training;
 
 /// The burn device type, re-exported so that callers need not depend on burn.

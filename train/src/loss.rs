@@ -36,6 +36,10 @@ pub fn triplet_loss(
 /// Multi-view n-pairs loss (Sohn 2016, as in the original TCN): anchors `[n, d]` and positives
 /// `[n, d]` of n distinct phases; each anchor must pick its own positive among all positives
 /// (softmax cross-entropy over similarities), plus `l2_reg` times the mean squared norm.
+#[expect(
+    clippy::cast_possible_wrap,
+    reason = "sizes and indices far below isize::MAX"
+)]
 pub fn npairs_loss(anchors: Tensor<2>, positives: Tensor<2>, l2_reg: f32) -> Tensor<1> {
     let [n, _] = anchors.dims();
     let device = anchors.device();

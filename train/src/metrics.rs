@@ -12,6 +12,10 @@ pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
 
 /// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over
 /// `embeddings` (`[N, dim]`, row-major).
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 pub fn triplet_stats(
     embeddings: &[f32],
     dim: usize,
@@ -83,7 +87,7 @@ pub fn nn_accuracy_and_error(nn: &[Option<usize>], keys: &[FrameKey]) -> (f64, f
     if queries == 0 {
         (0.0, 0.0)
     } else {
-        #[allow(clippy::cast_precision_loss)]
+        #[expect(clippy::cast_precision_loss, reason = "counts far below 2^52")]
         (
             correct as f64 / queries as f64,
             error as f64 / queries as f64,
@@ -92,6 +96,10 @@ pub fn nn_accuracy_and_error(nn: &[Option<usize>], keys: &[FrameKey]) -> (f64, f
 }
 
 /// Mean squared distance of `[N, dim]` embeddings to their centroid (0: all alike).
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 pub fn spread(embeddings: &[f32], dim: usize) -> f64 {
     let n = embeddings.len() / dim.max(1);
     if n == 0 {

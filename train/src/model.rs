@@ -50,6 +50,7 @@ pub struct ModelConfig {
 
 /// Initialization of the convolution weights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ConvInit {
     /// He et al. (2015) for ReLU: normal with std sqrt(2 / fan_in), zero biases. Activations keep
@@ -60,6 +61,30 @@ pub enum ConvInit {
     /// biases alike), the default: the same start as the PyTorch reference. Activations shrink
     /// ~3x per layer, so the untrained network embeds every image almost alike (spread ~1e-4).
     Torch,
+}
+
+/// The named architectures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum ModelPreset {
+    /// The paper's network ([`ModelConfig::paper`]).
+    Paper,
+    /// A small network for tests and quick runs ([`ModelConfig::small`]).
+    Small,
+    /// The paper's network with a stride-2 first layer ([`ModelConfig::fast`]).
+    Fast,
+}
+
+impl ModelPreset {
+    /// The preset's architecture.
+    pub fn config(self) -> ModelConfig {
+        match self {
+            Self::Paper => ModelConfig::paper(),
+            Self::Small => ModelConfig::small(),
+            Self::Fast => ModelConfig::fast(),
+        }
+    }
 }
 
 impl ModelConfig {
@@ -131,19 +156,6 @@ impl ModelConfig {
         c
     }
 
-    /// A named preset.
-    pub fn preset(name: &str) -> Option<Self> {
-        match name {
-            "paper" => Some(Self::paper()),
-            "small" => Some(Self::small()),
-            "fast" => Some(Self::fast()),
-            _ => None,
-        }
-    }
-
-    /// Names of the presets.
-    pub const PRESETS: [&'static str; 3] = ["paper", "small", "fast"];
-
     /// Builds the network on `device`.
     pub fn init(&self, device: &Device) -> Tcn {
         let mut convs = Vec::new();
@@ -195,6 +207,10 @@ pub struct Tcn {
 ///
 /// `[batch, channels, height, width]` -> `[batch, 2 * channels]` laid out as
 /// `(x_0 .. x_{C-1}, y_0 .. y_{C-1})`.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 pub fn spatial_softmax(features: Tensor<4>) -> Tensor<2> {
     let [b, c, h, w] = features.dims();
     let device = features.device();
@@ -238,11 +254,11 @@ impl Tcn {
         let mut x = images;
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
             // burn's convolution where ours does not apply (see `conv`).
-            x = crate::conv::apply(conv, x);
+            x = crate::kernels::conv::apply(conv, x);
             // max-pool and ReLU commute (both monotone); pooling first gives ReLU a quarter
             // of the elements.
             if pool {
-                x = crate::pool::apply(&self.pool, x);
+                x = crate::kernels::pool::apply(&self.pool, x);
             }
             x = relu(x);
         }
@@ -308,6 +324,10 @@ mod gradcheck {
     use super::*;
 
     /// Deterministic values in [-0.5, 0.5).
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub(super) fn lcg(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed;
         (0..n)

@@ -14,22 +14,24 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, OptimizerRecord};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
 use burn::store::ModuleRecord;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use phasebench_dataset::fixture::derive_seed;
+use phasebench_dataset::seed::{VALIDATION_STREAM, derive_seed};
 use phasebench_dataset::{Dataset, DecodedSplit};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{PhaseIndex, SamplerKind, Triplet, mine};
+use crate::data::{Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine};
+use crate::inference::embed_split;
 use crate::loss::{npairs_loss, triplet_loss};
 use crate::metrics::{cross_episode_nn, nn_accuracy_and_error, spread, triplet_stats};
 use crate::model::{ModelConfig, Tcn};
 
 /// Compute device.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum DeviceKind {
     /// burn's pure-Rust CPU backend.
@@ -49,7 +51,10 @@ impl DeviceKind {
             Self::Wgpu => Ok(Device::wgpu(0)),
             #[cfg(feature = "cuda")]
             Self::Cuda => Ok(Device::cuda(0)),
-            #[allow(unreachable_patterns)]
+            #[cfg_attr(
+                all(feature = "wgpu", feature = "cuda"),
+                expect(unreachable_patterns, reason = "every device is built in")
+            )]
             other => Err(TrainError::Config(format!(
                 "--device {other:?} needs phasebench built with `--features phasebench-train/{}`",
                 format!("{other:?}").to_lowercase()
@@ -103,23 +108,6 @@ pub struct TrainConfig {
     /// Per-channel input normalization `(x - mean) / std`, pixels in [0, 1]; filled from the
     /// training split's `stats.json` when `None`.
     pub normalization: Option<Normalization>,
-}
-
-/// Per-channel input normalization.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Normalization {
-    /// RGB mean.
-    pub mean: [f32; 3],
-    /// RGB standard deviation.
-    pub std: [f32; 3],
-}
-
-impl Normalization {
-    /// No normalization.
-    pub const IDENTITY: Self = Self {
-        mean: [0.0; 3],
-        std: [1.0; 3],
-    };
 }
 
 impl TrainConfig {
@@ -274,60 +262,10 @@ pub struct CheckpointState {
     pub metrics: EpochMetrics,
 }
 
-/// Converts images `[N, H, W, 3]` u8 (selected by `indices`) into `[B, 3, H, W]` floats,
-/// normalized per channel, optionally jittered (before normalization).
-pub fn batch_tensor(
-    split: &DecodedSplit,
-    indices: &[usize],
-    norm: &Normalization,
-    device: &Device,
-    augment: Option<&mut ChaCha8Rng>,
-) -> Tensor<4> {
-    let (h, w) = (split.height as usize, split.width as usize);
-    let mut data = vec![0f32; indices.len() * 3 * h * w];
-    let mut rng = augment;
-    for (b, &i) in indices.iter().enumerate() {
-        let img = split.image(i);
-        let (gain, bias, flip) = match rng.as_deref_mut() {
-            Some(r) => (
-                r.random_range(0.8f32..1.2),
-                r.random_range(-0.1f32..0.1),
-                r.random_bool(0.5),
-            ),
-            None => (1.0, 0.0, false),
-        };
-        let out = &mut data[b * 3 * h * w..(b + 1) * 3 * h * w];
-        for y in 0..h {
-            for x in 0..w {
-                let sx = if flip { w - 1 - x } else { x };
-                let px = &img[(y * w + sx) * 3..(y * w + sx) * 3 + 3];
-                for c in 0..3 {
-                    let v = (f32::from(px[c]) / 255.0 * gain + bias).clamp(0.0, 1.0);
-                    out[c * h * w + y * w + x] = (v - norm.mean[c]) / norm.std[c];
-                }
-            }
-        }
-    }
-    Tensor::from_data(TensorData::new(data, [indices.len(), 3, h, w]), device)
-}
-
-/// Embeds every image of `split` with `model` (an inference copy), batched: `[N, dim]`.
-pub fn embed_split(
-    model: &Tcn,
-    split: &DecodedSplit,
-    norm: &Normalization,
-    device: &Device,
-    batch: usize,
-) -> Vec<f32> {
-    let mut out = Vec::new();
-    let all: Vec<usize> = (0..split.len()).collect();
-    for chunk in all.chunks(batch.max(1)) {
-        let e = model.forward(batch_tensor(split, chunk, norm, device, None));
-        out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
-    }
-    out
-}
-
+#[expect(
+    clippy::cast_possible_wrap,
+    reason = "sizes and indices far below isize::MAX"
+)]
 fn int_tensor(values: &[usize], device: &Device) -> Tensor<1, Int> {
     let v: Vec<i64> = values.iter().map(|&i| i as i64).collect();
     Tensor::from_data(TensorData::new(v, [values.len()]), device)
@@ -449,7 +387,7 @@ pub enum TrainProgress {
 fn save_checkpoint(
     dir: &Path,
     model: &Tcn,
-    optim: Option<&burn::optim::ModuleOptimizer>,
+    optim: Option<&ModuleOptimizer>,
     state: &CheckpointState,
 ) -> Result<(), TrainError> {
     // Write into a fresh sibling, then swap it in: a checkpoint is never half-written.
@@ -490,16 +428,233 @@ pub fn load_model(dir: &Path, model: Tcn) -> Result<Tcn, TrainError> {
     Ok(model.load_record(record))
 }
 
-/// Trains `config` into `run`. With `resume`, continues from `run/checkpoints/latest`.
-#[allow(clippy::too_many_lines)] // the loop, in order
-pub fn train(
-    config: &TrainConfig,
-    run: &Path,
-    resume: bool,
-    force: bool,
-    mut progress: impl FnMut(TrainProgress),
-) -> Result<TrainSummary, TrainError> {
-    let dataset = Dataset::open(&config.data)?;
+/// How [`train`] treats the run directory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunMode {
+    /// A new run: the directory must be missing or empty.
+    New,
+    /// Start over: whatever the directory holds is removed first (`--force`).
+    Replace,
+    /// Continue from `checkpoints/latest` with the configuration the run was started with
+    /// (`--resume`); a run with no checkpoint yet starts from the beginning.
+    Resume,
+}
+
+/// A run directory and the files in it (layout in the module docs).
+struct RunDir {
+    root: PathBuf,
+    config: PathBuf,
+    latest: PathBuf,
+    best: PathBuf,
+    metrics: PathBuf,
+}
+
+impl RunDir {
+    /// Opens `root` for `mode`, checks it against `config`, and writes `config.json`.
+    fn open(root: &Path, mode: RunMode, config: &TrainConfig) -> Result<Self, TrainError> {
+        let dir = Self {
+            root: root.to_path_buf(),
+            config: root.join("config.json"),
+            latest: root.join("checkpoints/latest"),
+            best: root.join("checkpoints/best"),
+            metrics: root.join("metrics.csv"),
+        };
+        let non_empty = std::fs::read_dir(root).is_ok_and(|mut d| d.next().is_some());
+        match mode {
+            RunMode::Resume => {
+                let stored: TrainConfig = read_json(&dir.config)?;
+                if &stored != config {
+                    return Err(TrainError::Config(format!(
+                        "{}: --resume with a different configuration than the run was started with",
+                        dir.config.display()
+                    )));
+                }
+            }
+            RunMode::New if non_empty => {
+                return Err(TrainError::Config(format!(
+                    "{}: already exists; pass --resume to continue it or --force to start over",
+                    root.display()
+                )));
+            }
+            RunMode::Replace if non_empty => {
+                std::fs::remove_dir_all(root).map_err(|e| ckpt_err(root, e))?;
+            }
+            RunMode::New | RunMode::Replace => {}
+        }
+        std::fs::create_dir_all(root).map_err(|e| ckpt_err(root, e))?;
+        std::fs::write(
+            &dir.config,
+            serde_json::to_vec_pretty(config).expect("plain struct"),
+        )
+        .map_err(|e| ckpt_err(&dir.config, e))?;
+        Ok(dir)
+    }
+
+    /// The state of `checkpoints/latest`, if there is one.
+    fn latest_state(&self) -> Result<Option<CheckpointState>, TrainError> {
+        let path = self.latest.join("state.json");
+        if path.exists() {
+            read_json(&path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// The weights and optimizer of `checkpoints/latest` (whose state is `state`), and the
+    /// metrics of the epochs it completed.
+    fn load_latest(
+        &self,
+        model: Tcn,
+        optim: ModuleOptimizer,
+        state: &CheckpointState,
+    ) -> Result<(Tcn, ModuleOptimizer, Vec<EpochMetrics>), TrainError> {
+        let model = load_model(&self.latest, model)?;
+        let path = self.latest.join("optimizer.bpk");
+        let optim =
+            optim.load_record(OptimizerRecord::load(&path).map_err(|e| ckpt_err(&path, e))?);
+        let metrics = read_metrics(&self.root)?
+            .into_iter()
+            .filter(|m| m.epoch <= state.epoch)
+            .collect();
+        Ok((model, optim, metrics))
+    }
+
+    /// What survives a failure now: the latest checkpoint, or none.
+    fn surviving_checkpoint(&self) -> String {
+        if self.latest.exists() {
+            self.latest.display().to_string()
+        } else {
+            "none yet".into()
+        }
+    }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, TrainError> {
+    let bytes = std::fs::read(path).map_err(|e| ckpt_err(path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| ckpt_err(path, e))
+}
+
+/// `metrics.csv`, rewritten whole after every epoch (a header and one row per epoch).
+struct MetricsWriter {
+    path: PathBuf,
+    csv: String,
+}
+
+impl MetricsWriter {
+    /// A file holding `previous` (the epochs a resumed run keeps).
+    fn create(path: PathBuf, previous: &[EpochMetrics]) -> Result<Self, TrainError> {
+        let mut w = Self {
+            path,
+            csv: format!("{METRICS_HEADER}\n"),
+        };
+        for m in previous {
+            w.csv.push_str(&m.csv());
+            w.csv.push('\n');
+        }
+        w.flush()?;
+        Ok(w)
+    }
+
+    fn push(&mut self, m: &EpochMetrics) -> Result<(), TrainError> {
+        self.csv.push_str(&m.csv());
+        self.csv.push('\n');
+        self.flush()
+    }
+
+    fn flush(&self) -> Result<(), TrainError> {
+        std::fs::write(&self.path, &self.csv).map_err(|e| ckpt_err(&self.path, e))
+    }
+}
+
+/// The validation metrics of one network.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Triplet loss on the fixed validation triplets.
+    pub loss: f64,
+    /// Fraction of them violating the margin.
+    pub violation_rate: f64,
+    /// Cross-episode 1-NN phase accuracy.
+    pub nn_accuracy: f64,
+    /// Mean |phase difference| of the cross-episode 1-NN.
+    pub nn_phase_error: f64,
+    /// Spread of the embeddings around their centroid.
+    pub spread: f64,
+}
+
+/// Evaluates networks on the validation split with fixed triplets.
+struct Validator<'a> {
+    split: &'a DecodedSplit,
+    triplets: Vec<Triplet>,
+    norm: Normalization,
+    device: Device,
+    dim: usize,
+    margin: f32,
+}
+
+impl<'a> Validator<'a> {
+    fn new(split: &'a DecodedSplit, config: &TrainConfig, num_phases: u16, device: Device) -> Self {
+        let index = PhaseIndex::new(&split.keys, num_phases);
+        let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, VALIDATION_STREAM));
+        let triplets = (0..config.val_triplets)
+            .map(|_| index.triplet(&mut rng, SamplerKind::Random, config.positive_other_episode))
+            .collect();
+        Self {
+            split,
+            triplets,
+            norm: config.normalization.unwrap_or(Normalization::IDENTITY),
+            device,
+            dim: config.model.embedding,
+            margin: config.margin,
+        }
+    }
+
+    /// `model` is an inference copy (`model.valid()`).
+    fn evaluate(&self, model: &Tcn) -> Validation {
+        let embeddings = embed_split(model, self.split, &self.norm, &self.device, 64);
+        let (loss, violation_rate) =
+            triplet_stats(&embeddings, self.dim, &self.triplets, self.margin);
+        let nn = cross_episode_nn(&embeddings, self.dim, &self.split.keys);
+        let (nn_accuracy, nn_phase_error) = nn_accuracy_and_error(&nn, &self.split.keys);
+        Validation {
+            loss,
+            violation_rate,
+            nn_accuracy,
+            nn_phase_error,
+            spread: spread(&embeddings, self.dim),
+        }
+    }
+}
+
+impl EpochMetrics {
+    fn new(epoch: usize, steps: usize, train_loss: f64, v: Validation) -> Self {
+        Self {
+            epoch,
+            steps,
+            train_loss,
+            val_loss: v.loss,
+            val_violation_rate: v.violation_rate,
+            val_nn_accuracy: v.nn_accuracy,
+            val_nn_phase_error: v.nn_phase_error,
+            val_spread: v.spread,
+            images_per_s: 0.0,
+            epoch_s: 0.0,
+        }
+    }
+}
+
+/// The configuration `train` runs: `normalization` filled from the training split's
+/// statistics when missing; the counts and the image size checked.
+fn resolved_config(config: &TrainConfig, dataset: &Dataset) -> Result<TrainConfig, TrainError> {
+    if config.batch == 0 || config.steps_per_epoch == 0 || config.epochs == 0 {
+        return Err(TrainError::Config(
+            "--batch, --steps-per-epoch and --epochs must be at least 1".into(),
+        ));
+    }
+    let image = &dataset.info().image;
+    config
+        .model
+        .check_input(image.width as usize, image.height as usize)
+        .map_err(|e| TrainError::Config(format!("{}: {e}", config.data.display())))?;
     let mut config = config.clone();
     if config.normalization.is_none() {
         let stats = dataset.stats()?;
@@ -510,78 +665,44 @@ pub fn train(
                 config.train_split
             ))
         })?;
+        #[expect(
+            clippy::cast_possible_truncation,
+            reason = "pixel statistics in [0, 1]"
+        )]
         let f = |v: [f64; 3]| v.map(|x| x as f32);
         config.normalization = Some(Normalization {
             mean: f(split.pixel_mean),
             std: f(split.pixel_std).map(|s| s.max(1e-3)),
         });
     }
-    let config = &config;
-    let norm = config.normalization.unwrap_or(Normalization::IDENTITY);
-    if config.batch == 0 || config.steps_per_epoch == 0 || config.epochs == 0 {
-        return Err(TrainError::Config(
-            "--batch, --steps-per-epoch and --epochs must be at least 1".into(),
-        ));
-    }
-    let config_path = run.join("config.json");
-    let latest = run.join("checkpoints/latest");
-    let best = run.join("checkpoints/best");
-    let metrics_path = run.join("metrics.csv");
-    if resume {
-        let stored: TrainConfig = serde_json::from_slice(
-            &std::fs::read(&config_path).map_err(|e| ckpt_err(&config_path, e))?,
-        )
-        .map_err(|e| ckpt_err(&config_path, e))?;
-        if &stored != config {
-            return Err(TrainError::Config(format!(
-                "{}: --resume with a different configuration than the run was started with",
-                config_path.display()
-            )));
-        }
-    } else if run.exists()
-        && std::fs::read_dir(run)
-            .map(|mut d| d.next().is_some())
-            .unwrap_or(false)
-    {
-        if !force {
-            return Err(TrainError::Config(format!(
-                "{}: already exists; pass --resume to continue it or --force to start over",
-                run.display()
-            )));
-        }
-        std::fs::remove_dir_all(run).map_err(|e| ckpt_err(run, e))?;
-    }
-    std::fs::create_dir_all(run).map_err(|e| ckpt_err(run, e))?;
-    std::fs::write(
-        &config_path,
-        serde_json::to_vec_pretty(config).expect("plain struct"),
-    )
-    .map_err(|e| ckpt_err(&config_path, e))?;
+    Ok(config)
+}
+
+/// Trains `config` into the run directory `run`, treated as `mode` says.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
+pub fn train(
+    config: &TrainConfig,
+    run: &Path,
+    mode: RunMode,
+    mut progress: impl FnMut(TrainProgress),
+) -> Result<TrainSummary, TrainError> {
+    let dataset = Dataset::open(&config.data)?;
+    let config = &resolved_config(config, &dataset)?;
+    let dir = RunDir::open(run, mode, config)?;
 
     // Data: decoded once, kept in memory.
-    let num_phases = dataset.info().num_phases;
     let train_split = dataset.load_split(&config.train_split)?;
     let val_split = dataset.load_split(&config.val_split)?;
-    config
-        .model
-        .check_input(train_split.width as usize, train_split.height as usize)
-        .map_err(|e| TrainError::Config(format!("{}: {e}", config.data.display())))?;
+    let num_phases = dataset.info().num_phases;
     let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
     train_index.same_view_positives = config.positive_same_view;
-    let val_index = PhaseIndex::new(&val_split.keys, num_phases);
-    let mut val_rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, u64::MAX));
-    let val_triplets: Vec<Triplet> = (0..config.val_triplets)
-        .map(|_| {
-            val_index.triplet(
-                &mut val_rng,
-                SamplerKind::Random,
-                config.positive_other_episode,
-            )
-        })
-        .collect();
 
     let base = config.device.device()?;
-    let device = base.clone().autodiff();
+    let validator = Validator::new(&val_split, config, num_phases, base.clone());
+    let device = base.autodiff();
     device.seed(config.seed);
     let mut model = config.model.init(&device);
     if let Some(from) = &config.init_from {
@@ -589,66 +710,18 @@ pub fn train(
         model = load_model(&from.join("checkpoints/best"), model)?;
     }
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
-    let mut metrics: Vec<EpochMetrics> = Vec::new();
-    let mut start_epoch = 0;
-    let mut steps = 0;
-    if resume && latest.join("state.json").exists() {
-        let state_path = latest.join("state.json");
-        let state: CheckpointState = serde_json::from_slice(
-            &std::fs::read(&state_path).map_err(|e| ckpt_err(&state_path, e))?,
-        )
-        .map_err(|e| ckpt_err(&state_path, e))?;
-        model = load_model(&latest, model)?;
-        let opt_path = latest.join("optimizer.bpk");
-        optim = optim
-            .load_record(OptimizerRecord::load(&opt_path).map_err(|e| ckpt_err(&opt_path, e))?);
-        start_epoch = state.epoch;
-        steps = state.steps;
-        metrics = read_metrics(run)?
-            .into_iter()
-            .filter(|m| m.epoch <= state.epoch)
-            .collect();
+    let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());
+    if mode == RunMode::Resume
+        && let Some(state) = dir.latest_state()?
+    {
+        (model, optim, metrics) = dir.load_latest(model, optim, &state)?;
+        (start_epoch, steps) = (state.epoch, state.steps);
     }
-    let mut csv = String::from(METRICS_HEADER);
-    csv.push('\n');
-    for m in &metrics {
-        csv.push_str(&m.csv());
-        csv.push('\n');
-    }
-    std::fs::write(&metrics_path, &csv).map_err(|e| ckpt_err(&metrics_path, e))?;
-    let evaluate = |model: &Tcn| {
-        let embeddings = embed_split(model, &val_split, &norm, &base, 64);
-        let dim = config.model.embedding;
-        let (loss, violation) = triplet_stats(&embeddings, dim, &val_triplets, config.margin);
-        let nn = cross_episode_nn(&embeddings, dim, &val_split.keys);
-        let (accuracy, phase_error) = nn_accuracy_and_error(&nn, &val_split.keys);
-        (
-            loss,
-            violation,
-            accuracy,
-            phase_error,
-            spread(&embeddings, dim),
-        )
-    };
+    let mut csv = MetricsWriter::create(dir.metrics.clone(), &metrics)?;
     if metrics.is_empty() {
         // Epoch 0: the untrained network, the baseline of every learning curve.
-        let (val_loss, val_violation_rate, val_nn_accuracy, val_nn_phase_error, val_spread) =
-            evaluate(&model.valid());
-        let m = EpochMetrics {
-            epoch: 0,
-            steps: 0,
-            train_loss: f64::NAN,
-            val_loss,
-            val_violation_rate,
-            val_nn_accuracy,
-            val_nn_phase_error,
-            val_spread,
-            images_per_s: 0.0,
-            epoch_s: 0.0,
-        };
-        csv.push_str(&m.csv());
-        csv.push('\n');
-        std::fs::write(&metrics_path, &csv).map_err(|e| ckpt_err(&metrics_path, e))?;
+        let m = EpochMetrics::new(0, 0, f64::NAN, validator.evaluate(&model.valid()));
+        csv.push(&m)?;
         progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
     }
@@ -662,8 +735,7 @@ pub fn train(
         // Each epoch's randomness derives from (seed, epoch): resuming replays it exactly.
         let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, epoch as u64));
         let started = Instant::now();
-        let mut images = 0usize;
-        let mut loss_sum = 0.0f64;
+        let (mut images, mut loss_sum) = (0usize, 0.0f64);
         for step in 1..=config.steps_per_epoch {
             let (loss, n) = step_loss(
                 &model,
@@ -679,11 +751,7 @@ pub fn train(
                     epoch,
                     step,
                     value,
-                    checkpoint: if latest.exists() {
-                        latest.display().to_string()
-                    } else {
-                        "none yet".into()
-                    },
+                    checkpoint: dir.surviving_checkpoint(),
                 });
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -699,33 +767,25 @@ pub fn train(
             });
         }
         let train_time = started.elapsed().as_secs_f64();
-        let (val_loss, val_violation_rate, val_nn_accuracy, val_nn_phase_error, val_spread) =
-            evaluate(&model.valid());
-        let m = EpochMetrics {
+        let mut m = EpochMetrics::new(
             epoch,
             steps,
-            train_loss: loss_sum / config.steps_per_epoch as f64,
-            val_loss,
-            val_violation_rate,
-            val_nn_accuracy,
-            val_nn_phase_error,
-            val_spread,
-            images_per_s: images as f64 / train_time.max(1e-9),
-            epoch_s: started.elapsed().as_secs_f64(),
-        };
+            loss_sum / config.steps_per_epoch as f64,
+            validator.evaluate(&model.valid()),
+        );
+        m.images_per_s = images as f64 / train_time.max(1e-9);
+        m.epoch_s = started.elapsed().as_secs_f64();
         let state = CheckpointState {
             epoch,
             steps,
             metrics: m.clone(),
         };
-        save_checkpoint(&latest, &model, Some(&optim), &state)?;
+        save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
         if m.val_nn_accuracy > best_accuracy {
             best_accuracy = m.val_nn_accuracy;
-            save_checkpoint(&best, &model, None, &state)?;
+            save_checkpoint(&dir.best, &model, None, &state)?;
         }
-        csv.push_str(&m.csv());
-        csv.push('\n');
-        std::fs::write(&metrics_path, &csv).map_err(|e| ckpt_err(&metrics_path, e))?;
+        csv.push(&m)?;
         progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
     }

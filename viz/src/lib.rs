@@ -11,8 +11,9 @@
 //! Entities of an episode (under `episodes/<name>/`):
 //! - `world`: z-up world; `world/cameras/view_<v>`: the camera's pose (Transform3D), its pinhole
 //!   (OpenCV axes: the 3D view shows the frustum) and its image;
-//! - `world/objects/{boxes,cylinders,spheres,capsules,hulls}`, `world/area`, `world/storage`
-//!   (counting); `world/cup`, `world/particles` (pouring);
+//! - `world/objects/{boxes,cylinders,spheres,capsules,hulls}`, `world/area`, `world/storage`,
+//!   `world/robot_base` (counting); `world/cup`, `world/particles` (pouring), all drawn from the
+//!   typed scene records ([`phasebench_dataset::scene`]) alone;
 //! - `ground_truth/count`: a scalar per phase.
 //!
 //! It reads data through `phasebench-dataset`; it does not simulate, train or evaluate.
@@ -21,9 +22,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use phasebench_dataset::episode_log::{self, EpisodeLog};
-use phasebench_dataset::{Dataset, DatasetError, layout};
+use phasebench_dataset::scene::{CountingScene, PouringScene, SceneObject, SceneState, Shape};
+use phasebench_dataset::{Dataset, DatasetError};
 use rerun::RecordingStream;
-use serde_json::Value;
 
 /// Errors of this crate, naming the file or episode at fault.
 #[derive(Debug, thiserror::Error)]
@@ -79,7 +80,7 @@ pub struct PhaseView {
     /// Ground-truth count (objects in the area, particles in the cup).
     pub count: Option<u32>,
     /// The simulator's scene state (`/scene` of the log), if known.
-    pub scene: Option<Value>,
+    pub scene: Option<SceneState>,
     /// The pictures of this phase, by view.
     pub shots: Vec<CameraShot>,
 }
@@ -91,8 +92,6 @@ pub struct EpisodeView {
     pub name: String,
     /// `counting` or `pouring`.
     pub task: String,
-    /// Randomization record (object shapes, cup, colours), `Null` if unknown.
-    pub randomization: Value,
     /// Phases in order.
     pub phases: Vec<PhaseView>,
 }
@@ -101,7 +100,10 @@ fn quaternion_to_rows(q: [f64; 4]) -> [[f32; 3]; 3] {
     let [x, y, z, w] = q;
     let n = (x * x + y * y + z * z + w * w).sqrt().max(1e-12);
     let (x, y, z, w) = (x / n, y / n, z / n, w / n);
-    #[allow(clippy::cast_possible_truncation)] // poses are stored as f32 everywhere else
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "poses are stored as f32 everywhere else"
+    )]
     let f = |v: f64| v as f32;
     [
         [
@@ -131,47 +133,36 @@ impl EpisodeView {
             dataset: root.to_path_buf(),
             episode,
         };
-        // info.json says which split holds the episode: read only that split's row groups.
-        let split = ds.info().split_of(episode).ok_or_else(no_such)?.to_string();
-        for rows in ds.episodes(&split)? {
-            let rows = rows?;
-            if rows.first().is_none_or(|r| r.episode_id != episode) {
-                continue;
-            }
-            let log_path = root.join(layout::episode_path(&split, episode));
-            let log = episode_log::read_episode_log(&log_path)?;
-            let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
-            for r in &rows {
-                let m = &r.camera.world_from_camera;
-                let k = r.camera.intrinsics;
-                let phase = phases.entry(r.phase).or_insert_with(|| PhaseView {
-                    phase: r.phase,
-                    count: Some(r.count),
-                    scene: log.scene.get(&r.phase).cloned(),
-                    shots: Vec::new(),
-                });
-                phase.shots.push(CameraShot {
-                    view: r.view,
-                    png: r.png.clone(),
-                    translation: [m[3], m[7], m[11]],
-                    rotation: [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]],
-                    k,
-                    width: r.width,
-                    height: r.height,
-                });
-            }
-            let randomization = rows
-                .first()
-                .and_then(|r| serde_json::from_str(&r.randomization).ok())
-                .unwrap_or(Value::Null);
-            return Ok(Self {
-                name: format!("episode_{episode:06}"),
-                task: ds.info().task.as_str().to_string(),
-                randomization,
-                phases: phases.into_values().collect(),
+        if ds.info().split_of(episode).is_none() {
+            return Err(no_such());
+        }
+        let rows = ds.episode_rows(episode)?;
+        let log = ds.episode_log(episode)?;
+        let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
+        for r in &rows {
+            let m = &r.camera.world_from_camera;
+            let k = r.camera.intrinsics;
+            let phase = phases.entry(r.phase).or_insert_with(|| PhaseView {
+                phase: r.phase,
+                count: Some(r.count),
+                scene: log.scene.get(&r.phase).cloned(),
+                shots: Vec::new(),
+            });
+            phase.shots.push(CameraShot {
+                view: r.view,
+                png: r.png.clone(),
+                translation: [m[3], m[7], m[11]],
+                rotation: [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]],
+                k,
+                width: r.width,
+                height: r.height,
             });
         }
-        Err(no_such())
+        Ok(Self {
+            name: format!("episode_{episode:06}"),
+            task: ds.info().task.as_str().to_string(),
+            phases: phases.into_values().collect(),
+        })
     }
 
     /// An MCAP episode log on its own: images, calibrations and poses, ground truth and scene.
@@ -199,7 +190,10 @@ impl EpisodeView {
                 1,
                 1,
             ));
-            #[allow(clippy::cast_possible_truncation)]
+            #[expect(
+                clippy::cast_possible_truncation,
+                reason = "the log stores f64, the rest of the pipeline f32"
+            )]
             entry.shots.push(CameraShot {
                 view,
                 png: png.clone(),
@@ -222,7 +216,6 @@ impl EpisodeView {
         Self {
             name,
             task: log.metadata.get("task").cloned().unwrap_or_default(),
-            randomization: log.randomization(),
             phases: phases.into_values().collect(),
         }
     }
@@ -244,7 +237,7 @@ pub struct RolloutStep {
     /// The robot camera's picture, if any.
     pub shot: Option<CameraShot>,
     /// The scene state after the step, if known.
-    pub scene: Option<Value>,
+    pub scene: Option<SceneState>,
 }
 
 /// Where a recording goes.
@@ -333,12 +326,7 @@ impl Recorder {
                 )?;
             }
             if let Some(scene) = &phase.scene {
-                self.log_scene(
-                    &format!("{root}/world"),
-                    &episode.task,
-                    &episode.randomization,
-                    scene,
-                )?;
+                self.log_scene(&format!("{root}/world"), scene)?;
             }
         }
         self.rec.reset_time();
@@ -350,8 +338,6 @@ impl Recorder {
     pub fn log_rollout_step(
         &self,
         name: &str,
-        task: &str,
-        randomization: &Value,
         step: &RolloutStep,
         path_so_far: &[[f32; 3]],
     ) -> Result<()> {
@@ -373,9 +359,12 @@ impl Recorder {
             self.log_camera(&format!("{root}/world/cameras/robot"), shot)?;
         }
         if let Some(scene) = &step.scene {
-            self.log_scene(&format!("{root}/world"), task, randomization, scene)?;
+            self.log_scene(&format!("{root}/world"), scene)?;
         }
-        #[allow(clippy::cast_precision_loss)]
+        #[expect(
+            clippy::cast_precision_loss,
+            reason = "indices and image sizes far below 2^23"
+        )]
         self.log(
             &format!("{root}/policy/nn_index"),
             &rerun::Scalars::single(step.nn_index as f64),
@@ -404,7 +393,10 @@ impl Recorder {
                 rerun::datatypes::Mat3x3(cols),
             ),
         )?;
-        #[allow(clippy::cast_precision_loss)]
+        #[expect(
+            clippy::cast_precision_loss,
+            reason = "indices and image sizes far below 2^23"
+        )]
         let resolution = [shot.width as f32, shot.height as f32];
         self.log(
             path,
@@ -420,163 +412,56 @@ impl Recorder {
         )
     }
 
-    fn log_scene(
-        &self,
-        world: &str,
-        task: &str,
-        randomization: &Value,
-        scene: &Value,
-    ) -> Result<()> {
-        match task {
-            "counting" => self.log_counting(world, randomization, scene),
-            "pouring" => self.log_pouring(world, randomization, scene),
-            _ => Ok(()),
+    fn log_scene(&self, world: &str, scene: &SceneState) -> Result<()> {
+        match scene {
+            SceneState::Counting(s) => self.log_counting(world, s),
+            SceneState::Pouring(s) => self.log_pouring(world, s),
         }
     }
 
-    fn log_counting(&self, world: &str, randomization: &Value, scene: &Value) -> Result<()> {
-        let rect = |v: &Value| -> Option<([f32; 2], [f32; 2])> {
-            let c = f32s(v.get("center")?)?;
-            let h = f32s(v.get("half_size")?)?;
-            Some(([*c.first()?, *c.get(1)?], [*h.first()?, *h.get(1)?]))
-        };
-        if let Some((c, h)) = scene.get("area").and_then(rect) {
-            let corners = [
-                (-1.0, -1.0),
-                (1.0, -1.0),
-                (1.0, 1.0),
-                (-1.0, 1.0),
-                (-1.0, -1.0),
-            ]
-            .map(|(sx, sy)| [c[0] + sx * h[0], c[1] + sy * h[1], 0.002]);
+    fn log_counting(&self, world: &str, scene: &CountingScene) -> Result<()> {
+        let (c, h) = (scene.area.center, scene.area.half_size);
+        let corners = [
+            (-1.0, -1.0),
+            (1.0, -1.0),
+            (1.0, 1.0),
+            (-1.0, 1.0),
+            (-1.0, -1.0),
+        ]
+        .map(|(sx, sy)| [c[0] + sx * h[0], c[1] + sy * h[1], 0.002]);
+        self.log(
+            &format!("{world}/area"),
+            &rerun::LineStrips3D::new([corners.to_vec()])
+                .with_colors([rerun::Color::from_rgb(255, 200, 0)])
+                .with_labels(["area C"]),
+        )?;
+        let (c, h) = (scene.storage.center, scene.storage.half_size);
+        self.log(
+            &format!("{world}/storage"),
+            &rerun::Boxes3D::from_centers_and_half_sizes(
+                [[c[0], c[1], 0.05]],
+                [[h[0], h[1], 0.05]],
+            )
+            .with_labels(["storage"]),
+        )?;
+        if let Some(robot) = &scene.robot {
+            let [x, y] = robot.position;
+            let (s, c) = robot.heading.sin_cos();
             self.log(
-                &format!("{world}/area"),
-                &rerun::LineStrips3D::new([corners.to_vec()])
-                    .with_colors([rerun::Color::from_rgb(255, 200, 0)])
-                    .with_labels(["area C"]),
+                &format!("{world}/robot_base"),
+                &rerun::Arrows3D::from_vectors([[0.3 * c, 0.3 * s, 0.0]])
+                    .with_origins([[x, y, 0.01]])
+                    .with_labels(["robot"]),
             )?;
         }
-        if let Some((c, h)) = scene.get("storage").and_then(rect) {
-            self.log(
-                &format!("{world}/storage"),
-                &rerun::Boxes3D::from_centers_and_half_sizes(
-                    [[c[0], c[1], 0.05]],
-                    [[h[0], h[1], 0.05]],
-                )
-                .with_labels(["storage"]),
-            )?;
-        }
-        // Shapes and colours from the randomization record, poses from the scene state.
-        let infos: BTreeMap<u64, &Value> = randomization
-            .get("objects")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(|o| Some((o.get("id")?.as_u64()?, o)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        let mut boxes = Shapes::default();
-        let mut cylinders = Shapes::default();
-        let mut spheres = Shapes::default();
-        let mut capsules = Shapes::default();
-        let mut hulls: Vec<[f32; 3]> = Vec::new();
-        let mut hull_colors = Vec::new();
-        for state in scene
-            .get("objects")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-        {
-            let (Some(id), Some(p), Some(q)) = (
-                state.get("id").and_then(Value::as_u64),
-                state.get("position").and_then(f32s),
-                state.get("rotation").and_then(f32s),
-            ) else {
-                continue;
-            };
-            let (Some(p), Some(q)) = (to3(&p), to4(&q)) else {
-                continue;
-            };
-            let info = infos.get(&id);
-            let color = info.and_then(|i| i.get("color")).and_then(f32s).map_or(
-                rerun::Color::from_rgb(200, 200, 200),
-                |c| {
-                    let u = |v: Option<&f32>| {
-                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                        let b = (v.copied().unwrap_or(1.0).clamp(0.0, 1.0) * 255.0).round() as u8;
-                        b
-                    };
-                    rerun::Color::from_unmultiplied_rgba(
-                        u(c.first()),
-                        u(c.get(1)),
-                        u(c.get(2)),
-                        u(c.get(3)),
-                    )
-                },
-            );
-            let shape = info.and_then(|i| i.get("shape"));
-            let kind = shape.and_then(|s| s.get("kind")).and_then(Value::as_str);
-            let num = |k: &str| {
-                #[allow(clippy::cast_possible_truncation)]
-                let v = shape
-                    .and_then(|s| s.get(k))
-                    .and_then(Value::as_f64)
-                    .map(|v| v as f32);
-                v
-            };
-            match kind {
-                Some("box") => {
-                    let half = shape
-                        .and_then(|s| s.get("half"))
-                        .and_then(f32s)
-                        .and_then(|h| to3(&h));
-                    boxes.push(p, q, color, half.unwrap_or([0.05; 3]), 0.0);
-                }
-                Some("cylinder") => {
-                    let (r, hh) = (
-                        num("radius").unwrap_or(0.05),
-                        num("half_height").unwrap_or(0.05),
-                    );
-                    cylinders.push(p, q, color, [r, r, hh], 2.0 * hh);
-                }
-                Some("sphere") => {
-                    let r = num("radius").unwrap_or(0.05);
-                    spheres.push(p, q, color, [r, r, r], 0.0);
-                }
-                Some("capsule") => {
-                    let (r, hh) = (
-                        num("radius").unwrap_or(0.05),
-                        num("half_height").unwrap_or(0.05),
-                    );
-                    // rerun capsules run from the origin along +z: start at the lower cap centre.
-                    let down = rotate(q, [0.0, 0.0, -hh]);
-                    capsules.push(
-                        [p[0] + down[0], p[1] + down[1], p[2] + down[2]],
-                        q,
-                        color,
-                        [r, r, r],
-                        2.0 * hh,
-                    );
-                }
-                _ => {
-                    let points = shape
-                        .and_then(|s| s.get("points"))
-                        .and_then(Value::as_array)
-                        .map(|a| {
-                            a.iter()
-                                .filter_map(|v| f32s(v).and_then(|v| to3(&v)))
-                                .collect::<Vec<_>>()
-                        })
-                        .unwrap_or_default();
-                    for v in points {
-                        let w = rotate(q, v);
-                        hulls.push([p[0] + w[0], p[1] + w[1], p[2] + w[2]]);
-                        hull_colors.push(color);
-                    }
-                }
-            }
-        }
+        let ObjectBatches {
+            boxes,
+            cylinders,
+            spheres,
+            capsules,
+            hull_points: hulls,
+            hull_colors,
+        } = ObjectBatches::of(&scene.objects);
         self.log(
             &format!("{world}/objects/boxes"),
             &rerun::Boxes3D::from_centers_and_half_sizes(
@@ -623,60 +508,36 @@ impl Recorder {
         Ok(())
     }
 
-    fn log_pouring(&self, world: &str, randomization: &Value, scene: &Value) -> Result<()> {
-        let particles: Vec<[f32; 3]> = scene
-            .get("particles")
-            .and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(|v| f32s(v).and_then(|v| to3(&v)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        #[allow(clippy::cast_possible_truncation)]
-        let radius = randomization
-            .get("particle_radius")
-            .and_then(Value::as_f64)
-            .map_or(0.0045, |r| r as f32);
+    fn log_pouring(&self, world: &str, scene: &PouringScene) -> Result<()> {
         self.log(
             &format!("{world}/particles"),
-            &rerun::Points3D::new(particles).with_radii([radius]),
+            &rerun::Points3D::new(scene.particles.iter().copied())
+                .with_radii([scene.particle_radius])
+                .with_colors([rgba(scene.particle_color)]),
         )?;
-        if let Some(cup) = randomization.get("cup") {
-            let get = |k: &str| {
-                #[allow(clippy::cast_possible_truncation)]
-                let v = cup.get(k).and_then(Value::as_f64).map(|v| v as f32);
-                v
-            };
-            if let (Some(rx), Some(ry), Some(h), Some(yaw)) =
-                (get("rx"), get("ry"), get("height"), get("yaw"))
-            {
-                let ring = |z: f32| -> Vec<[f32; 3]> {
-                    (0..=48)
-                        .map(|i| {
-                            #[allow(clippy::cast_precision_loss)]
-                            let a = i as f32 / 48.0 * std::f32::consts::TAU;
-                            let (x, y) = (rx * a.cos(), ry * a.sin());
-                            [
-                                x * yaw.cos() - y * yaw.sin(),
-                                x * yaw.sin() + y * yaw.cos(),
-                                z,
-                            ]
-                        })
-                        .collect()
-                };
-                let mut strips = vec![ring(0.0), ring(h)];
-                for i in 0..8 {
-                    let top = ring(h)[i * 6];
-                    strips.push(vec![[top[0], top[1], 0.0], top]);
-                }
-                self.log(
-                    &format!("{world}/cup"),
-                    &rerun::LineStrips3D::new(strips).with_labels(["cup"]),
-                )?;
-            }
+        let cup = &scene.cup;
+        let ring = |z: f32| -> Vec<[f32; 3]> {
+            (0..=48u8)
+                .map(|i| {
+                    let a = f32::from(i) / 48.0 * std::f32::consts::TAU;
+                    let (x, y) = (cup.rx * a.cos(), cup.ry * a.sin());
+                    let (s, c) = cup.yaw.sin_cos();
+                    [x * c - y * s, x * s + y * c, z]
+                })
+                .collect()
+        };
+        let top = ring(cup.height);
+        let mut strips = vec![ring(0.0), top.clone()];
+        for i in 0..8 {
+            let t = top[i * 6];
+            strips.push(vec![[t[0], t[1], 0.0], t]);
         }
-        Ok(())
+        self.log(
+            &format!("{world}/cup"),
+            &rerun::LineStrips3D::new(strips)
+                .with_colors([rgba(cup.color)])
+                .with_labels(["cup"]),
+        )
     }
 
     /// Flushes and closes the recording; an `.rrd` file appears under its final name only now.
@@ -691,6 +552,64 @@ impl Recorder {
             })?;
         }
         Ok(())
+    }
+}
+
+/// The objects of a counting scene, grouped by the rerun archetype that draws them.
+#[derive(Default)]
+struct ObjectBatches {
+    boxes: Shapes,
+    cylinders: Shapes,
+    spheres: Shapes,
+    capsules: Shapes,
+    /// Convex hulls, drawn as their points.
+    hull_points: Vec<[f32; 3]>,
+    hull_colors: Vec<rerun::Color>,
+}
+
+impl ObjectBatches {
+    fn of(objects: &[SceneObject]) -> Self {
+        let mut b = Self::default();
+        for object in objects {
+            let (p, q) = (object.position, object.rotation);
+            let color = rgba(object.color);
+            match &object.shape {
+                Shape::Box { half } => b.boxes.push(p, q, color, *half, 0.0),
+                Shape::Cylinder {
+                    radius,
+                    half_height,
+                } => b.cylinders.push(
+                    p,
+                    q,
+                    color,
+                    [*radius, *radius, *half_height],
+                    2.0 * half_height,
+                ),
+                Shape::Sphere { radius } => b.spheres.push(p, q, color, [*radius; 3], 0.0),
+                Shape::Capsule {
+                    radius,
+                    half_height,
+                } => {
+                    // rerun capsules run from the origin along +z: start at the lower cap centre.
+                    let down = rotate(q, [0.0, 0.0, -half_height]);
+                    b.capsules.push(
+                        [p[0] + down[0], p[1] + down[1], p[2] + down[2]],
+                        q,
+                        color,
+                        [*radius; 3],
+                        2.0 * half_height,
+                    );
+                }
+                Shape::Convex { points } => {
+                    for &v in points {
+                        let w = rotate(q, v);
+                        b.hull_points.push([p[0] + w[0], p[1] + w[1], p[2] + w[2]]);
+                        b.hull_colors.push(color);
+                    }
+                }
+            }
+        }
+        b
     }
 }
 
@@ -720,20 +639,15 @@ impl Shapes {
     }
 }
 
-fn f32s(v: &Value) -> Option<Vec<f32>> {
-    #[allow(clippy::cast_possible_truncation)]
-    v.as_array()?
-        .iter()
-        .map(|x| x.as_f64().map(|x| x as f32))
-        .collect()
-}
-
-fn to3(v: &[f32]) -> Option<[f32; 3]> {
-    v.try_into().ok()
-}
-
-fn to4(v: &[f32]) -> Option<[f32; 4]> {
-    v.try_into().ok()
+/// A linear RGBA colour in `[0, 1]` as rerun's 8-bit colour.
+fn rgba(c: [f32; 4]) -> rerun::Color {
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "clamped to 0..=255 first"
+    )]
+    let u = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    rerun::Color::from_unmultiplied_rgba(u(c[0]), u(c[1]), u(c[2]), u(c[3]))
 }
 
 /// Rotates `v` by the unit quaternion `q` (x, y, z, w).
@@ -757,9 +671,67 @@ mod tests {
             identity,
             [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         );
-        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let h = std::f32::consts::FRAC_1_SQRT_2;
         // 90 degrees about z takes x to y.
-        let v = rotate([0.0, 0.0, h as f32, h as f32], [1.0, 0.0, 0.0]);
+        let v = rotate([0.0, 0.0, h, h], [1.0, 0.0, 0.0]);
         assert!((v[0]).abs() < 1e-6 && (v[1] - 1.0).abs() < 1e-6, "{v:?}");
+    }
+
+    /// The fixture's flat discs and squares are drawn as cylinders and boxes where its scene
+    /// records put them (issue #10: viz drew none of them).
+    #[test]
+    fn fixture_objects_are_drawn_where_the_scene_puts_them() {
+        let config = phasebench_dataset::fixture::FixtureConfig::default();
+        let episode = phasebench_dataset::fixture::fixture_episode(&config, 0, "train");
+        let scene = episode.scene[4].as_counting().unwrap();
+        let b = ObjectBatches::of(&scene.objects);
+        assert_eq!(b.boxes.centers.len() + b.cylinders.centers.len(), 15);
+        assert!(b.spheres.centers.is_empty() && b.capsules.centers.is_empty());
+        assert!(b.hull_points.is_empty());
+        let mut drawn: Vec<[f32; 3]> = b.boxes.centers.clone();
+        drawn.extend(&b.cylinders.centers);
+        for object in &scene.objects {
+            assert!(
+                drawn.contains(&object.position),
+                "object {} not drawn",
+                object.id
+            );
+        }
+    }
+
+    #[test]
+    fn every_shape_goes_to_its_archetype() {
+        let object = |shape| SceneObject {
+            id: 0,
+            shape,
+            color: [1.0, 0.5, 0.0, 1.0],
+            position: [1.0, 2.0, 0.5],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            in_area: true,
+            in_storage: false,
+        };
+        let objects = [
+            object(Shape::Box { half: [0.1; 3] }),
+            object(Shape::Sphere { radius: 0.1 }),
+            object(Shape::Capsule {
+                radius: 0.05,
+                half_height: 0.1,
+            }),
+            object(Shape::Convex {
+                points: vec![[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
+            }),
+        ];
+        let b = ObjectBatches::of(&objects);
+        assert_eq!(b.boxes.centers, [[1.0, 2.0, 0.5]]);
+        assert_eq!(b.spheres.sizes, [[0.1; 3]]);
+        // The capsule starts at its lower cap centre.
+        assert_eq!(b.capsules.centers, [[1.0, 2.0, 0.4]]);
+        assert_eq!(b.capsules.lengths, [0.2]);
+        assert_eq!(b.hull_points.len(), 3);
+        assert_eq!(b.hull_points[0], [1.1, 2.0, 0.5]);
+        assert_eq!(
+            b.boxes.colors[0],
+            rerun::Color::from_unmultiplied_rgba(255, 128, 0, 255)
+        );
     }
 }

@@ -42,6 +42,10 @@ impl Mesh {
     }
 
     /// A UV sphere of radius 1.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn sphere(slices: u32, stacks: u32) -> Self {
         let mut mesh = Self::default();
         for stack in 0..=stacks {
@@ -89,6 +93,10 @@ impl Mesh {
     }
 
     /// A closed cylinder of radius 1 from z = -1 to z = 1.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn cylinder(segments: u32) -> Self {
         let mut mesh = Self::default();
         let ring = |i: u32| {
@@ -155,6 +163,10 @@ impl Mesh {
 
     /// An open, thin-walled cup: elliptical rim with semi-axes `rx`, `ry`, walls `thickness`
     /// thick, bottom at z = 0, rim at z = `height`.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn cup(rx: f32, ry: f32, height: f32, thickness: f32, segments: u32) -> Self {
         let mut mesh = Self::default();
         let point = |i: u32, inset: f32| {

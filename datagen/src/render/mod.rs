@@ -191,6 +191,10 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// OpenGL-style clip transform from OpenCV intrinsics: camera x right, y down, z forward;
 /// pixel `(u, v)` covers `[u, u+1] x [v, v+1]`; wgpu depth in [0, 1].
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
 pub fn projection(k: &[f32; 9], width: u32, height: u32) -> Mat4 {
     let (w, h) = (width as f32, height as f32);
     let (fx, cx, fy, cy) = (k[0], k[2], k[4], k[5]);
@@ -279,54 +283,17 @@ pub struct AdapterDescription {
     pub samples: u32,
 }
 
-impl Renderer {
-    /// Opens the best adapter (honouring `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`) for
-    /// `width`x`height` images with `samples`-times multisampling (1 or 4).
-    pub fn new(width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
-        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
-            return Err(RenderError::Invalid(format!("image size {width}x{height}")));
-        }
-        if samples != 1 && samples != 4 {
-            return Err(RenderError::Invalid(format!(
-                "{samples}x multisampling (use 1 or 4)"
-            )));
-        }
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            ..wgpu::RequestAdapterOptions::default()
-        }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
-        let info = adapter.get_info();
-        let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("phasebench"),
-            required_features: wgpu::Features::empty(),
-            required_limits: limits.clone(),
-            experimental_features: wgpu::ExperimentalFeatures::disabled(),
-            memory_hints: wgpu::MemoryHints::Performance,
-            trace: wgpu::Trace::Off,
-        }))
-        .map_err(|e| RenderError::Device {
-            adapter: info.name.clone(),
-            message: e.to_string(),
-        })?;
-        let color_flags = adapter.get_texture_format_features(COLOR_FORMAT).flags;
-        let depth_flags = adapter.get_texture_format_features(DEPTH_FORMAT).flags;
-        if samples > 1
-            && !(color_flags.sample_count_supported(samples)
-                && depth_flags.sample_count_supported(samples))
-        {
-            return Err(RenderError::Invalid(format!(
-                "the adapter {} does not support {samples}x multisampling; use 1",
-                info.name
-            )));
-        }
-        let max_atlas = limits.max_texture_dimension_2d.min(4096);
+/// The shot bind group layout and the three render pipelines: opaque, and transparent back
+/// faces then front faces.
+struct Pipelines {
+    bind_layout: wgpu::BindGroupLayout,
+    opaque: wgpu::RenderPipeline,
+    transparent_back: wgpu::RenderPipeline,
+    transparent_front: wgpu::RenderPipeline,
+}
 
+impl Pipelines {
+    fn new(device: &wgpu::Device, samples: u32) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("phasebench shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
@@ -409,6 +376,69 @@ impl Renderer {
         let opaque = pipeline(false, None);
         let transparent_back = pipeline(true, Some(wgpu::Face::Front));
         let transparent_front = pipeline(true, Some(wgpu::Face::Back));
+        Self {
+            bind_layout,
+            opaque,
+            transparent_back,
+            transparent_front,
+        }
+    }
+}
+
+impl Renderer {
+    /// Opens the best adapter (honouring `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`) for
+    /// `width`x`height` images with `samples`-times multisampling (1 or 4).
+    pub fn new(width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
+        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
+            return Err(RenderError::Invalid(format!("image size {width}x{height}")));
+        }
+        if samples != 1 && samples != 4 {
+            return Err(RenderError::Invalid(format!(
+                "{samples}x multisampling (use 1 or 4)"
+            )));
+        }
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..wgpu::RequestAdapterOptions::default()
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("phasebench"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| RenderError::Device {
+            adapter: info.name.clone(),
+            message: e.to_string(),
+        })?;
+        let color_flags = adapter.get_texture_format_features(COLOR_FORMAT).flags;
+        let depth_flags = adapter.get_texture_format_features(DEPTH_FORMAT).flags;
+        if samples > 1
+            && !(color_flags.sample_count_supported(samples)
+                && depth_flags.sample_count_supported(samples))
+        {
+            return Err(RenderError::Invalid(format!(
+                "the adapter {} does not support {samples}x multisampling; use 1",
+                info.name
+            )));
+        }
+        let max_atlas = limits.max_texture_dimension_2d.min(4096);
+
+        let Pipelines {
+            bind_layout,
+            opaque,
+            transparent_back,
+            transparent_front,
+        } = Pipelines::new(&device, samples);
         Ok(Self {
             device,
             queue,
@@ -583,7 +613,12 @@ impl Renderer {
         });
     }
 
-    #[allow(clippy::too_many_lines)] // one render pass, described in order
+    /// Renders `shots` into one atlas (one submission, one readback): per shot its uniforms and
+    /// draws, the buffers, the render pass, then the copy back to RGB images.
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "UNIFORM_STRIDE is 256 bytes"
+    )]
     fn render_batch(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
         if shots.is_empty() {
             return Ok(Vec::new());
@@ -600,100 +635,16 @@ impl Renderer {
         let mut instances: Vec<InstanceRaw> = Vec::new();
         let mut draws: Vec<Vec<Draw>> = Vec::new();
         for (s, shot) in shots.iter().enumerate() {
-            let world_from_camera = world_from_camera(shot.camera);
-            let camera_from_world = world_from_camera.inverse();
-            let view_proj =
-                projection(&shot.camera.intrinsics, self.width, self.height) * camera_from_world;
-            let eye = world_from_camera.col(3);
-            let scene = shot.scene;
-            let light = Vec3::from_array(scene.light.direction).normalize_or(Vec3::Z);
-            let rgb = |c: [f32; 3], w: f32| [c[0], c[1], c[2], w];
-            let uniform = ShotUniform {
-                view_proj: view_proj.to_cols_array_2d(),
-                eye: eye.to_array(),
-                light_dir: rgb(light.to_array(), 0.0),
-                light_color: rgb(scene.light.color.map(|c| c * scene.light.intensity), 0.0),
-                ambient: rgb(scene.light.ambient, 0.0),
-                floor_a: rgb(scene.floor.color_a, 1.0),
-                floor_b: rgb(scene.floor.color_b, 1.0),
-                floor_params: scene.floor.params(),
-                bg_a: rgb(scene.background.color_a, 1.0),
-                bg_b: rgb(scene.background.color_b, 1.0),
-                bg_params: scene.background.params(),
-            };
+            let (uniform, camera_from_world) = self.shot_uniform(shot);
             let offset = s * UNIFORM_STRIDE as usize;
             uniforms[offset..offset + size_of::<ShotUniform>()]
                 .copy_from_slice(bytemuck::bytes_of(&uniform));
-
-            let raw = |inst: &Instance| {
-                let normal = Mat3::from_mat4(inst.transform).inverse().transpose();
-                let (color, material) = match inst.material {
-                    Material::Color(c) => (c, 0.0),
-                    Material::Floor => ([1.0; 4], 1.0),
-                    Material::Background => ([1.0; 4], 2.0),
-                };
-                let n = normal.to_cols_array_2d();
-                InstanceRaw {
-                    model: inst.transform.to_cols_array_2d(),
-                    normal: [
-                        [n[0][0], n[0][1], n[0][2], material],
-                        [n[1][0], n[1][1], n[1][2], 0.0],
-                        [n[2][0], n[2][1], n[2][2], 0.0],
-                    ],
-                    color,
-                }
-            };
-            let is_transparent =
-                |inst: &Instance| matches!(inst.material, Material::Color(c) if c[3] < 0.999);
-            let mut shot_draws = Vec::new();
-            // Opaque: grouped by mesh, in order of first appearance.
-            let mut by_mesh: Vec<(usize, Vec<&Instance>)> = Vec::new();
-            for inst in scene.instances.iter().filter(|i| !is_transparent(i)) {
-                let m = mesh_index[&Arc::as_ptr(&inst.mesh)];
-                match by_mesh.iter_mut().find(|(k, _)| *k == m) {
-                    Some((_, list)) => list.push(inst),
-                    None => by_mesh.push((m, vec![inst])),
-                }
-            }
-            for (mesh, list) in by_mesh {
-                let first = u32::try_from(instances.len()).expect("instance count");
-                instances.extend(list.iter().map(|i| raw(i)));
-                shot_draws.push(Draw {
-                    mesh,
-                    first_instance: first,
-                    instances: u32::try_from(list.len()).expect("instance count"),
-                    transparent: false,
-                });
-            }
-            // Transparent: back to front from this camera, runs of one mesh merged.
-            let mut transparent: Vec<(f32, &Instance)> = scene
-                .instances
-                .iter()
-                .filter(|i| is_transparent(i))
-                .map(|i| ((camera_from_world * i.transform.col(3)).z, i))
-                .collect();
-            transparent.sort_by(|a, b| b.0.total_cmp(&a.0));
-            for (_, inst) in transparent {
-                let mesh = mesh_index[&Arc::as_ptr(&inst.mesh)];
-                let index = u32::try_from(instances.len()).expect("instance count");
-                instances.push(raw(inst));
-                match shot_draws.last_mut() {
-                    Some(d)
-                        if d.transparent
-                            && d.mesh == mesh
-                            && d.first_instance + d.instances == index =>
-                    {
-                        d.instances += 1
-                    }
-                    _ => shot_draws.push(Draw {
-                        mesh,
-                        first_instance: index,
-                        instances: 1,
-                        transparent: true,
-                    }),
-                }
-            }
-            draws.push(shot_draws);
+            draws.push(shot_draws(
+                shot.scene,
+                camera_from_world,
+                &mesh_index,
+                &mut instances,
+            ));
         }
 
         use wgpu::util::DeviceExt as _;
@@ -727,88 +678,147 @@ impl Renderer {
                 }),
             }],
         });
-
-        let targets = self.targets.as_ref().expect("ensured");
-        let meshes = self.meshes.as_ref().expect("uploaded");
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        {
-            let sky = shots[0].scene.sky;
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("atlas"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &targets.color,
-                    depth_slice: None,
-                    resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: f64::from(sky[0]),
-                            g: f64::from(sky[1]),
-                            b: f64::from(sky[2]),
-                            a: 1.0,
-                        }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+        self.encode_atlas_pass(
+            &mut encoder,
+            &draws,
+            &bind_group,
+            &instance_buffer,
+            (cols, rows),
+            shots[0].scene.sky,
+        );
+        self.read_back(encoder, n, (cols, rows))
+    }
+
+    /// The uniforms of one shot, and its camera's `camera_from_world`.
+    fn shot_uniform(&self, shot: &Shot<'_>) -> (ShotUniform, Mat4) {
+        let world_from_camera = world_from_camera(shot.camera);
+        let camera_from_world = world_from_camera.inverse();
+        let view_proj =
+            projection(&shot.camera.intrinsics, self.width, self.height) * camera_from_world;
+        let eye = world_from_camera.col(3);
+        let scene = shot.scene;
+        let light = Vec3::from_array(scene.light.direction).normalize_or(Vec3::Z);
+        let rgb = |c: [f32; 3], w: f32| [c[0], c[1], c[2], w];
+        let uniform = ShotUniform {
+            view_proj: view_proj.to_cols_array_2d(),
+            eye: eye.to_array(),
+            light_dir: rgb(light.to_array(), 0.0),
+            light_color: rgb(scene.light.color.map(|c| c * scene.light.intensity), 0.0),
+            ambient: rgb(scene.light.ambient, 0.0),
+            floor_a: rgb(scene.floor.color_a, 1.0),
+            floor_b: rgb(scene.floor.color_b, 1.0),
+            floor_params: scene.floor.params(),
+            bg_a: rgb(scene.background.color_a, 1.0),
+            bg_b: rgb(scene.background.color_b, 1.0),
+            bg_params: scene.background.params(),
+        };
+        (uniform, camera_from_world)
+    }
+
+    /// Records the render pass over the whole atlas: shot `s` in tile `s` (row-major,
+    /// `tiles.0` columns), opaque draws first, transparent ones back faces then front faces.
+    fn encode_atlas_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        draws: &[Vec<Draw>],
+        bind_group: &wgpu::BindGroup,
+        instance_buffer: &wgpu::Buffer,
+        (cols, rows): (u32, u32),
+        sky: [f32; 3],
+    ) {
+        let targets = self.targets.as_ref().expect("ensured");
+        let meshes = self.meshes.as_ref().expect("uploaded");
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("atlas"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &targets.color,
+                depth_slice: None,
+                resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color {
+                        r: f64::from(sky[0]),
+                        g: f64::from(sky[1]),
+                        b: f64::from(sky[2]),
+                        a: 1.0,
                     }),
-                    stencil_ops: None,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_vertex_buffer(0, meshes.vertices.slice(..));
-            pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
-            let stride = size_of::<InstanceRaw>() as u64;
-            for (s, shot_draws) in draws.iter().enumerate() {
-                let s32 = u32::try_from(s).expect("batch size");
-                let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
-                pass.set_viewport(
-                    x as f32,
-                    y as f32,
-                    self.width as f32,
-                    self.height as f32,
-                    0.0,
-                    1.0,
-                );
-                pass.set_scissor_rect(x, y, self.width, self.height);
-                pass.set_bind_group(
-                    0,
-                    &bind_group,
-                    &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
-                );
-                let mut current = None;
-                for draw in shot_draws {
-                    let start = u64::from(draw.first_instance) * stride;
-                    let end = start + u64::from(draw.instances) * stride;
-                    pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
-                    let (first, count, base) = meshes.ranges[draw.mesh];
-                    let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
-                        &[(1, &self.transparent_back), (2, &self.transparent_front)]
-                    } else {
-                        &[(0, &self.opaque)]
-                    };
-                    for &(kind, pipeline) in passes {
-                        if current != Some(kind) {
-                            pass.set_pipeline(pipeline);
-                            current = Some(kind);
-                        }
-                        pass.draw_indexed(first..first + count, base, 0..draw.instances);
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_vertex_buffer(0, meshes.vertices.slice(..));
+        pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
+        let stride = size_of::<InstanceRaw>() as u64;
+        for (s, shot_draws) in draws.iter().enumerate() {
+            let s32 = u32::try_from(s).expect("batch size");
+            let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
+            #[expect(
+                clippy::cast_precision_loss,
+                reason = "atlas coordinates are far below 2^24"
+            )]
+            pass.set_viewport(
+                x as f32,
+                y as f32,
+                self.width as f32,
+                self.height as f32,
+                0.0,
+                1.0,
+            );
+            pass.set_scissor_rect(x, y, self.width, self.height);
+            pass.set_bind_group(
+                0,
+                bind_group,
+                &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
+            );
+            let mut current = None;
+            for draw in shot_draws {
+                let start = u64::from(draw.first_instance) * stride;
+                let end = start + u64::from(draw.instances) * stride;
+                pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
+                let (first, count, base) = meshes.ranges[draw.mesh];
+                let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
+                    &[(1, &self.transparent_back), (2, &self.transparent_front)]
+                } else {
+                    &[(0, &self.opaque)]
+                };
+                for &(kind, pipeline) in passes {
+                    if current != Some(kind) {
+                        pass.set_pipeline(pipeline);
+                        current = Some(kind);
                     }
+                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
                 }
             }
-            // The GL backend resolves multisampling with a blit that honours the scissor state:
-            // leave the scissor covering the whole atlas, or only the last tile is resolved.
-            pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
         }
+        // The GL backend resolves multisampling with a blit that honours the scissor state:
+        // leave the scissor covering the whole atlas, or only the last tile is resolved.
+        pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
+    }
+
+    /// Copies the atlas to the readback buffer, submits `encoder`, waits, and cuts the first
+    /// `n` tiles out as RGB images.
+    fn read_back(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        n: u32,
+        (cols, rows): (u32, u32),
+    ) -> Result<Vec<Vec<u8>>, RenderError> {
+        let targets = self.targets.as_ref().expect("ensured");
         let source = targets
             .resolve
             .as_ref()
@@ -850,7 +860,7 @@ impl Renderer {
             .recv()
             .map_err(|e| RenderError::Render(e.to_string()))?
             .map_err(|e| RenderError::Render(e.to_string()))?;
-        let mut images = Vec::with_capacity(shots.len());
+        let mut images = Vec::with_capacity(n as usize);
         {
             let data = slice
                 .get_mapped_range()
@@ -871,4 +881,82 @@ impl Renderer {
         targets.readback.unmap();
         Ok(images)
     }
+}
+
+/// The per-instance vertex data of `inst`: model and normal matrices, colour, material code.
+fn instance_raw(inst: &Instance) -> InstanceRaw {
+    let normal = Mat3::from_mat4(inst.transform).inverse().transpose();
+    let (color, material) = match inst.material {
+        Material::Color(c) => (c, 0.0),
+        Material::Floor => ([1.0; 4], 1.0),
+        Material::Background => ([1.0; 4], 2.0),
+    };
+    let n = normal.to_cols_array_2d();
+    InstanceRaw {
+        model: inst.transform.to_cols_array_2d(),
+        normal: [
+            [n[0][0], n[0][1], n[0][2], material],
+            [n[1][0], n[1][1], n[1][2], 0.0],
+            [n[2][0], n[2][1], n[2][2], 0.0],
+        ],
+        color,
+    }
+}
+
+/// The draws of one scene, appending its instances to `instances`: opaque instances grouped by
+/// mesh (in order of first appearance), then transparent ones back to front from the camera,
+/// runs of one mesh merged.
+fn shot_draws(
+    scene: &RenderScene,
+    camera_from_world: Mat4,
+    mesh_index: &HashMap<*const Mesh, usize>,
+    instances: &mut Vec<InstanceRaw>,
+) -> Vec<Draw> {
+    let is_transparent =
+        |inst: &Instance| matches!(inst.material, Material::Color(c) if c[3] < 0.999);
+    let mut draws = Vec::new();
+    let mut by_mesh: Vec<(usize, Vec<&Instance>)> = Vec::new();
+    for inst in scene.instances.iter().filter(|i| !is_transparent(i)) {
+        let m = mesh_index[&Arc::as_ptr(&inst.mesh)];
+        match by_mesh.iter_mut().find(|(k, _)| *k == m) {
+            Some((_, list)) => list.push(inst),
+            None => by_mesh.push((m, vec![inst])),
+        }
+    }
+    for (mesh, list) in by_mesh {
+        let first = u32::try_from(instances.len()).expect("instance count");
+        instances.extend(list.iter().map(|i| instance_raw(i)));
+        draws.push(Draw {
+            mesh,
+            first_instance: first,
+            instances: u32::try_from(list.len()).expect("instance count"),
+            transparent: false,
+        });
+    }
+    let mut transparent: Vec<(f32, &Instance)> = scene
+        .instances
+        .iter()
+        .filter(|i| is_transparent(i))
+        .map(|i| ((camera_from_world * i.transform.col(3)).z, i))
+        .collect();
+    transparent.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for (_, inst) in transparent {
+        let mesh = mesh_index[&Arc::as_ptr(&inst.mesh)];
+        let index = u32::try_from(instances.len()).expect("instance count");
+        instances.push(instance_raw(inst));
+        match draws.last_mut() {
+            Some(d)
+                if d.transparent && d.mesh == mesh && d.first_instance + d.instances == index =>
+            {
+                d.instances += 1;
+            }
+            _ => draws.push(Draw {
+                mesh,
+                first_instance: index,
+                instances: 1,
+                transparent: true,
+            }),
+        }
+    }
+    draws
 }

@@ -6,10 +6,10 @@
 use std::sync::Arc;
 
 use glam::{Mat4, Quat, Vec3};
+use phasebench_dataset::scene::{CountingScene, ObjectInfo, Rect, RobotPose, SceneObject, Shape};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::appearance::{Preset, color};
 use crate::render::{Instance, Material, Mesh};
@@ -21,126 +21,100 @@ pub const STORAGE_CENTER: [f32; 2] = [1.75, 0.0];
 /// Storage tray half extents (x, y).
 pub const STORAGE_HALF: [f32; 2] = [0.4, 0.6];
 const STORAGE_WALL: f32 = 0.1;
+/// Area C as a scene record.
+pub const AREA: Rect = Rect {
+    center: [0.0, 0.0],
+    half_size: [AREA_HALF, AREA_HALF],
+};
+/// The storage tray as a scene record.
+pub const STORAGE: Rect = Rect {
+    center: STORAGE_CENTER,
+    half_size: STORAGE_HALF,
+};
 
-/// The shape of an object, at its real size (metres).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum Shape {
-    /// A box with these half extents.
-    Box {
-        /// Half extents.
-        half: [f32; 3],
-    },
-    /// A cylinder along its z axis.
-    Cylinder {
-        /// Radius.
-        radius: f32,
-        /// Half height.
-        half_height: f32,
-    },
-    /// A sphere.
-    Sphere {
-        /// Radius.
-        radius: f32,
-    },
-    /// A capsule along its z axis.
-    Capsule {
-        /// Radius.
-        radius: f32,
-        /// Half height of the cylindrical part.
-        half_height: f32,
-    },
-    /// The convex hull of these points.
-    Convex {
-        /// Hull points.
-        points: Vec<[f32; 3]>,
-    },
+/// A random shape: box, cylinder, sphere, capsule or random convex hull, 5-24 cm across.
+pub fn random_shape(rng: &mut ChaCha8Rng) -> Shape {
+    let s = rng.random_range(0.07f32..0.13);
+    let kind = rng.random_range(0..5);
+    let mut f = |lo: f32, hi: f32| s * rng.random_range(lo..hi);
+    match kind {
+        0 => Shape::Box {
+            half: [f(0.6, 1.3), f(0.6, 1.3), f(0.5, 1.2)],
+        },
+        1 => Shape::Cylinder {
+            radius: f(0.6, 1.1),
+            half_height: f(0.5, 1.3),
+        },
+        2 => Shape::Sphere {
+            radius: f(0.7, 1.1),
+        },
+        3 => Shape::Capsule {
+            radius: f(0.45, 0.7),
+            half_height: f(0.5, 1.1),
+        },
+        _ => {
+            let radii = [f(0.7, 1.4), f(0.7, 1.4), f(0.6, 1.2)];
+            let n = rng.random_range(8..14);
+            let points = (0..n)
+                .map(|_| {
+                    let d = Vec3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    )
+                    .normalize_or(Vec3::X);
+                    [d.x * radii[0], d.y * radii[1], d.z * radii[2]]
+                })
+                .collect();
+            Shape::Convex { points }
+        }
+    }
 }
 
-impl Shape {
-    /// A random shape: box, cylinder, sphere, capsule or random convex hull, 5-24 cm across.
-    pub fn random(rng: &mut ChaCha8Rng) -> Self {
-        let s = rng.random_range(0.07f32..0.13);
-        let kind = rng.random_range(0..5);
-        let mut f = |lo: f32, hi: f32| s * rng.random_range(lo..hi);
-        match kind {
-            0 => Self::Box {
-                half: [f(0.6, 1.3), f(0.6, 1.3), f(0.5, 1.2)],
-            },
-            1 => Self::Cylinder {
-                radius: f(0.6, 1.1),
-                half_height: f(0.5, 1.3),
-            },
-            2 => Self::Sphere {
-                radius: f(0.7, 1.1),
-            },
-            3 => Self::Capsule {
-                radius: f(0.45, 0.7),
-                half_height: f(0.5, 1.1),
-            },
-            _ => {
-                let radii = [f(0.7, 1.4), f(0.7, 1.4), f(0.6, 1.2)];
-                let n = rng.random_range(8..14);
-                let points = (0..n)
-                    .map(|_| {
-                        let d = Vec3::new(
-                            rng.random_range(-1.0..1.0),
-                            rng.random_range(-1.0..1.0),
-                            rng.random_range(-1.0..1.0),
-                        )
-                        .normalize_or(Vec3::X);
-                        [d.x * radii[0], d.y * radii[1], d.z * radii[2]]
-                    })
-                    .collect();
-                Self::Convex { points }
-            }
+/// The shape's rapier collider.
+fn collider(shape: &Shape) -> ColliderBuilder {
+    match shape {
+        Shape::Box { half } => ColliderBuilder::cuboid(half[0], half[1], half[2]),
+        // rapier's cylinder runs along y; turn it onto the body's z axis like the mesh.
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => ColliderBuilder::cylinder(*half_height, *radius)
+            .rotation(Vec3::X * std::f32::consts::FRAC_PI_2),
+        Shape::Sphere { radius } => ColliderBuilder::ball(*radius),
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => ColliderBuilder::capsule_z(*half_height, *radius),
+        Shape::Convex { points } => {
+            let points: Vec<Vector> = points.iter().map(|p| Vec3::from_array(*p)).collect();
+            ColliderBuilder::convex_hull(&points).unwrap_or_else(|| ColliderBuilder::ball(0.05))
         }
     }
+}
 
-    fn collider(&self) -> ColliderBuilder {
-        match self {
-            Self::Box { half } => ColliderBuilder::cuboid(half[0], half[1], half[2]),
-            // rapier's cylinder runs along y; turn it onto the body's z axis like the mesh.
-            Self::Cylinder {
-                radius,
-                half_height,
-            } => ColliderBuilder::cylinder(*half_height, *radius)
-                .rotation(Vec3::X * std::f32::consts::FRAC_PI_2),
-            Self::Sphere { radius } => ColliderBuilder::ball(*radius),
-            Self::Capsule {
-                radius,
-                half_height,
-            } => ColliderBuilder::capsule_z(*half_height, *radius),
-            Self::Convex { points } => {
-                let points: Vec<Vector> = points.iter().map(|p| Vec3::from_array(*p)).collect();
-                ColliderBuilder::convex_hull(&points).unwrap_or_else(|| ColliderBuilder::ball(0.05))
-            }
-        }
-    }
-
-    /// The mesh and the scale the instance transform applies to it.
-    fn mesh(&self, unit: &UnitMeshes) -> (Arc<Mesh>, Vec3) {
-        match self {
-            Self::Box { half } => (unit.cube.clone(), Vec3::from_array(*half)),
-            Self::Cylinder {
-                radius,
-                half_height,
-            } => (
-                unit.cylinder.clone(),
-                Vec3::new(*radius, *radius, *half_height),
-            ),
-            Self::Sphere { radius } => (unit.sphere.clone(), Vec3::splat(*radius)),
-            Self::Capsule {
-                radius,
-                half_height,
-            } => (
-                Arc::new(Mesh::capsule(*radius, *half_height, 16, 10)),
-                Vec3::ONE,
-            ),
-            Self::Convex { points } => {
-                let points: Vec<Vec3> = points.iter().map(|p| Vec3::from_array(*p)).collect();
-                (Arc::new(Mesh::convex_hull(&points)), Vec3::ONE)
-            }
+/// The shape's mesh and the scale the instance transform applies to it.
+fn shape_mesh(shape: &Shape, unit: &UnitMeshes) -> (Arc<Mesh>, Vec3) {
+    match shape {
+        Shape::Box { half } => (unit.cube.clone(), Vec3::from_array(*half)),
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => (
+            unit.cylinder.clone(),
+            Vec3::new(*radius, *radius, *half_height),
+        ),
+        Shape::Sphere { radius } => (unit.sphere.clone(), Vec3::splat(*radius)),
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => (
+            Arc::new(Mesh::capsule(*radius, *half_height, 16, 10)),
+            Vec3::ONE,
+        ),
+        Shape::Convex { points } => {
+            let points: Vec<Vec3> = points.iter().map(|p| Vec3::from_array(*p)).collect();
+            (Arc::new(Mesh::convex_hull(&points)), Vec3::ONE)
         }
     }
 }
@@ -191,17 +165,6 @@ impl UnitMeshes {
     }
 }
 
-/// One object of the scene.
-#[derive(Debug, Clone, Serialize)]
-pub struct ObjectInfo {
-    /// Index.
-    pub id: usize,
-    /// Shape and size.
-    pub shape: Shape,
-    /// RGBA colour.
-    pub color: [f32; 4],
-}
-
 struct Object {
     info: ObjectInfo,
     body: RigidBodyHandle,
@@ -210,7 +173,7 @@ struct Object {
 }
 
 /// Where an object is.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectState {
     /// Index.
     pub id: usize,
@@ -292,9 +255,13 @@ impl CountingWorld {
 
     /// Drops `n` random objects into area C and lets them settle: they touch, tip over and
     /// occlude each other.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn drop_objects(&mut self, rng: &mut ChaCha8Rng, preset: Preset, n: usize) {
         for i in 0..n {
-            let shape = Shape::random(rng);
+            let shape = random_shape(rng);
             let alpha = if rng.random_bool(0.8) {
                 1.0
             } else {
@@ -315,17 +282,16 @@ impl CountingWorld {
                     .angular_damping(4.0),
             );
             self.physics.insert_collider(
-                shape
-                    .collider()
+                collider(&shape)
                     .density(400.0)
                     .friction(0.8)
                     .restitution(0.05),
                 Some(body),
             );
-            let (mesh, scale) = shape.mesh(&self.unit);
+            let (mesh, scale) = shape_mesh(&shape, &self.unit);
             self.objects.push(Object {
                 info: ObjectInfo {
-                    id: self.objects.len(),
+                    id: u32::try_from(self.objects.len()).expect("few objects"),
                     shape,
                     color: [c[0], c[1], c[2], alpha],
                 },
@@ -377,6 +343,10 @@ impl CountingWorld {
     }
 
     /// Takes object `index` out of C and drops it into storage (at a random point), then settles.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn move_to_storage(&mut self, index: usize, rng: &mut ChaCha8Rng) {
         let [cx, cy] = STORAGE_CENTER;
         let [hx, hy] = STORAGE_HALF;
@@ -424,7 +394,7 @@ impl CountingWorld {
                 let pose = self.physics.bodies[o.body].position();
                 let p = pose.translation;
                 ObjectState {
-                    id: o.info.id,
+                    id: o.info.id as usize,
                     position: p.to_array(),
                     rotation: pose.rotation.to_array(),
                     in_area: in_area(p),
@@ -432,6 +402,33 @@ impl CountingWorld {
                 }
             })
             .collect()
+    }
+
+    /// The scene record of the world now, at `phase` (or robot step), with the robot where it
+    /// stands.
+    pub fn scene(&self, phase: u16, robot: Option<RobotPose>) -> CountingScene {
+        let objects: Vec<SceneObject> = self
+            .objects
+            .iter()
+            .zip(self.states())
+            .map(|(o, s)| SceneObject {
+                id: o.info.id,
+                shape: o.info.shape.clone(),
+                color: o.info.color,
+                position: s.position,
+                rotation: s.rotation,
+                in_area: s.in_area,
+                in_storage: s.in_storage,
+            })
+            .collect();
+        CountingScene {
+            phase,
+            objects_in_area: self.count_in_area(),
+            area: AREA,
+            storage: STORAGE,
+            objects,
+            robot,
+        }
     }
 
     /// Ground truth: objects whose centre is inside area C.
@@ -512,7 +509,7 @@ mod tests {
             let index = world.indices_in_area()[0];
             world.move_to_storage(index, &mut rng);
             assert_eq!(world.count_in_area(), 15 - k);
-            assert_eq!(world.indices_in_storage().len() as u32, k);
+            assert_eq!(world.indices_in_storage().len(), k as usize);
         }
         let back = world.indices_in_storage()[0];
         world.move_to_area(back, [0.2, -0.3], &mut rng);

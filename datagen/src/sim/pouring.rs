@@ -6,10 +6,10 @@
 use std::sync::Arc;
 
 use glam::{Mat4, Quat, Vec3};
+use phasebench_dataset::scene::PouringScene;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use super::counting::UnitMeshes;
 use crate::render::{Instance, Material, Mesh};
@@ -24,42 +24,27 @@ const BASE_RADIUS: f32 = 0.04;
 const BASE_HEIGHT: f32 = 0.085;
 const WALL: f32 = 0.003;
 
-/// The randomized cup.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Cup {
-    /// Rim semi-axis along the cup's x, metres.
-    pub rx: f32,
-    /// Rim semi-axis along the cup's y, metres.
-    pub ry: f32,
-    /// Height, metres.
-    pub height: f32,
-    /// Rotation about the vertical axis, radians.
-    pub yaw: f32,
-    /// RGBA colour (alpha < 1: transparent).
-    pub color: [f32; 4],
+pub use phasebench_dataset::scene::Cup;
+
+/// A random cup: the rim scaled by 1-1.45 along one axis, the height by 1-1.45.
+pub fn random_cup(rng: &mut ChaCha8Rng, color: [f32; 3]) -> Cup {
+    let ellipse = rng.random_range(1.0f32..=1.45);
+    Cup {
+        rx: BASE_RADIUS * ellipse,
+        ry: BASE_RADIUS,
+        height: BASE_HEIGHT * rng.random_range(1.0f32..=1.45),
+        yaw: rng.random_range(0.0..std::f32::consts::TAU),
+        color: [color[0], color[1], color[2], rng.random_range(0.25f32..1.0)],
+    }
 }
 
-impl Cup {
-    /// A random cup: the rim scaled by 1-1.45 along one axis, the height by 1-1.45.
-    pub fn random(rng: &mut ChaCha8Rng, color: [f32; 3]) -> Self {
-        let ellipse = rng.random_range(1.0f32..=1.45);
-        Self {
-            rx: BASE_RADIUS * ellipse,
-            ry: BASE_RADIUS,
-            height: BASE_HEIGHT * rng.random_range(1.0f32..=1.45),
-            yaw: rng.random_range(0.0..std::f32::consts::TAU),
-            color: [color[0], color[1], color[2], rng.random_range(0.25f32..1.0)],
-        }
-    }
-
-    /// Whether a world point is inside the cup (inner walls, bottom to rim).
-    pub fn contains(&self, p: Vec3) -> bool {
-        let local = Quat::from_rotation_z(-self.yaw) * p;
-        let (ix, iy) = (self.rx - WALL, self.ry - WALL);
-        (local.x / ix).powi(2) + (local.y / iy).powi(2) <= 1.0
-            && local.z > 0.0
-            && local.z < self.height + PARTICLE_RADIUS
-    }
+/// Whether a world point is inside the cup (inner walls, bottom to rim).
+pub fn cup_contains(cup: &Cup, p: Vec3) -> bool {
+    let local = Quat::from_rotation_z(-cup.yaw) * p;
+    let (ix, iy) = (cup.rx - WALL, cup.ry - WALL);
+    (local.x / ix).powi(2) + (local.y / iy).powi(2) <= 1.0
+        && local.z > 0.0
+        && local.z < cup.height + PARTICLE_RADIUS
 }
 
 /// The pouring world.
@@ -77,6 +62,10 @@ pub struct PouringWorld {
 
 impl PouringWorld {
     /// A table with the cup on it.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     pub fn new(cup: Cup, particle_color: [f32; 4], unit: UnitMeshes) -> Self {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
@@ -129,6 +118,11 @@ impl PouringWorld {
     }
 
     /// Pours `n` particles in from above the rim and lets them settle.
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_precision_loss,
+        reason = "the grid spans a few cells each way; layer and cell indices are tiny"
+    )]
     pub fn pour_in(&mut self, n: usize, rng: &mut ChaCha8Rng) {
         let rotation = Quat::from_rotation_z(self.cup.yaw);
         // Layers of particles on a jittered grid over the cup mouth, just above the pile.
@@ -228,14 +222,27 @@ impl PouringWorld {
         let n = self
             .particles
             .iter()
-            .filter(|&&h| self.cup.contains(self.physics.bodies[h].translation()))
+            .filter(|&&h| cup_contains(&self.cup, self.physics.bodies[h].translation()))
             .count();
         u32::try_from(n).expect("few particles")
     }
 
-    /// Particles in the world (in the cup or spilled).
-    pub fn particle_count(&self) -> usize {
-        self.particles.len()
+    /// The scene record of the world now, at `phase` (or robot step). Particle positions are
+    /// rounded to 10 µm.
+    pub fn scene(&self, phase: u16) -> PouringScene {
+        let round = |v: f32| (v * 1e5).round() / 1e5;
+        PouringScene {
+            phase,
+            particles_in_cup: self.count_in_cup(),
+            cup: self.cup,
+            particle_radius: PARTICLE_RADIUS,
+            particle_color: self.particle_color,
+            particles: self
+                .particle_positions()
+                .iter()
+                .map(|p| p.map(round))
+                .collect(),
+        }
     }
 
     /// What to draw: table, walls, cup and particles.
@@ -272,7 +279,7 @@ mod tests {
     #[test]
     fn particles_fill_the_cup_and_pour_out() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let cup = Cup::random(&mut rng, [0.5, 0.5, 0.9]);
+        let cup = random_cup(&mut rng, [0.5, 0.5, 0.9]);
         let mut world = PouringWorld::new(cup, [0.9, 0.3, 0.1, 1.0], UnitMeshes::new(6));
         for k in 1..=3u32 {
             world.pour_in(PER_PHASE, &mut rng);

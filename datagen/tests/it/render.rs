@@ -83,6 +83,11 @@ fn scene() -> RenderScene {
 }
 
 #[test]
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss,
+    reason = "the projected point lies inside the image (asserted)"
+)]
 fn renders_the_scene_from_several_cameras() {
     let size = 64;
     let mut renderer = Renderer::new(size, size, 4).expect("an adapter (llvmpipe on CPU machines)");

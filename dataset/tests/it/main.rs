@@ -1,13 +1,12 @@
 //! Integration tests of the dataset crate: write, read back, validate.
 
-mod remote;
 mod roundtrip;
 mod writer;
 
 use std::path::Path;
 
-use phasebench_dataset::fixture::{FixtureConfig, fixture_episodes, fixture_info};
-use phasebench_dataset::{DatasetWriter, WriteSummary, WriterOptions};
+use phasebench_dataset::fixture::FixtureConfig;
+use phasebench_dataset::{WriteSummary, WriterOptions};
 
 /// A small fixture config for tests.
 pub fn small_config() -> FixtureConfig {
@@ -22,9 +21,5 @@ pub fn small_config() -> FixtureConfig {
 
 /// Writes the fixture of `config` to `root`.
 pub fn write_fixture(root: &Path, config: &FixtureConfig, options: WriterOptions) -> WriteSummary {
-    let mut writer = DatasetWriter::create(root, fixture_info(config), options).unwrap();
-    for episode in fixture_episodes(config) {
-        writer.add_episode(episode).unwrap();
-    }
-    writer.finish().unwrap()
+    phasebench_dataset::fixture::write_fixture(root, config, options).unwrap()
 }

@@ -11,6 +11,10 @@ use phasebench_dataset::{Dataset, FrameKey, WriterOptions};
 use crate::{small_config, write_fixture};
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one round trip, checked column by column"
+)]
 fn every_column_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("ds");

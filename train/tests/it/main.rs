@@ -3,21 +3,18 @@
 
 use std::path::Path;
 
-use phasebench_dataset::fixture::{FixtureConfig, fixture_episodes, fixture_info};
-use phasebench_dataset::{DatasetWriter, WriterOptions};
+use phasebench_dataset::WriterOptions;
+use phasebench_dataset::fixture::FixtureConfig;
 use phasebench_train::data::SamplerKind;
 use phasebench_train::inference::{Embedder, Which};
 use phasebench_train::model::ModelConfig;
-use phasebench_train::training::{TrainConfig, TrainError, TrainProgress, read_metrics, train};
+use phasebench_train::training::{
+    RunMode, TrainConfig, TrainError, TrainProgress, read_metrics, train,
+};
 
 /// Writes the procedural fixture of `config` to `root`.
 fn write_fixture(root: &Path, config: &FixtureConfig) {
-    let mut writer =
-        DatasetWriter::create(root, fixture_info(config), WriterOptions::default()).unwrap();
-    for e in fixture_episodes(config) {
-        writer.add_episode(e).unwrap();
-    }
-    writer.finish().unwrap();
+    phasebench_dataset::fixture::write_fixture(root, config, WriterOptions::default()).unwrap();
 }
 
 fn dataset(root: &Path) {
@@ -70,7 +67,7 @@ fn a_short_run_learns_phases() {
     c.lr = 3e-4;
     c.val_triplets = 512;
     c.seed = 1;
-    let summary = train(&c, &run, false, false, |_| {}).unwrap();
+    let summary = train(&c, &run, RunMode::New, |_| {}).unwrap();
     let m = &summary.metrics;
     assert_eq!(m.len(), 4, "epoch 0 (untrained) + 3 epochs");
     let (untrained, trained) = (&m[0], m.last().unwrap());
@@ -105,11 +102,20 @@ fn a_short_run_learns_phases() {
         train(
             &config(&data, SamplerKind::Random, 4),
             &run,
-            false,
-            false,
+            RunMode::New,
             |_| {}
         ),
         Err(TrainError::Config(_))
+    ));
+    // A resumed run must keep the configuration it was started with.
+    assert!(matches!(
+        train(
+            &config(&data, SamplerKind::Random, 4),
+            &run,
+            RunMode::Resume,
+            |_| {}
+        ),
+        Err(TrainError::Config(m)) if m.contains("different configuration")
     ));
 }
 
@@ -126,7 +132,7 @@ fn every_sampler_trains_without_error() {
     ] {
         let mut c = config(&data, sampler, 1);
         c.steps_per_epoch = 3;
-        let m = train(&c, &dir.path().join(sampler.as_str()), false, false, |_| {})
+        let m = train(&c, &dir.path().join(sampler.as_str()), RunMode::New, |_| {})
             .unwrap()
             .metrics;
         assert!(m.last().unwrap().train_loss.is_finite(), "{sampler:?}");
@@ -141,11 +147,11 @@ fn resume_after_a_kill_continues_the_same_curve() {
     let mut c = config(&data, SamplerKind::Adjacent, 3);
     c.steps_per_epoch = 8;
     let straight = dir.path().join("straight");
-    train(&c, &straight, false, false, |_| {}).unwrap();
+    train(&c, &straight, RunMode::New, |_| {}).unwrap();
 
     let killed = dir.path().join("killed");
     let crash = std::panic::catch_unwind(|| {
-        train(&c, &killed, false, false, |p| {
+        train(&c, &killed, RunMode::New, |p| {
             if let TrainProgress::Step {
                 epoch: 2, step: 5, ..
             } = p
@@ -160,7 +166,7 @@ fn resume_after_a_kill_continues_the_same_curve() {
         2,
         "epochs 0 and 1 were recorded before the kill"
     );
-    train(&c, &killed, true, false, |_| {}).unwrap();
+    train(&c, &killed, RunMode::Resume, |_| {}).unwrap();
     let (a, b) = (
         read_metrics(&straight).unwrap(),
         read_metrics(&killed).unwrap(),

@@ -2,6 +2,10 @@
 //! from object storage: `file://`, `http(s)://`, `s3://` (and the other schemes object_store
 //! parses: `gs://`, `az://`, `memory://`).
 //!
+//! This crate owns the network: object_store, tokio, an HTTP client and TLS live here, so that
+//! the crates that only read and write data (`phasebench-dataset` and everything built on it)
+//! never compile them. Only the CLI depends on it.
+//!
 //! Remote layout under the URL (one "repository"):
 //!
 //! ```text
@@ -27,9 +31,9 @@ use object_store::{ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload}
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::fsutil;
-use crate::layout::{self, MANIFEST_PATH};
-use crate::manifest::{Manifest, ManifestEntry};
+use phasebench_dataset::layout::{self, MANIFEST_PATH};
+use phasebench_dataset::manifest::{Manifest, ManifestEntry};
+use phasebench_dataset::{DatasetError, fsutil};
 
 /// Result alias for remote operations.
 pub type Result<T, E = RemoteError> = std::result::Result<T, E>;
@@ -101,7 +105,7 @@ pub enum RemoteError {
     },
     /// An error of the local dataset (I/O naming the file, a bad or unsafe manifest...).
     #[error(transparent)]
-    Local(#[from] crate::DatasetError),
+    Local(#[from] DatasetError),
 }
 
 /// Options of a transfer.
@@ -400,7 +404,7 @@ pub fn publish(
     let manifest = Manifest::read(dir)?;
     let manifest_path = Manifest::path_in(dir);
     let manifest_bytes =
-        std::fs::read(&manifest_path).map_err(|e| crate::DatasetError::io(&manifest_path, e))?;
+        std::fs::read(&manifest_path).map_err(|e| DatasetError::io(&manifest_path, e))?;
     let revision = match revision {
         Some(r) => r.to_string(),
         None => hex::encode(Sha256::digest(&manifest_bytes))[..16].to_string(),
@@ -450,7 +454,7 @@ pub fn publish(
             let revision = &revision;
             async move {
                 let path = dir.join(&entry.path);
-                let bytes = std::fs::read(&path).map_err(|e| crate::DatasetError::io(&path, e))?;
+                let bytes = std::fs::read(&path).map_err(|e| DatasetError::io(&path, e))?;
                 let n = bytes.len() as u64;
                 remote
                     .put(&Remote::revision_file(revision, &entry.path), bytes, false)
@@ -535,7 +539,10 @@ pub fn download(
 
 /// Downloads the already resolved `revision` of `remote` (`name`: what the user asked for, for
 /// messages) into `dir`.
-#[allow(clippy::too_many_arguments)] // one private step of `download` and `resolve`
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one private step of `download` and `resolve`"
+)]
 fn download_revision(
     remote: &Remote,
     rt: &tokio::runtime::Runtime,
@@ -559,8 +566,8 @@ fn download_revision(
         })?;
     let manifest_url = PathBuf::from(remote.url_of(&manifest_rel));
     let manifest: Manifest = serde_json::from_slice(&manifest_bytes)
-        .map_err(|e| crate::DatasetError::json(&manifest_url, e))?;
-    crate::info::check_format_version(&manifest_url, &manifest.format_version)?;
+        .map_err(|e| DatasetError::json(&manifest_url, e))?;
+    phasebench_dataset::info::check_format_version(&manifest_url, &manifest.format_version)?;
     for entry in &manifest.files {
         layout::check_relative_path(&manifest_url, &entry.path)?;
     }
@@ -600,7 +607,7 @@ fn download_revision(
     // The manifest last: now the directory is complete.
     fsutil::write_atomic(&Manifest::path_in(dir), &manifest_bytes)?;
     let marker_path = dir.join(MARKER);
-    std::fs::remove_file(&marker_path).map_err(|e| crate::DatasetError::io(&marker_path, e))?;
+    std::fs::remove_file(&marker_path).map_err(|e| DatasetError::io(&marker_path, e))?;
     Ok(Downloaded {
         revision,
         fetched,
@@ -620,12 +627,12 @@ fn prepare_target(dir: &Path, manifest_bytes: &[u8], marker: &Marker, force: boo
     fsutil::create_dir_all(dir)?;
     let manifest_path = Manifest::path_in(dir);
     if manifest_path.exists() {
-        let local = std::fs::read(&manifest_path)
-            .map_err(|e| crate::DatasetError::io(&manifest_path, e))?;
+        let local =
+            std::fs::read(&manifest_path).map_err(|e| DatasetError::io(&manifest_path, e))?;
         if local == manifest_bytes {
             // The same revision: re-verify and repair in place.
             std::fs::remove_file(&manifest_path)
-                .map_err(|e| crate::DatasetError::io(&manifest_path, e))?;
+                .map_err(|e| DatasetError::io(&manifest_path, e))?;
             return Ok(());
         }
         if !force {
@@ -633,14 +640,12 @@ fn prepare_target(dir: &Path, manifest_bytes: &[u8], marker: &Marker, force: boo
                 "holds another dataset (its manifest differs); pass --force to replace its files, or pick another directory".into(),
             ));
         }
-        std::fs::remove_file(&manifest_path)
-            .map_err(|e| crate::DatasetError::io(&manifest_path, e))?;
+        std::fs::remove_file(&manifest_path).map_err(|e| DatasetError::io(&manifest_path, e))?;
         return Ok(());
     }
     let marker_path = dir.join(MARKER);
     if marker_path.exists() {
-        let text =
-            std::fs::read(&marker_path).map_err(|e| crate::DatasetError::io(&marker_path, e))?;
+        let text = std::fs::read(&marker_path).map_err(|e| DatasetError::io(&marker_path, e))?;
         let found: Option<Marker> = serde_json::from_slice(&text).ok();
         if found.as_ref() == Some(marker) || force {
             return Ok(());
@@ -654,7 +659,7 @@ fn prepare_target(dir: &Path, manifest_bytes: &[u8], marker: &Marker, force: boo
         )));
     }
     let empty = std::fs::read_dir(dir)
-        .map_err(|e| crate::DatasetError::io(dir, e))?
+        .map_err(|e| DatasetError::io(dir, e))?
         .next()
         .is_none();
     if !empty && !force {
@@ -721,7 +726,7 @@ async fn fetch_verified(
                 if failures > options.retries {
                     return Err(e);
                 }
-                tokio::time::sleep(options.backoff * (1 << (failures - 1).min(6)) as u32).await;
+                tokio::time::sleep(options.backoff * (1u32 << (failures - 1).min(6))).await;
             }
         }
     }
@@ -739,7 +744,7 @@ async fn fetch_once(
         .get(&remote.path(rel))
         .await
         .map_err(|e| remote.map_err(rel, e))?;
-    let file = std::fs::File::create(partial).map_err(|e| crate::DatasetError::io(partial, e))?;
+    let file = std::fs::File::create(partial).map_err(|e| DatasetError::io(partial, e))?;
     let mut out = std::io::BufWriter::new(file);
     let mut hasher = Sha256::new();
     let mut size = 0u64;
@@ -748,15 +753,14 @@ async fn fetch_once(
         let chunk = chunk.map_err(|e| remote.map_err(rel, e))?;
         hasher.update(&chunk);
         out.write_all(&chunk)
-            .map_err(|e| crate::DatasetError::io(partial, e))?;
+            .map_err(|e| DatasetError::io(partial, e))?;
         size += chunk.len() as u64;
         progress(Progress::Bytes(chunk.len() as u64));
     }
     let file = out
         .into_inner()
-        .map_err(|e| crate::DatasetError::io(partial, e.into_error()))?;
-    file.sync_all()
-        .map_err(|e| crate::DatasetError::io(partial, e))?;
+        .map_err(|e| DatasetError::io(partial, e.into_error()))?;
+    file.sync_all().map_err(|e| DatasetError::io(partial, e))?;
     Ok((size, hex::encode(hasher.finalize())))
 }
 

@@ -7,12 +7,22 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use phasebench_dataset::fixture::{FixtureConfig, write_fixture};
 use phasebench_dataset::manifest::Manifest;
-use phasebench_dataset::remote::{self, Progress, RemoteError, TransferOptions};
 use phasebench_dataset::validate::validate;
 use phasebench_dataset::{DatasetError, WriterOptions};
+use phasebench_hub::{self as remote, Progress, RemoteError, TransferOptions};
 
-use crate::{small_config, write_fixture};
+/// A small fixture config.
+fn small_config() -> FixtureConfig {
+    FixtureConfig {
+        train_episodes: 3,
+        val_episodes: 1,
+        resolution: 20,
+        seed: 7,
+        ..FixtureConfig::default()
+    }
+}
 
 fn quiet(_: Progress) {}
 
@@ -30,7 +40,7 @@ fn file_url(dir: &Path) -> String {
 
 fn dataset(dir: &Path) -> PathBuf {
     let root = dir.join("dataset");
-    write_fixture(&root, &small_config(), WriterOptions::default());
+    write_fixture(&root, &small_config(), WriterOptions::default()).unwrap();
     root
 }
 

@@ -1,7 +1,7 @@
 //! A faster 2x2 / stride 2 max-pool for burn's flex backend, forward and backward.
 //!
 //! burn-flex's general max-pool took ~35 ms forward on the paper network's second layer
-//! (`[48, 32, 64, 64]`), about as long as that layer's convolution with [`crate::conv`]. This
+//! (`[48, 32, 64, 64]`), about as long as that layer's convolution with [`super::conv`]. This
 //! one reads each 2x2 window once, keeps the winner's position (a byte per output) for the
 //! backward pass, and splits planes across threads. Ties go to the first element in row-major
 //! window order; other pool shapes, devices and dtypes use burn's own.
@@ -17,10 +17,14 @@ use burn_autodiff::ops::{Backward, Ops, OpsKind};
 use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
 
-use crate::conv::{Ad, flex_tensor, with_f32};
+use super::flex::{Ad, flex_tensor, with_f32};
 
 /// `x` `[planes, h, w]` -> (`[planes, h/2, w/2]` maxima, the winner's position 0..4 in each
 /// window: `2 * row + column`).
+#[expect(
+    clippy::cast_possible_truncation,
+    reason = "the winner is a window position, 0..4"
+)]
 pub fn forward(x: &[f32], planes: usize, [h, w]: [usize; 2]) -> (Vec<f32>, Vec<u8>) {
     let (ho, wo) = (h / 2, w / 2);
     let mut out = vec![0.0f32; planes * ho * wo];

@@ -21,22 +21,32 @@
 //! stride 1, dilation 1, one group and f32 go this way (every layer of the paper's network);
 //! anything else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
 //! never depend on which path ran beyond float rounding (tests compare the two).
+
+// Padding makes input offsets signed: they are computed in isize and cast back to usize only
+// after the bounds checks next to each cast.
+#![expect(
+    clippy::cast_possible_wrap,
+    clippy::cast_sign_loss,
+    reason = "image sizes and indices are far below isize::MAX; offsets are bounds-checked before they index"
+)]
+
+use std::ops::Range;
+
 use burn::module::Param;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
+use burn::tensor::Tensor;
 use burn::tensor::ops::ConvOptions;
-use burn::tensor::{Tensor, TensorData};
+use burn_autodiff::NodeId;
 use burn_autodiff::checkpoint::base::Checkpointer;
 use burn_autodiff::checkpoint::strategy::NoCheckpointing;
 use burn_autodiff::grads::Gradients;
 use burn_autodiff::ops::{Backward, Ops, OpsKind};
-use burn_autodiff::{Autodiff, NodeId};
 use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
-use std::ops::Range;
 
-/// burn's autodiff over flex, as `Device::flex().autodiff()` builds it.
-pub(crate) type Ad = Autodiff<Flex, NoCheckpointing>;
+use super::flex::{Ad, flex_tensor, with_f32};
+use super::gemm::{View, matmul};
 
 /// The geometry of one convolution (stride 1, dilation 1, one group).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -195,87 +205,6 @@ fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
     }
 }
 
-/// A matrix view: a slice and its (row, column) strides in elements.
-#[derive(Clone, Copy)]
-struct View<'a> {
-    data: &'a [f32],
-    rows: usize,
-    cols: usize,
-    strides: (usize, usize),
-}
-
-impl<'a> View<'a> {
-    /// `data` read as a `rows x cols` row-major matrix.
-    fn rows(data: &'a [f32], rows: usize, cols: usize) -> Self {
-        Self {
-            data,
-            rows,
-            cols,
-            strides: (cols, 1),
-        }
-    }
-    /// The transpose (no copy).
-    fn t(self) -> Self {
-        Self {
-            data: self.data,
-            rows: self.cols,
-            cols: self.rows,
-            strides: (self.strides.1, self.strides.0),
-        }
-    }
-    fn reach(&self) -> usize {
-        if self.rows == 0 || self.cols == 0 {
-            0
-        } else {
-            (self.rows - 1) * self.strides.0 + (self.cols - 1) * self.strides.1 + 1
-        }
-    }
-}
-
-/// `dst (+)= lhs · rhs`, `dst` given as a `lhs.rows x rhs.cols` matrix with strides
-/// `dst_strides`. One thread (the callers split images across threads).
-#[allow(unsafe_code)]
-fn matmul(
-    dst: &mut [f32],
-    dst_strides: (usize, usize),
-    accumulate: bool,
-    lhs: View<'_>,
-    rhs: View<'_>,
-) {
-    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
-    assert_eq!(rhs.rows, k, "matmul: inner dimensions");
-    let reach = View {
-        data: &[],
-        rows: m,
-        cols: n,
-        strides: dst_strides,
-    }
-    .reach();
-    assert!(dst.len() >= reach, "matmul: destination too small");
-    assert!(lhs.data.len() >= lhs.reach() && rhs.data.len() >= rhs.reach());
-    // The crate's one unsafe call: matrixmultiply takes raw pointers and strides.
-    // SAFETY: the asserts above keep every element the strides reach inside its slice, and
-    // `dst` (a `&mut` borrow) cannot alias `lhs` or `rhs`.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            lhs.data.as_ptr(),
-            lhs.strides.0 as isize,
-            lhs.strides.1 as isize,
-            rhs.data.as_ptr(),
-            rhs.strides.0 as isize,
-            rhs.strides.1 as isize,
-            if accumulate { 1.0 } else { 0.0 },
-            dst.as_mut_ptr(),
-            dst_strides.0 as isize,
-            dst_strides.1 as isize,
-        );
-    }
-}
-
 /// Runs `one(scratch, (image, chunk))` for every image's chunk of `out`, images split across
 /// rayon's threads, one zeroed scratch buffer of `scratch` floats per thread.
 fn per_image(
@@ -383,6 +312,10 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
 
 /// Bias gradient `[c_out]`: `dy` `[b, c_out, ho, wo]` summed over images and pixels, each
 /// channel in f64 and in a fixed order (channels split across threads).
+#[expect(
+    clippy::cast_possible_truncation,
+    reason = "summed in f64 for a thread-count independent, accurate sum; the gradient is f32"
+)]
 pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
     let p = g.pixels();
     (0..g.c_out)
@@ -475,20 +408,6 @@ fn geometry(options: &ConvOptions<2>, x: [usize; 4], w: [usize; 4]) -> Option<Co
         pad_begin: begin,
         output: [ho, wo],
     })
-}
-
-pub(crate) fn with_f32<R>(t: &FlexTensor, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
-    if t.dtype() != burn::tensor::DType::F32 {
-        return None;
-    }
-    match t.as_slice::<f32>() {
-        Some(s) => Some(f(s)),
-        None => t.to_contiguous().as_slice::<f32>().map(f),
-    }
-}
-
-pub(crate) fn flex_tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(data, shape))
 }
 
 #[derive(Debug)]
@@ -611,7 +530,7 @@ fn padding_pair(
     }
 }
 
-/// `conv` applied to `x` through [`conv2d`]: the fast path where it applies, else burn's.
+/// `conv` applied to `x`: the fast path ([`try_fast`]) where it applies, else burn's `Conv2d::forward`.
 pub fn apply(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     match try_fast(conv, x.clone()) {
         Some(y) => y,
@@ -754,6 +673,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+    )]
     fn im2col_and_col2im_are_adjoint() {
         // <im2col(x), c> == <x, col2im(c)> for any x, c.
         let g = ConvGeometry {
