@@ -119,7 +119,7 @@ impl GenConfig {
     }
 
     /// Episodes of each in-distribution split: (train, val, test).
-    pub fn split_sizes(&self) -> (u32, u32, u32) {
+    pub(crate) fn split_sizes(&self) -> (u32, u32, u32) {
         let n = f64::from(self.episodes);
         #[expect(
             clippy::cast_possible_truncation,

@@ -385,14 +385,6 @@ impl EpisodeLog {
     pub fn episode_id(&self) -> Option<u64> {
         self.metadata.get("episode_id")?.parse().ok()
     }
-
-    /// The randomization record from the metadata (`Null` in logs written before it was added).
-    pub fn randomization(&self) -> serde_json::Value {
-        self.metadata
-            .get("randomization")
-            .and_then(|s| serde_json::from_str(s).ok())
-            .unwrap_or(serde_json::Value::Null)
-    }
 }
 
 fn parse_view(topic: &str, suffix: &str) -> Option<u16> {

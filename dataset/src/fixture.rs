@@ -187,7 +187,6 @@ impl Object {
     }
 }
 
-
 /// Storage area: x in [STORAGE_X0, STORAGE_X1], y in [-1, 1].
 const STORAGE_X0: f32 = 1.3;
 const STORAGE_X1: f32 = 2.1;

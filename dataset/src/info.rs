@@ -142,11 +142,6 @@ pub struct DatasetInfo {
 }
 
 impl DatasetInfo {
-    /// Total number of episodes over all splits.
-    pub fn num_episodes(&self) -> usize {
-        self.splits.values().map(|s| s.episodes.len()).sum()
-    }
-
     /// Rows per episode in the Parquet shards: one per (view, phase).
     pub fn frames_per_episode(&self) -> usize {
         self.views.len() * usize::from(self.num_phases)

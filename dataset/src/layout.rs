@@ -49,7 +49,7 @@ pub fn shard_path(split: &str, index: usize, count: usize) -> String {
 }
 
 /// Temporary path a shard is written to before its final name (and count) is known.
-pub fn shard_partial_path(split: &str, index: usize) -> String {
+pub(crate) fn shard_partial_path(split: &str, index: usize) -> String {
     format!("{DATA_DIR}/{split}/shard-{index:05}.{SHARD_EXTENSION}{PARTIAL_SUFFIX}")
 }
 
@@ -59,12 +59,12 @@ pub fn episode_path(split: &str, episode: u64) -> String {
 }
 
 /// Staged rows of `episode` in `split`.
-pub fn staged_episode_path(split: &str, episode: u64) -> String {
+pub(crate) fn staged_episode_path(split: &str, episode: u64) -> String {
     format!("{STAGING_DIR}/{split}/episode-{episode:06}.{SHARD_EXTENSION}")
 }
 
 /// Parses a staged file name `episode-NNNNNN.parquet` into the episode id.
-pub fn parse_staged_name(name: &str) -> Option<u64> {
+pub(crate) fn parse_staged_name(name: &str) -> Option<u64> {
     name.strip_prefix("episode-")?
         .strip_suffix(".parquet")?
         .parse()

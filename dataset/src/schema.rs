@@ -57,12 +57,12 @@ pub const META_FORMAT_VERSION: &str = "phasebench.format_version";
 pub const META_HUGGINGFACE: &str = "huggingface";
 
 /// Item field of the fixed-size list columns.
-pub fn list_item() -> Arc<Field> {
+pub(crate) fn list_item() -> Arc<Field> {
     Arc::new(Field::new("item", DataType::Float32, true))
 }
 
 /// The fields of the image struct column.
-pub fn image_fields() -> Fields {
+pub(crate) fn image_fields() -> Fields {
     Fields::from(vec![
         Field::new(IMAGE_BYTES, DataType::Binary, true),
         Field::new(IMAGE_PATH, DataType::Utf8, true),
@@ -70,7 +70,7 @@ pub fn image_fields() -> Fields {
 }
 
 /// Data type of the fixed-size `f32` list columns.
-pub fn f32_list(len: i32) -> DataType {
+pub(crate) fn f32_list(len: i32) -> DataType {
     DataType::FixedSizeList(list_item(), len)
 }
 

@@ -85,7 +85,7 @@ impl ShardWriter {
 }
 
 /// Builds a record batch of [`frame_schema`] from rows.
-pub fn rows_to_batch(
+pub(crate) fn rows_to_batch(
     rows: &[FrameRow],
 ) -> std::result::Result<RecordBatch, arrow::error::ArrowError> {
     let n = rows.len();
@@ -172,7 +172,7 @@ fn primitives<T: ArrowPrimitiveType>(
 }
 
 /// Converts a record batch (of a compatible schema) back into rows.
-pub fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, String> {
+pub(crate) fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<FrameRow>, String> {
     check_no_nulls(batch)?;
     let column = |name: &str| {
         batch

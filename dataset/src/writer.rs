@@ -101,7 +101,7 @@ const DATASET_ENTRIES: [&str; 6] = [
 /// Prepares `root` for a new dataset: creates it, or, if it holds data, refuses unless `force`;
 /// with `force` it removes the previous dataset (manifest first, so it never looks complete) but
 /// refuses to delete a directory that holds anything that is not part of a dataset.
-pub fn prepare_output_dir(root: &Path, force: bool) -> Result<()> {
+pub(crate) fn prepare_output_dir(root: &Path, force: bool) -> Result<()> {
     match std::fs::read_dir(root) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return fsutil::create_dir_all(root),
         Err(e) => return Err(DatasetError::io(root, e)),
@@ -261,11 +261,6 @@ impl DatasetWriter {
             options,
             staged,
         })
-    }
-
-    /// Episodes already staged, with their splits.
-    pub fn staged_splits(&self) -> &BTreeMap<u64, String> {
-        &self.staged
     }
 
     /// Episodes already written (staged), sorted.
@@ -460,7 +455,7 @@ impl DatasetWriter {
 
     /// Copies an episode staged by another writer (a slice) into this one: its staged rows and
     /// its episode log, verbatim.
-    pub fn import_staged(&mut self, slice: &Path, split: &str, episode: u64) -> Result<()> {
+    pub(crate) fn import_staged(&mut self, slice: &Path, split: &str, episode: u64) -> Result<()> {
         layout::check_split_name(split)?;
         if self.staged.contains_key(&episode) {
             return Err(DatasetError::invalid(

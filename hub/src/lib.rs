@@ -766,7 +766,7 @@ async fn fetch_once(
 
 /// The local cache directory for download-on-demand: `$PHASEBENCH_CACHE`, else
 /// `$XDG_CACHE_HOME/phasebench`, else `~/.cache/phasebench`.
-pub fn cache_root() -> PathBuf {
+pub(crate) fn cache_root() -> PathBuf {
     if let Some(dir) = std::env::var_os("PHASEBENCH_CACHE") {
         return PathBuf::from(dir);
     }

@@ -5,14 +5,14 @@ use burn::tensor::activation::log_softmax;
 use burn::tensor::{Int, Tensor, TensorData};
 
 /// Squared L2 distance per row: `[batch, dim]` x `[batch, dim]` -> `[batch]`.
-pub fn squared_distance(a: Tensor<2>, b: Tensor<2>) -> Tensor<1> {
+pub(crate) fn squared_distance(a: Tensor<2>, b: Tensor<2>) -> Tensor<1> {
     let d = a - b;
     let [n, _] = d.dims();
     (d.clone() * d).sum_dim(1).reshape([n])
 }
 
 /// Per-triplet hinge `max(0, |a-p|^2 - |a-n|^2 + margin)`, `[batch]`.
-pub fn triplet_terms(
+pub(crate) fn triplet_terms(
     anchor: Tensor<2>,
     positive: Tensor<2>,
     negative: Tensor<2>,

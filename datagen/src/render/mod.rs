@@ -475,7 +475,7 @@ impl Renderer {
     }
 
     /// Shots that fit in one atlas.
-    pub fn shots_per_batch(&self) -> usize {
+    pub(crate) fn shots_per_batch(&self) -> usize {
         ((self.max_atlas / self.width) * (self.max_atlas / self.height)).max(1) as usize
     }
 

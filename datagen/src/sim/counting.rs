@@ -33,7 +33,7 @@ pub const STORAGE: Rect = Rect {
 };
 
 /// A random shape: box, cylinder, sphere, capsule or random convex hull, 5-24 cm across.
-pub fn random_shape(rng: &mut ChaCha8Rng) -> Shape {
+pub(crate) fn random_shape(rng: &mut ChaCha8Rng) -> Shape {
     let s = rng.random_range(0.07f32..0.13);
     let kind = rng.random_range(0..5);
     let mut f = |lo: f32, hi: f32| s * rng.random_range(lo..hi);
@@ -483,7 +483,7 @@ impl CountingWorld {
 }
 
 /// A uniformly random rotation.
-pub fn random_rotation(rng: &mut ChaCha8Rng) -> Quat {
+pub(crate) fn random_rotation(rng: &mut ChaCha8Rng) -> Quat {
     // Shoemake's method.
     let (u1, u2, u3): (f32, f32, f32) = (rng.random(), rng.random(), rng.random());
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());

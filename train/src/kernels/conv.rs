@@ -130,7 +130,7 @@ pub fn im2col(g: &ConvGeometry, x: &[f32], rows: Range<usize>, col: &mut [f32]) 
 
 /// The adjoint of [`im2col`]: `col` `[c_in*kh*kw, ho*wo]` summed back into `x` `[c_in, h, w]`
 /// (which the caller zeroes).
-pub fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
+pub(crate) fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
     let [h, w] = g.input;
     let [kh, kw] = g.kernel;
     let [ho, wo] = g.output;
@@ -163,7 +163,12 @@ pub fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
 /// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[rows.len()*wo, kh*kw*c_in]`,
 /// the patches of output rows `rows`, each pixel's contiguous in (row, column, channel) order:
 /// per pixel and kernel row one copy of `kw * c_in` contiguous floats.
-pub fn im2col_pixel_major(g: &ConvGeometry, xt: &[f32], rows: Range<usize>, col: &mut [f32]) {
+pub(crate) fn im2col_pixel_major(
+    g: &ConvGeometry,
+    xt: &[f32],
+    rows: Range<usize>,
+    col: &mut [f32],
+) {
     let [h, w] = g.input;
     let [kh, kw] = g.kernel;
     let wo = g.output[1];
@@ -316,7 +321,7 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     clippy::cast_possible_truncation,
     reason = "summed in f64 for a thread-count independent, accurate sum; the gradient is f32"
 )]
-pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
+pub(crate) fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
     let p = g.pixels();
     (0..g.c_out)
         .into_par_iter()
