@@ -3,6 +3,7 @@
 
 mod datagen_cmd;
 mod dataset_cmd;
+mod eval_cmd;
 mod remote_cmd;
 mod train_cmd;
 mod viz_cmd;
@@ -32,6 +33,9 @@ enum Command {
     TrainBench(train_cmd::TrainBenchArgs),
     /// Turn dataset episodes or MCAP episode logs into a rerun recording (.rrd or a viewer).
     Viz(viz_cmd::VizArgs),
+    /// Evaluate embedders (offline progress metrics).
+    #[command(subcommand)]
+    Eval(eval_cmd::EvalCommand),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +46,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train_cmd::run(&args),
         Command::TrainBench(args) => train_cmd::bench(&args),
         Command::Viz(args) => viz_cmd::run(&args),
+        Command::Eval(cmd) => eval_cmd::run(&cmd),
     };
     match result {
         Ok(code) => code,

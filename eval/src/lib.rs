@@ -1,6 +1,14 @@
-//! Evaluation: embedders, the nearest-neighbour policy over a reference sequence, the simulated
-//! mobile robot and its motion planner, closed-loop episodes, and offline progress metrics.
+//! Evaluation: embedders, offline progress metrics, and (to come) the nearest-neighbour policy
+//! over a reference sequence, the simulated mobile robot and its motion planner, and
+//! closed-loop episodes.
 //!
-//! Not built yet. It uses the simulator (`phasebench-datagen`) as the robot's world and the
-//! trained models (`phasebench-train`); it does not define benchmark suites
-//! (`phasebench-benchmarks`).
+//! Built so far: [`embedder`] (the `Embedder` trait and the `tcn:RUN`, `pixels`, `random-init`
+//! specs), [`metrics`] (reference-sequence 1-NN, alignment error and Kendall's τ, value-order
+//! correlation and distance-to-go curves, rank correlations with ties) and [`offline`] (all of
+//! them for one embedder on one split, as `phasebench eval offline` writes them). It uses the
+//! trained models (`phasebench-train`) and, for the closed loop, the simulator
+//! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
+
+pub mod embedder;
+pub mod metrics;
+pub mod offline;

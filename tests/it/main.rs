@@ -3,6 +3,7 @@
 mod cli;
 mod corrupt;
 mod datagen;
+mod eval;
 mod publish;
 mod viz;
 

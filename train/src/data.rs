@@ -351,11 +351,24 @@ pub fn batch_tensor(
     device: &Device,
     augment: Option<&mut ChaCha8Rng>,
 ) -> Tensor<4> {
-    let (h, w) = (split.height as usize, split.width as usize);
-    let mut data = vec![0f32; indices.len() * 3 * h * w];
+    let images: Vec<&[u8]> = indices.iter().map(|&i| split.image(i)).collect();
+    images_tensor(&images, [split.height, split.width], norm, device, augment)
+}
+
+/// Converts RGB images (`[H, W, 3]` u8 each, `size` = `[H, W]`) into `[B, 3, H, W]` floats,
+/// normalized per channel, optionally jittered (before normalization).
+pub fn images_tensor(
+    images: &[&[u8]],
+    size: [u32; 2],
+    norm: &Normalization,
+    device: &Device,
+    augment: Option<&mut ChaCha8Rng>,
+) -> Tensor<4> {
+    let (h, w) = (size[0] as usize, size[1] as usize);
+    let mut data = vec![0f32; images.len() * 3 * h * w];
     let mut rng = augment;
-    for (b, &i) in indices.iter().enumerate() {
-        let img = split.image(i);
+    for (b, img) in images.iter().enumerate() {
+        assert_eq!(img.len(), h * w * 3, "image {b}: not [{h}, {w}, 3]");
         let (gain, bias, flip) = match rng.as_deref_mut() {
             Some(r) => (
                 r.random_range(0.8f32..1.2),
@@ -376,7 +389,7 @@ pub fn batch_tensor(
             }
         }
     }
-    Tensor::from_data(TensorData::new(data, [indices.len(), 3, h, w]), device)
+    Tensor::from_data(TensorData::new(data, [images.len(), 3, h, w]), device)
 }
 
 #[cfg(test)]

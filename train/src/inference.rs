@@ -2,10 +2,12 @@
 
 use std::path::Path;
 
+use burn::module::Module;
 use burn::tensor::Device;
 use phasebench_dataset::DecodedSplit;
 
-use crate::data::{Normalization, batch_tensor};
+use crate::data::{Normalization, batch_tensor, images_tensor};
+use crate::model::ModelConfig;
 use crate::model::Tcn;
 use crate::training::{TrainConfig, TrainError, load_model};
 
@@ -67,6 +69,39 @@ impl Embedder {
             device,
             config,
         })
+    }
+
+    /// The network of `model`, untrained (initialized from `seed`), on the CPU, without input
+    /// normalization: the `random-init` baseline.
+    pub fn untrained(model: ModelConfig, seed: u64) -> Self {
+        let device = Device::flex();
+        device.seed(seed);
+        let mut config =
+            TrainConfig::new(std::path::PathBuf::new(), crate::data::SamplerKind::Random);
+        config.seed = seed;
+        config.normalization = Some(Normalization::IDENTITY);
+        config.model = model;
+        // burn initializes parameters lazily, from the global RNG at first use: draw them now,
+        // while the RNG is in the state `seed` put it in.
+        let model = config.model.init(&device);
+        let model = model.clone().load_record(model.into_record());
+        Self {
+            model,
+            device,
+            config,
+        }
+    }
+
+    /// Embeds RGB images `[N, H, W, 3]` u8 (`size` = `[H, W]`), 64 at a time: `[N, dim]`.
+    pub fn embed_images(&self, images: &[&[u8]], size: [u32; 2]) -> Vec<f32> {
+        let mut out = Vec::new();
+        for chunk in images.chunks(64) {
+            let e =
+                self.model
+                    .forward(images_tensor(chunk, size, &self.norm(), &self.device, None));
+            out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
+        }
+        out
     }
 
     fn norm(&self) -> Normalization {

@@ -1,0 +1,286 @@
+//! Embedders: anything that maps batches of RGB images to vectors, selected by a spec string.
+//!
+//! | spec | embedder |
+//! |---|---|
+//! | `tcn:RUN` | the best checkpoint of a run directory written by `phasebench train` (`tcn:RUN@latest` for the last one) |
+//! | `pixels` (`pixels:N`) | the image box-filtered to 16x16 (NxN), flattened, L2-normalized: the baseline every learned embedder must beat |
+//! | `random-init` (`random-init:SEED`) | the paper's network, untrained, initialized from the seed (default 0) |
+
+use std::path::{Path, PathBuf};
+
+use phasebench_train::inference::Which;
+use phasebench_train::model::ModelConfig;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// Errors of embedders, naming the spec or file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum EmbedError {
+    /// The spec does not parse.
+    #[error("--embedder {spec:?}: {message}")]
+    Spec {
+        /// The spec as given.
+        spec: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Loading a checkpoint failed.
+    #[error(transparent)]
+    Train(#[from] phasebench_train::training::TrainError),
+    /// A file could not be read.
+    #[error("{}: {message}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Which embedder, parsed from `--embedder`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum EmbedderSpec {
+    /// A trained TCN run.
+    Tcn {
+        /// The run directory.
+        run: PathBuf,
+        /// Best (default) or latest checkpoint.
+        latest: bool,
+    },
+    /// Downsampled raw pixels.
+    Pixels {
+        /// Side of the downsampled image.
+        side: u32,
+    },
+    /// The paper's network, untrained.
+    RandomInit {
+        /// Initialization seed.
+        seed: u64,
+    },
+}
+
+impl std::str::FromStr for EmbedderSpec {
+    type Err = EmbedError;
+
+    fn from_str(spec: &str) -> Result<Self, EmbedError> {
+        let bad = |message: &str| EmbedError::Spec {
+            spec: spec.to_string(),
+            message: message.to_string(),
+        };
+        let (kind, arg) = match spec.split_once(':') {
+            Some((k, a)) => (k, Some(a)),
+            None => (spec, None),
+        };
+        match (kind, arg) {
+            ("pixels", None) => Ok(Self::Pixels { side: 16 }),
+            ("pixels", Some(a)) => match a.parse::<u32>() {
+                Ok(side @ 1..=256) => Ok(Self::Pixels { side }),
+                _ => Err(bad("pixels:N takes a side of 1 to 256")),
+            },
+            ("random-init", None) => Ok(Self::RandomInit { seed: 0 }),
+            ("random-init", Some(a)) => a
+                .parse()
+                .map(|seed| Self::RandomInit { seed })
+                .map_err(|_| bad("random-init:SEED takes an unsigned integer")),
+            ("tcn", Some(run)) if !run.is_empty() => {
+                let (run, latest) = match run.strip_suffix("@latest") {
+                    Some(r) => (r, true),
+                    None => (run.strip_suffix("@best").unwrap_or(run), false),
+                };
+                Ok(Self::Tcn {
+                    run: PathBuf::from(run),
+                    latest,
+                })
+            }
+            ("tcn", _) => Err(bad("tcn:RUN names a run directory")),
+            _ => Err(bad(
+                "expected tcn:RUN[@latest], pixels[:N] or random-init[:SEED]",
+            )),
+        }
+    }
+}
+
+/// What a result file records about the embedder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmbedderInfo {
+    /// The spec it was built from.
+    pub spec: EmbedderSpec,
+    /// The spec string.
+    pub name: String,
+    /// Embedding width.
+    pub dim: usize,
+    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders).
+    pub checkpoint_sha256: Option<String>,
+}
+
+/// Maps batches of images to embeddings.
+pub trait Embedder {
+    /// Embedding width.
+    fn dim(&self) -> usize;
+
+    /// `images`: RGB `[H, W, 3]` u8 each, `size` = `[H, W]` -> `[images.len(), dim]`,
+    /// row-major. Deterministic.
+    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Vec<f32>;
+}
+
+/// The image box-filtered to `side`x`side` (each output pixel the mean of the input pixels
+/// whose centres fall in its cell), flattened `[side, side, 3]` and L2-normalized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pixels {
+    /// Output side.
+    pub side: u32,
+}
+
+impl Embedder for Pixels {
+    fn dim(&self) -> usize {
+        (self.side * self.side * 3) as usize
+    }
+
+    fn embed(&self, images: &[&[u8]], [h, w]: [u32; 2]) -> Vec<f32> {
+        let s = self.side as usize;
+        let (h, w) = (h as usize, w as usize);
+        let mut out = Vec::with_capacity(images.len() * self.dim());
+        for img in images {
+            let mut sums = vec![0f64; s * s * 3];
+            let mut counts = vec![0u32; s * s];
+            for y in 0..h {
+                let cy = (y * s) / h;
+                for x in 0..w {
+                    let cell = cy * s + (x * s) / w;
+                    counts[cell] += 1;
+                    for c in 0..3 {
+                        sums[cell * 3 + c] += f64::from(img[(y * w + x) * 3 + c]) / 255.0;
+                    }
+                }
+            }
+            let v: Vec<f64> = sums
+                .iter()
+                .enumerate()
+                .map(|(i, &sum)| sum / f64::from(counts[i / 3].max(1)))
+                .collect();
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+            #[expect(clippy::cast_possible_truncation, reason = "unit-vector components")]
+            out.extend(v.iter().map(|x| (x / norm) as f32));
+        }
+        out
+    }
+}
+
+/// A TCN (trained, or `random-init`) through `phasebench-train`'s inference.
+pub struct Tcn(phasebench_train::inference::Embedder);
+
+impl Embedder for Tcn {
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+
+    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Vec<f32> {
+        self.0.embed_images(images, size)
+    }
+}
+
+fn sha256_of(path: &Path) -> Result<String, EmbedError> {
+    let bytes = std::fs::read(path).map_err(|e| EmbedError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    Ok(hex::encode(Sha256::digest(&bytes)))
+}
+
+/// Builds the embedder `name` names, and what a result file records of it.
+pub fn load(name: &str) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
+    let spec: EmbedderSpec = name.parse()?;
+    let (embedder, checkpoint_sha256): (Box<dyn Embedder>, _) = match &spec {
+        EmbedderSpec::Pixels { side } => (Box::new(Pixels { side: *side }), None),
+        EmbedderSpec::RandomInit { seed } => (
+            Box::new(Tcn(phasebench_train::inference::Embedder::untrained(
+                ModelConfig::paper(),
+                *seed,
+            ))),
+            None,
+        ),
+        EmbedderSpec::Tcn { run, latest } => {
+            let which = if *latest { Which::Latest } else { Which::Best };
+            let inner = phasebench_train::inference::Embedder::load(run, which)?;
+            let dir = if *latest { "latest" } else { "best" };
+            let sha = sha256_of(&run.join("checkpoints").join(dir).join("model.bpk"))?;
+            (Box::new(Tcn(inner)), Some(sha))
+        }
+    };
+    let info = EmbedderInfo {
+        spec,
+        name: name.to_string(),
+        dim: embedder.dim(),
+        checkpoint_sha256,
+    };
+    Ok((embedder, info))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_or_say_what_they_expect() {
+        assert_eq!(
+            "pixels".parse::<EmbedderSpec>().unwrap(),
+            EmbedderSpec::Pixels { side: 16 }
+        );
+        assert_eq!(
+            "pixels:8".parse::<EmbedderSpec>().unwrap(),
+            EmbedderSpec::Pixels { side: 8 }
+        );
+        assert_eq!(
+            "random-init:7".parse::<EmbedderSpec>().unwrap(),
+            EmbedderSpec::RandomInit { seed: 7 }
+        );
+        assert_eq!(
+            "tcn:runs/a@latest".parse::<EmbedderSpec>().unwrap(),
+            EmbedderSpec::Tcn {
+                run: "runs/a".into(),
+                latest: true
+            }
+        );
+        for bad in ["pixel", "pixels:0", "tcn:", "random-init:x"] {
+            let e = bad.parse::<EmbedderSpec>().unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+    }
+
+    #[test]
+    fn pixels_box_filter_by_hand() {
+        // A 2x4 image to 2x2: each cell averages a 1x2 block.
+        #[rustfmt::skip]
+        let img: Vec<u8> = vec![
+            255, 0, 0,   255, 0, 0,   0, 0, 0,   0, 0, 255,
+            0, 255, 0,   0, 255, 0,   0, 0, 0,   0, 0, 0,
+        ];
+        let e = Pixels { side: 2 }.embed(&[&img], [2, 4]);
+        assert_eq!(e.len(), 12);
+        // Cells: (1, 0, 0), (0, 0, 0.5), (0, 1, 0), (0, 0, 0); norm sqrt(2.25) = 1.5.
+        let expected =
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0].map(|v| v / 1.5);
+        for (a, b) in e.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-6, "{e:?}");
+        }
+        // A black image stays a zero vector (no NaN).
+        assert!(
+            Pixels { side: 2 }
+                .embed(&[&[0u8; 24]], [2, 4])
+                .iter()
+                .all(|v| *v == 0.0)
+        );
+    }
+
+    #[test]
+    fn random_init_is_seeded() {
+        let img = vec![128u8; 32 * 32 * 3];
+        let (a, info) = load("random-init:3").unwrap();
+        let (b, _) = load("random-init:3").unwrap();
+        assert_eq!(info.dim, 32);
+        let (ea, eb) = (a.embed(&[&img], [32, 32]), b.embed(&[&img], [32, 32]));
+        assert_eq!(ea, eb);
+        assert_eq!(ea.len(), 32);
+    }
+}

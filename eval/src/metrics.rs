@@ -1,0 +1,584 @@
+//! Offline progress metrics of an embedding of held-out episodes: how well nearest neighbours,
+//! alignments and distances to a goal recover the task phase.
+//!
+//! Every metric reads an [`Embeddings`] table (one row per (episode, view, phase), L2 distance)
+//! and compares *different* episodes only, so that nothing is scored by matching an episode to
+//! itself. A *sequence* is one (episode, view): its `num_phases` frames in phase order.
+//!
+//! - [`reference_sequence_nn`]: the policy's own question (paper §III-B). Each frame of a query
+//!   sequence (view `query_view`) is matched to its nearest neighbour among the `num_phases`
+//!   frames of a reference sequence of another episode (view `reference_view`); the predicted
+//!   phase is the neighbour's. Exact-phase accuracy, mean |Δphase| and the confusion matrix,
+//!   over every ordered pair of episodes.
+//! - [`alignment`]: per ordered pair of same-view sequences of different episodes, the
+//!   nearest-neighbour alignment σ(i) of every frame i; the TCN *alignment error* (mean
+//!   |σ(i) − i| / (num_phases − 1), 0 = perfect, as in Sermanet et al.) and *Kendall's τ* of
+//!   (i, σ(i)) (tau-b, as TCC reports it; 1 = perfectly ordered).
+//! - [`value_order`]: the distance-to-go signal. For a query sequence and the goal frame (the
+//!   last phase of a reference sequence of another episode), `d(p)` = distance of frame p to the
+//!   goal; the *Value-Order Correlation* is Spearman's ρ of (p, −d(p)) (as GVL/OpenGVL define
+//!   VOC: 1 when the distance shrinks monotonically toward the goal); the curves' per-phase mean
+//!   and standard deviation too.
+
+use std::collections::BTreeMap;
+
+use phasebench_dataset::FrameKey;
+use serde::{Deserialize, Serialize};
+
+/// Embeddings of a set of frames: `values` is `[keys.len(), dim]`, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Embeddings {
+    /// Embedding width.
+    pub dim: usize,
+    /// `[N, dim]`.
+    pub values: Vec<f32>,
+    /// `[N]`: the frame each row embeds.
+    pub keys: Vec<FrameKey>,
+}
+
+/// Errors of the metrics: inputs that do not describe complete sequences.
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    /// `values` does not hold `keys.len() * dim` numbers.
+    #[error("embeddings: {values} values for {keys} keys of width {dim}")]
+    Shape {
+        /// Values given.
+        values: usize,
+        /// Keys given.
+        keys: usize,
+        /// Width.
+        dim: usize,
+    },
+    /// A sequence lacks a phase, or has one twice.
+    #[error("episode {episode}, view {view}: {problem}")]
+    Sequence {
+        /// Episode.
+        episode: u64,
+        /// View.
+        view: u16,
+        /// What is wrong.
+        problem: String,
+    },
+    /// Fewer than two episodes: nothing to compare across.
+    #[error("{0} episode(s) with this view: the metrics compare different episodes, need two")]
+    TooFewEpisodes(usize),
+}
+
+/// Squared L2 distance.
+fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// The row indices of every complete sequence, by (episode, view), each in phase order.
+type Sequences = BTreeMap<(u64, u16), Vec<usize>>;
+
+impl Embeddings {
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.values[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// The sequences, checked complete: phases `0..num_phases`, each once.
+    fn sequences(&self, num_phases: u16) -> Result<Sequences, MetricsError> {
+        if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
+            return Err(MetricsError::Shape {
+                values: self.values.len(),
+                keys: self.keys.len(),
+                dim: self.dim,
+            });
+        }
+        let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
+        for (i, k) in self.keys.iter().enumerate() {
+            let seq = seqs
+                .entry((k.episode, k.view))
+                .or_insert_with(|| vec![None; usize::from(num_phases)]);
+            let bad = |problem: String| MetricsError::Sequence {
+                episode: k.episode,
+                view: k.view,
+                problem,
+            };
+            let slot = seq
+                .get_mut(usize::from(k.phase))
+                .ok_or_else(|| bad(format!("phase {} >= num_phases {num_phases}", k.phase)))?;
+            if slot.replace(i).is_some() {
+                return Err(bad(format!("phase {} appears twice", k.phase)));
+            }
+        }
+        seqs.into_iter()
+            .map(|((episode, view), seq)| {
+                let complete: Option<Vec<usize>> = seq.iter().copied().collect();
+                complete.map(|s| ((episode, view), s)).ok_or_else(|| {
+                    let missing: Vec<usize> =
+                        (0..seq.len()).filter(|&p| seq[p].is_none()).collect();
+                    MetricsError::Sequence {
+                        episode,
+                        view,
+                        problem: format!("missing phases {missing:?}"),
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// The phase (position in `reference`) of the nearest neighbour of row `query`.
+    fn nearest(&self, query: usize, reference: &[usize]) -> usize {
+        let q = self.row(query);
+        let mut best = (f32::INFINITY, 0);
+        for (phase, &r) in reference.iter().enumerate() {
+            let d = sq_dist(q, self.row(r));
+            if d < best.0 {
+                best = (d, phase);
+            }
+        }
+        best.1
+    }
+}
+
+/// The sequences of view `view`, by episode, at least two.
+fn of_view(seqs: &Sequences, view: u16) -> Result<Vec<(u64, &Vec<usize>)>, MetricsError> {
+    let out: Vec<(u64, &Vec<usize>)> = seqs
+        .iter()
+        .filter(|((_, v), _)| *v == view)
+        .map(|((e, _), s)| (*e, s))
+        .collect();
+    if out.len() < 2 {
+        return Err(MetricsError::TooFewEpisodes(out.len()));
+    }
+    Ok(out)
+}
+
+/// Nearest-neighbour phase recognition against a reference sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NnStats {
+    /// Query view.
+    pub query_view: u16,
+    /// Reference view.
+    pub reference_view: u16,
+    /// Ordered (query episode, reference episode) pairs.
+    pub pairs: usize,
+    /// Fraction of query frames whose neighbour has their phase.
+    pub accuracy: f64,
+    /// Mean |predicted phase − phase|.
+    pub mean_abs_error: f64,
+    /// `confusion[true phase][predicted phase]`: query frames.
+    pub confusion: Vec<Vec<u64>>,
+}
+
+/// [`NnStats`] of query view `query_view` against reference view `reference_view`, over every
+/// ordered pair of different episodes.
+#[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+pub fn reference_sequence_nn(
+    emb: &Embeddings,
+    num_phases: u16,
+    query_view: u16,
+    reference_view: u16,
+) -> Result<NnStats, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    let queries = of_view(&seqs, query_view)?;
+    let references = of_view(&seqs, reference_view)?;
+    let n = usize::from(num_phases);
+    let mut confusion = vec![vec![0u64; n]; n];
+    let (mut pairs, mut frames, mut exact, mut abs_error) = (0usize, 0usize, 0usize, 0usize);
+    for &(qe, q) in &queries {
+        for &(re, r) in &references {
+            if qe == re {
+                continue;
+            }
+            pairs += 1;
+            for (phase, &row) in q.iter().enumerate() {
+                let predicted = emb.nearest(row, r);
+                confusion[phase][predicted] += 1;
+                frames += 1;
+                exact += usize::from(predicted == phase);
+                abs_error += predicted.abs_diff(phase);
+            }
+        }
+    }
+    Ok(NnStats {
+        query_view,
+        reference_view,
+        pairs,
+        accuracy: exact as f64 / frames.max(1) as f64,
+        mean_abs_error: abs_error as f64 / frames.max(1) as f64,
+        confusion,
+    })
+}
+
+/// Nearest-neighbour alignment of sequences of one view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Alignment {
+    /// The view.
+    pub view: u16,
+    /// Ordered pairs of sequences of different episodes.
+    pub pairs: usize,
+    /// Mean |σ(i) − i| / (num_phases − 1): 0 is a perfect alignment.
+    pub alignment_error: f64,
+    /// Mean Kendall's τ-b of (i, σ(i)) over the pairs where it is defined.
+    pub kendall_tau: f64,
+    /// Pairs where τ is undefined (every frame aligned to the same one) and left out.
+    pub tau_undefined: usize,
+}
+
+/// [`Alignment`] of the sequences of `view`.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "frame and pair counts far below 2^52"
+)]
+pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignment, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    let views = of_view(&seqs, view)?;
+    let span = f64::from(num_phases.saturating_sub(1).max(1));
+    let index: Vec<f64> = (0..num_phases).map(f64::from).collect();
+    let (mut pairs, mut error, mut taus, mut undefined) = (0usize, 0.0f64, Vec::new(), 0usize);
+    for &(ue, u) in &views {
+        for &(ve, v) in &views {
+            if ue == ve {
+                continue;
+            }
+            pairs += 1;
+            let sigma: Vec<f64> = u.iter().map(|&row| emb.nearest(row, v) as f64).collect();
+            error += index
+                .iter()
+                .zip(&sigma)
+                .map(|(i, s)| (i - s).abs() / span)
+                .sum::<f64>()
+                / index.len() as f64;
+            match kendall_tau_b(&index, &sigma) {
+                Some(t) => taus.push(t),
+                None => undefined += 1,
+            }
+        }
+    }
+    Ok(Alignment {
+        view,
+        pairs,
+        alignment_error: error / pairs.max(1) as f64,
+        kendall_tau: mean(&taus),
+        tau_undefined: undefined,
+    })
+}
+
+/// Distance to the goal along sequences, and how well it orders the phases.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValueOrder {
+    /// Query view.
+    pub view: u16,
+    /// Goal view (the goal is the last phase of a reference sequence of another episode).
+    pub goal_view: u16,
+    /// Ordered (query, goal) episode pairs.
+    pub pairs: usize,
+    /// Mean Spearman ρ of (phase, −distance to the goal) over the pairs where it is defined.
+    pub voc: f64,
+    /// Pairs where ρ is undefined (all distances equal) and left out.
+    pub voc_undefined: usize,
+    /// Per phase: mean L2 distance to the goal.
+    pub distance_mean: Vec<f64>,
+    /// Per phase: its standard deviation over the pairs.
+    pub distance_std: Vec<f64>,
+}
+
+/// [`ValueOrder`] of the query sequences of `view` against goals from `goal_view`.
+#[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
+pub fn value_order(
+    emb: &Embeddings,
+    num_phases: u16,
+    view: u16,
+    goal_view: u16,
+) -> Result<ValueOrder, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    let queries = of_view(&seqs, view)?;
+    let goals = of_view(&seqs, goal_view)?;
+    let phases: Vec<f64> = (0..num_phases).map(f64::from).collect();
+    let mut curves: Vec<Vec<f64>> = Vec::new();
+    let (mut vocs, mut undefined) = (Vec::new(), 0usize);
+    for &(qe, q) in &queries {
+        for &(ge, g) in &goals {
+            if qe == ge {
+                continue;
+            }
+            let goal = emb.row(*g.last().expect("num_phases >= 1"));
+            let d: Vec<f64> = q
+                .iter()
+                .map(|&row| f64::from(sq_dist(emb.row(row), goal)).sqrt())
+                .collect();
+            let neg: Vec<f64> = d.iter().map(|v| -v).collect();
+            match spearman_rho(&phases, &neg) {
+                Some(r) => vocs.push(r),
+                None => undefined += 1,
+            }
+            curves.push(d);
+        }
+    }
+    let n = curves.len().max(1) as f64;
+    let distance_mean: Vec<f64> = (0..phases.len())
+        .map(|p| curves.iter().map(|c| c[p]).sum::<f64>() / n)
+        .collect();
+    let distance_std = (0..phases.len())
+        .map(|p| {
+            let m = distance_mean[p];
+            (curves.iter().map(|c| (c[p] - m).powi(2)).sum::<f64>() / n).sqrt()
+        })
+        .collect();
+    Ok(ValueOrder {
+        view,
+        goal_view,
+        pairs: curves.len(),
+        voc: mean(&vocs),
+        voc_undefined: undefined,
+        distance_mean,
+        distance_std,
+    })
+}
+
+#[expect(clippy::cast_precision_loss, reason = "short lists")]
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Ranks `1..=n` of `x`, ties given the mean of the ranks they span.
+#[expect(clippy::cast_precision_loss, reason = "ranks of short lists")]
+pub fn average_ranks(x: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..x.len()).collect();
+    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let mut ranks = vec![0.0; x.len()];
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && x[order[end]] == x[order[start]] {
+            end += 1;
+        }
+        // Positions start..end (0-based) share the mean of ranks start+1..=end.
+        let rank = (start + end + 1) as f64 / 2.0;
+        for &i in &order[start..end] {
+            ranks[i] = rank;
+        }
+        start = end;
+    }
+    ranks
+}
+
+/// Pearson's correlation, `None` when either side is constant (or the lengths differ or are
+/// below 2).
+fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 {
+        return None;
+    }
+    let (mx, my) = (mean(x), mean(y));
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+}
+
+/// Spearman's ρ with ties (Pearson's correlation of the average ranks), `None` when a side is
+/// constant.
+pub fn spearman_rho(x: &[f64], y: &[f64]) -> Option<f64> {
+    pearson(&average_ranks(x), &average_ranks(y))
+}
+
+/// Kendall's τ-b, which corrects for ties on either side: `(C − D) / sqrt((n0 − n1)(n0 − n2))`
+/// with `n0 = n(n−1)/2` and `n1`, `n2` the pairs tied in `x`, in `y`. `None` when a side is
+/// constant. O(n²): sequences here have tens of frames.
+#[expect(clippy::cast_precision_loss, reason = "pair counts of short lists")]
+pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 {
+        return None;
+    }
+    let (mut concordant, mut discordant, mut tied_x, mut tied_y) = (0i64, 0i64, 0i64, 0i64);
+    for i in 0..x.len() {
+        for j in i + 1..x.len() {
+            let (dx, dy) = (x[i] - x[j], y[i] - y[j]);
+            match (dx == 0.0, dy == 0.0) {
+                (true, true) => {
+                    tied_x += 1;
+                    tied_y += 1;
+                }
+                (true, false) => tied_x += 1,
+                (false, true) => tied_y += 1,
+                (false, false) if (dx > 0.0) == (dy > 0.0) => concordant += 1,
+                (false, false) => discordant += 1,
+            }
+        }
+    }
+    let n0 = (x.len() * (x.len() - 1) / 2) as f64;
+    let denominator = ((n0 - tied_x as f64) * (n0 - tied_y as f64)).sqrt();
+    (denominator > 0.0).then(|| (concordant - discordant) as f64 / denominator)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(episode: u64, view: u16, phase: u16) -> FrameKey {
+        FrameKey {
+            episode,
+            view,
+            phase,
+        }
+    }
+
+    /// Episodes `0..episodes`, one view, 1-D embeddings from `value(episode, phase)`.
+    fn line(episodes: u16, phases: u16, value: impl Fn(u16, u16) -> f32) -> Embeddings {
+        let mut keys = Vec::new();
+        let mut values = Vec::new();
+        for e in 0..episodes {
+            for p in 0..phases {
+                keys.push(key(u64::from(e), 0, p));
+                values.push(value(e, p));
+            }
+        }
+        Embeddings {
+            dim: 1,
+            values,
+            keys,
+        }
+    }
+
+    #[test]
+    fn ranks_average_over_ties() {
+        assert_eq!(
+            average_ranks(&[10.0, 20.0, 10.0, 5.0]),
+            [2.5, 4.0, 2.5, 1.0]
+        );
+        assert_eq!(average_ranks(&[1.0, 1.0, 1.0]), [2.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn correlations_by_hand() {
+        let x = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(kendall_tau_b(&x, &[1.0, 2.0, 3.0, 4.0]), Some(1.0));
+        assert_eq!(kendall_tau_b(&x, &[4.0, 3.0, 2.0, 1.0]), Some(-1.0));
+        // Pairs of [1,2,3,4] vs [1,3,2,4]: 5 concordant, 1 discordant -> 4/6.
+        let t = kendall_tau_b(&x, &[1.0, 3.0, 2.0, 4.0]).unwrap();
+        assert!((t - 4.0 / 6.0).abs() < 1e-12, "{t}");
+        // y = [1, 1, 2]: pairs (C, C, tie in y) -> 2 / sqrt(3 * 2).
+        let t = kendall_tau_b(&[1.0, 2.0, 3.0], &[1.0, 1.0, 2.0]).unwrap();
+        assert!((t - 2.0 / 6f64.sqrt()).abs() < 1e-12, "{t}");
+        // Spearman of [1,2,3,4] vs [1,3,2,4]: 1 - 6 * 2 / (4 * 15) = 0.8.
+        let r = spearman_rho(&x, &[1.0, 3.0, 2.0, 4.0]).unwrap();
+        assert!((r - 0.8).abs() < 1e-12, "{r}");
+        assert_eq!(kendall_tau_b(&x, &[2.0; 4]), None);
+        assert_eq!(spearman_rho(&[2.0; 4], &x), None);
+    }
+
+    /// Kendall's τ-b and Spearman's ρ agree with SciPy's on random inputs, ties included
+    /// (issue #11; the fixture's generator is `eval/scripts/rank_correlation_fixture.py`).
+    #[test]
+    fn rank_correlations_match_scipy() {
+        let text = include_str!("../tests/fixtures/rank_correlations.json");
+        let fixture: serde_json::Value = serde_json::from_str(text).unwrap();
+        let cases = fixture["cases"].as_array().unwrap();
+        assert_eq!(cases.len(), 60);
+        let floats = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        for (i, case) in cases.iter().enumerate() {
+            let (x, y) = (floats(&case["x"]), floats(&case["y"]));
+            for (name, ours) in [
+                ("kendall_tau_b", kendall_tau_b(&x, &y)),
+                ("spearman_rho", spearman_rho(&x, &y)),
+            ] {
+                let theirs = case[name].as_f64();
+                match (ours, theirs) {
+                    (Some(a), Some(b)) => {
+                        assert!((a - b).abs() < 1e-9, "case {i} {name}: {a} vs {b}")
+                    }
+                    (a, b) => assert_eq!(a, b, "case {i} {name}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_perfect_embedding_scores_perfectly() {
+        // Every episode embeds phase p at p (plus an episode offset far smaller than a phase).
+        let emb = line(3, 5, |e, p| f32::from(p) + 0.01 * f32::from(e));
+        let nn = reference_sequence_nn(&emb, 5, 0, 0).unwrap();
+        assert_eq!(nn.pairs, 6);
+        assert_eq!((nn.accuracy, nn.mean_abs_error), (1.0, 0.0));
+        for (p, row) in nn.confusion.iter().enumerate() {
+            assert_eq!(row.iter().sum::<u64>(), 6);
+            assert_eq!(row[p], 6);
+        }
+        let a = alignment(&emb, 5, 0).unwrap();
+        assert_eq!(
+            (a.alignment_error, a.kendall_tau, a.tau_undefined),
+            (0.0, 1.0, 0)
+        );
+        let v = value_order(&emb, 5, 0, 0).unwrap();
+        assert!((v.voc - 1.0).abs() < 1e-12);
+        assert!(v.distance_mean.windows(2).all(|w| w[0] > w[1]), "{v:?}");
+    }
+
+    #[test]
+    fn hand_computed_nearest_neighbours() {
+        // Episode 0 embeds phases at [0, 1, 2]; episode 1 at [0, 0.4, 3]. Queries of episode 0
+        // against reference 1: 0 -> 0, 1 -> 0.4 (phase 1), 2 -> 3 (phase 2): all exact. Queries
+        // of episode 1 against reference 0: 0 -> 0, 0.4 -> 0 (phase 0: error 1), 3 -> 2.
+        let emb = line(2, 3, |e, p| match (e, p) {
+            (0, p) => f32::from(p),
+            (_, 0) => 0.0,
+            (_, 1) => 0.4,
+            _ => 3.0,
+        });
+        let nn = reference_sequence_nn(&emb, 3, 0, 0).unwrap();
+        assert_eq!(nn.pairs, 2);
+        assert!((nn.accuracy - 5.0 / 6.0).abs() < 1e-12);
+        assert!((nn.mean_abs_error - 1.0 / 6.0).abs() < 1e-12);
+        assert_eq!(nn.confusion, [[2, 0, 0], [1, 1, 0], [0, 0, 2]]);
+        let a = alignment(&emb, 3, 0).unwrap();
+        // Alignment error: pair (0, 1) is 0; pair (1, 0) is (0 + 1 + 0) / 2 / 3.
+        assert!((a.alignment_error - (1.0 / 6.0) / 2.0).abs() < 1e-12);
+        // τ-b of (0,1,2) vs (0,0,2) is 2 / sqrt(3 * 2); of the exact pair 1.
+        assert!((a.kendall_tau - (1.0 + 2.0 / 6f64.sqrt()) / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_collapsed_embedding_is_chance_and_undefined_orders_are_counted() {
+        let emb = line(3, 4, |_, _| 0.5);
+        let nn = reference_sequence_nn(&emb, 4, 0, 0).unwrap();
+        // Every frame matches phase 0 (the first of equals).
+        assert!((nn.accuracy - 0.25).abs() < 1e-12);
+        let a = alignment(&emb, 4, 0).unwrap();
+        assert_eq!(a.tau_undefined, 6);
+        assert!(a.kendall_tau.is_nan());
+        let v = value_order(&emb, 4, 0, 0).unwrap();
+        assert_eq!(v.voc_undefined, 6);
+    }
+
+    #[test]
+    fn incomplete_sequences_and_single_episodes_are_refused() {
+        let mut emb = line(2, 3, |_, p| f32::from(p));
+        emb.keys.pop();
+        emb.values.pop();
+        let err = reference_sequence_nn(&emb, 3, 0, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("episode 1, view 0: missing phases [2]"),
+            "{err}"
+        );
+        let one = line(1, 3, |_, p| f32::from(p));
+        assert!(matches!(
+            alignment(&one, 3, 0),
+            Err(MetricsError::TooFewEpisodes(1))
+        ));
+        let mut bad = line(2, 3, |_, p| f32::from(p));
+        bad.values.push(1.0);
+        assert!(matches!(
+            value_order(&bad, 3, 0, 0),
+            Err(MetricsError::Shape { .. })
+        ));
+    }
+}

@@ -1,0 +1,121 @@
+//! `phasebench eval offline` (issue #11, offline metrics): every metric of an embedder on a
+//! split, written as one report; trained runs are recorded by checkpoint hash.
+
+use std::path::Path;
+
+use crate::{fixture, phasebench, text};
+
+fn offline(embedder: &str, split: &str, out: &Path) -> std::process::Output {
+    phasebench(&[
+        "eval",
+        "offline",
+        "--data",
+        fixture().to_str().unwrap(),
+        "--split",
+        split,
+        "--embedder",
+        embedder,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+fn report(out: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("offline.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn offline_report_of_pixels_on_the_fixture() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pixels");
+    let run = offline("pixels", "train", &out);
+    assert!(run.status.success(), "{}", text(&run));
+    assert!(text(&run).contains("reference-sequence 1-NN (view 3 vs view 3, 2 pairs)"));
+    let r = report(&out);
+    assert_eq!(r["embedder"]["name"], "pixels");
+    assert_eq!(r["embedder"]["dim"], 16 * 16 * 3);
+    assert_eq!(r["robot_view"], 3);
+    let rs = &r["reference_sequence"];
+    // Two training episodes: two ordered pairs; every phase of every query counted once.
+    assert_eq!(rs["pairs"], 2);
+    let confusion = rs["confusion"].as_array().unwrap();
+    assert_eq!(confusion.len(), 16);
+    for row in confusion {
+        let total: u64 = row
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(total, 2);
+    }
+    let diagonal: f64 = (0..16).map(|p| confusion[p][p].as_f64().unwrap()).sum();
+    let accuracy = rs["accuracy"].as_f64().unwrap();
+    assert!((accuracy - diagonal / 32.0).abs() < 1e-12);
+    assert_eq!(r["view_table"].as_array().unwrap().len(), 16, "4 x 4 views");
+    assert_eq!(r["alignment"].as_array().unwrap().len(), 4);
+    assert_eq!(
+        r["value_order"]["distance_mean"].as_array().unwrap().len(),
+        16
+    );
+    // An existing report is kept without --force; a bad spec or split is named.
+    let again = offline("pixels", "train", &out);
+    assert!(!again.status.success() && text(&again).contains("--force"));
+    let bad = offline("pixel", "train", &dir.path().join("x"));
+    assert!(
+        !bad.status.success() && text(&bad).contains("\"pixel\""),
+        "{}",
+        text(&bad)
+    );
+    let one = offline("pixels", "val", &dir.path().join("y"));
+    assert!(
+        !one.status.success() && text(&one).contains("need two"),
+        "{}",
+        text(&one)
+    );
+}
+
+#[test]
+fn offline_report_of_a_trained_run_records_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let train = phasebench(&[
+        "train",
+        "--data",
+        fixture().to_str().unwrap(),
+        "--model",
+        "small",
+        "--epochs",
+        "1",
+        "--steps-per-epoch",
+        "2",
+        "--batch",
+        "4",
+        "--val-triplets",
+        "16",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(train.status.success(), "{}", text(&train));
+    let out = dir.path().join("tcn");
+    let spec = format!("tcn:{}", run.display());
+    let eval = offline(&spec, "train", &out);
+    assert!(eval.status.success(), "{}", text(&eval));
+    let r = report(&out);
+    let sha = r["embedder"]["checkpoint_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let bytes = std::fs::read(run.join("checkpoints/best/model.bpk")).unwrap();
+    assert_eq!(sha, hex_sha256(&bytes));
+    assert_eq!(r["embedder"]["spec"]["kind"], "tcn");
+    // Deterministic: the same run gives the same report.
+    let again = dir.path().join("tcn2");
+    assert!(offline(&spec, "train", &again).status.success());
+    assert_eq!(report(&out), report(&again));
+}
+
+fn hex_sha256(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    hex::encode(sha2::Sha256::digest(bytes))
+}
