@@ -23,7 +23,8 @@ pub struct OfflineArgs {
     /// Split to evaluate on (held-out: test or test_ood).
     #[arg(long, default_value = "test")]
     split: String,
-    /// Embedder: tcn:RUN (or tcn:RUN@latest), pixels (pixels:N), random-init (random-init:SEED).
+    /// Embedder: tcn:RUN (or tcn:RUN@latest), pixels (pixels:N), random-init (random-init:SEED),
+    /// external:CMD (a program speaking the Arrow IPC protocol: benchmarks/external/README.md).
     #[arg(long)]
     embedder: String,
     /// Output directory; the report is OUT/offline.json.
@@ -49,7 +50,9 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
         );
     }
     let data = crate::remote_cmd::resolve_data(&args.data)?;
-    let (embedder, info) = phasebench_eval::embedder::load(&args.embedder)?;
+    let image = phasebench_dataset::Dataset::open(&data)?.info().image;
+    let (embedder, info) =
+        phasebench_eval::embedder::load(&args.embedder, [image.height, image.width])?;
     let report = evaluate(&data, &args.split, embedder.as_ref(), info)?;
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
     phasebench_dataset::fsutil::write_json_atomic(&path, &report)?;

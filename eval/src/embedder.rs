@@ -5,6 +5,7 @@
 //! | `tcn:RUN` | the best checkpoint of a run directory written by `phasebench train` (`tcn:RUN@latest` for the last one) |
 //! | `pixels` (`pixels:N`) | the image box-filtered to 16x16 (NxN), flattened, L2-normalized: the baseline every learned embedder must beat |
 //! | `random-init` (`random-init:SEED`) | the paper's network, untrained, initialized from the seed (default 0) |
+//! | `external:CMD` | any program speaking the Arrow IPC protocol of [`crate::external`] on its stdin/stdout |
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +28,14 @@ pub enum EmbedError {
     /// Loading a checkpoint failed.
     #[error(transparent)]
     Train(#[from] phasebench_train::training::TrainError),
+    /// An external embedder misbehaved (see [`crate::external`]).
+    #[error("external embedder `{command}`: {message}")]
+    External {
+        /// The command.
+        command: String,
+        /// What it did.
+        message: String,
+    },
     /// A file could not be read.
     #[error("{}: {message}", path.display())]
     Io {
@@ -57,6 +66,11 @@ pub enum EmbedderSpec {
     RandomInit {
         /// Initialization seed.
         seed: u64,
+    },
+    /// A program speaking the Arrow IPC protocol of [`crate::external`].
+    External {
+        /// The command line (run with `sh -c`).
+        command: String,
     },
 }
 
@@ -94,8 +108,12 @@ impl std::str::FromStr for EmbedderSpec {
                 })
             }
             ("tcn", _) => Err(bad("tcn:RUN names a run directory")),
+            ("external", Some(command)) if !command.trim().is_empty() => Ok(Self::External {
+                command: command.to_string(),
+            }),
+            ("external", _) => Err(bad("external:CMD names a command")),
             _ => Err(bad(
-                "expected tcn:RUN[@latest], pixels[:N] or random-init[:SEED]",
+                "expected tcn:RUN[@latest], pixels[:N], random-init[:SEED] or external:CMD",
             )),
         }
     }
@@ -121,7 +139,7 @@ pub trait Embedder {
 
     /// `images`: RGB `[H, W, 3]` u8 each, `size` = `[H, W]` -> `[images.len(), dim]`,
     /// row-major. Deterministic.
-    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Vec<f32>;
+    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Result<Vec<f32>, EmbedError>;
 }
 
 /// The image box-filtered to `side`x`side` (each output pixel the mean of the input pixels
@@ -137,7 +155,7 @@ impl Embedder for Pixels {
         (self.side * self.side * 3) as usize
     }
 
-    fn embed(&self, images: &[&[u8]], [h, w]: [u32; 2]) -> Vec<f32> {
+    fn embed(&self, images: &[&[u8]], [h, w]: [u32; 2]) -> Result<Vec<f32>, EmbedError> {
         let s = self.side as usize;
         let (h, w) = (h as usize, w as usize);
         let mut out = Vec::with_capacity(images.len() * self.dim());
@@ -163,7 +181,7 @@ impl Embedder for Pixels {
             #[expect(clippy::cast_possible_truncation, reason = "unit-vector components")]
             out.extend(v.iter().map(|x| (x / norm) as f32));
         }
-        out
+        Ok(out)
     }
 }
 
@@ -175,8 +193,8 @@ impl Embedder for Tcn {
         self.0.dim()
     }
 
-    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Vec<f32> {
-        self.0.embed_images(images, size)
+    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Result<Vec<f32>, EmbedError> {
+        Ok(self.0.embed_images(images, size))
     }
 }
 
@@ -188,8 +206,9 @@ fn sha256_of(path: &Path) -> Result<String, EmbedError> {
     Ok(hex::encode(Sha256::digest(&bytes)))
 }
 
-/// Builds the embedder `name` names, and what a result file records of it.
-pub fn load(name: &str) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
+/// Builds the embedder `name` names, and what a result file records of it. `size` (`[H, W]`)
+/// is the image size it will see (an external embedder is probed with one image of it).
+pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
     let spec: EmbedderSpec = name.parse()?;
     let (embedder, checkpoint_sha256): (Box<dyn Embedder>, _) = match &spec {
         EmbedderSpec::Pixels { side } => (Box::new(Pixels { side: *side }), None),
@@ -207,6 +226,14 @@ pub fn load(name: &str) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError>
             let sha = sha256_of(&run.join("checkpoints").join(dir).join("model.bpk"))?;
             (Box::new(Tcn(inner)), Some(sha))
         }
+        EmbedderSpec::External { command } => (
+            Box::new(crate::external::External::start(
+                command,
+                size,
+                crate::external::DEFAULT_TIMEOUT,
+            )?),
+            None,
+        ),
     };
     let info = EmbedderInfo {
         spec,
@@ -256,7 +283,7 @@ mod tests {
             255, 0, 0,   255, 0, 0,   0, 0, 0,   0, 0, 255,
             0, 255, 0,   0, 255, 0,   0, 0, 0,   0, 0, 0,
         ];
-        let e = Pixels { side: 2 }.embed(&[&img], [2, 4]);
+        let e = Pixels { side: 2 }.embed(&[&img], [2, 4]).unwrap();
         assert_eq!(e.len(), 12);
         // Cells: (1, 0, 0), (0, 0, 0.5), (0, 1, 0), (0, 0, 0); norm sqrt(2.25) = 1.5.
         let expected =
@@ -268,6 +295,7 @@ mod tests {
         assert!(
             Pixels { side: 2 }
                 .embed(&[&[0u8; 24]], [2, 4])
+                .unwrap()
                 .iter()
                 .all(|v| *v == 0.0)
         );
@@ -276,10 +304,13 @@ mod tests {
     #[test]
     fn random_init_is_seeded() {
         let img = vec![128u8; 32 * 32 * 3];
-        let (a, info) = load("random-init:3").unwrap();
-        let (b, _) = load("random-init:3").unwrap();
+        let (a, info) = load("random-init:3", [32, 32]).unwrap();
+        let (b, _) = load("random-init:3", [32, 32]).unwrap();
         assert_eq!(info.dim, 32);
-        let (ea, eb) = (a.embed(&[&img], [32, 32]), b.embed(&[&img], [32, 32]));
+        let (ea, eb) = (
+            a.embed(&[&img], [32, 32]).unwrap(),
+            b.embed(&[&img], [32, 32]).unwrap(),
+        );
         assert_eq!(ea, eb);
         assert_eq!(ea.len(), 32);
     }

@@ -11,6 +11,7 @@
 //! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
 
 pub mod embedder;
+pub mod external;
 pub mod metrics;
 pub mod offline;
 pub mod policy;

@@ -6,7 +6,7 @@ use std::path::Path;
 use phasebench_dataset::{Dataset, DatasetError, DecodedSplit};
 use serde::{Deserialize, Serialize};
 
-use crate::embedder::{Embedder, EmbedderInfo};
+use crate::embedder::{EmbedError, Embedder, EmbedderInfo};
 use crate::metrics::{
     Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, reference_sequence_nn,
     value_order,
@@ -18,6 +18,9 @@ pub enum OfflineError {
     /// Reading the dataset failed.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    /// The embedder failed.
+    #[error(transparent)]
+    Embed(#[from] EmbedError),
     /// The split does not make complete sequences.
     #[error("{split}: {source}")]
     Metrics {
@@ -70,18 +73,21 @@ pub struct OfflineReport {
 }
 
 /// Embeds every image of `split` in batches of 64: `[N, dim]`.
-pub fn embed_split(embedder: &dyn Embedder, split: &DecodedSplit) -> Embeddings {
+pub fn embed_split(
+    embedder: &dyn Embedder,
+    split: &DecodedSplit,
+) -> Result<Embeddings, EmbedError> {
     let indices: Vec<usize> = (0..split.len()).collect();
     let mut values = Vec::with_capacity(split.len() * embedder.dim());
     for chunk in indices.chunks(64) {
         let images: Vec<&[u8]> = chunk.iter().map(|&i| split.image(i)).collect();
-        values.extend(embedder.embed(&images, [split.height, split.width]));
+        values.extend(embedder.embed(&images, [split.height, split.width])?);
     }
-    Embeddings {
+    Ok(Embeddings {
         dim: embedder.dim(),
         values,
         keys: split.keys.clone(),
-    }
+    })
 }
 
 /// Every offline metric of `embedder` on split `split` of the dataset at `root`.
@@ -100,7 +106,7 @@ pub fn evaluate(
         .map(|v| v.index)
         .ok_or_else(|| OfflineError::NoRobotView(root.to_path_buf()))?;
     let decoded = ds.load_split(split)?;
-    let emb = embed_split(embedder, &decoded);
+    let emb = embed_split(embedder, &decoded)?;
     let n = meta.num_phases;
     let err = |source| OfflineError::Metrics {
         split: split.to_string(),

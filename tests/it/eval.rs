@@ -119,3 +119,39 @@ fn hex_sha256(bytes: &[u8]) -> String {
     use sha2::Digest;
     hex::encode(sha2::Sha256::digest(bytes))
 }
+
+/// The example client of the external protocol scores exactly as the built-in embedder it
+/// imitates (issue #11): the harness loses nothing on the way.
+#[test]
+fn the_external_example_client_scores_as_pixels_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("benchmarks/external/pixels_client.py");
+    let spec = format!("external:python3 {}", client.display());
+    let (ours, theirs) = (dir.path().join("pixels"), dir.path().join("external"));
+    let run = offline("pixels", "train", &ours);
+    assert!(run.status.success(), "{}", text(&run));
+    let run = offline(&spec, "train", &theirs);
+    assert!(run.status.success(), "{}", text(&run));
+    let (a, b) = (report(&ours), report(&theirs));
+    for metric in [
+        "reference_sequence",
+        "view_table",
+        "cross_episode",
+        "alignment",
+        "value_order",
+    ] {
+        assert_eq!(a[metric], b[metric], "{metric}");
+    }
+    assert_eq!(b["embedder"]["dim"], 768);
+    // A child that dies is named with what it said.
+    let bad = offline(
+        "external:echo no model here >&2; exit 2",
+        "train",
+        &dir.path().join("x"),
+    );
+    assert!(
+        !bad.status.success() && text(&bad).contains("no model here"),
+        "{}",
+        text(&bad)
+    );
+}
