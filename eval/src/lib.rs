@@ -6,7 +6,9 @@
 //! specs), [`metrics`] (reference-sequence 1-NN, alignment error and Kendall's τ, value-order
 //! correlation and distance-to-go curves, rank correlations with ties) and [`offline`] (all of
 //! them for one embedder on one split, as `phasebench eval offline` writes them) and [`policy`]
-//! (the nearest-neighbour policy over a reference sequence, with its distance to go). It uses the
+//! (the nearest-neighbour policy over a reference sequence, with its distance to go) and
+//! [`planner`] (A* over an inflated occupancy grid with line-of-sight smoothing, for the mobile
+//! robot). It uses the
 //! trained models (`phasebench-train`) and, for the closed loop, the simulator
 //! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
 
@@ -14,4 +16,5 @@ pub mod embedder;
 pub mod external;
 pub mod metrics;
 pub mod offline;
+pub mod planner;
 pub mod policy;

@@ -1,0 +1,395 @@
+//! The mobile robot's motion planner: A* (the `pathfinding` crate) over an occupancy grid of
+//! the floor with obstacles inflated by the robot's radius, then line-of-sight smoothing.
+//!
+//! The robot is a disc of radius `robot_radius` on the floor; obstacles are discs (an object's
+//! footprint: its bounding circle). A pose is *free* when the robot's disc overlaps no obstacle
+//! and stays inside the floor's bounds. Guarantees, relied on by the tests:
+//! - a grid cell is free only if *every* point of it is a free pose (obstacles are inflated by
+//!   the robot radius plus half the cell diagonal), and diagonal moves need both orthogonal
+//!   neighbours free, so every segment between consecutive A* waypoints is free;
+//! - smoothing replaces a run of waypoints by one segment only if points every `step` along it
+//!   are free with an extra `step / 2` of clearance, so the whole segment is free.
+//!
+//! The planned path is followed, not teleported: the harness drives along it.
+
+use pathfinding::prelude::astar;
+
+/// A disc on the floor: an obstacle's footprint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disc {
+    /// Centre (x, y), metres.
+    pub center: [f32; 2],
+    /// Radius, metres.
+    pub radius: f32,
+}
+
+/// Why there is no path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The start pose overlaps an obstacle or leaves the floor.
+    #[error("the start {0:?} is not a free pose")]
+    StartBlocked([f32; 2]),
+    /// The goal pose overlaps an obstacle or leaves the floor.
+    #[error("the goal {0:?} is not a free pose")]
+    GoalBlocked([f32; 2]),
+    /// Start and goal are free but not connected.
+    #[error("no collision-free path from {from:?} to {to:?}")]
+    NoPath {
+        /// Start.
+        from: [f32; 2],
+        /// Goal.
+        to: [f32; 2],
+    },
+}
+
+/// The floor, its obstacles and the occupancy grid the planner searches.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    min: [f32; 2],
+    max: [f32; 2],
+    robot_radius: f32,
+    obstacles: Vec<Disc>,
+    cell: f32,
+    cols: i32,
+    rows: i32,
+    free: Vec<bool>,
+}
+
+type Cell = (i32, i32);
+
+/// Straight and diagonal move costs (10 and 14: octile distance in integers).
+const STRAIGHT: u32 = 10;
+const DIAGONAL: u32 = 14;
+
+fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+impl Planner {
+    /// A planner for a robot of `robot_radius` on the floor `[min, max]` among `obstacles`,
+    /// with square cells of side `cell`.
+    ///
+    /// # Panics
+    /// If `cell` or the floor is not positive.
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "grid sizes of a few thousand cells"
+    )]
+    pub fn new(
+        min: [f32; 2],
+        max: [f32; 2],
+        robot_radius: f32,
+        obstacles: Vec<Disc>,
+        cell: f32,
+    ) -> Self {
+        assert!(
+            cell > 0.0 && max[0] > min[0] && max[1] > min[1],
+            "a positive floor and cell"
+        );
+        let cols = ((max[0] - min[0]) / cell).ceil() as i32;
+        let rows = ((max[1] - min[1]) / cell).ceil() as i32;
+        let mut p = Self {
+            min,
+            max,
+            robot_radius,
+            obstacles,
+            cell,
+            cols,
+            rows,
+            free: Vec::new(),
+        };
+        let half_diagonal = cell * std::f32::consts::FRAC_1_SQRT_2;
+        p.free = (0..rows)
+            .flat_map(|r| (0..cols).map(move |c| (c, r)))
+            .map(|c| {
+                let centre = p.centre(c);
+                // Every point of the cell is within half a diagonal of its centre.
+                p.clearance(centre) >= half_diagonal
+            })
+            .collect();
+        p
+    }
+
+    /// The smallest distance by which the robot at `p` could move and stay free: negative when
+    /// `p` is not a free pose.
+    pub fn clearance(&self, p: [f32; 2]) -> f32 {
+        let r = self.robot_radius;
+        let walls = [
+            p[0] - self.min[0],
+            self.max[0] - p[0],
+            p[1] - self.min[1],
+            self.max[1] - p[1],
+        ]
+        .into_iter()
+        .fold(f32::INFINITY, f32::min)
+            - r;
+        self.obstacles
+            .iter()
+            .map(|o| dist(p, o.center) - o.radius - r)
+            .fold(walls, f32::min)
+    }
+
+    /// Whether the robot at `p` overlaps no obstacle and stays on the floor.
+    pub fn is_free(&self, p: [f32; 2]) -> bool {
+        self.clearance(p) >= 0.0
+    }
+
+    #[expect(clippy::cast_precision_loss, reason = "grid indices are small")]
+    fn centre(&self, (c, r): Cell) -> [f32; 2] {
+        [
+            self.min[0] + (c as f32 + 0.5) * self.cell,
+            self.min[1] + (r as f32 + 0.5) * self.cell,
+        ]
+    }
+
+    #[expect(clippy::cast_possible_truncation, reason = "points on the floor")]
+    fn cell_of(&self, p: [f32; 2]) -> Cell {
+        (
+            (((p[0] - self.min[0]) / self.cell).floor() as i32).clamp(0, self.cols - 1),
+            (((p[1] - self.min[1]) / self.cell).floor() as i32).clamp(0, self.rows - 1),
+        )
+    }
+
+    fn cell_free(&self, (c, r): Cell) -> bool {
+        (0..self.cols).contains(&c)
+            && (0..self.rows).contains(&r)
+            && self.free[usize::try_from(r * self.cols + c).expect("in the grid")]
+    }
+
+    fn successors(&self, &(c, r): &Cell) -> Vec<(Cell, u32)> {
+        let mut out = Vec::with_capacity(8);
+        for (dc, dr) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let next = (c + dc, r + dr);
+            if !self.cell_free(next) {
+                continue;
+            }
+            if dc != 0 && dr != 0 {
+                // No corner cutting: the diagonal passes through both orthogonal neighbours.
+                if !self.cell_free((c + dc, r)) || !self.cell_free((c, r + dr)) {
+                    continue;
+                }
+                out.push((next, DIAGONAL));
+            } else {
+                out.push((next, STRAIGHT));
+            }
+        }
+        out
+    }
+
+    /// Whether the straight segment `a -> b` is free (points every `step`, each with `step / 2`
+    /// of extra clearance, so that the points between them are free too).
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss,
+        reason = "a few hundred samples along a segment on the floor"
+    )]
+    pub fn segment_free(&self, a: [f32; 2], b: [f32; 2]) -> bool {
+        let step = self.cell / 4.0;
+        let n = (dist(a, b) / step).ceil().max(1.0) as usize;
+        (0..=n).all(|i| {
+            let t = i as f32 / n as f32;
+            let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            self.clearance(p) >= step / 2.0
+        })
+    }
+
+    /// A collision-free path from `from` to `to`: waypoints from `from` to `to` inclusive, every
+    /// segment free. Deterministic.
+    pub fn plan(&self, from: [f32; 2], to: [f32; 2]) -> Result<Vec<[f32; 2]>, PlanError> {
+        if !self.is_free(from) {
+            return Err(PlanError::StartBlocked(from));
+        }
+        if !self.is_free(to) {
+            return Err(PlanError::GoalBlocked(to));
+        }
+        if self.segment_free(from, to) {
+            return Ok(vec![from, to]);
+        }
+        let (start, goal) = (self.cell_of(from), self.cell_of(to));
+        let no_path = PlanError::NoPath { from, to };
+        // The endpoints join the grid at their own cells, which must be free and reachable
+        // from the exact points.
+        if !self.cell_free(start)
+            || !self.cell_free(goal)
+            || !self.segment_free(from, self.centre(start))
+            || !self.segment_free(self.centre(goal), to)
+        {
+            return Err(no_path);
+        }
+        let octile = |&(c, r): &Cell| {
+            let (dx, dy) = (c.abs_diff(goal.0), r.abs_diff(goal.1));
+            STRAIGHT * dx.max(dy) + (DIAGONAL - STRAIGHT) * dx.min(dy)
+        };
+        let (cells, _) =
+            astar(&start, |c| self.successors(c), octile, |c| *c == goal).ok_or(no_path)?;
+        let mut waypoints = vec![from];
+        waypoints.extend(cells.iter().map(|&c| self.centre(c)));
+        waypoints.push(to);
+        Ok(self.smooth(&waypoints))
+    }
+
+    /// Greedy line-of-sight shortcutting: from each kept waypoint, jump to the farthest later
+    /// one that a free segment reaches.
+    fn smooth(&self, waypoints: &[[f32; 2]]) -> Vec<[f32; 2]> {
+        let mut out = vec![waypoints[0]];
+        let mut i = 0;
+        while i + 1 < waypoints.len() {
+            let mut j = waypoints.len() - 1;
+            while j > i + 1 && !self.segment_free(waypoints[i], waypoints[j]) {
+                j -= 1;
+            }
+            out.push(waypoints[j]);
+            i = j;
+        }
+        out
+    }
+}
+
+/// The length of a path.
+pub fn path_length(path: &[[f32; 2]]) -> f32 {
+    path.windows(2).map(|w| dist(w[0], w[1])).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    const FLOOR: ([f32; 2], [f32; 2]) = ([-2.0, -2.0], [2.0, 2.0]);
+    const ROBOT: f32 = 0.25;
+
+    fn planner(obstacles: Vec<Disc>) -> Planner {
+        Planner::new(FLOOR.0, FLOOR.1, ROBOT, obstacles, 0.05)
+    }
+
+    /// The footprint along a driven path, every millimetre: never overlapping an obstacle, never
+    /// off the floor (issue #11's planner test).
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss,
+        reason = "a few thousand samples"
+    )]
+    fn assert_driven_path_is_free(p: &Planner, path: &[[f32; 2]]) {
+        for w in path.windows(2) {
+            let n = (dist(w[0], w[1]) / 0.001).ceil() as usize;
+            for i in 0..=n {
+                let t = i as f32 / n.max(1) as f32;
+                let q = [
+                    w[0][0] + t * (w[1][0] - w[0][0]),
+                    w[0][1] + t * (w[1][1] - w[0][1]),
+                ];
+                assert!(p.clearance(q) >= -1e-5, "{q:?} collides on {path:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_empty_floor_gives_a_straight_line() {
+        let p = planner(Vec::new());
+        let path = p.plan([-1.5, -1.5], [1.5, 1.0]).unwrap();
+        assert_eq!(path, [[-1.5, -1.5], [1.5, 1.0]]);
+    }
+
+    #[test]
+    fn the_path_goes_around_an_obstacle() {
+        let wall = Disc {
+            center: [0.0, 0.0],
+            radius: 0.6,
+        };
+        let p = planner(vec![wall]);
+        let (from, to) = ([-1.5, 0.0], [1.5, 0.0]);
+        let path = p.plan(from, to).unwrap();
+        assert!(path.len() >= 3, "{path:?}");
+        assert_eq!((path[0], *path.last().unwrap()), (from, to));
+        assert_driven_path_is_free(&p, &path);
+        // Around a disc of radius 0.85 (inflated), not much longer than the arc (about 3.6 m).
+        let length = path_length(&path);
+        assert!(length > 3.0 && length < 4.2, "{length}");
+    }
+
+    #[test]
+    fn blocked_goals_and_enclosed_goals_are_reported() {
+        let p = planner(vec![Disc {
+            center: [1.0, 1.0],
+            radius: 0.3,
+        }]);
+        assert_eq!(
+            p.plan([-1.0, -1.0], [1.1, 1.0]),
+            Err(PlanError::GoalBlocked([1.1, 1.0]))
+        );
+        assert_eq!(
+            p.plan([-1.9, 0.0], [1.0, 0.0]),
+            Err(PlanError::StartBlocked([-1.9, 0.0]))
+        );
+        // A ring of discs around the goal.
+        let ring: Vec<Disc> = (0..16u8)
+            .map(|k| {
+                let a = f32::from(k) / 16.0 * std::f32::consts::TAU;
+                Disc {
+                    center: [1.0 + 0.8 * a.cos(), 0.8 * a.sin()],
+                    radius: 0.2,
+                }
+            })
+            .collect();
+        let p = planner(ring);
+        assert!(matches!(
+            p.plan([-1.5, 0.0], [1.0, 0.0]),
+            Err(PlanError::NoPath { .. })
+        ));
+    }
+
+    #[test]
+    fn random_worlds_give_free_paths_or_a_reason() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut planned, mut refused, mut detours) = (0, 0, 0);
+        for _ in 0..40 {
+            // Like the counting task: objects of 8-24 cm across in a 3.2 m square.
+            let obstacles: Vec<Disc> = (0..10)
+                .map(|_| Disc {
+                    center: [rng.random_range(-1.6..1.6), rng.random_range(-1.6..1.6)],
+                    radius: rng.random_range(0.04..0.12),
+                })
+                .collect();
+            let p = planner(obstacles);
+            // Free start and goal poses, as the harness asks for.
+            let mut free_pose = || loop {
+                let q = [rng.random_range(-1.7..1.7), rng.random_range(-1.7..1.7)];
+                if p.is_free(q) {
+                    break q;
+                }
+            };
+            let (from, to) = (free_pose(), free_pose());
+            match p.plan(from, to) {
+                Ok(path) => {
+                    assert_eq!((path[0], *path.last().unwrap()), (from, to));
+                    assert_driven_path_is_free(&p, &path);
+                    assert_eq!(p.plan(from, to).unwrap(), path, "deterministic");
+                    planned += 1;
+                    detours += usize::from(path.len() > 2);
+                }
+                Err(PlanError::StartBlocked(_) | PlanError::GoalBlocked(_)) => refused += 1,
+                Err(PlanError::NoPath { .. }) => {
+                    assert!(p.is_free(from) && p.is_free(to));
+                    refused += 1;
+                }
+            }
+        }
+        assert!(
+            planned >= 30 && detours >= 5,
+            "{planned} planned ({detours} around obstacles), {refused} refused"
+        );
+    }
+}
