@@ -79,24 +79,7 @@ fn offline_report_of_pixels_on_the_fixture() {
 fn offline_report_of_a_trained_run_records_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    let train = phasebench(&[
-        "train",
-        "--data",
-        fixture().to_str().unwrap(),
-        "--model",
-        "small",
-        "--epochs",
-        "1",
-        "--steps-per-epoch",
-        "2",
-        "--batch",
-        "4",
-        "--val-triplets",
-        "16",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
-    assert!(train.status.success(), "{}", text(&train));
+    crate::train_tiny(&fixture(), &run);
     let out = dir.path().join("tcn");
     let spec = format!("tcn:{}", run.display());
     let eval = offline(&spec, "train", &out);

@@ -32,6 +32,29 @@ pub fn phasebench_on(args: &[&str], path: &Path) -> Output {
     phasebench(&all)
 }
 
+/// Trains a tiny run (small network, 2 steps) on the dataset `data` into `run`, asserting
+/// that it succeeds.
+pub fn train_tiny(data: &Path, run: &Path) {
+    let out = phasebench(&[
+        "train",
+        "--data",
+        data.to_str().expect("utf-8 path"),
+        "--model",
+        "small",
+        "--epochs",
+        "1",
+        "--steps-per-epoch",
+        "2",
+        "--batch",
+        "2",
+        "--val-triplets",
+        "8",
+        "--out",
+        run.to_str().expect("utf-8 path"),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+}
+
 /// stdout and stderr of a run, for assertions and failure messages.
 pub fn text(output: &Output) -> String {
     format!(

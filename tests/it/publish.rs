@@ -134,23 +134,7 @@ fn a_training_run_publishes_and_downloads() {
         "24",
     ]);
     let run = dir.path().join("run");
-    ok(&[
-        "train",
-        "--data",
-        s(&data),
-        "--model",
-        "small",
-        "--epochs",
-        "1",
-        "--steps-per-epoch",
-        "2",
-        "--batch",
-        "2",
-        "--val-triplets",
-        "8",
-        "--out",
-        s(&run),
-    ]);
+    crate::train_tiny(&data, &run);
     let store = format!("file://{}", dir.path().join("models").display());
     let printed = ok(&[
         "dataset",
