@@ -120,13 +120,7 @@ impl Embedder {
 
     /// Embeds images `indices` of `split`: `[len, dim]`.
     pub fn embed(&self, split: &DecodedSplit, indices: &[usize]) -> Vec<f32> {
-        let mut out = Vec::new();
-        for chunk in indices.chunks(64) {
-            let e =
-                self.model
-                    .forward(batch_tensor(split, chunk, &self.norm(), &self.device, None));
-            out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
-        }
-        out
+        let images: Vec<&[u8]> = indices.iter().map(|&i| split.image(i)).collect();
+        self.embed_images(&images, [split.height, split.width])
     }
 }
