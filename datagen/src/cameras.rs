@@ -73,12 +73,7 @@ impl Nominal {
 
 /// Counting: three elevated views around area C and storage, and the robot's head camera
 /// (about 1 m high) at a random point on C's perimeter looking at C's centre.
-#[expect(
-    clippy::cast_possible_truncation,
-    clippy::cast_precision_loss,
-    clippy::cast_sign_loss,
-    reason = "the perimeter side index of t in [0, 8 half) is 0..=3; view indices are tiny"
-)]
+#[expect(clippy::cast_precision_loss, reason = "view indices are tiny")]
 pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
     let base = rng.random_range(0.0..std::f32::consts::TAU);
     let target = [0.35, 0.0, 0.0];
@@ -101,9 +96,23 @@ pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
             }
         })
         .collect();
-    // A point on the square perimeter of C, parametrized by arc length.
+    views.push(robot_head(rng, roll));
+    views
+}
+
+/// Vertical field of view of the counting robot's head camera.
+pub const HEAD_FOV_Y_DEG: f32 = 80.0;
+
+/// The point at arc length `t` (metres, taken modulo the perimeter) along the square perimeter
+/// of area C, counter-clockwise from its corner (-1, -1).
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss,
+    reason = "the perimeter side index of t in [0, 8 half) is 0..=3"
+)]
+pub fn perimeter_point(t: f32) -> [f32; 2] {
     let half = super::sim::counting::AREA_HALF;
-    let t = rng.random_range(0.0..8.0 * half);
+    let t = t.rem_euclid(8.0 * half);
     let side = (t / (2.0 * half)) as u32;
     let s = t % (2.0 * half) - half;
     let (x, y) = match side {
@@ -112,14 +121,27 @@ pub fn counting_views(rng: &mut ChaCha8Rng, roll: f32) -> Vec<Nominal> {
         2 => (-s, half),
         _ => (-half, -s),
     };
-    views.push(Nominal {
-        eye: [x, y, rng.random_range(0.95..1.05)],
+    [x, y]
+}
+
+/// The counting robot's head camera standing at `position` on the floor with the camera
+/// `height` up, looking at C's centre.
+pub fn head_camera(position: [f32; 2], height: f32, roll: f32) -> Nominal {
+    Nominal {
+        eye: [position[0], position[1], height],
         target: [0.0, 0.0, 0.0],
         roll,
-        fov_y: 80f32.to_radians(),
+        fov_y: HEAD_FOV_Y_DEG.to_radians(),
         jitter: 0.0,
-    });
-    views
+    }
+}
+
+/// The robot's head camera at a random point on C's perimeter, about 1 m high (0.95-1.05 m):
+/// the dataset's robot view, and where the benchmark's robot looks from.
+pub fn robot_head(rng: &mut ChaCha8Rng, roll: f32) -> Nominal {
+    let half = super::sim::counting::AREA_HALF;
+    let position = perimeter_point(rng.random_range(0.0..8.0 * half));
+    head_camera(position, rng.random_range(0.95..1.05), roll)
 }
 
 /// Pouring: three views around the cup and a fixed view of the cup held in the robot's hand.
@@ -145,14 +167,20 @@ pub fn pouring_views(rng: &mut ChaCha8Rng, roll: f32, cup_height: f32) -> Vec<No
             }
         })
         .collect();
-    views.push(Nominal {
+    views.push(hand_camera(cup_height, roll));
+    views
+}
+
+/// The pouring robot's fixed view of the cup it holds (a cup `cup_height` tall), rolled by
+/// `roll`: the dataset's robot view, and the pouring benchmark's camera.
+pub fn hand_camera(cup_height: f32, roll: f32) -> Nominal {
+    Nominal {
         eye: [-0.16, -0.04, cup_height + 0.17],
         target: [0.0, 0.0, cup_height * 0.3],
         roll,
         fov_y: 50f32.to_radians(),
         jitter: 0.0,
-    });
-    views
+    }
 }
 
 #[cfg(test)]

@@ -55,7 +55,8 @@ pub struct SimulatedEpisode {
     pub physics_steps: usize,
 }
 
-fn mesh_detail(resolution: u32) -> (u32, u32) {
+/// Mesh detail for images of `resolution`: (segments around objects, around particles).
+pub fn mesh_detail(resolution: u32) -> (u32, u32) {
     // (objects, particles): segments around. A particle covers about resolution / 40 pixels, so
     // small images need very few triangles per particle.
     (
@@ -91,7 +92,7 @@ pub fn simulate(
 
 fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let appearance = appearance(&mut rng, preset, 0.15..0.6);
+    let appearance = counting_appearance(&mut rng, preset);
     let views = counting_views(&mut rng, appearance.roll);
     let unit = UnitMeshes::new(mesh_detail(resolution).0);
     let mut world = CountingWorld::new(&mut rng, preset, unit);
@@ -136,18 +137,81 @@ fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> Sim
     }
 }
 
-fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let appearance = appearance(&mut rng, preset, 0.04..0.15);
-    let cup_color = color(&mut rng, preset);
-    let cup = random_cup(&mut rng, cup_color);
-    let particle = contrasting_color(&mut rng, preset, cup_color, 0.2);
+/// The look of a counting world: floor and wall patterns of 0.15-0.6 m.
+pub fn counting_appearance(rng: &mut ChaCha8Rng, preset: Preset) -> Appearance {
+    appearance(rng, preset, 0.15..0.6)
+}
+
+/// A pouring world's random parts: its look, the cup and the particles' colour.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PouringSetup {
+    /// Table and wall patterns of 4-15 cm, light, camera roll.
+    pub appearance: Appearance,
+    /// The cup.
+    pub cup: crate::sim::pouring::Cup,
+    /// Particle colour (RGBA; alpha < 1 for translucent particles).
+    pub particle_color: [f32; 4],
+}
+
+/// Draws a pouring world's look, cup and particle colour (particles contrast with the cup).
+pub fn pouring_setup(rng: &mut ChaCha8Rng, preset: Preset) -> PouringSetup {
+    let appearance = appearance(rng, preset, 0.04..0.15);
+    let cup_color = color(rng, preset);
+    let cup = random_cup(rng, cup_color);
+    let particle = contrasting_color(rng, preset, cup_color, 0.2);
     let alpha = if rng.random_bool(0.7) {
         1.0
     } else {
         rng.random_range(0.6..0.95)
     };
-    let particle_color = [particle[0], particle[1], particle[2], alpha];
+    PouringSetup {
+        appearance,
+        cup,
+        particle_color: [particle[0], particle[1], particle[2], alpha],
+    }
+}
+
+/// What the renderer draws of a world of `appearance` holding `instances`.
+pub fn render_scene(appearance: &Appearance, instances: Vec<Instance>) -> RenderScene {
+    RenderScene {
+        floor: appearance.floor,
+        background: appearance.background,
+        light: appearance.light,
+        sky: appearance.sky,
+        instances,
+    }
+}
+
+/// Renders one view of every phase of a simulated episode (e.g. the robot's, a reference
+/// sequence): `[phase] -> RGB`.
+pub fn render_view(
+    sim: &SimulatedEpisode,
+    renderer: &mut Renderer,
+    view: u16,
+) -> Result<Vec<Vec<u8>>, RenderError> {
+    let scenes: Vec<RenderScene> = sim
+        .phases
+        .iter()
+        .map(|p| render_scene(&sim.appearance, p.instances.clone()))
+        .collect();
+    let shots: Vec<Shot<'_>> = scenes
+        .iter()
+        .zip(&sim.cameras)
+        .map(|(scene, cameras)| Shot {
+            scene,
+            camera: &cameras[usize::from(view)],
+        })
+        .collect();
+    renderer.render(&shots)
+}
+
+fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let PouringSetup {
+        appearance,
+        cup,
+        particle_color,
+    } = pouring_setup(&mut rng, preset);
     let views = pouring_views(&mut rng, appearance.roll, cup.height);
     let unit = UnitMeshes::new(mesh_detail(resolution).1);
     let mut world = PouringWorld::new(cup, particle_color, unit);
@@ -191,13 +255,7 @@ pub fn render(
     let scenes: Vec<RenderScene> = sim
         .phases
         .iter()
-        .map(|p| RenderScene {
-            floor: sim.appearance.floor,
-            background: sim.appearance.background,
-            light: sim.appearance.light,
-            sky: sim.appearance.sky,
-            instances: p.instances.clone(),
-        })
+        .map(|p| render_scene(&sim.appearance, p.instances.clone()))
         .collect();
     let mut shots = Vec::new();
     for (phase, scene) in scenes.iter().enumerate() {

@@ -6,6 +6,7 @@
 //! | `pixels` (`pixels:N`) | the image box-filtered to 16x16 (NxN), flattened, L2-normalized: the baseline every learned embedder must beat |
 //! | `random-init` (`random-init:SEED`) | the paper's network, untrained, initialized from the seed (default 0) |
 //! | `external:CMD` | any program speaking the Arrow IPC protocol of [`crate::external`] on its stdin/stdout |
+//! | `oracle` | the ground-truth count of what the image shows (objects in C, particles in the cup): the only embedder that sees more than the image, so that the harness can be shown to lose nothing |
 
 use std::path::{Path, PathBuf};
 
@@ -36,6 +37,12 @@ pub enum EmbedError {
         /// What it did.
         message: String,
     },
+    /// The oracle was asked to embed bare images.
+    #[error(
+        "the oracle embedder reads the world's ground truth, not images: it embeds observations \
+         (image + count) only"
+    )]
+    NeedsGroundTruth,
     /// A file could not be read.
     #[error("{}: {message}", path.display())]
     Io {
@@ -72,6 +79,16 @@ pub enum EmbedderSpec {
         /// The command line (run with `sh -c`).
         command: String,
     },
+    /// The ground-truth count.
+    Oracle,
+}
+
+impl EmbedderSpec {
+    /// Whether it reads the world's ground truth rather than the image alone (`oracle`):
+    /// results mark it.
+    pub fn uses_ground_truth(&self) -> bool {
+        matches!(self, Self::Oracle)
+    }
 }
 
 impl std::str::FromStr for EmbedderSpec {
@@ -87,6 +104,8 @@ impl std::str::FromStr for EmbedderSpec {
             None => (spec, None),
         };
         match (kind, arg) {
+            ("oracle", None) => Ok(Self::Oracle),
+            ("oracle", Some(_)) => Err(bad("oracle takes no argument")),
             ("pixels", None) => Ok(Self::Pixels { side: 16 }),
             ("pixels", Some(a)) => match a.parse::<u32>() {
                 Ok(side @ 1..=256) => Ok(Self::Pixels { side }),
@@ -113,7 +132,7 @@ impl std::str::FromStr for EmbedderSpec {
             }),
             ("external", _) => Err(bad("external:CMD names a command")),
             _ => Err(bad(
-                "expected tcn:RUN[@latest], pixels[:N], random-init[:SEED] or external:CMD",
+                "expected tcn:RUN[@latest], pixels[:N], random-init[:SEED], external:CMD or oracle",
             )),
         }
     }
@@ -132,14 +151,61 @@ pub struct EmbedderInfo {
     pub checkpoint_sha256: Option<String>,
 }
 
+/// One picture as the harness holds it: the image, and the ground truth of the world it shows
+/// (read by `oracle` only).
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// RGB `[H, W, 3]`, u8.
+    pub image: &'a [u8],
+    /// Objects in C (counting) or particles in the cup (pouring).
+    pub count: u32,
+}
+
 /// Maps batches of images to embeddings.
 pub trait Embedder {
     /// Embedding width.
     fn dim(&self) -> usize;
 
     /// `images`: RGB `[H, W, 3]` u8 each, `size` = `[H, W]` -> `[images.len(), dim]`,
-    /// row-major. Deterministic.
+    /// row-major. Deterministic, and each row independent of the rest of the batch.
     fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Result<Vec<f32>, EmbedError>;
+
+    /// Embeds observations: `[observations.len(), dim]`. All but the oracle look at the images
+    /// only.
+    fn embed_observations(
+        &self,
+        observations: &[Observation<'_>],
+        size: [u32; 2],
+    ) -> Result<Vec<f32>, EmbedError> {
+        let images: Vec<&[u8]> = observations.iter().map(|o| o.image).collect();
+        self.embed(&images, size)
+    }
+}
+
+/// The ground-truth count as a 1-D embedding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Oracle;
+
+impl Embedder for Oracle {
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn embed(&self, _: &[&[u8]], _: [u32; 2]) -> Result<Vec<f32>, EmbedError> {
+        Err(EmbedError::NeedsGroundTruth)
+    }
+
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "counts of at most a few hundred"
+    )]
+    fn embed_observations(
+        &self,
+        observations: &[Observation<'_>],
+        _: [u32; 2],
+    ) -> Result<Vec<f32>, EmbedError> {
+        Ok(observations.iter().map(|o| o.count as f32).collect())
+    }
 }
 
 /// The image box-filtered to `side`x`side` (each output pixel the mean of the input pixels
@@ -211,6 +277,7 @@ fn sha256_of(path: &Path) -> Result<String, EmbedError> {
 pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
     let spec: EmbedderSpec = name.parse()?;
     let (embedder, checkpoint_sha256): (Box<dyn Embedder>, _) = match &spec {
+        EmbedderSpec::Oracle => (Box::new(Oracle), None),
         EmbedderSpec::Pixels { side } => (Box::new(Pixels { side: *side }), None),
         EmbedderSpec::RandomInit { seed } => (
             Box::new(Tcn(phasebench_train::inference::Embedder::untrained(
@@ -269,7 +336,11 @@ mod tests {
                 latest: true
             }
         );
-        for bad in ["pixel", "pixels:0", "tcn:", "random-init:x"] {
+        assert_eq!(
+            "oracle".parse::<EmbedderSpec>().unwrap(),
+            EmbedderSpec::Oracle
+        );
+        for bad in ["pixel", "pixels:0", "tcn:", "random-init:x", "oracle:3"] {
             let e = bad.parse::<EmbedderSpec>().unwrap_err().to_string();
             assert!(e.contains(bad), "{e}");
         }
@@ -299,6 +370,28 @@ mod tests {
                 .iter()
                 .all(|v| *v == 0.0)
         );
+    }
+
+    #[test]
+    fn the_oracle_reads_counts_and_refuses_bare_images() {
+        let img = [0u8; 12];
+        let obs = [
+            Observation {
+                image: &img,
+                count: 7,
+            },
+            Observation {
+                image: &img,
+                count: 0,
+            },
+        ];
+        assert_eq!(Oracle.embed_observations(&obs, [2, 2]).unwrap(), [7.0, 0.0]);
+        assert!(matches!(
+            Oracle.embed(&[&img], [2, 2]),
+            Err(EmbedError::NeedsGroundTruth)
+        ));
+        assert!(EmbedderSpec::Oracle.uses_ground_truth());
+        assert!(!EmbedderSpec::Pixels { side: 16 }.uses_ground_truth());
     }
 
     #[test]

@@ -12,9 +12,12 @@
 //! trained models (`phasebench-train`) and, for the closed loop, the simulator
 //! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
 
+pub mod counting;
 pub mod embedder;
 pub mod external;
+pub mod harness;
 pub mod metrics;
 pub mod offline;
 pub mod planner;
 pub mod policy;
+pub mod pouring;

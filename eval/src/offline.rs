@@ -6,7 +6,7 @@ use std::path::Path;
 use phasebench_dataset::{Dataset, DatasetError, DecodedSplit};
 use serde::{Deserialize, Serialize};
 
-use crate::embedder::{EmbedError, Embedder, EmbedderInfo};
+use crate::embedder::{EmbedError, Embedder, EmbedderInfo, Observation};
 use crate::metrics::{
     Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, reference_sequence_nn,
     value_order,
@@ -80,8 +80,14 @@ pub fn embed_split(
     let indices: Vec<usize> = (0..split.len()).collect();
     let mut values = Vec::with_capacity(split.len() * embedder.dim());
     for chunk in indices.chunks(64) {
-        let images: Vec<&[u8]> = chunk.iter().map(|&i| split.image(i)).collect();
-        values.extend(embedder.embed(&images, [split.height, split.width])?);
+        let observations: Vec<Observation<'_>> = chunk
+            .iter()
+            .map(|&i| Observation {
+                image: split.image(i),
+                count: split.counts[i],
+            })
+            .collect();
+        values.extend(embedder.embed_observations(&observations, [split.height, split.width])?);
     }
     Ok(Embeddings {
         dim: embedder.dim(),

@@ -23,6 +23,24 @@ pub struct Disc {
     pub radius: f32,
 }
 
+/// An axis-aligned box on the floor (e.g. the storage tray the robot cannot drive over).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    /// Lower corner (x, y), metres.
+    pub min: [f32; 2],
+    /// Upper corner.
+    pub max: [f32; 2],
+}
+
+impl Aabb {
+    /// Distance from `p` to the box (0 inside).
+    fn distance(&self, p: [f32; 2]) -> f32 {
+        let dx = (self.min[0] - p[0]).max(p[0] - self.max[0]).max(0.0);
+        let dy = (self.min[1] - p[1]).max(p[1] - self.max[1]).max(0.0);
+        dx.hypot(dy)
+    }
+}
+
 /// Why there is no path.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
@@ -32,6 +50,16 @@ pub enum PlanError {
     /// The goal pose overlaps an obstacle or leaves the floor.
     #[error("the goal {0:?} is not a free pose")]
     GoalBlocked([f32; 2]),
+    /// No free pose within reach of the target is connected to the start.
+    #[error("no collision-free pose within {reach} m of {target:?} is reachable from {from:?}")]
+    Unreachable {
+        /// Start.
+        from: [f32; 2],
+        /// What the robot must get within reach of.
+        target: [f32; 2],
+        /// The reach, metres.
+        reach: f32,
+    },
     /// Start and goal are free but not connected.
     #[error("no collision-free path from {from:?} to {to:?}")]
     NoPath {
@@ -49,6 +77,7 @@ pub struct Planner {
     max: [f32; 2],
     robot_radius: f32,
     obstacles: Vec<Disc>,
+    boxes: Vec<Aabb>,
     cell: f32,
     cols: i32,
     rows: i32,
@@ -71,15 +100,30 @@ impl Planner {
     ///
     /// # Panics
     /// If `cell` or the floor is not positive.
-    #[expect(
-        clippy::cast_possible_truncation,
-        reason = "grid sizes of a few thousand cells"
-    )]
     pub fn new(
         min: [f32; 2],
         max: [f32; 2],
         robot_radius: f32,
         obstacles: Vec<Disc>,
+        cell: f32,
+    ) -> Self {
+        Self::with_boxes(min, max, robot_radius, obstacles, Vec::new(), cell)
+    }
+
+    /// [`Planner::new`] with box obstacles as well.
+    ///
+    /// # Panics
+    /// If `cell` or the floor is not positive.
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "grid sizes of a few thousand cells"
+    )]
+    pub fn with_boxes(
+        min: [f32; 2],
+        max: [f32; 2],
+        robot_radius: f32,
+        obstacles: Vec<Disc>,
+        boxes: Vec<Aabb>,
         cell: f32,
     ) -> Self {
         assert!(
@@ -93,6 +137,7 @@ impl Planner {
             max,
             robot_radius,
             obstacles,
+            boxes,
             cell,
             cols,
             rows,
@@ -123,10 +168,15 @@ impl Planner {
         .into_iter()
         .fold(f32::INFINITY, f32::min)
             - r;
+        let boxes = self
+            .boxes
+            .iter()
+            .map(|b| b.distance(p) - r)
+            .fold(walls, f32::min);
         self.obstacles
             .iter()
             .map(|o| dist(p, o.center) - o.radius - r)
-            .fold(walls, f32::min)
+            .fold(boxes, f32::min)
     }
 
     /// Whether the robot at `p` overlaps no obstacle and stays on the floor.
@@ -238,6 +288,53 @@ impl Planner {
         Ok(self.smooth(&waypoints))
     }
 
+    /// A collision-free path from `from` to the nearest (by path length) free pose within
+    /// `reach` of `target`: how the robot gets close enough to pick or drop something. Stays put
+    /// when `from` is already within reach. Deterministic.
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss,
+        reason = "the heuristic is a non-negative distance in tenths of a cell"
+    )]
+    pub fn plan_to_reach(
+        &self,
+        from: [f32; 2],
+        target: [f32; 2],
+        reach: f32,
+    ) -> Result<Vec<[f32; 2]>, PlanError> {
+        if !self.is_free(from) {
+            return Err(PlanError::StartBlocked(from));
+        }
+        if dist(from, target) <= reach {
+            return Ok(vec![from]);
+        }
+        let unreachable = PlanError::Unreachable {
+            from,
+            target,
+            reach,
+        };
+        let start = self.cell_of(from);
+        if !self.cell_free(start) || !self.segment_free(from, self.centre(start)) {
+            return Err(unreachable);
+        }
+        // Admissible: the Euclidean distance still to cover (in the cost unit, a tenth of a
+        // cell) never exceeds the octile cost of covering it.
+        let scale = STRAIGHT as f32 / self.cell;
+        let heuristic =
+            |&c: &Cell| ((dist(self.centre(c), target) - reach).max(0.0) * scale).floor() as u32;
+        let (cells, _) = astar(
+            &start,
+            |c| self.successors(c),
+            heuristic,
+            |&c| dist(self.centre(c), target) <= reach,
+        )
+        .ok_or(unreachable)?;
+        let mut waypoints = vec![from];
+        waypoints.extend(cells.iter().map(|&c| self.centre(c)));
+        Ok(self.smooth(&waypoints))
+    }
+
     /// Greedy line-of-sight shortcutting: from each kept waypoint, jump to the farthest later
     /// one that a free segment reaches.
     fn smooth(&self, waypoints: &[[f32; 2]]) -> Vec<[f32; 2]> {
@@ -260,6 +357,29 @@ pub fn path_length(path: &[[f32; 2]]) -> f32 {
     path.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
+/// Panics unless the robot's footprint along `path` (every millimetre) overlaps no obstacle of
+/// `planner` and stays on its floor: the planner tests' check, and the counting robot's.
+#[cfg(test)]
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss,
+    clippy::cast_precision_loss,
+    reason = "a few thousand samples"
+)]
+pub(crate) fn assert_footprint_free(planner: &Planner, path: &[[f32; 2]]) {
+    for w in path.windows(2) {
+        let n = (dist(w[0], w[1]) / 0.001).ceil() as usize;
+        for i in 0..=n {
+            let t = i as f32 / n.max(1) as f32;
+            let q = [
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ];
+            assert!(planner.clearance(q) >= -1e-5, "{q:?} collides on {path:?}");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use rand::{Rng, SeedableRng};
@@ -272,28 +392,6 @@ mod tests {
 
     fn planner(obstacles: Vec<Disc>) -> Planner {
         Planner::new(FLOOR.0, FLOOR.1, ROBOT, obstacles, 0.05)
-    }
-
-    /// The footprint along a driven path, every millimetre: never overlapping an obstacle, never
-    /// off the floor (issue #11's planner test).
-    #[expect(
-        clippy::cast_possible_truncation,
-        clippy::cast_sign_loss,
-        clippy::cast_precision_loss,
-        reason = "a few thousand samples"
-    )]
-    fn assert_driven_path_is_free(p: &Planner, path: &[[f32; 2]]) {
-        for w in path.windows(2) {
-            let n = (dist(w[0], w[1]) / 0.001).ceil() as usize;
-            for i in 0..=n {
-                let t = i as f32 / n.max(1) as f32;
-                let q = [
-                    w[0][0] + t * (w[1][0] - w[0][0]),
-                    w[0][1] + t * (w[1][1] - w[0][1]),
-                ];
-                assert!(p.clearance(q) >= -1e-5, "{q:?} collides on {path:?}");
-            }
-        }
     }
 
     #[test]
@@ -314,7 +412,7 @@ mod tests {
         let path = p.plan(from, to).unwrap();
         assert!(path.len() >= 3, "{path:?}");
         assert_eq!((path[0], *path.last().unwrap()), (from, to));
-        assert_driven_path_is_free(&p, &path);
+        assert_footprint_free(&p, &path);
         // Around a disc of radius 0.85 (inflated), not much longer than the arc (about 3.6 m).
         let length = path_length(&path);
         assert!(length > 3.0 && length < 4.2, "{length}");
@@ -375,7 +473,7 @@ mod tests {
             match p.plan(from, to) {
                 Ok(path) => {
                     assert_eq!((path[0], *path.last().unwrap()), (from, to));
-                    assert_driven_path_is_free(&p, &path);
+                    assert_footprint_free(&p, &path);
                     assert_eq!(p.plan(from, to).unwrap(), path, "deterministic");
                     planned += 1;
                     detours += usize::from(path.len() > 2);
@@ -385,11 +483,51 @@ mod tests {
                     assert!(p.is_free(from) && p.is_free(to));
                     refused += 1;
                 }
+                Err(e @ PlanError::Unreachable { .. }) => panic!("plan() said {e}"),
             }
         }
         assert!(
             planned >= 30 && detours >= 5,
             "{planned} planned ({detours} around obstacles), {refused} refused"
         );
+    }
+
+    #[test]
+    fn reaching_a_target_stops_within_reach_and_goes_around_boxes() {
+        // A tray between the robot and an object behind it: the robot may not cross the tray.
+        let tray = Aabb {
+            min: [-0.4, -0.6],
+            max: [0.4, 0.6],
+        };
+        let object = Disc {
+            center: [1.0, 0.0],
+            radius: 0.08,
+        };
+        let p = Planner::with_boxes(FLOOR.0, FLOOR.1, ROBOT, vec![object], vec![tray], 0.05);
+        let from = [-1.2, 0.0];
+        let path = p.plan_to_reach(from, object.center, 0.6).unwrap();
+        let end = *path.last().unwrap();
+        assert!(dist(end, object.center) <= 0.6, "{path:?}");
+        assert_footprint_free(&p, &path);
+        // Around the tray: longer than the straight line to the reach circle (1.6 m).
+        assert!(path_length(&path) > 1.7, "{path:?}");
+        // Already within reach: stay.
+        assert_eq!(p.plan_to_reach(end, object.center, 0.6).unwrap(), [end]);
+        // The box is not a free pose, and a target inside a ring is unreachable.
+        assert!(!p.is_free([0.0, 0.0]));
+        let ring: Vec<Disc> = (0..16u8)
+            .map(|k| {
+                let a = f32::from(k) / 16.0 * std::f32::consts::TAU;
+                Disc {
+                    center: [1.0 + 0.8 * a.cos(), 0.8 * a.sin()],
+                    radius: 0.2,
+                }
+            })
+            .collect();
+        let p = planner(ring);
+        assert!(matches!(
+            p.plan_to_reach([-1.5, 0.0], [1.0, 0.0], 0.3),
+            Err(PlanError::Unreachable { .. })
+        ));
     }
 }

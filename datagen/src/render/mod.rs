@@ -5,10 +5,14 @@
 //! transparent surfaces drawn after the opaque ones (sorted back to front per camera), and 4x
 //! multisampling where the adapter supports it.
 //!
-//! Many shots (scene + camera) are rendered in one submission: they are tiled into an atlas
-//! texture, one viewport each, and read back with a single copy. That amortizes the submit and
-//! read-back latency that dominates small frames, especially on the CPU adapter (Mesa
-//! llvmpipe through wgpu's GL backend) these machines have. Real GPUs use Vulkan.
+//! Many shots (scene + camera) are rendered in one submission: one render pass each, at the
+//! target's origin, each copied into its slot of one readback buffer that is mapped once. That
+//! amortizes the submit and read-back latency that dominates small frames, especially on the
+//! CPU adapter (Mesa llvmpipe through wgpu's GL backend) these machines have; real GPUs use
+//! Vulkan. A shot's image does not depend on the other shots of its batch nor on its place in
+//! it (an atlas of viewports would not promise that: rasterization snaps window coordinates,
+//! and a tile's offset changes their rounding), so a closed-loop trial renders the same
+//! whatever runs beside it.
 
 pub mod mesh;
 
@@ -239,8 +243,8 @@ struct GpuMeshes {
 }
 
 struct Targets {
-    width: u32,
-    height: u32,
+    /// Shots the readback buffer holds.
+    capacity: u32,
     color: wgpu::TextureView,
     resolve: Option<(wgpu::Texture, wgpu::TextureView)>,
     color_texture: wgpu::Texture,
@@ -257,7 +261,7 @@ pub struct Renderer {
     width: u32,
     height: u32,
     samples: u32,
-    max_atlas: u32,
+    max_batch: u32,
     opaque: wgpu::RenderPipeline,
     /// Transparent surfaces: back faces first, then front faces, so that a single
     /// transparent mesh (the cup) blends its far side under its near side.
@@ -411,7 +415,7 @@ impl Renderer {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("phasebench"),
             required_features: wgpu::Features::empty(),
-            required_limits: limits.clone(),
+            required_limits: limits,
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
@@ -431,7 +435,13 @@ impl Renderer {
                 info.name
             )));
         }
-        let max_atlas = limits.max_texture_dimension_2d.min(4096);
+        // At most 64 MiB of readback per submission.
+        let image_bytes = u64::from(
+            (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+                * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT,
+        ) * u64::from(height);
+        let max_batch =
+            u32::try_from(((64u64 << 20) / image_bytes).clamp(1, 1024)).expect("<= 1024");
 
         let Pipelines {
             bind_layout,
@@ -446,7 +456,7 @@ impl Renderer {
             width,
             height,
             samples,
-            max_atlas,
+            max_batch,
             opaque,
             transparent_back,
             transparent_front,
@@ -474,9 +484,9 @@ impl Renderer {
         (self.width, self.height)
     }
 
-    /// Shots that fit in one atlas.
+    /// Shots rendered per submission.
     pub(crate) fn shots_per_batch(&self) -> usize {
-        ((self.max_atlas / self.width) * (self.max_atlas / self.height)).max(1) as usize
+        self.max_batch as usize
     }
 
     /// Renders every shot; returns one `[height, width, 3]` RGB image per shot, in order.
@@ -549,15 +559,11 @@ impl Renderer {
             .collect()
     }
 
-    fn ensure_targets(&mut self, cols: u32, rows: u32) {
-        let (width, height) = (cols * self.width, rows * self.height);
-        if self
-            .targets
-            .as_ref()
-            .is_some_and(|t| t.width >= width && t.height >= height)
-        {
+    fn ensure_targets(&mut self, shots: u32) {
+        if self.targets.as_ref().is_some_and(|t| t.capacity >= shots) {
             return;
         }
+        let (width, height) = (self.width, self.height);
         let texture = |label, format, samples, usage| {
             self.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -597,13 +603,12 @@ impl Renderer {
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
-            size: u64::from(padded_row) * u64::from(height),
+            size: u64::from(padded_row) * u64::from(height) * u64::from(shots),
             usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
             mapped_at_creation: false,
         });
         self.targets = Some(Targets {
-            width,
-            height,
+            capacity: shots,
             color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
             resolve,
             color_texture,
@@ -613,7 +618,7 @@ impl Renderer {
         });
     }
 
-    /// Renders `shots` into one atlas (one submission, one readback): per shot its uniforms and
+    /// Renders `shots` in one submission and one readback: per shot its uniforms and
     /// draws, the buffers, the render pass, then the copy back to RGB images.
     #[expect(
         clippy::cast_possible_truncation,
@@ -623,12 +628,9 @@ impl Renderer {
         if shots.is_empty() {
             return Ok(Vec::new());
         }
-        let per_row = (self.max_atlas / self.width).max(1);
-        let n = u32::try_from(shots.len()).expect("batch fits the atlas");
-        let cols = n.min(per_row);
-        let rows = n.div_ceil(cols);
+        let n = u32::try_from(shots.len()).expect("batch fits the readback buffer");
         let mesh_index = self.upload_meshes(shots);
-        self.ensure_targets(cols, rows);
+        self.ensure_targets(n);
 
         // Uniforms, instances and draws for every shot.
         let mut uniforms = vec![0u8; shots.len() * UNIFORM_STRIDE as usize];
@@ -683,15 +685,18 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        self.encode_atlas_pass(
-            &mut encoder,
-            &draws,
-            &bind_group,
-            &instance_buffer,
-            (cols, rows),
-            shots[0].scene.sky,
-        );
-        self.read_back(encoder, n, (cols, rows))
+        for (s, (shot, shot_draws)) in shots.iter().zip(&draws).enumerate() {
+            self.encode_shot_pass(
+                &mut encoder,
+                shot_draws,
+                &bind_group,
+                u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset"),
+                &instance_buffer,
+                shot.scene.sky,
+            );
+            self.encode_copy(&mut encoder, u32::try_from(s).expect("batch size"));
+        }
+        self.read_back(encoder, n)
     }
 
     /// The uniforms of one shot, and its camera's `camera_from_world`.
@@ -720,21 +725,22 @@ impl Renderer {
         (uniform, camera_from_world)
     }
 
-    /// Records the render pass over the whole atlas: shot `s` in tile `s` (row-major,
-    /// `tiles.0` columns), opaque draws first, transparent ones back faces then front faces.
-    fn encode_atlas_pass(
+    /// Records one shot's render pass: the whole target at the origin (so that an image never
+    /// depends on where in the batch it was drawn), cleared to its sky, opaque draws first,
+    /// transparent ones back faces then front faces.
+    fn encode_shot_pass(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        draws: &[Vec<Draw>],
+        shot_draws: &[Draw],
         bind_group: &wgpu::BindGroup,
+        uniform_offset: u32,
         instance_buffer: &wgpu::Buffer,
-        (cols, rows): (u32, u32),
         sky: [f32; 3],
     ) {
         let targets = self.targets.as_ref().expect("ensured");
         let meshes = self.meshes.as_ref().expect("uploaded");
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("atlas"),
+            label: Some("shot"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view: &targets.color,
                 depth_slice: None,
@@ -763,67 +769,36 @@ impl Renderer {
         });
         pass.set_vertex_buffer(0, meshes.vertices.slice(..));
         pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.set_bind_group(0, bind_group, &[uniform_offset]);
         let stride = size_of::<InstanceRaw>() as u64;
-        for (s, shot_draws) in draws.iter().enumerate() {
-            let s32 = u32::try_from(s).expect("batch size");
-            let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
-            #[expect(
-                clippy::cast_precision_loss,
-                reason = "atlas coordinates are far below 2^24"
-            )]
-            pass.set_viewport(
-                x as f32,
-                y as f32,
-                self.width as f32,
-                self.height as f32,
-                0.0,
-                1.0,
-            );
-            pass.set_scissor_rect(x, y, self.width, self.height);
-            pass.set_bind_group(
-                0,
-                bind_group,
-                &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
-            );
-            let mut current = None;
-            for draw in shot_draws {
-                let start = u64::from(draw.first_instance) * stride;
-                let end = start + u64::from(draw.instances) * stride;
-                pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
-                let (first, count, base) = meshes.ranges[draw.mesh];
-                let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
-                    &[(1, &self.transparent_back), (2, &self.transparent_front)]
-                } else {
-                    &[(0, &self.opaque)]
-                };
-                for &(kind, pipeline) in passes {
-                    if current != Some(kind) {
-                        pass.set_pipeline(pipeline);
-                        current = Some(kind);
-                    }
-                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
+        let mut current = None;
+        for draw in shot_draws {
+            let start = u64::from(draw.first_instance) * stride;
+            let end = start + u64::from(draw.instances) * stride;
+            pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
+            let (first, count, base) = meshes.ranges[draw.mesh];
+            let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
+                &[(1, &self.transparent_back), (2, &self.transparent_front)]
+            } else {
+                &[(0, &self.opaque)]
+            };
+            for &(kind, pipeline) in passes {
+                if current != Some(kind) {
+                    pass.set_pipeline(pipeline);
+                    current = Some(kind);
                 }
+                pass.draw_indexed(first..first + count, base, 0..draw.instances);
             }
         }
-        // The GL backend resolves multisampling with a blit that honours the scissor state:
-        // leave the scissor covering the whole atlas, or only the last tile is resolved.
-        pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
     }
 
-    /// Copies the atlas to the readback buffer, submits `encoder`, waits, and cuts the first
-    /// `n` tiles out as RGB images.
-    fn read_back(
-        &self,
-        mut encoder: wgpu::CommandEncoder,
-        n: u32,
-        (cols, rows): (u32, u32),
-    ) -> Result<Vec<Vec<u8>>, RenderError> {
+    /// Records the copy of the rendered (resolved) image into slot `s` of the readback buffer.
+    fn encode_copy(&self, encoder: &mut wgpu::CommandEncoder, s: u32) {
         let targets = self.targets.as_ref().expect("ensured");
         let source = targets
             .resolve
             .as_ref()
             .map_or(&targets.color_texture, |(t, _)| t);
-        let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: source,
@@ -834,21 +809,30 @@ impl Renderer {
             wgpu::TexelCopyBufferInfo {
                 buffer: &targets.readback,
                 layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
+                    offset: u64::from(s) * u64::from(targets.padded_row) * u64::from(self.height),
                     bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(atlas_h),
+                    rows_per_image: Some(self.height),
                 },
             },
             wgpu::Extent3d {
-                width: atlas_w,
-                height: atlas_h,
+                width: self.width,
+                height: self.height,
                 depth_or_array_layers: 1,
             },
         );
+    }
+
+    /// Submits `encoder`, waits, and cuts the first `n` images out of the readback buffer as
+    /// RGB.
+    fn read_back(
+        &self,
+        encoder: wgpu::CommandEncoder,
+        n: u32,
+    ) -> Result<Vec<Vec<u8>>, RenderError> {
+        let targets = self.targets.as_ref().expect("ensured");
         self.queue.submit([encoder.finish()]);
-        let slice = targets
-            .readback
-            .slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
+        let image_bytes = u64::from(targets.padded_row) * u64::from(self.height);
+        let slice = targets.readback.slice(..image_bytes * u64::from(n));
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = sender.send(r);
@@ -866,11 +850,11 @@ impl Renderer {
                 .get_mapped_range()
                 .map_err(|e| RenderError::Render(e.to_string()))?;
             let row_bytes = targets.padded_row as usize;
-            for s in 0..n {
-                let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);
+            for s in 0..n as usize {
+                let base = s * image_bytes as usize;
                 let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
-                for y in y0..y0 + self.height {
-                    let start = y as usize * row_bytes + x0 as usize * 4;
+                for y in 0..self.height as usize {
+                    let start = base + y * row_bytes;
                     for px in data[start..start + self.width as usize * 4].chunks_exact(4) {
                         rgb.extend_from_slice(&px[..3]);
                     }

@@ -211,6 +211,25 @@ fn storage_walls() -> [(Vec3, Vec3); 4] {
     ]
 }
 
+/// The radius of a shape's bounding sphere about its centre: a conservative footprint on the
+/// floor whatever its orientation.
+pub fn bounding_radius(shape: &Shape) -> f32 {
+    let norm = |p: &[f32; 3]| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    match shape {
+        Shape::Box { half } => norm(half),
+        Shape::Cylinder {
+            radius,
+            half_height,
+        } => radius.hypot(*half_height),
+        Shape::Sphere { radius } => *radius,
+        Shape::Capsule {
+            radius,
+            half_height,
+        } => radius + half_height,
+        Shape::Convex { points } => points.iter().map(norm).fold(0.0, f32::max),
+    }
+}
+
 /// Whether a point is inside area C.
 pub fn in_area(p: Vec3) -> bool {
     p.x.abs() <= AREA_HALF && p.y.abs() <= AREA_HALF
@@ -343,19 +362,26 @@ impl CountingWorld {
     }
 
     /// Takes object `index` out of C and drops it into storage (at a random point), then settles.
+    pub fn move_to_storage(&mut self, index: usize, rng: &mut ChaCha8Rng) {
+        let [cx, cy] = STORAGE_CENTER;
+        let [hx, hy] = STORAGE_HALF;
+        let point = [
+            cx + rng.random_range(-(hx - 0.12)..(hx - 0.12)),
+            cy + rng.random_range(-(hy - 0.12)..(hy - 0.12)),
+        ];
+        self.drop_in_storage(index, point, rng);
+    }
+
+    /// Drops object `index` into storage above `point` (a point of the tray), then settles; an
+    /// object that bounces out is put back in, strays go back into C.
     #[expect(
         clippy::cast_precision_loss,
         reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
     )]
-    pub fn move_to_storage(&mut self, index: usize, rng: &mut ChaCha8Rng) {
+    pub fn drop_in_storage(&mut self, index: usize, point: [f32; 2], rng: &mut ChaCha8Rng) {
         let [cx, cy] = STORAGE_CENTER;
-        let [hx, hy] = STORAGE_HALF;
         let stacked = self.states().iter().filter(|s| s.in_storage).count();
-        let at = Vec3::new(
-            cx + rng.random_range(-(hx - 0.12)..(hx - 0.12)),
-            cy + rng.random_range(-(hy - 0.12)..(hy - 0.12)),
-            0.3 + 0.05 * stacked as f32,
-        );
+        let at = Vec3::new(point[0], point[1], 0.3 + 0.05 * stacked as f32);
         self.place(index, at, rng);
         self.settle();
         // An object that bounced out of the tray is put back in.

@@ -1,0 +1,393 @@
+//! The counting benchmark's world: datagen's counting world plus a simulated holonomic mobile
+//! robot that looks, drives, picks and drops.
+//!
+//! The robot is a disc of [`ROBOT_RADIUS`] on the floor with the dataset's head camera (about
+//! 1 m up, 80° field of view, looking at C's centre) and an arm that picks or drops anything
+//! within [`ARM_REACH`] of its centre. It never drives over an object or the storage tray: every
+//! move is planned by [`Planner`] on the world as it is now (objects are discs of their bounding
+//! sphere's radius, the tray a box) and the planned path is driven, its length recorded.
+//!
+//! Each policy step: drive to a random point on C's perimeter, take the head-camera image.
+//! Then "remove one" = drive within reach of the object in C closest to the robot, pick it,
+//! drive within reach of a random point of the tray, drop it (physics settles it); "spread one"
+//! = the same from the tray to a random free point of C. A carried object is not an obstacle;
+//! it comes back into the world where it is dropped. A blocked viewpoint, object or drop point
+//! is retried with another (counted in `planner_retries`); when every try fails the trial stops
+//! with a planner failure that says what could not be reached.
+
+use glam::Vec3;
+use phasebench_datagen::appearance::{Appearance, Preset};
+use phasebench_datagen::cameras::{head_camera, perimeter_point};
+use phasebench_datagen::episode::{
+    COUNTING_OBJECTS, counting_appearance, mesh_detail, render_scene,
+};
+use phasebench_datagen::render::RenderScene;
+use phasebench_datagen::sim::counting::{
+    AREA_HALF, CountingWorld, STORAGE_CENTER, STORAGE_HALF, UnitMeshes, bounding_radius,
+};
+use phasebench_dataset::Camera;
+use phasebench_dataset::scene::{RobotPose, SceneState};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::planner::{Aabb, Disc, PlanError, Planner, path_length};
+
+/// The robot's radius, metres.
+pub const ROBOT_RADIUS: f32 = 0.2;
+/// How far from its centre the arm picks and drops, metres.
+pub const ARM_REACH: f32 = 0.6;
+/// The floor the robot may drive on: `[min, max]` corners, metres (C is [-1, 1]², the tray
+/// spans x 1.35-2.15).
+pub const FLOOR: ([f32; 2], [f32; 2]) = ([-2.6, -2.6], [3.0, 2.6]);
+/// The planner's grid cell, metres.
+pub const CELL: f32 = 0.05;
+/// Tries for each thing to reach (viewpoints, objects, drop points) before a planner failure.
+pub const TRIES: u32 = 24;
+
+/// Why a trial could not go on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlannerFailure(pub String);
+
+/// What the robot did for one action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Done {
+    /// Moved object `id` from C to the tray.
+    Removed(u32),
+    /// Moved object `id` from the tray into C.
+    Spread(u32),
+    /// Asked to remove with C empty.
+    NothingToRemove,
+    /// Asked to spread with the tray empty.
+    TrayEmpty,
+}
+
+impl Done {
+    /// The name results record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Removed(_) => "remove",
+            Self::Spread(_) => "spread",
+            Self::NothingToRemove => "remove_none_left",
+            Self::TrayEmpty => "spread_tray_empty",
+        }
+    }
+}
+
+/// One counting trial's world and robot.
+pub struct CountingTrial {
+    rng: ChaCha8Rng,
+    world: CountingWorld,
+    appearance: Appearance,
+    resolution: u32,
+    /// Where the robot is.
+    pub position: [f32; 2],
+    heading: f32,
+    /// Every point the robot has driven through, in order.
+    pub driven: Vec<[f32; 2]>,
+    /// Metres driven.
+    pub path_length: f32,
+    /// Viewpoints, objects and drop points that had to be tried again.
+    pub planner_retries: u32,
+    /// Objects in C at the start.
+    pub initial_count: u32,
+    /// When set, every drive is kept with the planner (the world) it was planned on, so that a
+    /// test can check the robot's footprint along it.
+    pub audit: Option<Vec<(Planner, Vec<[f32; 2]>)>>,
+}
+
+/// The tray as the planner sees it (walls included).
+fn tray_box() -> Aabb {
+    let ([cx, cy], [hx, hy]) = (STORAGE_CENTER, STORAGE_HALF);
+    let wall = 0.02;
+    Aabb {
+        min: [cx - hx - wall, cy - hy - wall],
+        max: [cx + hx + wall, cy + hy + wall],
+    }
+}
+
+impl CountingTrial {
+    /// A new world from `seed`: appearance of `preset`, 15 objects dropped into C, then all
+    /// but `initial_count` moved into the tray; the robot on C's perimeter. Images are
+    /// `resolution` square.
+    pub fn new(seed: u64, preset: Preset, initial_count: u32, resolution: u32) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let appearance = counting_appearance(&mut rng, preset);
+        let unit = UnitMeshes::new(mesh_detail(resolution).0);
+        let mut world = CountingWorld::new(&mut rng, preset, unit);
+        world.drop_objects(&mut rng, preset, COUNTING_OBJECTS);
+        while world.count_in_area() > initial_count {
+            let in_area = world.indices_in_area();
+            let pick = in_area[rng.random_range(0..in_area.len())];
+            world.move_to_storage(pick, &mut rng);
+        }
+        let mut trial = Self {
+            rng,
+            world,
+            appearance,
+            resolution,
+            position: [0.0; 2],
+            heading: 0.0,
+            driven: Vec::new(),
+            path_length: 0.0,
+            planner_retries: 0,
+            initial_count,
+            audit: None,
+        };
+        // Start at a free point of a square 0.3 m outside C's perimeter.
+        let planner = trial.planner(None);
+        let mut start = [-AREA_HALF - 0.3, -AREA_HALF - 0.3];
+        for _ in 0..64 {
+            let t = trial.rng.random_range(0.0..8.0 * (AREA_HALF + 0.3));
+            let p = perimeter_point(t * AREA_HALF / (AREA_HALF + 0.3)).map(|v| v * 1.3);
+            if planner.is_free(p) {
+                start = p;
+                break;
+            }
+        }
+        trial.position = start;
+        trial.driven.push(start);
+        trial
+    }
+
+    /// Ground truth: objects in C now.
+    pub fn count(&self) -> u32 {
+        self.world.count_in_area()
+    }
+
+    /// The occupancy of the world now, without the carried object.
+    fn planner(&self, carried: Option<usize>) -> Planner {
+        let obstacles = self
+            .world
+            .objects()
+            .zip(self.world.states())
+            .filter(|(_, s)| Some(s.id) != carried && !s.in_storage)
+            .map(|(o, s)| Disc {
+                center: [s.position[0], s.position[1]],
+                radius: bounding_radius(&o.shape),
+            })
+            .collect();
+        Planner::with_boxes(
+            FLOOR.0,
+            FLOOR.1,
+            ROBOT_RADIUS,
+            obstacles,
+            vec![tray_box()],
+            CELL,
+        )
+    }
+
+    fn drive(&mut self, planner: &Planner, path: &[[f32; 2]]) {
+        if let Some(audit) = &mut self.audit {
+            audit.push((planner.clone(), path.to_vec()));
+        }
+        self.path_length += path_length(path);
+        if let Some(&end) = path.last() {
+            if path.len() >= 2 {
+                let [a, b] = [path[path.len() - 2], end];
+                self.heading = (b[1] - a[1]).atan2(b[0] - a[0]);
+            }
+            self.driven.extend_from_slice(&path[1..]);
+            self.position = end;
+        }
+    }
+
+    /// Drives to a random free point on C's perimeter and returns what the head camera sees
+    /// from there (the robot faces C's centre).
+    pub fn observe(&mut self) -> Result<(RenderScene, Camera), PlannerFailure> {
+        let planner = self.planner(None);
+        let mut last = None;
+        for attempt in 0..TRIES {
+            let point = perimeter_point(self.rng.random_range(0.0..8.0 * AREA_HALF));
+            match planner.plan(self.position, point) {
+                Ok(path) => {
+                    self.planner_retries += attempt;
+                    self.drive(&planner, &path);
+                    self.heading = (-point[1]).atan2(-point[0]);
+                    let height = self.rng.random_range(0.95..1.05);
+                    let camera = head_camera(point, height, self.appearance.roll).sample(
+                        &mut self.rng,
+                        self.resolution,
+                        self.resolution,
+                    );
+                    let scene = render_scene(&self.appearance, self.world.instances());
+                    return Ok((scene, camera));
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        self.planner_retries += TRIES;
+        Err(failure("a viewpoint on C's perimeter", last))
+    }
+
+    /// Drives within reach of the first of `candidates` (object indices, nearest first) that a
+    /// path reaches, and picks it.
+    fn pick(&mut self, candidates: &[usize], what: &str) -> Result<usize, PlannerFailure> {
+        let planner = self.planner(None);
+        let states = self.world.states();
+        let mut last = None;
+        for (attempt, &index) in candidates.iter().take(TRIES as usize).enumerate() {
+            let p = states[index].position;
+            match planner.plan_to_reach(self.position, [p[0], p[1]], ARM_REACH) {
+                Ok(path) => {
+                    self.planner_retries += u32::try_from(attempt).expect("few tries");
+                    self.drive(&planner, &path);
+                    return Ok(index);
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        self.planner_retries += u32::try_from(candidates.len().min(TRIES as usize)).expect("few");
+        Err(failure(what, last))
+    }
+
+    /// Carries `index` within reach of a point `draw` picks, trying new points while none is
+    /// reachable, and returns the point.
+    fn carry(
+        &mut self,
+        index: usize,
+        what: &str,
+        draw: impl Fn(&mut Self) -> [f32; 2],
+    ) -> Result<[f32; 2], PlannerFailure> {
+        let planner = self.planner(Some(index));
+        let mut last = None;
+        for attempt in 0..TRIES {
+            let point = draw(self);
+            match planner.plan_to_reach(self.position, point, ARM_REACH) {
+                Ok(path) => {
+                    self.planner_retries += attempt;
+                    self.drive(&planner, &path);
+                    return Ok(point);
+                }
+                Err(e) => last = Some(e),
+            }
+        }
+        self.planner_retries += TRIES;
+        Err(failure(what, last))
+    }
+
+    /// Indices of `indices` sorted by distance to the robot (ties by index).
+    fn nearest_first(&self, mut indices: Vec<usize>) -> Vec<usize> {
+        let states = self.world.states();
+        let d = |i: usize| {
+            let p = states[i].position;
+            (p[0] - self.position[0]).hypot(p[1] - self.position[1])
+        };
+        indices.sort_by(|&a, &b| d(a).total_cmp(&d(b)).then(a.cmp(&b)));
+        indices
+    }
+
+    /// Removes the object in C closest to the robot into the tray.
+    pub fn remove_one(&mut self) -> Result<Done, PlannerFailure> {
+        let in_area = self.world.indices_in_area();
+        if in_area.is_empty() {
+            return Ok(Done::NothingToRemove);
+        }
+        let order = self.nearest_first(in_area);
+        let index = self.pick(&order, "any object in C")?;
+        let point = self.carry(index, "a drop point in the tray", |t| {
+            let ([cx, cy], [hx, hy]) = (STORAGE_CENTER, STORAGE_HALF);
+            [
+                cx + t.rng.random_range(-(hx - 0.12)..(hx - 0.12)),
+                cy + t.rng.random_range(-(hy - 0.12)..(hy - 0.12)),
+            ]
+        })?;
+        self.world.drop_in_storage(index, point, &mut self.rng);
+        Ok(Done::Removed(u32::try_from(index).expect("15 objects")))
+    }
+
+    /// Takes the tray object closest to the robot and drops it at a random free point of C.
+    pub fn spread_one(&mut self) -> Result<Done, PlannerFailure> {
+        let in_tray = self.world.indices_in_storage();
+        if in_tray.is_empty() {
+            return Ok(Done::TrayEmpty);
+        }
+        let order = self.nearest_first(in_tray);
+        let index = self.pick(&order, "any object in the tray")?;
+        let point = self.carry(index, "a free drop point in C", |t| {
+            t.free_point_in_area(index)
+        })?;
+        self.world.move_to_area(index, point, &mut self.rng);
+        Ok(Done::Spread(u32::try_from(index).expect("15 objects")))
+    }
+
+    /// A random point of C at least 0.15 m inside its edge whose drop would not land on another
+    /// object (bounding circles apart; the last draw after 50 tries).
+    fn free_point_in_area(&mut self, index: usize) -> [f32; 2] {
+        let infos: Vec<f32> = self
+            .world
+            .objects()
+            .map(|o| bounding_radius(&o.shape))
+            .collect();
+        let states = self.world.states();
+        let margin = AREA_HALF - 0.15;
+        let mut point = [0.0; 2];
+        for _ in 0..50 {
+            point = [
+                self.rng.random_range(-margin..margin),
+                self.rng.random_range(-margin..margin),
+            ];
+            let clear = states
+                .iter()
+                .filter(|s| s.id != index && s.in_area)
+                .all(|s| {
+                    let d = (s.position[0] - point[0]).hypot(s.position[1] - point[1]);
+                    d >= infos[index] + infos[s.id] + 0.02
+                });
+            if clear {
+                break;
+            }
+        }
+        point
+    }
+
+    /// The scene record now, at robot step `step`, with the robot where it stands.
+    pub fn scene(&self, step: u16) -> SceneState {
+        SceneState::Counting(self.world.scene(
+            step,
+            Some(RobotPose {
+                position: self.position,
+                heading: self.heading,
+            }),
+        ))
+    }
+
+    /// The robot's position in the world (on the floor).
+    pub fn robot_position(&self) -> Vec3 {
+        Vec3::new(self.position[0], self.position[1], 0.0)
+    }
+}
+
+fn failure(what: &str, last: Option<PlanError>) -> PlannerFailure {
+    PlannerFailure(match last {
+        Some(e) => format!("could not reach {what} after {TRIES} tries: last {e}"),
+        None => format!("could not reach {what}: nothing to try"),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_robot_cleans_and_spreads_with_physics_and_free_paths() {
+        let mut trial = CountingTrial::new(7, Preset::Train, 5, 32);
+        trial.audit = Some(Vec::new());
+        assert_eq!(trial.count(), 5);
+        let (scene, camera) = trial.observe().unwrap();
+        assert!(!scene.instances.is_empty() && camera.intrinsics[0] > 0.0);
+        for expected in (2..5).rev() {
+            assert!(matches!(trial.remove_one().unwrap(), Done::Removed(_)));
+            assert_eq!(trial.count(), expected);
+        }
+        for expected in 3..6 {
+            assert!(matches!(trial.spread_one().unwrap(), Done::Spread(_)));
+            assert_eq!(trial.count(), expected);
+        }
+        assert!(trial.path_length > 2.0, "{}", trial.path_length);
+        let audit = trial.audit.take().unwrap();
+        assert!(audit.len() >= 13, "{} drives", audit.len());
+        for (planner, path) in &audit {
+            crate::planner::assert_footprint_free(planner, path);
+        }
+    }
+}

@@ -1,0 +1,700 @@
+//! The closed-loop harness: runs counting or pouring trials with any embedder and the
+//! nearest-neighbour policy, many at once.
+//!
+//! Trials advance in lockstep rounds. In each round every trial in flight, in parallel on a
+//! thread pool: builds its world (first round), or carries out the policy's last action
+//! (physics, planning, driving), then drives to its next viewpoint. Then the shots of all of
+//! them are rendered in one renderer submission and embedded in one batch, and each trial's
+//! policy decides. Each trial owns its world and random stream (from its seed), and embedders
+//! embed each image independently of its batch, so a trial's record does not depend on what
+//! ran beside it, on the number of threads or on the number of trials in flight.
+
+use std::time::Instant;
+
+use phasebench_datagen::appearance::Preset;
+use phasebench_datagen::episode::{NUM_VIEWS, render_view, simulate};
+use phasebench_datagen::render::{RenderError, RenderScene, Renderer, Shot};
+use phasebench_dataset::scene::SceneState;
+use phasebench_dataset::{Camera, Task};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::counting::CountingTrial;
+use crate::embedder::{EmbedError, Embedder, Observation};
+use crate::policy::{Action, Decision, NnPolicy, PolicyError};
+use crate::pouring::PouringTrial;
+
+/// The robot's view in datagen's episodes (the last).
+pub const ROBOT_VIEW: u16 = NUM_VIEWS - 1;
+
+/// Errors of the harness (a trial's own planner failures are results, not errors).
+#[derive(Debug, thiserror::Error)]
+pub enum HarnessError {
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// The embedder failed.
+    #[error(transparent)]
+    Embed(#[from] EmbedError),
+    /// The embedder answered with the wrong number of values.
+    #[error("the embedder returned {got} values for {images} images of width {dim}")]
+    Shape {
+        /// Values returned.
+        got: usize,
+        /// Images asked.
+        images: usize,
+        /// Its width.
+        dim: usize,
+    },
+    /// A trial names a goal or reference that does not exist.
+    #[error("trial {trial}: {source}")]
+    Policy {
+        /// The trial.
+        trial: u64,
+        /// What is wrong.
+        source: PolicyError,
+    },
+    /// A trial names a reference sequence that was not built.
+    #[error("trial {trial}: reference sequence {reference} of {available}")]
+    Reference {
+        /// The trial.
+        trial: u64,
+        /// Asked for.
+        reference: usize,
+        /// Built.
+        available: usize,
+    },
+    /// The thread pool could not start.
+    #[error("cannot start {threads} worker threads: {message}")]
+    Threads {
+        /// Threads asked for.
+        threads: usize,
+        /// Why.
+        message: String,
+    },
+}
+
+/// One trial to run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialSpec {
+    /// Index in the full suite (seeds and names follow it).
+    pub index: u64,
+    /// The world's seed.
+    pub seed: u64,
+    /// Goal: a frame (phase) of the reference sequence.
+    pub goal_phase: u16,
+    /// The count the goal frame stands for (objects in C; particles in the cup).
+    pub goal_count: u32,
+    /// Objects in C / particles in the cup at the start.
+    pub initial_count: u32,
+    /// Which reference sequence.
+    pub reference: usize,
+    /// The world's appearance distribution.
+    pub preset: Preset,
+    /// Camera roll, radians (pouring; `None`: the appearance's own).
+    pub roll: Option<f32>,
+}
+
+/// An embedded reference sequence: the robot-view frames of one episode.
+pub struct Reference {
+    /// Its episode seed.
+    pub seed: u64,
+    /// `[phases, dim]`.
+    pub embeddings: Vec<f32>,
+    /// Ground-truth count of each frame.
+    pub counts: Vec<u32>,
+    /// The frames, RGB.
+    pub images: Vec<Vec<u8>>,
+}
+
+/// Simulates, renders (robot view) and embeds one reference sequence per seed.
+pub fn build_references(
+    task: Task,
+    seeds: &[u64],
+    preset: Preset,
+    resolution: u32,
+    renderer: &mut Renderer,
+    embedder: &dyn Embedder,
+) -> Result<Vec<Reference>, HarnessError> {
+    let mut out = Vec::with_capacity(seeds.len());
+    for &seed in seeds {
+        let sim = simulate(task, 0, seed, preset, resolution);
+        let images = render_view(&sim, renderer, ROBOT_VIEW)?;
+        let counts: Vec<u32> = sim.phases.iter().map(|p| p.count).collect();
+        let observations: Vec<Observation<'_>> = images
+            .iter()
+            .zip(&counts)
+            .map(|(image, &count)| Observation { image, count })
+            .collect();
+        let embeddings = embed(embedder, &observations, resolution)?;
+        out.push(Reference {
+            seed,
+            embeddings,
+            counts,
+            images,
+        });
+    }
+    Ok(out)
+}
+
+fn embed(
+    embedder: &dyn Embedder,
+    observations: &[Observation<'_>],
+    resolution: u32,
+) -> Result<Vec<f32>, HarnessError> {
+    let values = embedder.embed_observations(observations, [resolution, resolution])?;
+    if values.len() != observations.len() * embedder.dim() {
+        return Err(HarnessError::Shape {
+            got: values.len(),
+            images: observations.len(),
+            dim: embedder.dim(),
+        });
+    }
+    Ok(values)
+}
+
+/// How to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HarnessConfig {
+    /// Counting or pouring.
+    pub task: Task,
+    /// Square image side the robot's camera renders.
+    pub resolution: u32,
+    /// Most policy steps (images) per trial.
+    pub step_cap: u32,
+    /// Trials in flight at once (the embedding and render batch).
+    pub concurrency: usize,
+    /// Worker threads for physics and planning.
+    pub threads: usize,
+    /// Keep every step's image, camera and scene for a rollout log.
+    pub keep_rollouts: bool,
+}
+
+/// Why a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The policy said stop (its nearest neighbour was the goal frame).
+    Goal,
+    /// The step cap was reached first.
+    Cap,
+    /// The robot could not reach a viewpoint, object or drop point (counting).
+    PlannerFailure,
+}
+
+impl StopReason {
+    /// The name results record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Goal => "goal",
+            Self::Cap => "cap",
+            Self::PlannerFailure => "planner_failure",
+        }
+    }
+}
+
+/// One policy step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Ground-truth count when the image was taken.
+    pub count: u32,
+    /// Nearest reference frame.
+    pub nearest: u16,
+    /// Distance of the image's embedding to the goal frame's.
+    pub distance_to_goal: f32,
+    /// What the robot then did (`remove`, `spread`, `pour_in`, `pour_out`, `stop`, ... or
+    /// `none` when the trial ended before acting).
+    pub action: String,
+    /// Where the robot took the image (counting; the origin for pouring).
+    pub robot: [f32; 2],
+}
+
+/// Seconds a trial spent per stage (render and embed: its share of each batch).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    /// Building the world.
+    pub setup_s: f64,
+    /// Physics, planning and driving of its actions and viewpoints.
+    pub act_s: f64,
+    /// Rendering its images.
+    pub render_s: f64,
+    /// Embedding its images.
+    pub embed_s: f64,
+}
+
+/// What a trial did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// What was asked.
+    pub spec: TrialSpec,
+    /// Count at the start (as the world has it after setup).
+    pub initial_count: u32,
+    /// Count at the end.
+    pub final_count: u32,
+    /// Every policy step.
+    pub steps: Vec<StepRecord>,
+    /// Metres driven (counting).
+    pub path_length_m: f32,
+    /// Viewpoints, objects or drop points tried again (counting).
+    pub planner_retries: u32,
+    /// Why it ended.
+    pub stop: StopReason,
+    /// What the planner could not do, for `PlannerFailure`.
+    pub failure: Option<String>,
+    /// Camera roll, radians (pouring).
+    pub roll: Option<f32>,
+    /// Where its time went.
+    pub times: StageTimes,
+}
+
+/// One step of a kept rollout.
+#[derive(Debug, Clone)]
+pub struct RolloutFrame {
+    /// The robot's image, RGB.
+    pub image: Vec<u8>,
+    /// Its camera.
+    pub camera: Camera,
+    /// The world when the image was taken.
+    pub scene: SceneState,
+    /// The robot's path driven so far (counting).
+    pub driven: Vec<[f32; 2]>,
+}
+
+/// A trial with every step kept ([`HarnessConfig::keep_rollouts`]).
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    /// Frames, one per step.
+    pub frames: Vec<RolloutFrame>,
+}
+
+enum World {
+    Counting(Box<CountingTrial>),
+    Pouring(Box<PouringTrial>),
+}
+
+struct Active {
+    spec: TrialSpec,
+    policy: NnPolicy,
+    world: Option<World>,
+    next: Option<Action>,
+    pending: Option<(RenderScene, Camera)>,
+    steps: Vec<StepRecord>,
+    stop: Option<(StopReason, Option<String>)>,
+    times: StageTimes,
+    rollout: Option<Rollout>,
+}
+
+impl Active {
+    /// Builds the world, or carries out the last action; then takes the next viewpoint.
+    fn advance(&mut self, task: Task, resolution: u32) {
+        let t0 = Instant::now();
+        let Some(world) = &mut self.world else {
+            let s = &self.spec;
+            self.world = Some(match task {
+                Task::Counting => World::Counting(Box::new(CountingTrial::new(
+                    s.seed,
+                    s.preset,
+                    s.initial_count,
+                    resolution,
+                ))),
+                Task::Pouring => World::Pouring(Box::new(PouringTrial::new(
+                    s.seed,
+                    s.preset,
+                    s.initial_count,
+                    s.roll,
+                    resolution,
+                ))),
+            });
+            self.times.setup_s += t0.elapsed().as_secs_f64();
+            self.observe(Instant::now());
+            return;
+        };
+        if let Some(action) = self.next.take() {
+            let done = match (world, action) {
+                (World::Counting(w), Action::Forward) => w.remove_one().map(|d| d.name()),
+                (World::Counting(w), Action::Back) => w.spread_one().map(|d| d.name()),
+                (World::Pouring(w), Action::Forward) => Ok(w.pour_in().name()),
+                (World::Pouring(w), Action::Back) => Ok(w.pour_out().name()),
+                (_, Action::Stop) => unreachable!("a stopped trial does not act"),
+            };
+            let last = self.steps.last_mut().expect("acts after a step");
+            match done {
+                Ok(name) => last.action = name.to_string(),
+                Err(failure) => {
+                    last.action = format!("{}_failed", action_name(action));
+                    self.stop = Some((StopReason::PlannerFailure, Some(failure.0)));
+                }
+            }
+        }
+        if self.stop.is_none() {
+            self.observe(t0);
+        }
+    }
+
+    fn observe(&mut self, t0: Instant) {
+        match self.world.as_mut().expect("built") {
+            World::Counting(w) => match w.observe() {
+                Ok(shot) => self.pending = Some(shot),
+                Err(failure) => self.stop = Some((StopReason::PlannerFailure, Some(failure.0))),
+            },
+            World::Pouring(w) => self.pending = Some(w.observe()),
+        }
+        self.times.act_s += t0.elapsed().as_secs_f64();
+    }
+
+    fn count(&self) -> u32 {
+        match self.world.as_ref().expect("built") {
+            World::Counting(w) => w.count(),
+            World::Pouring(w) => w.count(),
+        }
+    }
+
+    fn robot(&self) -> [f32; 2] {
+        match self.world.as_ref().expect("built") {
+            World::Counting(w) => w.position,
+            World::Pouring(_) => [0.0; 2],
+        }
+    }
+
+    fn decide(&mut self, decision: Decision, cap: u32, image: Vec<u8>) {
+        let step = u16::try_from(self.steps.len()).unwrap_or(u16::MAX);
+        let (scene, camera) = self.pending.take().expect("a shot was taken");
+        drop(scene);
+        if let Some(rollout) = &mut self.rollout {
+            let (scene, driven) = match self.world.as_ref().expect("built") {
+                World::Counting(w) => (w.scene(step), w.driven.clone()),
+                World::Pouring(w) => (w.scene(step), Vec::new()),
+            };
+            rollout.frames.push(RolloutFrame {
+                image,
+                camera,
+                scene,
+                driven,
+            });
+        }
+        self.steps.push(StepRecord {
+            count: self.count(),
+            nearest: u16::try_from(decision.nearest).expect("16 phases"),
+            distance_to_goal: decision.distance_to_goal,
+            action: "none".into(),
+            robot: self.robot(),
+        });
+        if decision.action == Action::Stop {
+            self.steps.last_mut().expect("pushed").action = "stop".into();
+            self.stop = Some((StopReason::Goal, None));
+        } else if self.steps.len() >= cap as usize {
+            self.stop = Some((StopReason::Cap, None));
+        } else {
+            self.next = Some(decision.action);
+        }
+    }
+
+    fn finish(self) -> (TrialRecord, Option<Rollout>) {
+        let (stop, failure) = self.stop.clone().expect("finished");
+        let final_count = self.count();
+        let world = self.world.as_ref().expect("built");
+        let (initial_count, path_length_m, planner_retries, roll) = match world {
+            World::Counting(w) => (w.initial_count, w.path_length, w.planner_retries, None),
+            World::Pouring(w) => (w.initial_count, 0.0, 0, Some(w.roll)),
+        };
+        let record = TrialRecord {
+            spec: self.spec,
+            initial_count,
+            final_count,
+            steps: self.steps,
+            path_length_m,
+            planner_retries,
+            stop,
+            failure,
+            roll,
+            times: self.times,
+        };
+        (record, self.rollout)
+    }
+}
+
+fn action_name(action: Action) -> &'static str {
+    match action {
+        Action::Forward => "forward",
+        Action::Back => "back",
+        Action::Stop => "stop",
+    }
+}
+
+/// Runs `specs` against `references` with `embedder`; calls `on_done` as each trial ends (in
+/// the order they end) and returns the records in the order of `specs`.
+pub fn run(
+    specs: &[TrialSpec],
+    references: &[Reference],
+    embedder: &dyn Embedder,
+    renderer: &mut Renderer,
+    config: HarnessConfig,
+    on_done: &mut dyn FnMut(&TrialRecord, Option<Rollout>),
+) -> Result<Vec<TrialRecord>, HarnessError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.threads.max(1))
+        .build()
+        .map_err(|e| HarnessError::Threads {
+            threads: config.threads,
+            message: e.to_string(),
+        })?;
+    let mut queue = specs.iter().enumerate();
+    let mut active: Vec<(usize, Active)> = Vec::new();
+    let mut records: Vec<Option<TrialRecord>> = vec![None; specs.len()];
+    let dim = embedder.dim();
+    loop {
+        while active.len() < config.concurrency.max(1) {
+            let Some((i, spec)) = queue.next() else { break };
+            let reference = references
+                .get(spec.reference)
+                .ok_or(HarnessError::Reference {
+                    trial: spec.index,
+                    reference: spec.reference,
+                    available: references.len(),
+                })?;
+            let policy = NnPolicy::new(reference.embeddings.clone(), dim, spec.goal_phase.into())
+                .map_err(|source| HarnessError::Policy {
+                trial: spec.index,
+                source,
+            })?;
+            active.push((
+                i,
+                Active {
+                    spec: *spec,
+                    policy,
+                    world: None,
+                    next: None,
+                    pending: None,
+                    steps: Vec::new(),
+                    stop: None,
+                    times: StageTimes::default(),
+                    rollout: config.keep_rollouts.then(|| Rollout { frames: Vec::new() }),
+                },
+            ));
+        }
+        if active.is_empty() {
+            break;
+        }
+        pool.install(|| {
+            active
+                .par_iter_mut()
+                .for_each(|(_, a)| a.advance(config.task, config.resolution));
+        });
+        round(&mut active, embedder, renderer, config)?;
+        let (done, running): (Vec<_>, Vec<_>) =
+            active.into_iter().partition(|(_, a)| a.stop.is_some());
+        active = running;
+        for (i, a) in done {
+            let (record, rollout) = a.finish();
+            on_done(&record, rollout);
+            records[i] = Some(record);
+        }
+    }
+    Ok(records
+        .into_iter()
+        .map(|r| r.expect("every trial ran"))
+        .collect())
+}
+
+/// Renders and embeds the shots of every trial that took one, and lets each policy decide.
+#[expect(clippy::cast_precision_loss, reason = "batch sizes are far below 2^52")]
+fn round(
+    active: &mut [(usize, Active)],
+    embedder: &dyn Embedder,
+    renderer: &mut Renderer,
+    config: HarnessConfig,
+) -> Result<(), HarnessError> {
+    let waiting: Vec<usize> = (0..active.len())
+        .filter(|&i| active[i].1.pending.is_some())
+        .collect();
+    if waiting.is_empty() {
+        return Ok(());
+    }
+    let t0 = Instant::now();
+    let shots: Vec<Shot<'_>> = waiting
+        .iter()
+        .map(|&i| {
+            let (scene, camera) = active[i].1.pending.as_ref().expect("waiting");
+            Shot { scene, camera }
+        })
+        .collect();
+    let images = renderer.render(&shots)?;
+    let render_s = t0.elapsed().as_secs_f64() / waiting.len() as f64;
+    let t1 = Instant::now();
+    let observations: Vec<Observation<'_>> = waiting
+        .iter()
+        .zip(&images)
+        .map(|(&i, image)| Observation {
+            image,
+            count: active[i].1.count(),
+        })
+        .collect();
+    let embeddings = embed(embedder, &observations, config.resolution)?;
+    let embed_s = t1.elapsed().as_secs_f64() / waiting.len() as f64;
+    let dim = embedder.dim();
+    for ((&i, image), e) in waiting.iter().zip(images).zip(embeddings.chunks(dim)) {
+        let a = &mut active[i].1;
+        a.times.render_s += render_s;
+        a.times.embed_s += embed_s;
+        let decision = a.policy.decide(e);
+        let image = if config.keep_rollouts {
+            image
+        } else {
+            Vec::new()
+        };
+        a.decide(decision, config.step_cap, image);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use phasebench_dataset::seed::benchmark_seed;
+
+    use super::*;
+    use crate::embedder::{Oracle, Pixels};
+
+    fn specs(goals_and_starts: &[(u16, u32, u32)]) -> Vec<TrialSpec> {
+        goals_and_starts
+            .iter()
+            .enumerate()
+            .map(|(i, &(goal_phase, goal_count, initial_count))| TrialSpec {
+                index: i as u64,
+                seed: benchmark_seed(5, i as u64),
+                goal_phase,
+                goal_count,
+                initial_count,
+                reference: i % 2,
+                preset: Preset::Train,
+                roll: None,
+            })
+            .collect()
+    }
+
+    fn config(task: Task, concurrency: usize) -> HarnessConfig {
+        HarnessConfig {
+            task,
+            resolution: 32,
+            step_cap: 12,
+            concurrency,
+            threads: 2,
+            keep_rollouts: false,
+        }
+    }
+
+    fn without_times(mut records: Vec<TrialRecord>) -> Vec<TrialRecord> {
+        for r in &mut records {
+            r.times = StageTimes::default();
+        }
+        records
+    }
+
+    #[test]
+    fn the_oracle_cleans_and_spreads_to_the_exact_count_whatever_runs_beside_it() {
+        let mut renderer = Renderer::new(32, 32, 4).expect("an adapter (llvmpipe on CPU machines)");
+        let seeds = [benchmark_seed(5, 1 << 62), benchmark_seed(5, (1 << 62) + 1)];
+        let refs = build_references(
+            Task::Counting,
+            &seeds,
+            Preset::Train,
+            32,
+            &mut renderer,
+            &Oracle,
+        )
+        .unwrap();
+        assert_eq!(refs[0].counts, (0..16).rev().collect::<Vec<u32>>());
+        // (goal phase, n_goal, n_init): clean 4 -> 2, spread 1 -> 3, clean everything.
+        let specs = specs(&[(13, 2, 4), (12, 3, 1), (15, 0, 2)]);
+        let mut ended = 0;
+        let records = run(
+            &specs,
+            &refs,
+            &Oracle,
+            &mut renderer,
+            config(Task::Counting, 3),
+            &mut |_, _| ended += 1,
+        )
+        .unwrap();
+        assert_eq!(ended, 3);
+        for r in &records {
+            assert_eq!(r.stop, StopReason::Goal, "{r:?}");
+            assert_eq!(r.final_count, r.spec.goal_count, "{r:?}");
+            let moves = r.initial_count.abs_diff(r.spec.goal_count) as usize;
+            assert_eq!(r.steps.len(), moves + 1, "{r:?}");
+            assert!(r.path_length_m > 0.0);
+        }
+        assert_eq!(records[0].steps[0].action, "remove");
+        assert_eq!(records[1].steps[0].action, "spread");
+        assert_eq!(records[2].steps.last().unwrap().action, "stop");
+        // One at a time, the same records.
+        let alone = run(
+            &specs,
+            &refs,
+            &Oracle,
+            &mut renderer,
+            config(Task::Counting, 1),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert_eq!(without_times(alone), without_times(records));
+    }
+
+    #[test]
+    fn pixels_runs_are_reproducible_across_batching_in_pouring() {
+        let mut renderer = Renderer::new(32, 32, 4).expect("an adapter (llvmpipe on CPU machines)");
+        let seeds = [benchmark_seed(6, 1 << 62), benchmark_seed(6, (1 << 62) + 1)];
+        let pixels = Pixels { side: 8 };
+        let refs = build_references(
+            Task::Pouring,
+            &seeds,
+            Preset::Train,
+            32,
+            &mut renderer,
+            &pixels,
+        )
+        .unwrap();
+        let specs = specs(&[(2, 46, 100), (4, 92, 10), (1, 23, 0)]);
+        let a = run(
+            &specs,
+            &refs,
+            &pixels,
+            &mut renderer,
+            config(Task::Pouring, 3),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let b = run(
+            &specs,
+            &refs,
+            &pixels,
+            &mut renderer,
+            config(Task::Pouring, 1),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert_eq!(without_times(a), without_times(b));
+        // And the oracle pours to within one pour of every goal.
+        let refs = build_references(
+            Task::Pouring,
+            &seeds,
+            Preset::Train,
+            32,
+            &mut renderer,
+            &Oracle,
+        )
+        .unwrap();
+        let records = run(
+            &specs,
+            &refs,
+            &Oracle,
+            &mut renderer,
+            config(Task::Pouring, 3),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        for r in &records {
+            assert_eq!(r.stop, StopReason::Goal, "{r:?}");
+            assert!(r.final_count.abs_diff(r.spec.goal_count) <= 15, "{r:?}");
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! The pouring benchmark's world: datagen's pouring world (a randomized cup, particles that
+//! settle under physics) and the robot's fixed view of the cup it holds, with the paper's
+//! bang-bang controller: pour [`POUR_STEP`] particles in (the source tilted by +35°), pour
+//! [`POUR_STEP`] out (the cup tilted by -35°), or stop.
+
+use phasebench_datagen::appearance::{Appearance, Preset};
+use phasebench_datagen::cameras::hand_camera;
+use phasebench_datagen::episode::{PouringSetup, mesh_detail, pouring_setup, render_scene};
+use phasebench_datagen::render::RenderScene;
+use phasebench_datagen::sim::counting::UnitMeshes;
+use phasebench_datagen::sim::pouring::{PER_PHASE, PouringWorld};
+use phasebench_dataset::Camera;
+use phasebench_dataset::scene::SceneState;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Particles one pour in or out moves.
+pub const POUR_STEP: usize = 15;
+
+/// What the robot did for one action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Poured {
+    /// Poured particles in (how many).
+    In(usize),
+    /// Poured particles out (how many left the cup).
+    Out(usize),
+}
+
+impl Poured {
+    /// The name results record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::In(_) => "pour_in",
+            Self::Out(_) => "pour_out",
+        }
+    }
+}
+
+/// One pouring trial's world.
+pub struct PouringTrial {
+    rng: ChaCha8Rng,
+    world: PouringWorld,
+    appearance: Appearance,
+    camera: Camera,
+    /// The camera's roll, radians.
+    pub roll: f32,
+    /// Particles in the cup at the start.
+    pub initial_count: u32,
+}
+
+impl PouringTrial {
+    /// A new world from `seed`: cup, particles and appearance of `preset`, `initial` particles
+    /// poured in (23 at a time, as datagen fills its cups), the camera rolled by `roll`
+    /// (radians; `None`: the appearance's own small roll). Images are `resolution` square.
+    pub fn new(
+        seed: u64,
+        preset: Preset,
+        initial: u32,
+        roll: Option<f32>,
+        resolution: u32,
+    ) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let PouringSetup {
+            appearance,
+            cup,
+            particle_color,
+        } = pouring_setup(&mut rng, preset);
+        let unit = UnitMeshes::new(mesh_detail(resolution).1);
+        let mut world = PouringWorld::new(cup, particle_color, unit);
+        let mut left = initial as usize;
+        while left > 0 {
+            let n = left.min(PER_PHASE);
+            world.pour_in(n, &mut rng);
+            left -= n;
+        }
+        let roll = roll.unwrap_or(appearance.roll);
+        let camera = hand_camera(cup.height, roll).sample(&mut rng, resolution, resolution);
+        let initial_count = world.count_in_cup();
+        Self {
+            rng,
+            world,
+            appearance,
+            camera,
+            roll,
+            initial_count,
+        }
+    }
+
+    /// Ground truth: particles in the cup now.
+    pub fn count(&self) -> u32 {
+        self.world.count_in_cup()
+    }
+
+    /// What the robot's camera sees now.
+    pub fn observe(&self) -> (RenderScene, Camera) {
+        (
+            render_scene(&self.appearance, self.world.instances()),
+            self.camera,
+        )
+    }
+
+    /// Pours [`POUR_STEP`] particles in.
+    pub fn pour_in(&mut self) -> Poured {
+        self.world.pour_in(POUR_STEP, &mut self.rng);
+        Poured::In(POUR_STEP)
+    }
+
+    /// Pours up to [`POUR_STEP`] particles out.
+    pub fn pour_out(&mut self) -> Poured {
+        let before = self.count();
+        self.world.pour_out(POUR_STEP);
+        Poured::Out(before.saturating_sub(self.count()) as usize)
+    }
+
+    /// The scene record now, at robot step `step`.
+    pub fn scene(&self, step: u16) -> SceneState {
+        SceneState::Pouring(self.world.scene(step))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pours_move_fifteen_particles() {
+        let mut trial = PouringTrial::new(3, Preset::Train, 40, Some(0.3), 32);
+        assert_eq!(trial.initial_count, 40);
+        assert!((trial.roll - 0.3).abs() < 1e-6);
+        trial.pour_in();
+        assert_eq!(trial.count(), 55);
+        assert_eq!(trial.pour_out(), Poured::Out(15));
+        assert_eq!(trial.count(), 40);
+    }
+}
