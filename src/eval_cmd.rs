@@ -13,6 +13,48 @@ pub enum EvalCommand {
     /// (and the view x view table), cross-episode 1-NN, alignment error and Kendall's tau,
     /// value-order correlation and distance-to-go curves, the confusion matrix.
     Offline(OfflineArgs),
+    /// Run a closed-loop benchmark suite (counting-v1, counting-ood-v1, pouring-v1,
+    /// pouring-tilted-v1, or a spec file) with an embedder; writes one Parquet row per trial.
+    Run(RunArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Suite: a built-in id (counting-v1, counting-ood-v1, pouring-v1, pouring-tilted-v1) or a
+    /// spec file (benchmarks/suites/*.toml).
+    #[arg(long)]
+    suite: String,
+    /// Embedder: tcn:RUN, pixels[:N], random-init[:SEED], oracle, external:CMD.
+    #[arg(long)]
+    embedder: String,
+    /// Output directory: OUT/results.parquet (one row per trial) and OUT/summary.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Run only the first N tasks of each goal (a reduced suite, marked in every row).
+    #[arg(long)]
+    tasks_per_goal: Option<u32>,
+    /// This machine's slice of the suite (with --num-shards): trial k of the selection runs on
+    /// shard k % N; the shards' result files concatenate to the whole run.
+    #[arg(long, requires = "num_shards")]
+    shard_index: Option<u32>,
+    /// Number of slices the suite is split into.
+    #[arg(long, requires = "shard_index")]
+    num_shards: Option<u32>,
+    /// Write each trial as an MCAP rollout log here (`phasebench viz` opens them).
+    #[arg(long)]
+    log_rollouts: Option<PathBuf>,
+    /// Trials in flight at once (render and embedding batch).
+    #[arg(long, default_value_t = 16)]
+    concurrency: usize,
+    /// Worker threads for physics and planning (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Multisampling (4, as datagen; 1 for adapters without it).
+    #[arg(long, default_value_t = 4)]
+    msaa: u32,
+    /// Replace existing results.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Args)]
@@ -24,7 +66,8 @@ pub struct OfflineArgs {
     #[arg(long, default_value = "test")]
     split: String,
     /// Embedder: tcn:RUN (or tcn:RUN@latest), pixels (pixels:N), random-init (random-init:SEED),
-    /// external:CMD (a program speaking the Arrow IPC protocol: benchmarks/external/README.md).
+    /// oracle (the ground-truth count), external:CMD (a program speaking the Arrow IPC
+    /// protocol: benchmarks/external/README.md).
     #[arg(long)]
     embedder: String,
     /// Output directory; the report is OUT/offline.json.
@@ -38,7 +81,68 @@ pub struct OfflineArgs {
 pub fn run(cmd: &EvalCommand) -> Result<ExitCode> {
     match cmd {
         EvalCommand::Offline(args) => offline(args),
+        EvalCommand::Run(args) => run_suite(args),
     }
+}
+
+#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
+fn run_suite(args: &RunArgs) -> Result<ExitCode> {
+    use phasebench_benchmarks::run::{RunOptions, format_summary, run_suite};
+    use phasebench_benchmarks::suite::{Selection, Suite};
+    let suite = Suite::load(&args.suite)?;
+    let selection = Selection {
+        tasks_per_goal: args.tasks_per_goal,
+        shard_index: args.shard_index.unwrap_or(0),
+        num_shards: args.num_shards.unwrap_or(1),
+    };
+    let total = suite.trials(selection)?.len();
+    let options = RunOptions {
+        selection,
+        embedder: args.embedder.clone(),
+        concurrency: args.concurrency,
+        threads: args
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)),
+        msaa: args.msaa,
+        git_commit: env!("PHASEBENCH_GIT_COMMIT").to_string(),
+        log_rollouts: args.log_rollouts.clone(),
+        force: args.force,
+    };
+    eprintln!(
+        "{} ({}, sha256 {}): {total} trials with {}",
+        suite.spec.id,
+        suite.source,
+        &suite.sha256[..12],
+        args.embedder
+    );
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} trials, {msg}, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let started = std::time::Instant::now();
+    let output = run_suite(&suite, &options, &args.out, &mut |done, _| {
+        bar.set_position(done as u64);
+        let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        bar.set_message(format!("{rate:.2} trials/s"));
+    })?;
+    bar.finish_and_clear();
+    print!("{}", format_summary(suite.spec.task, &output.summary));
+    eprintln!(
+        "wrote {} and {}",
+        output.results.display(),
+        output.summary_path.display()
+    );
+    if let Some(dir) = &args.log_rollouts {
+        eprintln!(
+            "rollout logs in {}: `phasebench viz {}/<log>.mcap --out rollout.rrd`",
+            dir.display(),
+            dir.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn offline(args: &OfflineArgs) -> Result<ExitCode> {

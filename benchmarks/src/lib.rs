@@ -1,5 +1,13 @@
-//! Versioned benchmark suites (counting, pouring), their result files and the leaderboard that
-//! compares embedders.
+//! Versioned benchmark suites (counting, pouring), running them with any embedder, and their
+//! result files.
 //!
-//! Not built yet. It runs evaluations through `phasebench-eval`; it does not render the site
+//! [`suite`] holds the suite specs (`benchmarks/suites/*.toml`, compiled in) and the exact
+//! trials each stands for; [`run`] runs a selection of them through `phasebench-eval`'s
+//! closed-loop harness and writes [`results`] (one Parquet row per trial, with provenance) and
+//! a summary; [`rollouts`] writes trials as MCAP rollout logs. It does not render the site
 //! (`phasebench-site`).
+
+pub mod results;
+pub mod rollouts;
+pub mod run;
+pub mod suite;

@@ -51,7 +51,7 @@ pub fn calibration_topic(view: u16) -> String {
     format!("/camera_{view}/calibration")
 }
 
-const NANOS_PER_PHASE: u64 = 1_000_000_000;
+pub(crate) const NANOS_PER_PHASE: u64 = 1_000_000_000;
 
 /// Ground truth of one phase, as logged on [`GROUND_TRUTH_TOPIC`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -93,12 +93,12 @@ pub struct EpisodeLogInput<'a> {
     pub randomization: &'a serde_json::Value,
 }
 
-fn timestamp(phase: u16) -> Timestamp {
+pub(crate) fn timestamp(phase: u16) -> Timestamp {
     Timestamp::new(u32::from(phase), 0)
 }
 
 /// `world_from_camera` rotation as a unit quaternion `(x, y, z, w)`.
-fn rotation_to_quaternion(m: &[f32; 16]) -> Quaternion {
+pub(crate) fn rotation_to_quaternion(m: &[f32; 16]) -> Quaternion {
     let r = |i: usize, j: usize| f64::from(m[i * 4 + j]);
     let trace = r(0, 0) + r(1, 1) + r(2, 2);
     let (x, y, z, w);
@@ -136,20 +136,20 @@ fn rotation_to_quaternion(m: &[f32; 16]) -> Quaternion {
     }
 }
 
-fn encode<T: Encode>(msg: &T) -> Vec<u8> {
+pub(crate) fn encode<T: Encode>(msg: &T) -> Vec<u8> {
     let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(256));
     msg.encode(&mut buf).expect("a Vec grows as needed");
     buf
 }
 
 /// Channel ids of one writer, by topic.
-struct Channels {
+pub(crate) struct Channels {
     ids: BTreeMap<String, u16>,
     sequence: u32,
 }
 
 impl Channels {
-    fn add<T: Encode, W: std::io::Write + std::io::Seek>(
+    pub(crate) fn add<T: Encode, W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
         topic: &str,
@@ -166,7 +166,7 @@ impl Channels {
         Ok(())
     }
 
-    fn add_json<W: std::io::Write + std::io::Seek>(
+    pub(crate) fn add_json<W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
         topic: &str,
@@ -183,7 +183,7 @@ impl Channels {
         Ok(())
     }
 
-    fn write<W: std::io::Write + std::io::Seek>(
+    pub(crate) fn write<W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
         topic: &str,
@@ -230,10 +230,7 @@ impl Channels {
         writer: &mut mcap::Writer<W>,
         info: &DatasetInfo,
     ) -> mcap::McapResult<Self> {
-        let mut channels = Self {
-            ids: BTreeMap::new(),
-            sequence: 0,
-        };
+        let mut channels = Self::new();
         for view in &info.views {
             channels.add::<CompressedImage, _>(writer, &image_topic(view.index))?;
             channels.add::<CameraCalibration, _>(writer, &calibration_topic(view.index))?;
@@ -254,12 +251,20 @@ impl Channels {
         Ok(channels)
     }
 
-    /// The transform, calibration and image of one picture.
-    fn write_camera<W: std::io::Write + std::io::Seek>(
+    /// An empty set of channels.
+    pub(crate) fn new() -> Self {
+        Self {
+            ids: BTreeMap::new(),
+            sequence: 0,
+        }
+    }
+
+    /// The transform, calibration and image of one picture `[width, height]`.
+    pub(crate) fn write_camera<W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
         image: &LoggedImage<'_>,
-        info: &DatasetInfo,
+        [width, height]: [u32; 2],
     ) -> mcap::McapResult<()> {
         let phase = image.key.phase;
         let view = image.key.view;
@@ -286,8 +291,8 @@ impl Channels {
         let calibration = CameraCalibration {
             timestamp: Some(timestamp(phase)),
             frame_id: frame_id.clone(),
-            width: info.image.width,
-            height: info.image.height,
+            width,
+            height,
             distortion_model: "plumb_bob".to_string(),
             d: vec![0.0; 5],
             r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
@@ -313,16 +318,35 @@ impl Channels {
     }
 }
 
-/// Writes the episode log to `path` (the caller renames it into place).
-pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()> {
-    let err = |e: mcap::McapError| DatasetError::mcap(path, e);
+/// Opens an MCAP writer on `path` with the logs' options (chunked, zstd).
+pub(crate) fn create_writer(path: &Path) -> Result<mcap::Writer<BufWriter<std::fs::File>>> {
     let file = std::fs::File::create(path).map_err(|e| DatasetError::io(path, e))?;
-    let options = mcap::WriteOptions::new()
+    mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
         .profile("")
-        .library(format!("phasebench-dataset format {FORMAT_VERSION}"));
-    let mut writer = options.create(BufWriter::new(file)).map_err(err)?;
+        .library(format!("phasebench-dataset format {FORMAT_VERSION}"))
+        .create(BufWriter::new(file))
+        .map_err(|e| DatasetError::mcap(path, e))
+}
+
+/// Finishes an MCAP writer and syncs its file.
+pub(crate) fn finish_writer(
+    path: &Path,
+    mut writer: mcap::Writer<BufWriter<std::fs::File>>,
+) -> Result<()> {
+    writer.finish().map_err(|e| DatasetError::mcap(path, e))?;
+    let file = writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| DatasetError::io(path, e.into_error()))?;
+    file.sync_all().map_err(|e| DatasetError::io(path, e))
+}
+
+/// Writes the episode log to `path` (the caller renames it into place).
+pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()> {
+    let err = |e: mcap::McapError| DatasetError::mcap(path, e);
+    let mut writer = create_writer(path)?;
     writer
         .write_metadata(&episode_metadata(input))
         .map_err(err)?;
@@ -333,7 +357,7 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
     for phase in 0..info.num_phases {
         for image in input.images.iter().filter(|i| i.key.phase == phase) {
             channels
-                .write_camera(&mut writer, image, info)
+                .write_camera(&mut writer, image, [info.image.width, info.image.height])
                 .map_err(err)?;
         }
         if let Some(gt) = input.ground_truth.iter().find(|g| g.phase == phase) {
@@ -349,13 +373,7 @@ pub fn write_episode_log(path: &Path, input: &EpisodeLogInput<'_>) -> Result<()>
                 .map_err(err)?;
         }
     }
-    writer.finish().map_err(err)?;
-    let file = writer
-        .into_inner()
-        .into_inner()
-        .map_err(|e| DatasetError::io(path, e.into_error()))?;
-    file.sync_all().map_err(|e| DatasetError::io(path, e))?;
-    Ok(())
+    finish_writer(path, writer)
 }
 
 /// An episode log as read back.

@@ -33,6 +33,7 @@ pub mod manifest;
 pub mod merge;
 pub mod preview;
 pub mod reader;
+pub mod rollout_log;
 pub mod scene;
 pub mod schema;
 pub mod seed;

@@ -2,12 +2,16 @@
 //! robot that looks, drives, picks and drops.
 //!
 //! The robot is a disc of [`ROBOT_RADIUS`] on the floor with the dataset's head camera (about
-//! 1 m up, 80° field of view, looking at C's centre) and an arm that picks or drops anything
-//! within [`ARM_REACH`] of its centre. It never drives over an object or the storage tray: every
-//! move is planned by [`Planner`] on the world as it is now (objects are discs of their bounding
-//! sphere's radius, the tray a box) and the planned path is driven, its length recorded.
+//! 1 m up, 80° field of view, looking at C's centre) on a mast at its front, and an arm that
+//! picks or drops anything within [`ARM_REACH`] of its centre: all of C from anywhere around
+//! it. It never drives over an object, the storage tray or area C itself (it cleans C from
+//! outside, so it cannot be boxed in by the objects it spreads): every move is planned by
+//! [`Planner`] on the world as it is now (objects are discs of their bounding sphere's radius,
+//! C and the tray boxes) and the planned path is driven, its length recorded.
 //!
-//! Each policy step: drive to a random point on C's perimeter, take the head-camera image.
+//! Each policy step: drive to a random point on C's perimeter (the robot's front on the
+//! perimeter, facing C's centre: the camera exactly where the dataset's robot view stands),
+//! take the head-camera image.
 //! Then "remove one" = drive within reach of the object in C closest to the robot, pick it,
 //! drive within reach of a random point of the tray, drop it (physics settles it); "spread one"
 //! = the same from the tray to a random free point of C. A carried object is not an obstacle;
@@ -32,15 +36,19 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::planner::{Aabb, Disc, PlanError, Planner, path_length};
 
-/// The robot's radius, metres.
-pub const ROBOT_RADIUS: f32 = 0.2;
-/// How far from its centre the arm picks and drops, metres.
-pub const ARM_REACH: f32 = 0.6;
+/// The robot's radius, metres: a small base (TurtleBot-sized) with a 1 m camera mast, so that
+/// it fits between C and the tray (0.35 m apart).
+pub const ROBOT_RADIUS: f32 = 0.12;
+/// How far from its centre the arm picks and drops, metres: C's centre from a pose just outside
+/// C (1.0 m + the robot's radius + a grid cell), and all of the tray from its long sides.
+pub const ARM_REACH: f32 = 1.25;
+/// How far outside C's perimeter the robot's centre stands to look (its radius and a margin).
+pub const VIEW_STANDOFF: f32 = ROBOT_RADIUS + 0.04;
 /// The floor the robot may drive on: `[min, max]` corners, metres (C is [-1, 1]², the tray
 /// spans x 1.35-2.15).
 pub const FLOOR: ([f32; 2], [f32; 2]) = ([-2.6, -2.6], [3.0, 2.6]);
 /// The planner's grid cell, metres.
-pub const CELL: f32 = 0.05;
+pub const CELL: f32 = 0.04;
 /// Tries for each thing to reach (viewpoints, objects, drop points) before a planner failure.
 pub const TRIES: u32 = 24;
 
@@ -86,13 +94,50 @@ pub struct CountingTrial {
     pub driven: Vec<[f32; 2]>,
     /// Metres driven.
     pub path_length: f32,
-    /// Viewpoints, objects and drop points that had to be tried again.
+    /// Viewpoints, objects and drop points that had to be tried again, and back-offs.
     pub planner_retries: u32,
+    /// Times an object settled against the robot and it backed off to the nearest free pose.
+    pub back_offs: u32,
     /// Objects in C at the start.
     pub initial_count: u32,
     /// When set, every drive is kept with the planner (the world) it was planned on, so that a
     /// test can check the robot's footprint along it.
     pub audit: Option<Vec<(Planner, Vec<[f32; 2]>)>>,
+}
+
+/// Area C as the planner sees it: the robot does not drive over it.
+fn area_box() -> Aabb {
+    Aabb {
+        min: [-AREA_HALF, -AREA_HALF],
+        max: [AREA_HALF, AREA_HALF],
+    }
+}
+
+/// Where the robot stands to look from perimeter point `t` (arc length): its centre
+/// [`VIEW_STANDOFF`] outside C along the side's outward normal, and the camera's position on the
+/// perimeter.
+fn viewpoint(t: f32) -> ([f32; 2], [f32; 2]) {
+    let p = perimeter_point(t);
+    let normal = if p[1] <= -AREA_HALF + 1e-6 && p[0].abs() < AREA_HALF - 1e-6 {
+        [0.0, -1.0]
+    } else if p[0] >= AREA_HALF - 1e-6 && p[1].abs() < AREA_HALF - 1e-6 {
+        [1.0, 0.0]
+    } else if p[1] >= AREA_HALF - 1e-6 && p[0].abs() < AREA_HALF - 1e-6 {
+        [0.0, 1.0]
+    } else if p[0] <= -AREA_HALF + 1e-6 && p[1].abs() < AREA_HALF - 1e-6 {
+        [-1.0, 0.0]
+    } else {
+        // A corner: diagonally out.
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        [p[0].signum() * s, p[1].signum() * s]
+    };
+    (
+        [
+            p[0] + VIEW_STANDOFF * normal[0],
+            p[1] + VIEW_STANDOFF * normal[1],
+        ],
+        p,
+    )
 }
 
 /// The tray as the planner sees it (walls included).
@@ -130,16 +175,17 @@ impl CountingTrial {
             driven: Vec::new(),
             path_length: 0.0,
             planner_retries: 0,
+            back_offs: 0,
             initial_count,
             audit: None,
         };
-        // Start at a free point of a square 0.3 m outside C's perimeter.
-        let planner = trial.planner(None);
+        // Start at a point of a square 0.3 m outside C's perimeter with a cell of clearance.
+        let planner = trial.occupancy(None);
         let mut start = [-AREA_HALF - 0.3, -AREA_HALF - 0.3];
         for _ in 0..64 {
             let t = trial.rng.random_range(0.0..8.0 * (AREA_HALF + 0.3));
             let p = perimeter_point(t * AREA_HALF / (AREA_HALF + 0.3)).map(|v| v * 1.3);
-            if planner.is_free(p) {
+            if planner.clearance(p) >= CELL {
                 start = p;
                 break;
             }
@@ -154,8 +200,25 @@ impl CountingTrial {
         self.world.count_in_area()
     }
 
-    /// The occupancy of the world now, without the carried object.
-    fn planner(&self, carried: Option<usize>) -> Planner {
+    /// The occupancy of the world now, without the carried object. If the world moved into the
+    /// robot's footprint (an object settled against it), the robot first backs off to the
+    /// nearest free pose (counted in `back_offs` and `planner_retries`; the short move is
+    /// driven and measured but, starting from an overlap, not audited).
+    fn planner(&mut self, carried: Option<usize>) -> Planner {
+        let planner = self.occupancy(carried);
+        if !planner.is_free(self.position)
+            && let Some(free) = planner.nearest_free(self.position)
+        {
+            self.back_offs += 1;
+            self.planner_retries += 1;
+            self.path_length += (free[0] - self.position[0]).hypot(free[1] - self.position[1]);
+            self.driven.push(free);
+            self.position = free;
+        }
+        planner
+    }
+
+    fn occupancy(&self, carried: Option<usize>) -> Planner {
         let obstacles = self
             .world
             .objects()
@@ -171,7 +234,7 @@ impl CountingTrial {
             FLOOR.1,
             ROBOT_RADIUS,
             obstacles,
-            vec![tray_box()],
+            vec![area_box(), tray_box()],
             CELL,
         )
     }
@@ -197,14 +260,14 @@ impl CountingTrial {
         let planner = self.planner(None);
         let mut last = None;
         for attempt in 0..TRIES {
-            let point = perimeter_point(self.rng.random_range(0.0..8.0 * AREA_HALF));
-            match planner.plan(self.position, point) {
+            let (stand, eye) = viewpoint(self.rng.random_range(0.0..8.0 * AREA_HALF));
+            match planner.plan(self.position, stand) {
                 Ok(path) => {
                     self.planner_retries += attempt;
                     self.drive(&planner, &path);
-                    self.heading = (-point[1]).atan2(-point[0]);
+                    self.heading = (-eye[1]).atan2(-eye[0]);
                     let height = self.rng.random_range(0.95..1.05);
-                    let camera = head_camera(point, height, self.appearance.roll).sample(
+                    let camera = head_camera(eye, height, self.appearance.roll).sample(
                         &mut self.rng,
                         self.resolution,
                         self.resolution,

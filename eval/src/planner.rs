@@ -265,17 +265,11 @@ impl Planner {
         if self.segment_free(from, to) {
             return Ok(vec![from, to]);
         }
-        let (start, goal) = (self.cell_of(from), self.cell_of(to));
         let no_path = PlanError::NoPath { from, to };
-        // The endpoints join the grid at their own cells, which must be free and reachable
-        // from the exact points.
-        if !self.cell_free(start)
-            || !self.cell_free(goal)
-            || !self.segment_free(from, self.centre(start))
-            || !self.segment_free(self.centre(goal), to)
-        {
+        // The endpoints join the grid at the nearest free cell a free segment reaches.
+        let (Some(start), Some(goal)) = (self.entry(from), self.entry(to)) else {
             return Err(no_path);
-        }
+        };
         let octile = |&(c, r): &Cell| {
             let (dx, dy) = (c.abs_diff(goal.0), r.abs_diff(goal.1));
             STRAIGHT * dx.max(dy) + (DIAGONAL - STRAIGHT) * dx.min(dy)
@@ -286,6 +280,24 @@ impl Planner {
         waypoints.extend(cells.iter().map(|&c| self.centre(c)));
         waypoints.push(to);
         Ok(self.smooth(&waypoints))
+    }
+
+    /// The free grid cell centre nearest to `p` (ties by row, then column), if any: where a
+    /// robot whose pose the world moved into (an object rolled against it) backs off to.
+    pub fn nearest_free(&self, p: [f32; 2]) -> Option<[f32; 2]> {
+        let mut best: Option<(f32, [f32; 2])> = None;
+        for r in 0..self.rows {
+            for c in 0..self.cols {
+                if self.cell_free((c, r)) {
+                    let q = self.centre((c, r));
+                    let d = dist(p, q);
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, q));
+                    }
+                }
+            }
+        }
+        best.map(|(_, q)| q)
     }
 
     /// A collision-free path from `from` to the nearest (by path length) free pose within
@@ -314,10 +326,9 @@ impl Planner {
             target,
             reach,
         };
-        let start = self.cell_of(from);
-        if !self.cell_free(start) || !self.segment_free(from, self.centre(start)) {
+        let Some(start) = self.entry(from) else {
             return Err(unreachable);
-        }
+        };
         // Admissible: the Euclidean distance still to cover (in the cost unit, a tenth of a
         // cell) never exceeds the octile cost of covering it.
         let scale = STRAIGHT as f32 / self.cell;
@@ -333,6 +344,24 @@ impl Planner {
         let mut waypoints = vec![from];
         waypoints.extend(cells.iter().map(|&c| self.centre(c)));
         Ok(self.smooth(&waypoints))
+    }
+
+    /// Where the exact pose `p` joins the grid: its own cell or, when that is not free (a pose
+    /// near an obstacle can be free while its cell is not), the nearest free cell within two
+    /// cells that a free segment from `p` reaches.
+    #[expect(clippy::cast_precision_loss, reason = "cell offsets of at most 2")]
+    fn entry(&self, p: [f32; 2]) -> Option<Cell> {
+        let (c0, r0) = self.cell_of(p);
+        let mut candidates: Vec<(f32, Cell)> = (-2..=2)
+            .flat_map(|dr| (-2..=2).map(move |dc| (c0 + dc, r0 + dr)))
+            .filter(|&c| self.cell_free(c))
+            .map(|c| (dist(p, self.centre(c)), c))
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        candidates
+            .into_iter()
+            .find(|&(_, c)| self.segment_free(p, self.centre(c)))
+            .map(|(_, c)| c)
     }
 
     /// Greedy line-of-sight shortcutting: from each kept waypoint, jump to the farthest later

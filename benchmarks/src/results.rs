@@ -1,0 +1,384 @@
+//! Result files: one Parquet row per trial, carrying what is needed to trust it later (suite id,
+//! version and spec SHA-256, seeds, the embedder spec and checkpoint SHA-256, phasebench version
+//! and commit, date, hardware, time).
+//!
+//! Format version [`RESULTS_FORMAT`] (file metadata key `phasebench.results_format`). Columns,
+//! in order (`?` = nullable):
+//!
+//! | column | type | meaning |
+//! |---|---|---|
+//! | `suite_id`, `suite_version`, `suite_sha256` | utf8, u32, utf8 | the suite and the SHA-256 of its spec file |
+//! | `task` | utf8 | `counting` or `pouring` |
+//! | `reduced`, `tasks_per_goal` | bool, u32 | whether this is a reduced run (`--tasks-per-goal`), and how many per goal ran |
+//! | `shard_index`, `num_shards` | u32, u32 | the slice of the selection this file holds |
+//! | `trial`, `world_seed` | u64, u64 | the trial's index in the full suite, its world's seed |
+//! | `reference_index`, `reference_seed` | u32, u64 | the reference episode |
+//! | `world_preset`, `camera_roll_deg?` | utf8, f32 | appearance preset; pouring camera roll |
+//! | `goal_phase`, `goal_count` | u32, u32 | goal frame, and the count it stands for (objects in C / particles) |
+//! | `initial_count`, `final_count`, `error` | u32, u32, i32 | start, end, `final - goal` |
+//! | `error_percent?` | f64 | pouring: `100 * error / 345` (a full cup) |
+//! | `success` | bool | counting: `error == 0`; pouring: `abs(error) <= 15` (one pour) |
+//! | `steps` | u32 | policy steps (images) |
+//! | `actions`, `nearest`, `distance_to_goal`, `step_counts` | list | per step: what the robot did, nearest reference frame, embedding distance to the goal frame, ground-truth count when the image was taken |
+//! | `path_length_m`, `planner_retries` | f32, u32 | counting: metres driven, viewpoints/objects/drop points tried again |
+//! | `stop_reason`, `failure?` | utf8, utf8 | `goal`, `cap` or `planner_failure`, and what could not be reached |
+//! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, bool | the spec as given, its kind, width, checkpoint hash, whether it read the ground truth (`oracle`) |
+//! | `image_size`, `step_cap` | u32, u32 | as the suite set them |
+//! | `phasebench_version`, `git_commit`, `date`, `hardware` | utf8 | who ran it, when, on what |
+//! | `trial_time_s`, `setup_s`, `act_s`, `render_s`, `embed_s` | f64 | the trial's time: total and per stage (render and embed: its share of each batch) |
+//!
+//! Rows are sorted by `trial`. The same inputs give the same rows apart from the time columns
+//! (`date`, `*_s`), and the shards of a run concatenate to the rows of the whole run.
+
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow::array::{
+    ArrayRef, BooleanArray, Float32Array, Float64Array, Int32Array, ListBuilder, RecordBatch,
+    StringArray, StringBuilder, UInt32Array, UInt32Builder, UInt64Array,
+};
+use arrow::array::{Float32Builder, RecordBatchReader};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+use phasebench_datagen::sim::pouring::FULL;
+use phasebench_eval::embedder::EmbedderInfo;
+use phasebench_eval::harness::TrialRecord;
+use phasebench_eval::pouring::POUR_STEP;
+use serde::{Deserialize, Serialize};
+
+use crate::suite::{Selection, Suite};
+
+/// Version of the result file format.
+pub const RESULTS_FORMAT: &str = "1";
+/// Parquet metadata key holding [`RESULTS_FORMAT`].
+pub const FORMAT_KEY: &str = "phasebench.results_format";
+
+/// Errors writing or reading result files, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    /// I/O, Arrow or Parquet failed.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+fn file_err(path: &Path, e: impl std::fmt::Display) -> ResultsError {
+    ResultsError::File {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// Who ran a benchmark, when and on what.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// phasebench's version.
+    pub phasebench_version: String,
+    /// The git commit it was built from.
+    pub git_commit: String,
+    /// When the run started, RFC 3339 UTC.
+    pub date: String,
+    /// CPU, cores and the renderer's adapter.
+    pub hardware: String,
+}
+
+impl Provenance {
+    /// Provenance now, on this machine, for a build at `git_commit` rendering on `adapter`.
+    pub fn here(git_commit: &str, adapter: &str) -> Self {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_string())
+            })
+            .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        Self {
+            phasebench_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit: git_commit.to_string(),
+            date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+            hardware: format!("{cpu}; {cores} cores; renderer {adapter}"),
+        }
+    }
+}
+
+/// What every row of a run shares.
+pub struct RunContext<'a> {
+    /// The suite.
+    pub suite: &'a Suite,
+    /// What ran of it.
+    pub selection: Selection,
+    /// The embedder.
+    pub embedder: &'a EmbedderInfo,
+    /// Reference episode seeds, by index.
+    pub reference_seeds: &'a [u64],
+    /// Provenance.
+    pub provenance: &'a Provenance,
+}
+
+/// The schema of a result file.
+pub fn schema() -> SchemaRef {
+    let u32f = |n: &str| Field::new(n, DataType::UInt32, false);
+    let u64f = |n: &str| Field::new(n, DataType::UInt64, false);
+    let utf8 = |n: &str| Field::new(n, DataType::Utf8, false);
+    let f64f = |n: &str| Field::new(n, DataType::Float64, false);
+    let list = |n: &str, t: DataType| {
+        Field::new(
+            n,
+            DataType::List(Arc::new(Field::new("item", t, true))),
+            false,
+        )
+    };
+    let mut metadata = std::collections::HashMap::new();
+    metadata.insert(FORMAT_KEY.to_string(), RESULTS_FORMAT.to_string());
+    Arc::new(Schema::new_with_metadata(
+        vec![
+            utf8("suite_id"),
+            u32f("suite_version"),
+            utf8("suite_sha256"),
+            utf8("task"),
+            Field::new("reduced", DataType::Boolean, false),
+            u32f("tasks_per_goal"),
+            u32f("shard_index"),
+            u32f("num_shards"),
+            u64f("trial"),
+            u64f("world_seed"),
+            u32f("reference_index"),
+            u64f("reference_seed"),
+            utf8("world_preset"),
+            Field::new("camera_roll_deg", DataType::Float32, true),
+            u32f("goal_phase"),
+            u32f("goal_count"),
+            u32f("initial_count"),
+            u32f("final_count"),
+            Field::new("error", DataType::Int32, false),
+            Field::new("error_percent", DataType::Float64, true),
+            Field::new("success", DataType::Boolean, false),
+            u32f("steps"),
+            list("actions", DataType::Utf8),
+            list("nearest", DataType::UInt32),
+            list("distance_to_goal", DataType::Float32),
+            list("step_counts", DataType::UInt32),
+            Field::new("path_length_m", DataType::Float32, false),
+            u32f("planner_retries"),
+            utf8("stop_reason"),
+            Field::new("failure", DataType::Utf8, true),
+            utf8("embedder"),
+            utf8("embedder_kind"),
+            u32f("embedder_dim"),
+            Field::new("checkpoint_sha256", DataType::Utf8, true),
+            Field::new("uses_ground_truth", DataType::Boolean, false),
+            u32f("image_size"),
+            u32f("step_cap"),
+            utf8("phasebench_version"),
+            utf8("git_commit"),
+            utf8("date"),
+            utf8("hardware"),
+            f64f("trial_time_s"),
+            f64f("setup_s"),
+            f64f("act_s"),
+            f64f("render_s"),
+            f64f("embed_s"),
+        ],
+        metadata,
+    ))
+}
+
+/// `final - goal` of a record.
+pub fn error(r: &TrialRecord) -> i32 {
+    i32::try_from(i64::from(r.final_count) - i64::from(r.spec.goal_count)).expect("small counts")
+}
+
+/// Whether a record is a success: exact count (counting), within one pour (pouring).
+pub fn success(task: phasebench_dataset::Task, r: &TrialRecord) -> bool {
+    match task {
+        phasebench_dataset::Task::Counting => error(r) == 0,
+        phasebench_dataset::Task::Pouring => error(r).unsigned_abs() as usize <= POUR_STEP,
+    }
+}
+
+fn str_col<'a>(values: impl Iterator<Item = &'a str>) -> ArrayRef {
+    Arc::new(StringArray::from_iter_values(values))
+}
+
+/// The rows of `records` as one batch.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one column per line, in schema order: splitting it would hide the order"
+)]
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "errors of at most a few hundred particles"
+)]
+pub fn to_batch(
+    records: &[TrialRecord],
+    ctx: &RunContext<'_>,
+) -> Result<RecordBatch, arrow::error::ArrowError> {
+    let n = records.len();
+    let s = &ctx.suite.spec;
+    let task = s.task;
+    let per_goal = ctx.selection.tasks_per_goal.unwrap_or(s.trials_per_goal);
+    let repeat_str = |v: &str| str_col(std::iter::repeat_n(v, n));
+    let repeat_u32 = |v: u32| -> ArrayRef { Arc::new(UInt32Array::from(vec![v; n])) };
+    let u32s = |f: &dyn Fn(&TrialRecord) -> u32| -> ArrayRef {
+        Arc::new(UInt32Array::from_iter_values(records.iter().map(f)))
+    };
+    let f64s = |f: &dyn Fn(&TrialRecord) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from_iter_values(records.iter().map(f)))
+    };
+    let mut actions = ListBuilder::new(StringBuilder::new());
+    let mut nearest = ListBuilder::new(UInt32Builder::new());
+    let mut distance = ListBuilder::new(Float32Builder::new());
+    let mut counts = ListBuilder::new(UInt32Builder::new());
+    for r in records {
+        for step in &r.steps {
+            actions.values().append_value(&step.action);
+            nearest.values().append_value(u32::from(step.nearest));
+            distance.values().append_value(step.distance_to_goal);
+            counts.values().append_value(step.count);
+        }
+        actions.append(true);
+        nearest.append(true);
+        distance.append(true);
+        counts.append(true);
+    }
+    let preset = match s.world_preset {
+        phasebench_datagen::appearance::Preset::Train => "train",
+        phasebench_datagen::appearance::Preset::Ood => "ood",
+    };
+    let kind = serde_json::to_value(&ctx.embedder.spec)
+        .ok()
+        .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
+        .unwrap_or_default();
+    let p = ctx.provenance;
+    let columns: Vec<ArrayRef> = vec![
+        repeat_str(&s.id),
+        repeat_u32(s.version),
+        repeat_str(&ctx.suite.sha256),
+        repeat_str(task.as_str()),
+        Arc::new(BooleanArray::from(vec![per_goal < s.trials_per_goal; n])),
+        repeat_u32(per_goal),
+        repeat_u32(ctx.selection.shard_index),
+        repeat_u32(ctx.selection.num_shards),
+        Arc::new(UInt64Array::from_iter_values(
+            records.iter().map(|r| r.spec.index),
+        )),
+        Arc::new(UInt64Array::from_iter_values(
+            records.iter().map(|r| r.spec.seed),
+        )),
+        u32s(&|r| u32::try_from(r.spec.reference).expect("few references")),
+        Arc::new(UInt64Array::from_iter_values(
+            records
+                .iter()
+                .map(|r| ctx.reference_seeds[r.spec.reference]),
+        )),
+        repeat_str(preset),
+        Arc::new(Float32Array::from_iter(
+            records.iter().map(|r| r.roll.map(f32::to_degrees)),
+        )),
+        u32s(&|r| u32::from(r.spec.goal_phase)),
+        u32s(&|r| r.spec.goal_count),
+        u32s(&|r| r.initial_count),
+        u32s(&|r| r.final_count),
+        Arc::new(Int32Array::from_iter_values(records.iter().map(error))),
+        Arc::new(Float64Array::from_iter(records.iter().map(|r| {
+            (task == phasebench_dataset::Task::Pouring)
+                .then(|| 100.0 * f64::from(error(r)) / FULL as f64)
+        }))),
+        Arc::new(BooleanArray::from_iter(
+            records.iter().map(|r| Some(success(task, r))),
+        )),
+        u32s(&|r| u32::try_from(r.steps.len()).expect("capped")),
+        Arc::new(actions.finish()),
+        Arc::new(nearest.finish()),
+        Arc::new(distance.finish()),
+        Arc::new(counts.finish()),
+        Arc::new(Float32Array::from_iter_values(
+            records.iter().map(|r| r.path_length_m),
+        )),
+        u32s(&|r| r.planner_retries),
+        str_col(records.iter().map(|r| r.stop.name())),
+        Arc::new(StringArray::from_iter(
+            records.iter().map(|r| r.failure.as_deref()),
+        )),
+        repeat_str(&ctx.embedder.name),
+        repeat_str(&kind),
+        repeat_u32(u32::try_from(ctx.embedder.dim).expect("embedding width")),
+        Arc::new(StringArray::from(vec![
+            ctx.embedder
+                .checkpoint_sha256
+                .as_deref();
+            n
+        ])),
+        Arc::new(BooleanArray::from(vec![
+            ctx.embedder
+                .spec
+                .uses_ground_truth();
+            n
+        ])),
+        repeat_u32(s.image_size),
+        repeat_u32(s.step_cap),
+        repeat_str(&p.phasebench_version),
+        repeat_str(&p.git_commit),
+        repeat_str(&p.date),
+        repeat_str(&p.hardware),
+        f64s(&|r| r.times.setup_s + r.times.act_s + r.times.render_s + r.times.embed_s),
+        f64s(&|r| r.times.setup_s),
+        f64s(&|r| r.times.act_s),
+        f64s(&|r| r.times.render_s),
+        f64s(&|r| r.times.embed_s),
+    ];
+    RecordBatch::try_new(schema(), columns)
+}
+
+/// Writes `batch` to `path` (a temporary name, then renamed: a half-written file never looks
+/// complete).
+pub fn write(path: &Path, batch: &RecordBatch) -> Result<(), ResultsError> {
+    let partial = phasebench_dataset::fsutil::partial_path(path);
+    let file = File::create(&partial).map_err(|e| file_err(&partial, e))?;
+    let props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(3).expect("valid level"),
+        ))
+        .build();
+    let mut writer =
+        ArrowWriter::try_new(file, batch.schema(), Some(props)).map_err(|e| file_err(path, e))?;
+    writer.write(batch).map_err(|e| file_err(path, e))?;
+    writer.close().map_err(|e| file_err(path, e))?;
+    std::fs::rename(&partial, path).map_err(|e| file_err(path, e))
+}
+
+/// Reads a result file back as one batch, checking its format version.
+pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
+    let file = File::open(path).map_err(|e| file_err(path, e))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| file_err(path, e))?
+        .build()
+        .map_err(|e| file_err(path, e))?;
+    let schema = reader.schema();
+    match schema.metadata().get(FORMAT_KEY) {
+        Some(v) if v == RESULTS_FORMAT => {}
+        other => {
+            return Err(file_err(
+                path,
+                format!(
+                    "not a phasebench result file of format {RESULTS_FORMAT} ({FORMAT_KEY} is {other:?})"
+                ),
+            ));
+        }
+    }
+    let batches: Vec<RecordBatch> = reader
+        .collect::<Result<_, _>>()
+        .map_err(|e| file_err(path, e))?;
+    arrow::compute::concat_batches(&schema, &batches).map_err(|e| file_err(path, e))
+}

@@ -1,0 +1,376 @@
+//! Running a suite: the embedder, the renderer, the reference sequences, the harness, the result
+//! file and a summary.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use phasebench_datagen::render::{RenderError, Renderer};
+use phasebench_dataset::Task;
+use phasebench_eval::embedder::{self, EmbedError};
+use phasebench_eval::harness::{self, HarnessConfig, HarnessError, Rollout, TrialRecord};
+use serde::{Deserialize, Serialize};
+
+use crate::results::{self, Provenance, ResultsError, RunContext};
+use crate::suite::{Selection, Suite};
+
+/// Errors of a benchmark run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The embedder could not be built.
+    #[error(transparent)]
+    Embedder(#[from] EmbedError),
+    /// No renderer.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// The harness failed.
+    #[error(transparent)]
+    Harness(#[from] HarnessError),
+    /// The suite or selection is bad.
+    #[error(transparent)]
+    Suite(#[from] crate::suite::SuiteError),
+    /// Writing results failed.
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    /// An output exists.
+    #[error("{}: already exists; pass --force to replace it", .0.display())]
+    Exists(PathBuf),
+    /// A rollout log could not be written.
+    #[error("rollout log {}: {message}", path.display())]
+    Rollout {
+        /// The log.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// How to run a suite.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Which trials.
+    pub selection: Selection,
+    /// The embedder spec (`--embedder`).
+    pub embedder: String,
+    /// Trials in flight at once.
+    pub concurrency: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Multisampling of the renderer (4 as datagen; 1 where the adapter has none).
+    pub msaa: u32,
+    /// The git commit of the build (provenance).
+    pub git_commit: String,
+    /// Write each trial's rollout as an MCAP log under this directory.
+    pub log_rollouts: Option<PathBuf>,
+    /// Replace existing outputs.
+    pub force: bool,
+}
+
+/// Per-goal aggregates of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalSummary {
+    /// Goal frame.
+    pub goal_phase: u16,
+    /// Goal count.
+    pub goal_count: u32,
+    /// Trials.
+    pub trials: usize,
+    /// Mean of `final - goal`.
+    pub mean_error: f64,
+    /// Its standard deviation (population).
+    pub std_error: f64,
+    /// Mean `abs(final - goal)`.
+    pub mean_abs_error: f64,
+    /// Share of successes.
+    pub success_rate: f64,
+}
+
+/// What a run did, in numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Suite id.
+    pub suite: String,
+    /// Embedder spec.
+    pub embedder: String,
+    /// Trials run.
+    pub trials: usize,
+    /// Whether reduced.
+    pub reduced: bool,
+    /// Share of successes.
+    pub success_rate: f64,
+    /// Mean `abs(final - goal)`.
+    pub mean_abs_error: f64,
+    /// Trials per stop reason: goal, cap, planner failure.
+    pub stops: [usize; 3],
+    /// Per goal.
+    pub per_goal: Vec<GoalSummary>,
+    /// Wall-clock seconds of the whole run (references included).
+    pub wall_s: f64,
+    /// Trials per second of wall clock.
+    pub trials_per_s: f64,
+    /// Seconds summed over trials per stage: setup, act (physics and planning), render, embed.
+    pub stage_s: [f64; 4],
+    /// Policy steps taken in all.
+    pub steps: usize,
+}
+
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "trial counts and errors far below 2^52"
+)]
+fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Aggregates records of `task`.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "trial counts and errors far below 2^52"
+)]
+pub fn summarize(
+    task: Task,
+    records: &[TrialRecord],
+    suite: &str,
+    embedder: &str,
+    reduced: bool,
+    wall_s: f64,
+) -> RunSummary {
+    let mut goals: Vec<(u16, u32)> = records
+        .iter()
+        .map(|r| (r.spec.goal_phase, r.spec.goal_count))
+        .collect();
+    goals.sort_by_key(|&(_, count)| count);
+    goals.dedup();
+    let rate = |rs: &[&TrialRecord]| {
+        rs.iter().filter(|r| results::success(task, r)).count() as f64 / rs.len().max(1) as f64
+    };
+    let per_goal = goals
+        .iter()
+        .map(|&(goal_phase, goal_count)| {
+            let rs: Vec<&TrialRecord> = records
+                .iter()
+                .filter(|r| r.spec.goal_phase == goal_phase)
+                .collect();
+            let errors: Vec<f64> = rs.iter().map(|r| f64::from(results::error(r))).collect();
+            let (mean_error, std_error) = mean_std(&errors);
+            let abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+            GoalSummary {
+                goal_phase,
+                goal_count,
+                trials: rs.len(),
+                mean_error,
+                std_error,
+                mean_abs_error: mean_std(&abs).0,
+                success_rate: rate(&rs),
+            }
+        })
+        .collect();
+    let all: Vec<&TrialRecord> = records.iter().collect();
+    let abs: Vec<f64> = records
+        .iter()
+        .map(|r| f64::from(results::error(r).unsigned_abs()))
+        .collect();
+    let mut stops = [0; 3];
+    let mut stage_s = [0.0; 4];
+    for r in records {
+        stops[r.stop as usize] += 1;
+        stage_s[0] += r.times.setup_s;
+        stage_s[1] += r.times.act_s;
+        stage_s[2] += r.times.render_s;
+        stage_s[3] += r.times.embed_s;
+    }
+    RunSummary {
+        suite: suite.to_string(),
+        embedder: embedder.to_string(),
+        trials: records.len(),
+        reduced,
+        success_rate: rate(&all),
+        mean_abs_error: mean_std(&abs).0,
+        stops,
+        per_goal,
+        wall_s,
+        trials_per_s: records.len() as f64 / wall_s.max(1e-9),
+        stage_s,
+        steps: records.iter().map(|r| r.steps.len()).sum(),
+    }
+}
+
+/// The summary as the table `phasebench eval run` prints.
+pub fn format_summary(task: Task, s: &RunSummary) -> String {
+    let unit = match task {
+        Task::Counting => "n_goal",
+        Task::Pouring => "goal (particles)",
+    };
+    let mut out = format!(
+        "{} with {}{}: {} trials, success {:.3}, mean |error| {:.2}; stops: {} goal, {} cap, {} planner failure\n",
+        s.suite,
+        s.embedder,
+        if s.reduced { " (reduced)" } else { "" },
+        s.trials,
+        s.success_rate,
+        s.mean_abs_error,
+        s.stops[0],
+        s.stops[1],
+        s.stops[2]
+    );
+    out += &format!("{unit:>16} | trials | final - goal (mean ± std) | mean |err| | success\n");
+    for g in &s.per_goal {
+        out += &format!(
+            "{:>16} | {:>6} | {:>+10.2} ± {:<12.2} | {:>10.2} | {:.2}\n",
+            g.goal_count, g.trials, g.mean_error, g.std_error, g.mean_abs_error, g.success_rate
+        );
+    }
+    let total: f64 = s.stage_s.iter().sum::<f64>().max(1e-9);
+    out += &format!(
+        "{:.1} s wall, {:.2} trials/s, {} policy steps; trial time: setup {:.0} %, physics+planning {:.0} %, render {:.0} %, embed {:.0} %\n",
+        s.wall_s,
+        s.trials_per_s,
+        s.steps,
+        100.0 * s.stage_s[0] / total,
+        100.0 * s.stage_s[1] / total,
+        100.0 * s.stage_s[2] / total,
+        100.0 * s.stage_s[3] / total,
+    );
+    out
+}
+
+/// The result file's name for a selection: `results.parquet`, or
+/// `results-shard-K-of-N.parquet`.
+pub fn results_name(selection: Selection) -> String {
+    if selection.num_shards > 1 {
+        format!(
+            "results-shard-{}-of-{}.parquet",
+            selection.shard_index, selection.num_shards
+        )
+    } else {
+        "results.parquet".to_string()
+    }
+}
+
+/// What a run wrote.
+pub struct RunOutput {
+    /// The records, in suite order.
+    pub records: Vec<TrialRecord>,
+    /// The aggregates.
+    pub summary: RunSummary,
+    /// The result file.
+    pub results: PathBuf,
+    /// The summary file.
+    pub summary_path: PathBuf,
+}
+
+/// Runs the trials of `suite` that `options` select and writes `out/results*.parquet` and
+/// `out/summary*.json`. `on_trial(done, total)` is called as trials end.
+pub fn run_suite(
+    suite: &Suite,
+    options: &RunOptions,
+    out: &Path,
+    on_trial: &mut dyn FnMut(usize, usize),
+) -> Result<RunOutput, RunError> {
+    let t0 = Instant::now();
+    let name = results_name(options.selection);
+    let results_path = out.join(&name);
+    let summary_path = out.join(
+        name.replace("results", "summary")
+            .replace(".parquet", ".json"),
+    );
+    for p in [&results_path, &summary_path] {
+        if p.exists() && !options.force {
+            return Err(RunError::Exists(p.clone()));
+        }
+    }
+    if let Some(dir) = &options.log_rollouts
+        && dir.exists()
+        && !options.force
+        && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
+    {
+        return Err(RunError::Exists(dir.clone()));
+    }
+    let spec = &suite.spec;
+    let size = spec.image_size;
+    let trials = suite.trials(options.selection)?;
+    let (embedder, info) = embedder::load(&options.embedder, [size, size])?;
+    let mut renderer = Renderer::new(size, size, options.msaa)?;
+    let provenance = Provenance::here(&options.git_commit, &renderer.adapter().name);
+    let reference_seeds = suite.reference_seeds();
+    let references = harness::build_references(
+        spec.task,
+        &reference_seeds,
+        spec.reference_preset,
+        size,
+        &mut renderer,
+        embedder.as_ref(),
+    )?;
+    let config = HarnessConfig {
+        task: spec.task,
+        resolution: size,
+        step_cap: spec.step_cap,
+        concurrency: options.concurrency,
+        threads: options.threads,
+        keep_rollouts: options.log_rollouts.is_some(),
+    };
+    let total = trials.len();
+    let mut done = 0;
+    let mut rollout_error = None;
+    let ctx = RunContext {
+        suite,
+        selection: options.selection,
+        embedder: &info,
+        reference_seeds: &reference_seeds,
+        provenance: &provenance,
+    };
+    let records = harness::run(
+        &trials,
+        &references,
+        embedder.as_ref(),
+        &mut renderer,
+        config,
+        &mut |record: &TrialRecord, rollout: Option<Rollout>| {
+            done += 1;
+            if let (Some(dir), Some(rollout)) = (&options.log_rollouts, rollout)
+                && rollout_error.is_none()
+                && let Err(e) = crate::rollouts::write(dir, &ctx, record, &rollout)
+            {
+                rollout_error = Some(e);
+            }
+            on_trial(done, total);
+        },
+    )?;
+    if let Some(e) = rollout_error {
+        return Err(e);
+    }
+    let batch = results::to_batch(&records, &ctx).map_err(|e| ResultsError::File {
+        path: results_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    phasebench_dataset::fsutil::create_dir_all(out).map_err(|e| ResultsError::File {
+        path: out.display().to_string(),
+        message: e.to_string(),
+    })?;
+    results::write(&results_path, &batch)?;
+    let summary = summarize(
+        spec.task,
+        &records,
+        &spec.id,
+        &info.name,
+        options
+            .selection
+            .tasks_per_goal
+            .is_some_and(|n| n < spec.trials_per_goal),
+        t0.elapsed().as_secs_f64(),
+    );
+    phasebench_dataset::fsutil::write_json_atomic(&summary_path, &summary).map_err(|e| {
+        ResultsError::File {
+            path: summary_path.display().to_string(),
+            message: e.to_string(),
+        }
+    })?;
+    Ok(RunOutput {
+        records,
+        summary,
+        results: results_path,
+        summary_path,
+    })
+}

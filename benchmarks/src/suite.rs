@@ -1,0 +1,403 @@
+//! Versioned benchmark suites: a TOML spec per suite under `benchmarks/suites/` (compiled in,
+//! or any file), and the exact list of trials it stands for.
+//!
+//! Seeds: trial `t` of a suite (numbered goal-major in the full suite: `t = g * trials_per_goal
+//! + j`) builds its world from `benchmark_seed(seed, t)` and draws its protocol (initial count,
+//! camera roll) from a stream derived from that; reference sequence `r` is episode `benchmark_seed(seed, 2^62 +
+//! r)`, and trial `t` uses reference `t % reference_episodes`. `benchmark_seed` streams never
+//! meet the seeds `phasebench datagen` gives episodes. A reduced run (`--tasks-per-goal N`)
+//! runs the first `N` trials of each goal of the full suite, with the full suite's seeds, so
+//! its rows are rows of the full run.
+
+use std::path::PathBuf;
+
+use phasebench_datagen::appearance::Preset;
+use phasebench_datagen::episode::NUM_PHASES;
+use phasebench_datagen::sim::pouring::PER_PHASE;
+use phasebench_dataset::Task;
+use phasebench_dataset::seed::{benchmark_seed, derive_seed};
+use phasebench_eval::harness::TrialSpec;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// The suites that ship with phasebench: (id, spec text).
+pub const BUILT_IN: [(&str, &str); 4] = [
+    ("counting-v1", include_str!("../suites/counting-v1.toml")),
+    (
+        "counting-ood-v1",
+        include_str!("../suites/counting-ood-v1.toml"),
+    ),
+    ("pouring-v1", include_str!("../suites/pouring-v1.toml")),
+    (
+        "pouring-tilted-v1",
+        include_str!("../suites/pouring-tilted-v1.toml"),
+    ),
+];
+
+/// First stream of the reference episodes (trial streams stay below it).
+pub const REFERENCE_STREAM: u64 = 1 << 62;
+
+/// Errors of suites.
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    /// Neither a built-in suite nor a readable file.
+    #[error(
+        "--suite {name:?}: not a built-in suite ({}) nor a readable file: {message}",
+        built_in_ids()
+    )]
+    Unknown {
+        /// As given.
+        name: String,
+        /// Why the file could not be read.
+        message: String,
+    },
+    /// The spec does not parse or is inconsistent.
+    #[error("{source_name}: {message}")]
+    Invalid {
+        /// The suite id or file.
+        source_name: String,
+        /// What is wrong (the key at fault).
+        message: String,
+    },
+    /// A bad reduction or shard.
+    #[error("{0}")]
+    Selection(String),
+}
+
+fn built_in_ids() -> String {
+    BUILT_IN.map(|(id, _)| id).join(", ")
+}
+
+/// A suite spec as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteSpec {
+    /// Suite id, `<name>-v<version>`.
+    pub id: String,
+    /// Version: any change to the protocol is a new one.
+    pub version: u32,
+    /// Counting or pouring.
+    pub task: Task,
+    /// One line on what it measures.
+    pub description: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Side of the robot camera's square images.
+    pub image_size: u32,
+    /// Goal frames (phases) of the reference sequence.
+    pub goal_phases: Vec<u16>,
+    /// Trials per goal in the full suite.
+    pub trials_per_goal: u32,
+    /// Most policy steps per trial.
+    pub step_cap: u32,
+    /// Reference sequences (held-out episodes) the trials share round-robin.
+    pub reference_episodes: u32,
+    /// Appearance preset of the trials' worlds.
+    pub world_preset: Preset,
+    /// Appearance preset of the reference episodes.
+    pub reference_preset: Preset,
+    /// Pouring: the initial fill, uniform in `[min, max]` particles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_particles: Option<[u32; 2]>,
+    /// Pouring: the camera rolled by a magnitude uniform in `[min, max]` degrees, either way
+    /// (default: the appearance's own small roll).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_roll_deg: Option<[f32; 2]>,
+}
+
+/// A loaded suite: the spec and where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Suite {
+    /// The spec.
+    pub spec: SuiteSpec,
+    /// SHA-256 of the spec file's bytes.
+    pub sha256: String,
+    /// The built-in id or the file it was read from.
+    pub source: String,
+}
+
+/// Which trials of a suite to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Selection {
+    /// Trials per goal (`None`: the full suite).
+    pub tasks_per_goal: Option<u32>,
+    /// This shard, of `num_shards` (`0` of `1`: everything).
+    pub shard_index: u32,
+    /// Shards the selection is split into (trial `k` of the selection goes to shard
+    /// `k % num_shards`).
+    pub num_shards: u32,
+}
+
+impl Default for Selection {
+    fn default() -> Self {
+        Self {
+            tasks_per_goal: None,
+            shard_index: 0,
+            num_shards: 1,
+        }
+    }
+}
+
+impl Suite {
+    /// A built-in suite by id, or a spec file.
+    pub fn load(name: &str) -> Result<Self, SuiteError> {
+        if let Some((id, text)) = BUILT_IN.iter().find(|(id, _)| *id == name) {
+            return Self::parse(text, id);
+        }
+        let path = PathBuf::from(name);
+        let text = std::fs::read_to_string(&path).map_err(|e| SuiteError::Unknown {
+            name: name.to_string(),
+            message: e.to_string(),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and checks a spec; `source` names it in errors.
+    pub fn parse(text: &str, source: &str) -> Result<Self, SuiteError> {
+        let invalid = |message: String| SuiteError::Invalid {
+            source_name: source.to_string(),
+            message,
+        };
+        let spec: SuiteSpec = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        let frames = NUM_PHASES;
+        if spec.goal_phases.is_empty() || spec.goal_phases.iter().any(|&g| g >= frames) {
+            return Err(invalid(format!(
+                "goal_phases must be phases of the {frames}-frame reference sequence, got {:?}",
+                spec.goal_phases
+            )));
+        }
+        for (key, value) in [
+            ("trials_per_goal", spec.trials_per_goal),
+            ("step_cap", spec.step_cap),
+            ("reference_episodes", spec.reference_episodes),
+            ("image_size", spec.image_size),
+        ] {
+            if value == 0 {
+                return Err(invalid(format!("{key} must be positive")));
+            }
+        }
+        if !spec.id.ends_with(&format!("-v{}", spec.version)) {
+            return Err(invalid(format!(
+                "id {:?} must end in -v{} (its version)",
+                spec.id, spec.version
+            )));
+        }
+        match spec.task {
+            Task::Counting
+                if spec.initial_particles.is_some() || spec.camera_roll_deg.is_some() =>
+            {
+                return Err(invalid(
+                    "initial_particles and camera_roll_deg are pouring keys".into(),
+                ));
+            }
+            Task::Pouring => match spec.initial_particles {
+                Some([lo, hi]) if lo <= hi => {}
+                _ => {
+                    return Err(invalid(
+                        "pouring needs initial_particles = [min, max] with min <= max".into(),
+                    ));
+                }
+            },
+            Task::Counting => {}
+        }
+        Ok(Self {
+            spec,
+            sha256: hex::encode(Sha256::digest(text.as_bytes())),
+            source: source.to_string(),
+        })
+    }
+
+    /// Trials in the full suite.
+    pub fn len(&self) -> u64 {
+        self.spec.goal_phases.len() as u64 * u64::from(self.spec.trials_per_goal)
+    }
+
+    /// Whether the suite has no trials (never, once parsed).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The count goal phase `phase` of a reference stands for: objects in C (counting), or
+    /// particles (pouring).
+    pub fn goal_count(&self, phase: u16) -> u32 {
+        match self.spec.task {
+            Task::Counting => u32::from(NUM_PHASES - 1 - phase),
+            Task::Pouring => u32::from(phase) * u32::try_from(PER_PHASE).expect("23"),
+        }
+    }
+
+    /// Seeds of the reference episodes.
+    pub fn reference_seeds(&self) -> Vec<u64> {
+        (0..u64::from(self.spec.reference_episodes))
+            .map(|r| benchmark_seed(self.spec.seed, REFERENCE_STREAM + r))
+            .collect()
+    }
+
+    /// Trial `t` of the full suite.
+    pub fn trial(&self, t: u64) -> TrialSpec {
+        let s = &self.spec;
+        let per_goal = u64::from(s.trials_per_goal);
+        let goal_phase = s.goal_phases[usize::try_from(t / per_goal).expect("small")];
+        let goal_count = self.goal_count(goal_phase);
+        // The world is seeded from the benchmark namespace itself; the protocol draws come from
+        // a stream derived from it.
+        let seed = benchmark_seed(s.seed, t);
+        let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(seed, 1));
+        let initial_count = match (s.task, s.initial_particles) {
+            // Uniform over the other 15 values of 0..=15.
+            (Task::Counting, _) => {
+                let k = rng.random_range(0..u32::from(NUM_PHASES) - 1);
+                if k >= goal_count { k + 1 } else { k }
+            }
+            (Task::Pouring, Some([lo, hi])) => rng.random_range(lo..=hi),
+            (Task::Pouring, None) => unreachable!("checked when parsed"),
+        };
+        let roll = s.camera_roll_deg.map(|[lo, hi]| {
+            let magnitude = if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            };
+            let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            (sign * magnitude).to_radians()
+        });
+        TrialSpec {
+            index: t,
+            seed,
+            goal_phase,
+            goal_count,
+            initial_count,
+            reference: usize::try_from(t % u64::from(s.reference_episodes)).expect("small"),
+            preset: s.world_preset,
+            roll,
+        }
+    }
+
+    /// The trials `selection` picks, in suite order.
+    pub fn trials(&self, selection: Selection) -> Result<Vec<TrialSpec>, SuiteError> {
+        let per_goal = self.spec.trials_per_goal;
+        let n = selection.tasks_per_goal.unwrap_or(per_goal);
+        if n == 0 || n > per_goal {
+            return Err(SuiteError::Selection(format!(
+                "--tasks-per-goal {n}: {} has 1 to {per_goal} tasks per goal",
+                self.spec.id
+            )));
+        }
+        if selection.num_shards == 0 || selection.shard_index >= selection.num_shards {
+            return Err(SuiteError::Selection(format!(
+                "--shard-index {} --num-shards {}: the index must be below the number of shards",
+                selection.shard_index, selection.num_shards
+            )));
+        }
+        let goals = self.spec.goal_phases.len() as u64;
+        Ok((0..goals)
+            .flat_map(|g| (0..u64::from(n)).map(move |j| g * u64::from(per_goal) + j))
+            .enumerate()
+            .filter(|(k, _)| {
+                *k as u64 % u64::from(selection.num_shards) == u64::from(selection.shard_index)
+            })
+            .map(|(_, t)| self.trial(t))
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_suites_parse_and_say_what_they_hold() {
+        for (id, _) in BUILT_IN {
+            let suite = Suite::load(id).unwrap();
+            assert_eq!(suite.spec.id, id);
+            assert_eq!(suite.sha256.len(), 64);
+        }
+        let c = Suite::load("counting-v1").unwrap();
+        assert_eq!(c.len(), 800);
+        let p = Suite::load("pouring-v1").unwrap();
+        assert_eq!(p.len(), 260);
+        assert_eq!(p.goal_count(12), 276);
+        assert_eq!(c.goal_count(15), 0);
+    }
+
+    #[test]
+    fn trials_follow_the_protocol() {
+        let c = Suite::load("counting-v1").unwrap();
+        let all = c.trials(Selection::default()).unwrap();
+        assert_eq!(all.len(), 800);
+        let mut starts = [0u32; 16];
+        for t in &all {
+            assert_ne!(t.initial_count, t.goal_count, "{t:?}");
+            assert!(t.initial_count <= 15);
+            starts[t.initial_count as usize] += 1;
+        }
+        // Every initial count occurs, about 50 times each.
+        assert!(starts.iter().all(|&n| (25..=80).contains(&n)), "{starts:?}");
+        // Reduced: the first N of each goal, the same trials as the full suite's.
+        let reduced = c
+            .trials(Selection {
+                tasks_per_goal: Some(2),
+                ..Selection::default()
+            })
+            .unwrap();
+        assert_eq!(reduced.len(), 32);
+        assert_eq!(reduced[2], all[50]);
+        // Shards partition the selection.
+        let mut shards: Vec<TrialSpec> = (0..3)
+            .flat_map(|i| {
+                c.trials(Selection {
+                    tasks_per_goal: Some(2),
+                    shard_index: i,
+                    num_shards: 3,
+                })
+                .unwrap()
+            })
+            .collect();
+        shards.sort_by_key(|t| t.index);
+        assert_eq!(shards, reduced);
+        // Tilted pouring: the same worlds as pouring-v1, rolled 15-25 degrees.
+        let (p, tilted) = (
+            Suite::load("pouring-v1").unwrap(),
+            Suite::load("pouring-tilted-v1").unwrap(),
+        );
+        for t in 0..40 {
+            let (a, b) = (p.trial(t), tilted.trial(t));
+            assert_eq!((a.seed, a.initial_count), (b.seed, b.initial_count));
+            assert!(a.roll.is_none());
+            let roll = b.roll.unwrap().to_degrees().abs();
+            assert!((15.0..=25.0).contains(&roll), "{roll}");
+        }
+        // Trial seeds are not episode seeds, and references are not trials.
+        let refs = c.reference_seeds();
+        assert!(all.iter().all(|t| !refs.contains(&t.seed)));
+    }
+
+    #[test]
+    fn bad_specs_and_selections_name_the_key() {
+        let text = BUILT_IN[0].1;
+        let e = Suite::parse(&text.replace("step_cap = 40", "step_cap = 0"), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.toml") && e.contains("step_cap"), "{e}");
+        let e = Suite::parse(&format!("{text}\nstep_limit = 3\n"), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("step_limit"), "{e}");
+        let e = Suite::load("counting-v9").unwrap_err().to_string();
+        assert!(
+            e.contains("counting-v9") && e.contains("counting-v1"),
+            "{e}"
+        );
+        let c = Suite::load("counting-v1").unwrap();
+        let e = c
+            .trials(Selection {
+                tasks_per_goal: Some(51),
+                ..Selection::default()
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--tasks-per-goal 51"), "{e}");
+    }
+}
