@@ -5,12 +5,12 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use phasebench_viz::{EpisodeView, Recorder, Sink};
+use phasebench_viz::{EpisodeView, Recorder, RolloutView, Sink};
 
 #[derive(Debug, Args)]
 pub struct VizArgs {
-    /// Dataset directories (with --episode) or MCAP episode logs (`episodes/<split>/episode-N.mcap`).
-    /// Several open side by side.
+    /// Dataset directories (with --episode), MCAP episode logs (`episodes/<split>/episode-N.mcap`)
+    /// or MCAP rollout logs (`phasebench eval run --log-rollouts`). Several open side by side.
     #[arg(required = true)]
     sources: Vec<PathBuf>,
     /// Episode ids to show from each dataset source (repeatable; default: the first episode).
@@ -42,6 +42,7 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
         (None, None) => unreachable!("clap requires --out or --connect"),
     };
     let mut views = Vec::new();
+    let mut rollouts = Vec::new();
     for source in &args.sources {
         if source.is_dir() {
             let ids = if args.episode.is_empty() {
@@ -61,6 +62,8 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
             for id in ids {
                 views.push(EpisodeView::from_dataset(source, id)?);
             }
+        } else if phasebench_dataset::rollout_log::is_rollout_log(source)? {
+            rollouts.push(RolloutView::from_mcap(source)?);
         } else {
             views.push(EpisodeView::from_mcap(source)?);
         }
@@ -69,8 +72,15 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
     for view in &views {
         recorder.log_episode(view)?;
     }
+    for rollout in &rollouts {
+        recorder.log_rollout(rollout)?;
+    }
     recorder.finish()?;
-    let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+    let names: Vec<&str> = views
+        .iter()
+        .map(|v| v.name.as_str())
+        .chain(rollouts.iter().map(|r| r.name.as_str()))
+        .collect();
     match &sink {
         Sink::File(path) => println!(
             "wrote {} ({}): open it with `rerun {}`",

@@ -34,11 +34,11 @@ use std::fs::File;
 use std::path::Path;
 use std::sync::Arc;
 
+use arrow::array::Float32Builder;
 use arrow::array::{
     ArrayRef, BooleanArray, Float32Array, Float64Array, Int32Array, ListBuilder, RecordBatch,
     StringArray, StringBuilder, UInt32Array, UInt32Builder, UInt64Array,
 };
-use arrow::array::{Float32Builder, RecordBatchReader};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -361,12 +361,12 @@ pub fn write(path: &Path, batch: &RecordBatch) -> Result<(), ResultsError> {
 /// Reads a result file back as one batch, checking its format version.
 pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
     let file = File::open(path).map_err(|e| file_err(path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| file_err(path, e))?
-        .build()
-        .map_err(|e| file_err(path, e))?;
-    let schema = reader.schema();
-    match schema.metadata().get(FORMAT_KEY) {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| file_err(path, e))?;
+    // The format key travels in the Arrow schema's metadata (parquet's `ARROW:schema`).
+    let format = builder.schema().metadata().get(FORMAT_KEY).cloned();
+    let schema = builder.schema().clone();
+    let reader = builder.build().map_err(|e| file_err(path, e))?;
+    match format {
         Some(v) if v == RESULTS_FORMAT => {}
         other => {
             return Err(file_err(

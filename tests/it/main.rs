@@ -1,5 +1,6 @@
 //! End-to-end tests: they drive the real `phasebench` binary.
 
+mod benchmark;
 mod cli;
 mod corrupt;
 mod datagen;

@@ -1,5 +1,6 @@
-//! Visualization in rerun: dataset episodes, MCAP episode logs and (later) closed-loop rollouts
-//! become rerun recordings (`.rrd` files, or a stream to a running viewer).
+//! Visualization in rerun: dataset episodes, MCAP episode logs and closed-loop rollouts (MCAP
+//! rollout logs of benchmark trials, [`RolloutView`]) become rerun recordings (`.rrd` files, or
+//! a stream to a running viewer).
 //!
 //! Everything is logged through one [`Recorder`]: an episode is first turned into a
 //! format-neutral [`EpisodeView`] (from a dataset with [`EpisodeView::from_dataset`], from an
@@ -171,7 +172,7 @@ impl EpisodeView {
         Ok(Self::from_log(&log, path))
     }
 
-    fn from_log(log: &EpisodeLog, path: &Path) -> Self {
+    pub(crate) fn from_log(log: &EpisodeLog, path: &Path) -> Self {
         let mut phases: BTreeMap<u16, PhaseView> = BTreeMap::new();
         for (&(view, phase), png) in &log.images {
             let entry = phases.entry(phase).or_insert_with(|| PhaseView {
@@ -238,6 +239,61 @@ pub struct RolloutStep {
     pub shot: Option<CameraShot>,
     /// The scene state after the step, if known.
     pub scene: Option<SceneState>,
+}
+
+/// A closed-loop rollout (one benchmark trial, from its MCAP rollout log), ready to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutView {
+    /// Name under `rollouts/`.
+    pub name: String,
+    /// The log's `phasebench.rollout` metadata (suite, trial, embedder, outcome).
+    pub metadata: BTreeMap<String, String>,
+    /// Steps in order, each with the robot's path driven so far (on the floor).
+    pub steps: Vec<(RolloutStep, Vec<[f32; 3]>)>,
+    /// Ground-truth count per step.
+    pub counts: Vec<u32>,
+}
+
+impl RolloutView {
+    /// A rollout log written by `phasebench eval run --log-rollouts`.
+    pub fn from_mcap(path: &Path) -> Result<Self> {
+        let log = phasebench_dataset::rollout_log::read_rollout_log(path)?;
+        let frames = EpisodeView::from_log(&log.frames, path);
+        let mut steps = Vec::new();
+        let mut counts = Vec::new();
+        for phase in frames.phases {
+            let Some(record) = log.steps.get(&phase.phase) else {
+                continue;
+            };
+            counts.push(record.count);
+            let path_so_far = record.driven.iter().map(|p| [p[0], p[1], 0.0]).collect();
+            steps.push((
+                RolloutStep {
+                    step: i64::from(phase.phase),
+                    robot_position: [record.robot[0], record.robot[1], 0.0],
+                    action: record.action.clone(),
+                    nn_index: usize::from(record.nearest),
+                    distance_to_goal: record.distance_to_goal,
+                    shot: phase.shots.into_iter().next(),
+                    scene: phase.scene,
+                },
+                path_so_far,
+            ));
+        }
+        let name = match (log.metadata.get("suite_id"), log.metadata.get("trial")) {
+            (Some(suite), Some(trial)) => format!("{}_trial_{trial}", suite.replace('-', "_")),
+            _ => path.file_stem().map_or_else(
+                || "rollout".into(),
+                |s| s.to_string_lossy().replace(['.', '-'], "_"),
+            ),
+        };
+        Ok(Self {
+            name,
+            metadata: log.metadata,
+            steps,
+            counts,
+        })
+    }
 }
 
 /// Where a recording goes.
@@ -327,6 +383,38 @@ impl Recorder {
             }
             if let Some(scene) = &phase.scene {
                 self.log_scene(&format!("{root}/world"), scene)?;
+            }
+        }
+        self.rec.reset_time();
+        Ok(())
+    }
+
+    /// Logs a whole rollout under `rollouts/<name>/`, one `robot_step` tick per step, with its
+    /// ground-truth count and goal.
+    pub fn log_rollout(&self, rollout: &RolloutView) -> Result<()> {
+        let root = format!("rollouts/{}", rollout.name);
+        let summary = rollout
+            .metadata
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        self.log_static(&format!("{root}/trial"), &rerun::TextDocument::new(summary))?;
+        let goal: Option<f64> = rollout
+            .metadata
+            .get("goal_count")
+            .and_then(|g| g.parse().ok());
+        for ((step, path), &count) in rollout.steps.iter().zip(&rollout.counts) {
+            self.log_rollout_step(&rollout.name, step, path)?;
+            self.log(
+                &format!("{root}/ground_truth/count"),
+                &rerun::Scalars::single(f64::from(count)),
+            )?;
+            if let Some(goal) = goal {
+                self.log(
+                    &format!("{root}/ground_truth/goal"),
+                    &rerun::Scalars::single(goal),
+                )?;
             }
         }
         self.rec.reset_time();
