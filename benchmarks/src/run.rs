@@ -249,6 +249,30 @@ pub fn results_name(selection: Selection) -> String {
     }
 }
 
+/// The result and summary files of a run, refusing to replace them (or to fill a non-empty
+/// rollout directory) without `--force`.
+fn output_paths(options: &RunOptions, out: &Path) -> Result<(PathBuf, PathBuf), RunError> {
+    let name = results_name(options.selection);
+    let results_path = out.join(&name);
+    let summary_path = out.join(
+        name.replace("results", "summary")
+            .replace(".parquet", ".json"),
+    );
+    for p in [&results_path, &summary_path] {
+        if p.exists() && !options.force {
+            return Err(RunError::Exists(p.clone()));
+        }
+    }
+    if let Some(dir) = &options.log_rollouts
+        && dir.exists()
+        && !options.force
+        && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
+    {
+        return Err(RunError::Exists(dir.clone()));
+    }
+    Ok((results_path, summary_path))
+}
+
 /// What a run wrote.
 pub struct RunOutput {
     /// The records, in suite order.
@@ -270,24 +294,7 @@ pub fn run_suite(
     on_trial: &mut dyn FnMut(usize, usize),
 ) -> Result<RunOutput, RunError> {
     let t0 = Instant::now();
-    let name = results_name(options.selection);
-    let results_path = out.join(&name);
-    let summary_path = out.join(
-        name.replace("results", "summary")
-            .replace(".parquet", ".json"),
-    );
-    for p in [&results_path, &summary_path] {
-        if p.exists() && !options.force {
-            return Err(RunError::Exists(p.clone()));
-        }
-    }
-    if let Some(dir) = &options.log_rollouts
-        && dir.exists()
-        && !options.force
-        && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
-    {
-        return Err(RunError::Exists(dir.clone()));
-    }
+    let (results_path, summary_path) = output_paths(options, out)?;
     let spec = &suite.spec;
     let size = spec.image_size;
     let trials = suite.trials(options.selection)?;

@@ -1,13 +1,14 @@
 //! Versioned benchmark suites: a TOML spec per suite under `benchmarks/suites/` (compiled in,
 //! or any file), and the exact list of trials it stands for.
 //!
-//! Seeds: trial `t` of a suite (numbered goal-major in the full suite: `t = g * trials_per_goal
-//! + j`) builds its world from `benchmark_seed(seed, t)` and draws its protocol (initial count,
-//! camera roll) from a stream derived from that; reference sequence `r` is episode `benchmark_seed(seed, 2^62 +
-//! r)`, and trial `t` uses reference `t % reference_episodes`. `benchmark_seed` streams never
-//! meet the seeds `phasebench datagen` gives episodes. A reduced run (`--tasks-per-goal N`)
-//! runs the first `N` trials of each goal of the full suite, with the full suite's seeds, so
-//! its rows are rows of the full run.
+//! Seeds: trial `t` of a suite is numbered goal-major in the full suite
+//! (`t = g * trials_per_goal + j`). It builds its world from `benchmark_seed(seed, t)` and
+//! draws its protocol (initial count, camera roll) from a stream derived from that. Reference
+//! sequence `r` is the episode of seed `benchmark_seed(seed, 2^62 + r)`, and trial `t` uses
+//! reference `t % reference_episodes`. `benchmark_seed` streams never meet the seeds
+//! `phasebench datagen` gives episodes. A reduced run (`--tasks-per-goal N`) runs the first `N`
+//! trials of each goal of the full suite, with the full suite's seeds, so its rows are rows of
+//! the full run.
 
 use std::path::PathBuf;
 

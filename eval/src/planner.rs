@@ -349,7 +349,6 @@ impl Planner {
     /// Where the exact pose `p` joins the grid: its own cell or, when that is not free (a pose
     /// near an obstacle can be free while its cell is not), the nearest free cell within two
     /// cells that a free segment from `p` reaches.
-    #[expect(clippy::cast_precision_loss, reason = "cell offsets of at most 2")]
     fn entry(&self, p: [f32; 2]) -> Option<Cell> {
         let (c0, r0) = self.cell_of(p);
         let mut candidates: Vec<(f32, Cell)> = (-2..=2)

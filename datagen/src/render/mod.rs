@@ -851,7 +851,8 @@ impl Renderer {
                 .map_err(|e| RenderError::Render(e.to_string()))?;
             let row_bytes = targets.padded_row as usize;
             for s in 0..n as usize {
-                let base = s * image_bytes as usize;
+                let base =
+                    s * usize::try_from(image_bytes).expect("a mapped buffer fits in memory");
                 let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
                 for y in 0..self.height as usize {
                     let start = base + y * row_bytes;
