@@ -25,7 +25,7 @@
 //! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, bool | the spec as given, its kind, width, checkpoint hash, whether it read the ground truth (`oracle`) |
 //! | `image_size`, `step_cap` | u32, u32 | as the suite set them |
 //! | `phasebench_version`, `git_commit`, `date`, `hardware` | utf8 | who ran it, when, on what |
-//! | `trial_time_s`, `setup_s`, `act_s`, `render_s`, `embed_s` | f64 | the trial's time: total and per stage (render and embed: its share of each batch) |
+//! | `trial_time_s`, `setup_s`, `act_s`, `plan_s`, `render_s`, `embed_s` | f64 | the trial's time: total and per stage (world setup; physics and driving; motion planning; render and embed: its share of each batch) |
 //!
 //! Rows are sorted by `trial`. The same inputs give the same rows apart from the time columns
 //! (`date`, `*_s`), and the shards of a run concatenate to the rows of the whole run.
@@ -187,6 +187,7 @@ pub fn schema() -> SchemaRef {
             f64f("trial_time_s"),
             f64f("setup_s"),
             f64f("act_s"),
+            f64f("plan_s"),
             f64f("render_s"),
             f64f("embed_s"),
         ],
@@ -332,9 +333,12 @@ pub fn to_batch(
         repeat_str(&p.git_commit),
         repeat_str(&p.date),
         repeat_str(&p.hardware),
-        f64s(&|r| r.times.setup_s + r.times.act_s + r.times.render_s + r.times.embed_s),
+        f64s(&|r| {
+            r.times.setup_s + r.times.act_s + r.times.plan_s + r.times.render_s + r.times.embed_s
+        }),
         f64s(&|r| r.times.setup_s),
         f64s(&|r| r.times.act_s),
+        f64s(&|r| r.times.plan_s),
         f64s(&|r| r.times.render_s),
         f64s(&|r| r.times.embed_s),
     ];

@@ -107,8 +107,8 @@ pub struct RunSummary {
     pub wall_s: f64,
     /// Trials per second of wall clock.
     pub trials_per_s: f64,
-    /// Seconds summed over trials per stage: setup, act (physics and planning), render, embed.
-    pub stage_s: [f64; 4],
+    /// Seconds summed over trials per stage: setup, physics, planning, render, embed.
+    pub stage_s: [f64; 5],
     /// Policy steps taken in all.
     pub steps: usize,
 }
@@ -173,13 +173,14 @@ pub fn summarize(
         .map(|r| f64::from(results::error(r).unsigned_abs()))
         .collect();
     let mut stops = [0; 3];
-    let mut stage_s = [0.0; 4];
+    let mut stage_s = [0.0; 5];
     for r in records {
         stops[r.stop as usize] += 1;
         stage_s[0] += r.times.setup_s;
         stage_s[1] += r.times.act_s;
-        stage_s[2] += r.times.render_s;
-        stage_s[3] += r.times.embed_s;
+        stage_s[2] += r.times.plan_s;
+        stage_s[3] += r.times.render_s;
+        stage_s[4] += r.times.embed_s;
     }
     RunSummary {
         suite: suite.to_string(),
@@ -224,7 +225,7 @@ pub fn format_summary(task: Task, s: &RunSummary) -> String {
     }
     let total: f64 = s.stage_s.iter().sum::<f64>().max(1e-9);
     out += &format!(
-        "{:.1} s wall, {:.2} trials/s, {} policy steps; trial time: setup {:.0} %, physics+planning {:.0} %, render {:.0} %, embed {:.0} %\n",
+        "{:.1} s wall, {:.2} trials/s, {} policy steps; trial time: world setup {:.0} %, physics {:.0} %, planning {:.0} %, render {:.0} %, embed {:.0} %\n",
         s.wall_s,
         s.trials_per_s,
         s.steps,
@@ -232,6 +233,7 @@ pub fn format_summary(task: Task, s: &RunSummary) -> String {
         100.0 * s.stage_s[1] / total,
         100.0 * s.stage_s[2] / total,
         100.0 * s.stage_s[3] / total,
+        100.0 * s.stage_s[4] / total,
     );
     out
 }

@@ -98,6 +98,8 @@ pub struct CountingTrial {
     pub planner_retries: u32,
     /// Times an object settled against the robot and it backed off to the nearest free pose.
     pub back_offs: u32,
+    /// Seconds spent building occupancy grids and searching paths.
+    pub plan_s: f64,
     /// Objects in C at the start.
     pub initial_count: u32,
     /// When set, every drive is kept with the planner (the world) it was planned on, so that a
@@ -176,6 +178,7 @@ impl CountingTrial {
             path_length: 0.0,
             planner_retries: 0,
             back_offs: 0,
+            plan_s: 0.0,
             initial_count,
             audit: None,
         };
@@ -205,7 +208,9 @@ impl CountingTrial {
     /// nearest free pose (counted in `back_offs` and `planner_retries`; the short move is
     /// driven and measured but, starting from an overlap, not audited).
     fn planner(&mut self, carried: Option<usize>) -> Planner {
+        let t0 = std::time::Instant::now();
         let planner = self.occupancy(carried);
+        self.plan_s += t0.elapsed().as_secs_f64();
         if !planner.is_free(self.position)
             && let Some(free) = planner.nearest_free(self.position)
         {
@@ -261,7 +266,10 @@ impl CountingTrial {
         let mut last = None;
         for attempt in 0..TRIES {
             let (stand, eye) = viewpoint(self.rng.random_range(0.0..8.0 * AREA_HALF));
-            match planner.plan(self.position, stand) {
+            let t0 = std::time::Instant::now();
+            let planned = planner.plan(self.position, stand);
+            self.plan_s += t0.elapsed().as_secs_f64();
+            match planned {
                 Ok(path) => {
                     self.planner_retries += attempt;
                     self.drive(&planner, &path);
@@ -290,7 +298,10 @@ impl CountingTrial {
         let mut last = None;
         for (attempt, &index) in candidates.iter().take(TRIES as usize).enumerate() {
             let p = states[index].position;
-            match planner.plan_to_reach(self.position, [p[0], p[1]], ARM_REACH) {
+            let t0 = std::time::Instant::now();
+            let planned = planner.plan_to_reach(self.position, [p[0], p[1]], ARM_REACH);
+            self.plan_s += t0.elapsed().as_secs_f64();
+            match planned {
                 Ok(path) => {
                     self.planner_retries += u32::try_from(attempt).expect("few tries");
                     self.drive(&planner, &path);
@@ -315,7 +326,10 @@ impl CountingTrial {
         let mut last = None;
         for attempt in 0..TRIES {
             let point = draw(self);
-            match planner.plan_to_reach(self.position, point, ARM_REACH) {
+            let t0 = std::time::Instant::now();
+            let planned = planner.plan_to_reach(self.position, point, ARM_REACH);
+            self.plan_s += t0.elapsed().as_secs_f64();
+            match planned {
                 Ok(path) => {
                     self.planner_retries += attempt;
                     self.drive(&planner, &path);

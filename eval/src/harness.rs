@@ -214,8 +214,10 @@ pub struct StepRecord {
 pub struct StageTimes {
     /// Building the world.
     pub setup_s: f64,
-    /// Physics, planning and driving of its actions and viewpoints.
+    /// Physics and driving of its actions and viewpoints (planning not included).
     pub act_s: f64,
+    /// Motion planning: occupancy grids and path search (counting).
+    pub plan_s: f64,
     /// Rendering its images.
     pub render_s: f64,
     /// Embedding its images.
@@ -389,7 +391,11 @@ impl Active {
         }
     }
 
-    fn finish(self) -> (TrialRecord, Option<Rollout>) {
+    fn finish(mut self) -> (TrialRecord, Option<Rollout>) {
+        if let Some(World::Counting(w)) = &self.world {
+            self.times.plan_s = w.plan_s;
+            self.times.act_s = (self.times.act_s - w.plan_s).max(0.0);
+        }
         let (stop, failure) = self.stop.clone().expect("finished");
         let final_count = self.count();
         let world = self.world.as_ref().expect("built");

@@ -143,16 +143,70 @@ impl Planner {
             rows,
             free: Vec::new(),
         };
-        let half_diagonal = cell * std::f32::consts::FRAC_1_SQRT_2;
-        p.free = (0..rows)
-            .flat_map(|r| (0..cols).map(move |c| (c, r)))
-            .map(|c| {
-                let centre = p.centre(c);
-                // Every point of the cell is within half a diagonal of its centre.
-                p.clearance(centre) >= half_diagonal
-            })
-            .collect();
+        p.free = p.rasterize();
         p
+    }
+
+    /// The occupancy grid: a cell is free iff `clearance(centre) >= half a diagonal` (every
+    /// point of the cell is within half a diagonal of its centre). Computed obstacle by
+    /// obstacle over the cells each can reach, with the same arithmetic as [`Self::clearance`]
+    /// term by term (free iff every term clears), so it equals testing every cell against
+    /// every obstacle.
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "grid indices of a few thousand cells"
+    )]
+    fn rasterize(&self) -> Vec<bool> {
+        let half_diagonal = self.cell * std::f32::consts::FRAC_1_SQRT_2;
+        let r = self.robot_radius;
+        let mut free = vec![true; usize::try_from(self.cols * self.rows).expect("grid size")];
+        let reach = r + half_diagonal + self.cell;
+        let mut mark = |lo: [f32; 2], hi: [f32; 2], blocked: &dyn Fn([f32; 2]) -> bool| {
+            let c0 = (((lo[0] - self.min[0]) / self.cell).floor() as i32).max(0);
+            let c1 = (((hi[0] - self.min[0]) / self.cell).ceil() as i32).min(self.cols - 1);
+            let r0 = (((lo[1] - self.min[1]) / self.cell).floor() as i32).max(0);
+            let r1 = (((hi[1] - self.min[1]) / self.cell).ceil() as i32).min(self.rows - 1);
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    let i = usize::try_from(row * self.cols + col).expect("in the grid");
+                    if free[i] && blocked(self.centre((col, row))) {
+                        free[i] = false;
+                    }
+                }
+            }
+        };
+        // The floor's edges.
+        let walls = |p: [f32; 2]| {
+            [
+                p[0] - self.min[0],
+                self.max[0] - p[0],
+                p[1] - self.min[1],
+                self.max[1] - p[1],
+            ]
+            .into_iter()
+            .fold(f32::INFINITY, f32::min)
+                - r
+                < half_diagonal
+        };
+        let (min, max) = (self.min, self.max);
+        mark(min, [max[0], min[1] + reach], &walls);
+        mark([min[0], max[1] - reach], max, &walls);
+        mark(min, [min[0] + reach, max[1]], &walls);
+        mark([max[0] - reach, min[1]], max, &walls);
+        for b in &self.boxes {
+            let lo = [b.min[0] - reach, b.min[1] - reach];
+            let hi = [b.max[0] + reach, b.max[1] + reach];
+            mark(lo, hi, &|p| b.distance(p) - r < half_diagonal);
+        }
+        for o in &self.obstacles {
+            let extent = o.radius + reach;
+            let lo = [o.center[0] - extent, o.center[1] - extent];
+            let hi = [o.center[0] + extent, o.center[1] + extent];
+            mark(lo, hi, &|p| {
+                dist(p, o.center) - o.radius - r < half_diagonal
+            });
+        }
+        free
     }
 
     /// The smallest distance by which the robot at `p` could move and stay free: negative when
@@ -420,6 +474,31 @@ mod tests {
 
     fn planner(obstacles: Vec<Disc>) -> Planner {
         Planner::new(FLOOR.0, FLOOR.1, ROBOT, obstacles, 0.05)
+    }
+
+    #[test]
+    fn the_rasterized_grid_equals_testing_every_cell() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..10 {
+            let obstacles: Vec<Disc> = (0..12)
+                .map(|_| Disc {
+                    center: [rng.random_range(-2.2..2.2), rng.random_range(-2.2..2.2)],
+                    radius: rng.random_range(0.02..0.3),
+                })
+                .collect();
+            let boxes = vec![Aabb {
+                min: [rng.random_range(-1.5..0.0), rng.random_range(-1.5..0.0)],
+                max: [rng.random_range(0.1..1.5), rng.random_range(0.1..1.5)],
+            }];
+            let p = Planner::with_boxes(FLOOR.0, FLOOR.1, ROBOT, obstacles, boxes, 0.04);
+            let half_diagonal = 0.04 * std::f32::consts::FRAC_1_SQRT_2;
+            for row in 0..p.rows {
+                for col in 0..p.cols {
+                    let brute = p.clearance(p.centre((col, row))) >= half_diagonal;
+                    assert_eq!(p.cell_free((col, row)), brute, "cell ({col}, {row})");
+                }
+            }
+        }
     }
 
     #[test]
