@@ -387,8 +387,9 @@ impl CountingTrial {
         Ok(Done::Spread(u32::try_from(index).expect("15 objects")))
     }
 
-    /// A random point of C at least 0.15 m inside its edge whose drop would not land on another
-    /// object (bounding circles apart; the last draw after 50 tries).
+    /// A random point of C at least 0.3 m inside its edge (where datagen drops its objects:
+    /// objects at the edge would narrow the robot's way between C and the tray) whose drop would
+    /// not land on another object (bounding circles apart; the last draw after 50 tries).
     fn free_point_in_area(&mut self, index: usize) -> [f32; 2] {
         let infos: Vec<f32> = self
             .world
@@ -396,7 +397,7 @@ impl CountingTrial {
             .map(|o| bounding_radius(&o.shape))
             .collect();
         let states = self.world.states();
-        let margin = AREA_HALF - 0.15;
+        let margin = AREA_HALF - 0.3;
         let mut point = [0.0; 2];
         for _ in 0..50 {
             point = [
