@@ -123,10 +123,19 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         .expect("valid template"),
     );
     let started = std::time::Instant::now();
-    let output = run_suite(&suite, &options, &args.out, &mut |done, _| {
+    // Without a terminal (logs, array jobs) the bar is hidden: a line every tenth instead.
+    let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let output = run_suite(&suite, &options, &args.out, &mut |done, total| {
         bar.set_position(done as u64);
-        let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let rate = done as f64 / elapsed;
         bar.set_message(format!("{rate:.2} trials/s"));
+        if lines && (done * 10 / total.max(1) != (done - 1) * 10 / total.max(1) || done == total) {
+            eprintln!(
+                "{done}/{total} trials, {rate:.2} trials/s, {elapsed:.0} s, ETA {:.0} s",
+                (total - done) as f64 / rate.max(1e-9)
+            );
+        }
     })?;
     bar.finish_and_clear();
     print!("{}", format_summary(suite.spec.task, &output.summary));

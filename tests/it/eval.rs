@@ -138,3 +138,16 @@ fn the_external_example_client_scores_as_pixels_does() {
         text(&bad)
     );
 }
+
+#[test]
+fn the_oracle_is_perfect_offline() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("oracle");
+    let run = offline("oracle", "train", &out);
+    assert!(run.status.success(), "{}", text(&run));
+    let r = report(&out);
+    assert_eq!(r["embedder"]["dim"], 1);
+    assert_eq!(r["reference_sequence"]["accuracy"], 1.0);
+    assert_eq!(r["cross_episode"]["accuracy"], 1.0);
+    assert_eq!(r["value_order"]["voc"], 1.0);
+}
