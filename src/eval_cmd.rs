@@ -24,7 +24,7 @@ pub struct RunArgs {
     /// spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,
-    /// Embedder: tcn:RUN, pixels[:N], random-init[:SEED], oracle, external:CMD.
+    /// Embedder: tcn:RUN, pixels (pixels:N), random-init (random-init:SEED), oracle, external:CMD.
     #[arg(long)]
     embedder: String,
     /// Output directory: OUT/results.parquet (one row per trial) and OUT/summary.json.

@@ -16,7 +16,7 @@
 //! | `world_preset`, `camera_roll_deg?` | utf8, f32 | appearance preset; pouring camera roll |
 //! | `goal_phase`, `goal_count` | u32, u32 | goal frame, and the count it stands for (objects in C / particles) |
 //! | `initial_count`, `final_count`, `error` | u32, u32, i32 | start, end, `final - goal` |
-//! | `error_percent?` | f64 | pouring: `100 * error / 345` (a full cup) |
+//! | `error_percent?` | f64 | pouring: `100 * error / 345` (345: "full", the dataset's last phase; the cups hold more) |
 //! | `success` | bool | counting: `error == 0`; pouring: `abs(error) <= 15` (one pour) |
 //! | `steps` | u32 | policy steps (images) |
 //! | `actions`, `nearest`, `distance_to_goal`, `step_counts` | list | per step: what the robot did, nearest reference frame, embedding distance to the goal frame, ground-truth count when the image was taken |
