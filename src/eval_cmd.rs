@@ -24,7 +24,9 @@ pub struct RunArgs {
     /// spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,
-    /// Embedder: tcn:RUN, pixels (pixels:N), random-init (random-init:SEED), oracle, external:CMD.
+    /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
+    /// tcn:RUN@latest),
+    /// pixels (pixels:N), random-init (random-init:SEED), oracle, external:CMD.
     #[arg(long)]
     embedder: String,
     /// Output directory: OUT/results.parquet (one row per trial) and OUT/summary.json.
@@ -65,7 +67,9 @@ pub struct OfflineArgs {
     /// Split to evaluate on (held-out: test or test_ood).
     #[arg(long, default_value = "test")]
     split: String,
-    /// Embedder: tcn:RUN (or tcn:RUN@latest), pixels (pixels:N), random-init (random-init:SEED),
+    /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
+    /// tcn:RUN@latest),
+    /// pixels (pixels:N), random-init (random-init:SEED),
     /// oracle (the ground-truth count), external:CMD (a program speaking the Arrow IPC
     /// protocol: benchmarks/external/README.md).
     #[arg(long)]
@@ -76,6 +80,23 @@ pub struct OfflineArgs {
     /// Replace an existing report.
     #[arg(long)]
     force: bool,
+}
+
+/// An `--embedder` argument with a published run: `tcn:URL[@REVISION][@latest]` is fetched
+/// (verified) into the cache and becomes `tcn:DIR[@latest]`. Returns the spec to load and the
+/// name results record (the spec as given).
+fn resolve_embedder(spec: &str) -> Result<(String, String)> {
+    if let Some(run) = spec.strip_prefix("tcn:")
+        && run.contains("://")
+    {
+        let (run, latest) = match run.strip_suffix("@latest") {
+            Some(r) => (r, "@latest"),
+            None => (run, ""),
+        };
+        let dir = crate::remote_cmd::resolve_data(run)?;
+        return Ok((format!("tcn:{}{latest}", dir.display()), spec.to_string()));
+    }
+    Ok((spec.to_string(), spec.to_string()))
 }
 
 pub fn run(cmd: &EvalCommand) -> Result<ExitCode> {
@@ -96,9 +117,11 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         num_shards: args.num_shards.unwrap_or(1),
     };
     let total = suite.trials(selection)?.len();
+    let (embedder, embedder_name) = resolve_embedder(&args.embedder)?;
     let options = RunOptions {
         selection,
-        embedder: args.embedder.clone(),
+        embedder,
+        embedder_name,
         concurrency: args.concurrency,
         threads: args
             .threads
@@ -164,8 +187,9 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
     }
     let data = crate::remote_cmd::resolve_data(&args.data)?;
     let image = phasebench_dataset::Dataset::open(&data)?.info().image;
-    let (embedder, info) =
-        phasebench_eval::embedder::load(&args.embedder, [image.height, image.width])?;
+    let (spec, name) = resolve_embedder(&args.embedder)?;
+    let (embedder, mut info) = phasebench_eval::embedder::load(&spec, [image.height, image.width])?;
+    info.name = name;
     let report = evaluate(&data, &args.split, embedder.as_ref(), info)?;
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
     phasebench_dataset::fsutil::write_json_atomic(&path, &report)?;

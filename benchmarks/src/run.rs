@@ -49,8 +49,10 @@ pub enum RunError {
 pub struct RunOptions {
     /// Which trials.
     pub selection: Selection,
-    /// The embedder spec (`--embedder`).
+    /// The embedder spec to load (`--embedder`, a published run already fetched).
     pub embedder: String,
+    /// The name rows record for it (the spec as given, e.g. a run's URL).
+    pub embedder_name: String,
     /// Trials in flight at once.
     pub concurrency: usize,
     /// Worker threads.
@@ -300,7 +302,8 @@ pub fn run_suite(
     let spec = &suite.spec;
     let size = spec.image_size;
     let trials = suite.trials(options.selection)?;
-    let (embedder, info) = embedder::load(&options.embedder, [size, size])?;
+    let (embedder, mut info) = embedder::load(&options.embedder, [size, size])?;
+    info.name.clone_from(&options.embedder_name);
     let mut renderer = Renderer::new(size, size, options.msaa)?;
     let provenance = Provenance::here(&options.git_commit, &renderer.adapter().name);
     let reference_seeds = suite.reference_seeds();

@@ -154,6 +154,34 @@ fn a_training_run_publishes_and_downloads() {
             "{f}"
         );
     }
+    // An evaluation reads the published run straight from its URL; results name the URL and
+    // the checkpoint's hash.
+    let url = format!("{store}@tiny-1");
+    let report_dir = dir.path().join("eval");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_phasebench"))
+        .args([
+            "eval",
+            "offline",
+            "--data",
+            s(&data),
+            "--split",
+            "train",
+            "--embedder",
+            &format!("tcn:{url}"),
+            "--out",
+            s(&report_dir),
+        ])
+        .env("PHASEBENCH_CACHE", dir.path().join("cache"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report_dir.join("offline.json")).unwrap()).unwrap();
+    assert_eq!(report["embedder"]["name"], format!("tcn:{url}"));
+    let sha = hex::encode(<sha2::Sha256 as sha2::Digest>::digest(
+        std::fs::read(run.join("checkpoints/best/model.bpk")).unwrap(),
+    ));
+    assert_eq!(report["embedder"]["checkpoint_sha256"], sha);
     // Training reads a dataset straight from a URL (downloaded into the cache, verified).
     let data_store = format!("file://{}", dir.path().join("datasets").display());
     ok(&["dataset", "publish", s(&data), &data_store]);

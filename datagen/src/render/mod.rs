@@ -5,14 +5,14 @@
 //! transparent surfaces drawn after the opaque ones (sorted back to front per camera), and 4x
 //! multisampling where the adapter supports it.
 //!
-//! Many shots (scene + camera) are rendered in one submission: one render pass each, at the
-//! target's origin, each copied into its slot of one readback buffer that is mapped once. That
+//! Many shots (scene + camera) are rendered in one submission and read back with one map. That
 //! amortizes the submit and read-back latency that dominates small frames, especially on the
 //! CPU adapter (Mesa llvmpipe through wgpu's GL backend) these machines have; real GPUs use
-//! Vulkan. A shot's image does not depend on the other shots of its batch nor on its place in
-//! it (an atlas of viewports would not promise that: rasterization snaps window coordinates,
-//! and a tile's offset changes their rounding), so a closed-loop trial renders the same
-//! whatever runs beside it.
+//! Vulkan. Two paths: [`Renderer::render`] tiles the shots into an atlas, one viewport each
+//! (fastest; a fixed batch is reproducible, but rasterization snaps window coordinates and a
+//! tile's offset changes their rounding, so a shot's pixels can depend on its tile), and
+//! [`Renderer::render_independent`] draws one pass per shot at the origin, so that an image
+//! depends on its shot alone (the closed-loop benchmarks, which batch shots of many worlds).
 
 pub mod mesh;
 
@@ -253,6 +253,18 @@ struct Targets {
     padded_row: u32,
 }
 
+/// The atlas path's targets: one texture of `cols x rows` tiles.
+struct Atlas {
+    width: u32,
+    height: u32,
+    color: wgpu::TextureView,
+    resolve: Option<(wgpu::Texture, wgpu::TextureView)>,
+    color_texture: wgpu::Texture,
+    depth: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
 /// The renderer: a device, pipelines and reusable buffers for one image size.
 pub struct Renderer {
     device: wgpu::Device,
@@ -262,6 +274,7 @@ pub struct Renderer {
     height: u32,
     samples: u32,
     max_batch: u32,
+    max_atlas: u32,
     opaque: wgpu::RenderPipeline,
     /// Transparent surfaces: back faces first, then front faces, so that a single
     /// transparent mesh (the cup) blends its far side under its near side.
@@ -270,6 +283,7 @@ pub struct Renderer {
     bind_layout: wgpu::BindGroupLayout,
     meshes: Option<GpuMeshes>,
     targets: Option<Targets>,
+    atlas: Option<Atlas>,
 }
 
 /// What a renderer runs on.
@@ -415,7 +429,7 @@ impl Renderer {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("phasebench"),
             required_features: wgpu::Features::empty(),
-            required_limits: limits,
+            required_limits: limits.clone(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
@@ -443,6 +457,7 @@ impl Renderer {
         let max_batch =
             u32::try_from(((64u64 << 20) / image_bytes).clamp(1, 1024)).expect("<= 1024");
 
+        let limits_max_atlas = limits.max_texture_dimension_2d.min(4096);
         let Pipelines {
             bind_layout,
             opaque,
@@ -457,12 +472,14 @@ impl Renderer {
             height,
             samples,
             max_batch,
+            max_atlas: limits_max_atlas,
             opaque,
             transparent_back,
             transparent_front,
             bind_layout,
             meshes: None,
             targets: None,
+            atlas: None,
         })
     }
 
@@ -484,16 +501,36 @@ impl Renderer {
         (self.width, self.height)
     }
 
-    /// Shots rendered per submission.
+    /// Shots of the atlas path per submission.
     pub(crate) fn shots_per_batch(&self) -> usize {
-        self.max_batch as usize
+        ((self.max_atlas / self.width) * (self.max_atlas / self.height)).max(1) as usize
     }
 
     /// Renders every shot; returns one `[height, width, 3]` RGB image per shot, in order.
+    ///
+    /// The fast path: shots that share a sky are tiled into one atlas, one viewport each. The
+    /// same batch always gives the same bytes (datagen renders an episode as one batch), but a
+    /// shot's pixels can differ at the sub-pixel level with its tile. Shots of different skies
+    /// go through [`Renderer::render_independent`].
     pub fn render(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+        if shots.windows(2).any(|w| w[0].scene.sky != w[1].scene.sky) {
+            return self.render_independent(shots);
+        }
         let mut images = Vec::with_capacity(shots.len());
         for batch in shots.chunks(self.shots_per_batch()) {
-            images.extend(self.render_batch(batch)?);
+            images.extend(self.render_batch(batch, false)?);
+        }
+        Ok(images)
+    }
+
+    /// Renders every shot so that its image depends on nothing but the shot: one render pass
+    /// each at the target's origin, cleared to its own sky, each copied into its slot of one
+    /// readback buffer (still one submission and one map per batch). For closed-loop trials
+    /// batched across worlds. About 1 ms per shot slower than [`Renderer::render`] on llvmpipe.
+    pub fn render_independent(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+        let mut images = Vec::with_capacity(shots.len());
+        for batch in shots.chunks(self.max_batch as usize) {
+            images.extend(self.render_batch(batch, true)?);
         }
         Ok(images)
     }
@@ -618,19 +655,94 @@ impl Renderer {
         });
     }
 
+    fn ensure_atlas(&mut self, cols: u32, rows: u32) {
+        let (width, height) = (cols * self.width, rows * self.height);
+        if self
+            .atlas
+            .as_ref()
+            .is_some_and(|t| t.width >= width && t.height >= height)
+        {
+            return;
+        }
+        let texture = |label, format, samples, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let copy = wgpu::TextureUsages::COPY_SRC;
+        let color_texture = texture(
+            "color",
+            COLOR_FORMAT,
+            self.samples,
+            attach
+                | if self.samples == 1 {
+                    copy
+                } else {
+                    wgpu::TextureUsages::empty()
+                },
+        );
+        let resolve = (self.samples > 1).then(|| {
+            let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
+            let v = t.create_view(&wgpu::TextureViewDescriptor::default());
+            (t, v)
+        });
+        let depth = texture("depth", DEPTH_FORMAT, self.samples, attach);
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row) * u64::from(height),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        self.atlas = Some(Atlas {
+            width,
+            height,
+            color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            resolve,
+            color_texture,
+            depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            readback,
+            padded_row,
+        });
+    }
+
     /// Renders `shots` in one submission and one readback: per shot its uniforms and
     /// draws, the buffers, the render pass, then the copy back to RGB images.
     #[expect(
         clippy::cast_possible_truncation,
         reason = "UNIFORM_STRIDE is 256 bytes"
     )]
-    fn render_batch(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+    fn render_batch(
+        &mut self,
+        shots: &[Shot<'_>],
+        independent: bool,
+    ) -> Result<Vec<Vec<u8>>, RenderError> {
         if shots.is_empty() {
             return Ok(Vec::new());
         }
         let n = u32::try_from(shots.len()).expect("batch fits the readback buffer");
         let mesh_index = self.upload_meshes(shots);
-        self.ensure_targets(n);
+        let per_row = (self.max_atlas / self.width).max(1);
+        let cols = n.min(per_row);
+        let rows = n.div_ceil(cols);
+        if independent {
+            self.ensure_targets(n);
+        } else {
+            self.ensure_atlas(cols, rows);
+        }
 
         // Uniforms, instances and draws for every shot.
         let mut uniforms = vec![0u8; shots.len() * UNIFORM_STRIDE as usize];
@@ -685,6 +797,17 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
+        if !independent {
+            self.encode_atlas_pass(
+                &mut encoder,
+                &draws,
+                &bind_group,
+                &instance_buffer,
+                (cols, rows),
+                shots[0].scene.sky,
+            );
+            return self.read_back_atlas(encoder, n, (cols, rows));
+        }
         for (s, (shot, shot_draws)) in shots.iter().zip(&draws).enumerate() {
             self.encode_shot_pass(
                 &mut encoder,
@@ -723,6 +846,168 @@ impl Renderer {
             bg_params: scene.background.params(),
         };
         (uniform, camera_from_world)
+    }
+
+    /// Records the render pass over the whole atlas: shot `s` in tile `s` (row-major,
+    /// `tiles.0` columns), opaque draws first, transparent ones back faces then front faces.
+    fn encode_atlas_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        draws: &[Vec<Draw>],
+        bind_group: &wgpu::BindGroup,
+        instance_buffer: &wgpu::Buffer,
+        (cols, rows): (u32, u32),
+        sky: [f32; 3],
+    ) {
+        let targets = self.atlas.as_ref().expect("ensured");
+        let meshes = self.meshes.as_ref().expect("uploaded");
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("atlas"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &targets.color,
+                depth_slice: None,
+                resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color {
+                        r: f64::from(sky[0]),
+                        g: f64::from(sky[1]),
+                        b: f64::from(sky[2]),
+                        a: 1.0,
+                    }),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_vertex_buffer(0, meshes.vertices.slice(..));
+        pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
+        let stride = size_of::<InstanceRaw>() as u64;
+        for (s, shot_draws) in draws.iter().enumerate() {
+            let s32 = u32::try_from(s).expect("batch size");
+            let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
+            #[expect(
+                clippy::cast_precision_loss,
+                reason = "atlas coordinates are far below 2^24"
+            )]
+            pass.set_viewport(
+                x as f32,
+                y as f32,
+                self.width as f32,
+                self.height as f32,
+                0.0,
+                1.0,
+            );
+            pass.set_scissor_rect(x, y, self.width, self.height);
+            pass.set_bind_group(
+                0,
+                bind_group,
+                &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
+            );
+            let mut current = None;
+            for draw in shot_draws {
+                let start = u64::from(draw.first_instance) * stride;
+                let end = start + u64::from(draw.instances) * stride;
+                pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
+                let (first, count, base) = meshes.ranges[draw.mesh];
+                let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
+                    &[(1, &self.transparent_back), (2, &self.transparent_front)]
+                } else {
+                    &[(0, &self.opaque)]
+                };
+                for &(kind, pipeline) in passes {
+                    if current != Some(kind) {
+                        pass.set_pipeline(pipeline);
+                        current = Some(kind);
+                    }
+                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
+                }
+            }
+        }
+        // The GL backend resolves multisampling with a blit that honours the scissor state:
+        // leave the scissor covering the whole atlas, or only the last tile is resolved.
+        pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
+    }
+
+    /// Copies the atlas to the readback buffer, submits `encoder`, waits, and cuts the first
+    /// `n` tiles out as RGB images.
+    fn read_back_atlas(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        n: u32,
+        (cols, rows): (u32, u32),
+    ) -> Result<Vec<Vec<u8>>, RenderError> {
+        let targets = self.atlas.as_ref().expect("ensured");
+        let source = targets
+            .resolve
+            .as_ref()
+            .map_or(&targets.color_texture, |(t, _)| t);
+        let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: source,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(targets.padded_row),
+                    rows_per_image: Some(atlas_h),
+                },
+            },
+            wgpu::Extent3d {
+                width: atlas_w,
+                height: atlas_h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = targets
+            .readback
+            .slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Render(e.to_string()))?;
+        receiver
+            .recv()
+            .map_err(|e| RenderError::Render(e.to_string()))?
+            .map_err(|e| RenderError::Render(e.to_string()))?;
+        let mut images = Vec::with_capacity(n as usize);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Render(e.to_string()))?;
+            let row_bytes = targets.padded_row as usize;
+            for s in 0..n {
+                let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);
+                let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
+                for y in y0..y0 + self.height {
+                    let start = y as usize * row_bytes + x0 as usize * 4;
+                    for px in data[start..start + self.width as usize * 4].chunks_exact(4) {
+                        rgb.extend_from_slice(&px[..3]);
+                    }
+                }
+                images.push(rgb);
+            }
+        }
+        targets.readback.unmap();
+        Ok(images)
     }
 
     /// Records one shot's render pass: the whole target at the origin (so that an image never
