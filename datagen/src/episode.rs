@@ -183,7 +183,8 @@ pub fn render_scene(appearance: &Appearance, instances: Vec<Instance>) -> Render
 }
 
 /// Renders one view of every phase of a simulated episode (e.g. the robot's, a reference
-/// sequence): `[phase] -> RGB`.
+/// sequence): `[phase] -> RGB`, each image independent of its batch
+/// ([`Renderer::render_independent`]), like the closed-loop trials' images it is compared with.
 pub fn render_view(
     sim: &SimulatedEpisode,
     renderer: &mut Renderer,
@@ -202,7 +203,7 @@ pub fn render_view(
             camera: &cameras[usize::from(view)],
         })
         .collect();
-    renderer.render(&shots)
+    renderer.render_independent(&shots)
 }
 
 fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {

@@ -236,7 +236,17 @@ impl Channels {
             channels.add::<CameraCalibration, _>(writer, &calibration_topic(view.index))?;
         }
         channels.add::<FrameTransform, _>(writer, TF_TOPIC)?;
-        channels.add_json(
+        channels.add_ground_truth_and_scene(writer)?;
+
+        Ok(channels)
+    }
+
+    /// The `/ground_truth` and `/scene` JSON channels.
+    pub(crate) fn add_ground_truth_and_scene<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+    ) -> mcap::McapResult<()> {
+        self.add_json(
             writer,
             GROUND_TRUTH_TOPIC,
             "phasebench.GroundTruth",
@@ -246,9 +256,7 @@ impl Channels {
                 "required": ["phase", "count"]
             }),
         )?;
-        channels.add_json(writer, SCENE_TOPIC, SCENE_SCHEMA_NAME, &scene_json_schema())?;
-
-        Ok(channels)
+        self.add_json(writer, SCENE_TOPIC, SCENE_SCHEMA_NAME, &scene_json_schema())
     }
 
     /// An empty set of channels.

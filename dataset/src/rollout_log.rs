@@ -24,7 +24,7 @@ use crate::episode_log::{
 };
 use crate::error::{DatasetError, Result};
 use crate::frame::{Camera, FrameKey};
-use crate::scene::{SCENE_SCHEMA_NAME, SceneState, scene_json_schema};
+use crate::scene::SceneState;
 
 /// Name of the metadata record of a rollout log.
 pub const ROLLOUT_METADATA: &str = "phasebench.rollout";
@@ -99,24 +99,7 @@ pub fn write_rollout_log(path: &Path, input: &RolloutLogInput<'_>) -> Result<()>
         .add::<FrameTransform, _>(&mut writer, TF_TOPIC)
         .map_err(err)?;
     channels
-        .add_json(
-            &mut writer,
-            GROUND_TRUTH_TOPIC,
-            "phasebench.GroundTruth",
-            &serde_json::json!({
-                "type": "object",
-                "properties": {"phase": {"type": "integer"}, "count": {"type": "integer"}},
-                "required": ["phase", "count"]
-            }),
-        )
-        .map_err(err)?;
-    channels
-        .add_json(
-            &mut writer,
-            SCENE_TOPIC,
-            SCENE_SCHEMA_NAME,
-            &scene_json_schema(),
-        )
+        .add_ground_truth_and_scene(&mut writer)
         .map_err(err)?;
     let step_schema =
         serde_json::to_value(schemars::schema_for!(RolloutStep)).expect("schemas serialize");

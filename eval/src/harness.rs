@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use phasebench_datagen::appearance::Preset;
-use phasebench_datagen::episode::{NUM_VIEWS, render_scene, simulate};
+use phasebench_datagen::episode::{NUM_VIEWS, render_view, simulate};
 use phasebench_datagen::render::{RenderError, RenderScene, Renderer, Shot};
 use phasebench_dataset::scene::SceneState;
 use phasebench_dataset::{Camera, Task};
@@ -119,21 +119,7 @@ pub fn build_references(
     let mut out = Vec::with_capacity(seeds.len());
     for &seed in seeds {
         let sim = simulate(task, 0, seed, preset, resolution);
-        // Rendered like the trials' images: each independent of its batch.
-        let scenes: Vec<RenderScene> = sim
-            .phases
-            .iter()
-            .map(|p| render_scene(&sim.appearance, p.instances.clone()))
-            .collect();
-        let shots: Vec<Shot<'_>> = scenes
-            .iter()
-            .zip(&sim.cameras)
-            .map(|(scene, cameras)| Shot {
-                scene,
-                camera: &cameras[usize::from(ROBOT_VIEW)],
-            })
-            .collect();
-        let images = renderer.render_independent(&shots)?;
+        let images = render_view(&sim, renderer, ROBOT_VIEW)?;
         let counts: Vec<u32> = sim.phases.iter().map(|p| p.count).collect();
         let observations: Vec<Observation<'_>> = images
             .iter()

@@ -265,6 +265,63 @@ struct Atlas {
     padded_row: u32,
 }
 
+/// The color (multisampled), resolve and depth textures of one render target of
+/// `width x height`, and its readback row pitch.
+struct Surfaces {
+    color_texture: wgpu::Texture,
+    color: wgpu::TextureView,
+    resolve: Option<(wgpu::Texture, wgpu::TextureView)>,
+    depth: wgpu::TextureView,
+    padded_row: u32,
+}
+
+fn surfaces(device: &wgpu::Device, width: u32, height: u32, samples: u32) -> Surfaces {
+    let texture = |label, format, samples, usage| {
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: samples,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage,
+            view_formats: &[],
+        })
+    };
+    let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+    let copy = wgpu::TextureUsages::COPY_SRC;
+    let color_texture = texture(
+        "color",
+        COLOR_FORMAT,
+        samples,
+        attach
+            | if samples == 1 {
+                copy
+            } else {
+                wgpu::TextureUsages::empty()
+            },
+    );
+    let resolve = (samples > 1).then(|| {
+        let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
+        let v = t.create_view(&wgpu::TextureViewDescriptor::default());
+        (t, v)
+    });
+    let depth = texture("depth", DEPTH_FORMAT, samples, attach);
+    let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+        * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    Surfaces {
+        color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
+        color_texture,
+        resolve,
+        depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+        padded_row,
+    }
+}
+
 /// The renderer: a device, pipelines and reusable buffers for one image size.
 pub struct Renderer {
     device: wgpu::Device,
@@ -601,43 +658,13 @@ impl Renderer {
             return;
         }
         let (width, height) = (self.width, self.height);
-        let texture = |label, format, samples, usage| {
-            self.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
-        let copy = wgpu::TextureUsages::COPY_SRC;
-        let color_texture = texture(
-            "color",
-            COLOR_FORMAT,
-            self.samples,
-            attach
-                | if self.samples == 1 {
-                    copy
-                } else {
-                    wgpu::TextureUsages::empty()
-                },
-        );
-        let resolve = (self.samples > 1).then(|| {
-            let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
-            let v = t.create_view(&wgpu::TextureViewDescriptor::default());
-            (t, v)
-        });
-        let depth = texture("depth", DEPTH_FORMAT, self.samples, attach);
-        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let Surfaces {
+            color_texture,
+            color,
+            resolve,
+            depth,
+            padded_row,
+        } = surfaces(&self.device, width, height, self.samples);
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: u64::from(padded_row) * u64::from(height) * u64::from(shots),
@@ -646,10 +673,10 @@ impl Renderer {
         });
         self.targets = Some(Targets {
             capacity: shots,
-            color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            color,
             resolve,
             color_texture,
-            depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            depth,
             readback,
             padded_row,
         });
@@ -664,43 +691,13 @@ impl Renderer {
         {
             return;
         }
-        let texture = |label, format, samples, usage| {
-            self.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
-        let copy = wgpu::TextureUsages::COPY_SRC;
-        let color_texture = texture(
-            "color",
-            COLOR_FORMAT,
-            self.samples,
-            attach
-                | if self.samples == 1 {
-                    copy
-                } else {
-                    wgpu::TextureUsages::empty()
-                },
-        );
-        let resolve = (self.samples > 1).then(|| {
-            let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
-            let v = t.create_view(&wgpu::TextureViewDescriptor::default());
-            (t, v)
-        });
-        let depth = texture("depth", DEPTH_FORMAT, self.samples, attach);
-        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let Surfaces {
+            color_texture,
+            color,
+            resolve,
+            depth,
+            padded_row,
+        } = surfaces(&self.device, width, height, self.samples);
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: u64::from(padded_row) * u64::from(height),
@@ -710,10 +707,10 @@ impl Renderer {
         self.atlas = Some(Atlas {
             width,
             height,
-            color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            color,
             resolve,
             color_texture,
-            depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            depth,
             readback,
             padded_row,
         });
