@@ -322,6 +322,47 @@ fn surfaces(device: &wgpu::Device, width: u32, height: u32, samples: u32) -> Sur
     }
 }
 
+/// Begins a render pass on (color, resolve, depth) cleared to `sky` and the far plane.
+fn begin_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    (color, resolve, depth): (
+        &wgpu::TextureView,
+        Option<&wgpu::TextureView>,
+        &wgpu::TextureView,
+    ),
+    sky: [f32; 3],
+) -> wgpu::RenderPass<'e> {
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: color,
+            depth_slice: None,
+            resolve_target: resolve,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color {
+                    r: f64::from(sky[0]),
+                    g: f64::from(sky[1]),
+                    b: f64::from(sky[2]),
+                    a: 1.0,
+                }),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
 /// The renderer: a device, pipelines and reusable buffers for one image size.
 pub struct Renderer {
     device: wgpu::Device,
@@ -845,6 +886,37 @@ impl Renderer {
         (uniform, camera_from_world)
     }
 
+    /// Records one shot's draws into `pass` (its viewport and bind group set): opaque draws
+    /// first, transparent ones back faces then front faces.
+    fn draw_shot(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        shot_draws: &[Draw],
+        instance_buffer: &wgpu::Buffer,
+    ) {
+        let meshes = self.meshes.as_ref().expect("uploaded");
+        let stride = size_of::<InstanceRaw>() as u64;
+        let mut current = None;
+        for draw in shot_draws {
+            let start = u64::from(draw.first_instance) * stride;
+            let end = start + u64::from(draw.instances) * stride;
+            pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
+            let (first, count, base) = meshes.ranges[draw.mesh];
+            let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
+                &[(1, &self.transparent_back), (2, &self.transparent_front)]
+            } else {
+                &[(0, &self.opaque)]
+            };
+            for &(kind, pipeline) in passes {
+                if current != Some(kind) {
+                    pass.set_pipeline(pipeline);
+                    current = Some(kind);
+                }
+                pass.draw_indexed(first..first + count, base, 0..draw.instances);
+            }
+        }
+    }
+
     /// Records the render pass over the whole atlas: shot `s` in tile `s` (row-major,
     /// `tiles.0` columns), opaque draws first, transparent ones back faces then front faces.
     fn encode_atlas_pass(
@@ -858,37 +930,18 @@ impl Renderer {
     ) {
         let targets = self.atlas.as_ref().expect("ensured");
         let meshes = self.meshes.as_ref().expect("uploaded");
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("atlas"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &targets.color,
-                depth_slice: None,
-                resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: f64::from(sky[0]),
-                        g: f64::from(sky[1]),
-                        b: f64::from(sky[2]),
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &targets.depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = begin_pass(
+            encoder,
+            "atlas",
+            (
+                &targets.color,
+                targets.resolve.as_ref().map(|(_, v)| v),
+                &targets.depth,
+            ),
+            sky,
+        );
         pass.set_vertex_buffer(0, meshes.vertices.slice(..));
         pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
-        let stride = size_of::<InstanceRaw>() as u64;
         for (s, shot_draws) in draws.iter().enumerate() {
             let s32 = u32::try_from(s).expect("batch size");
             let (x, y) = ((s32 % cols) * self.width, (s32 / cols) * self.height);
@@ -910,25 +963,7 @@ impl Renderer {
                 bind_group,
                 &[u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset")],
             );
-            let mut current = None;
-            for draw in shot_draws {
-                let start = u64::from(draw.first_instance) * stride;
-                let end = start + u64::from(draw.instances) * stride;
-                pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
-                let (first, count, base) = meshes.ranges[draw.mesh];
-                let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
-                    &[(1, &self.transparent_back), (2, &self.transparent_front)]
-                } else {
-                    &[(0, &self.opaque)]
-                };
-                for &(kind, pipeline) in passes {
-                    if current != Some(kind) {
-                        pass.set_pipeline(pipeline);
-                        current = Some(kind);
-                    }
-                    pass.draw_indexed(first..first + count, base, 0..draw.instances);
-                }
-            }
+            self.draw_shot(&mut pass, shot_draws, instance_buffer);
         }
         // The GL backend resolves multisampling with a blit that honours the scissor state:
         // leave the scissor covering the whole atlas, or only the last tile is resolved.
@@ -1021,57 +1056,20 @@ impl Renderer {
     ) {
         let targets = self.targets.as_ref().expect("ensured");
         let meshes = self.meshes.as_ref().expect("uploaded");
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("shot"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &targets.color,
-                depth_slice: None,
-                resolve_target: targets.resolve.as_ref().map(|(_, v)| v),
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: f64::from(sky[0]),
-                        g: f64::from(sky[1]),
-                        b: f64::from(sky[2]),
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &targets.depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = begin_pass(
+            encoder,
+            "shot",
+            (
+                &targets.color,
+                targets.resolve.as_ref().map(|(_, v)| v),
+                &targets.depth,
+            ),
+            sky,
+        );
         pass.set_vertex_buffer(0, meshes.vertices.slice(..));
         pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.set_bind_group(0, bind_group, &[uniform_offset]);
-        let stride = size_of::<InstanceRaw>() as u64;
-        let mut current = None;
-        for draw in shot_draws {
-            let start = u64::from(draw.first_instance) * stride;
-            let end = start + u64::from(draw.instances) * stride;
-            pass.set_vertex_buffer(1, instance_buffer.slice(start..end));
-            let (first, count, base) = meshes.ranges[draw.mesh];
-            let passes: &[(u8, &wgpu::RenderPipeline)] = if draw.transparent {
-                &[(1, &self.transparent_back), (2, &self.transparent_front)]
-            } else {
-                &[(0, &self.opaque)]
-            };
-            for &(kind, pipeline) in passes {
-                if current != Some(kind) {
-                    pass.set_pipeline(pipeline);
-                    current = Some(kind);
-                }
-                pass.draw_indexed(first..first + count, base, 0..draw.instances);
-            }
-        }
+        self.draw_shot(&mut pass, shot_draws, instance_buffer);
     }
 
     /// Records the copy of the rendered (resolved) image into slot `s` of the readback buffer.
