@@ -153,6 +153,17 @@ pub struct PouringSetup {
     pub particle_color: [f32; 4],
 }
 
+impl PouringSetup {
+    /// The pouring world of this cup and particle colour, meshed for images of `resolution`.
+    pub fn world(&self, resolution: u32) -> PouringWorld {
+        PouringWorld::new(
+            self.cup,
+            self.particle_color,
+            UnitMeshes::new(mesh_detail(resolution).1),
+        )
+    }
+}
+
 /// Draws a pouring world's look, cup and particle colour (particles contrast with the cup).
 pub fn pouring_setup(rng: &mut ChaCha8Rng, preset: Preset) -> PouringSetup {
     let appearance = appearance(rng, preset, 0.04..0.15);
@@ -208,14 +219,14 @@ pub fn render_view(
 
 fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let setup = pouring_setup(&mut rng, preset);
+    let mut world = setup.world(resolution);
     let PouringSetup {
         appearance,
         cup,
         particle_color,
-    } = pouring_setup(&mut rng, preset);
+    } = setup;
     let views = pouring_views(&mut rng, appearance.roll, cup.height);
-    let unit = UnitMeshes::new(mesh_detail(resolution).1);
-    let mut world = PouringWorld::new(cup, particle_color, unit);
     let mut phases = Vec::new();
     for phase in 0..NUM_PHASES {
         let scene = world.scene(phase);

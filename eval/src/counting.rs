@@ -19,7 +19,6 @@
 //! is retried with another (counted in `planner_retries`); when every try fails the trial stops
 //! with a planner failure that says what could not be reached.
 
-use glam::Vec3;
 use phasebench_datagen::appearance::{Appearance, Preset};
 use phasebench_datagen::cameras::{head_camera, perimeter_point};
 use phasebench_datagen::episode::{
@@ -427,11 +426,6 @@ impl CountingTrial {
                 heading: self.heading,
             }),
         ))
-    }
-
-    /// The robot's position in the world (on the floor).
-    pub fn robot_position(&self) -> Vec3 {
-        Vec3::new(self.position[0], self.position[1], 0.0)
     }
 }
 

@@ -103,8 +103,6 @@ pub struct Reference {
     pub embeddings: Vec<f32>,
     /// Ground-truth count of each frame.
     pub counts: Vec<u32>,
-    /// The frames, RGB.
-    pub images: Vec<Vec<u8>>,
 }
 
 /// Simulates, renders (robot view) and embeds one reference sequence per seed.
@@ -131,7 +129,6 @@ pub fn build_references(
             seed,
             embeddings,
             counts,
-            images,
         });
     }
     Ok(out)
@@ -360,8 +357,7 @@ impl Active {
 
     fn decide(&mut self, decision: Decision, cap: u32, image: Vec<u8>) {
         let step = u16::try_from(self.steps.len()).unwrap_or(u16::MAX);
-        let (scene, camera) = self.pending.take().expect("a shot was taken");
-        drop(scene);
+        let (_, camera) = self.pending.take().expect("a shot was taken");
         if let Some(rollout) = &mut self.rollout {
             let (scene, driven) = match self.world.as_ref().expect("built") {
                 World::Counting(w) => (w.scene(step), w.driven.clone()),

@@ -472,6 +472,19 @@ mod tests {
     const FLOOR: ([f32; 2], [f32; 2]) = ([-2.0, -2.0], [2.0, 2.0]);
     const ROBOT: f32 = 0.25;
 
+    /// Sixteen discs of radius 0.2 on a circle of radius 0.8 about `centre`: no way in.
+    fn ring_around(centre: [f32; 2]) -> Vec<Disc> {
+        (0..16u8)
+            .map(|k| {
+                let a = f32::from(k) / 16.0 * std::f32::consts::TAU;
+                Disc {
+                    center: [centre[0] + 0.8 * a.cos(), centre[1] + 0.8 * a.sin()],
+                    radius: 0.2,
+                }
+            })
+            .collect()
+    }
+
     fn planner(obstacles: Vec<Disc>) -> Planner {
         Planner::new(FLOOR.0, FLOOR.1, ROBOT, obstacles, 0.05)
     }
@@ -540,16 +553,7 @@ mod tests {
             Err(PlanError::StartBlocked([-1.9, 0.0]))
         );
         // A ring of discs around the goal.
-        let ring: Vec<Disc> = (0..16u8)
-            .map(|k| {
-                let a = f32::from(k) / 16.0 * std::f32::consts::TAU;
-                Disc {
-                    center: [1.0 + 0.8 * a.cos(), 0.8 * a.sin()],
-                    radius: 0.2,
-                }
-            })
-            .collect();
-        let p = planner(ring);
+        let p = planner(ring_around([1.0, 0.0]));
         assert!(matches!(
             p.plan([-1.5, 0.0], [1.0, 0.0]),
             Err(PlanError::NoPath { .. })
@@ -622,16 +626,7 @@ mod tests {
         assert_eq!(p.plan_to_reach(end, object.center, 0.6).unwrap(), [end]);
         // The box is not a free pose, and a target inside a ring is unreachable.
         assert!(!p.is_free([0.0, 0.0]));
-        let ring: Vec<Disc> = (0..16u8)
-            .map(|k| {
-                let a = f32::from(k) / 16.0 * std::f32::consts::TAU;
-                Disc {
-                    center: [1.0 + 0.8 * a.cos(), 0.8 * a.sin()],
-                    radius: 0.2,
-                }
-            })
-            .collect();
-        let p = planner(ring);
+        let p = planner(ring_around([1.0, 0.0]));
         assert!(matches!(
             p.plan_to_reach([-1.5, 0.0], [1.0, 0.0], 0.3),
             Err(PlanError::Unreachable { .. })

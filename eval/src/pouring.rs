@@ -5,9 +5,8 @@
 
 use phasebench_datagen::appearance::{Appearance, Preset};
 use phasebench_datagen::cameras::hand_camera;
-use phasebench_datagen::episode::{PouringSetup, mesh_detail, pouring_setup, render_scene};
+use phasebench_datagen::episode::{PouringSetup, pouring_setup, render_scene};
 use phasebench_datagen::render::RenderScene;
-use phasebench_datagen::sim::counting::UnitMeshes;
 use phasebench_datagen::sim::pouring::{PER_PHASE, PouringWorld};
 use phasebench_dataset::Camera;
 use phasebench_dataset::scene::SceneState;
@@ -60,13 +59,11 @@ impl PouringTrial {
         resolution: u32,
     ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let setup = pouring_setup(&mut rng, preset);
+        let mut world = setup.world(resolution);
         let PouringSetup {
-            appearance,
-            cup,
-            particle_color,
-        } = pouring_setup(&mut rng, preset);
-        let unit = UnitMeshes::new(mesh_detail(resolution).1);
-        let mut world = PouringWorld::new(cup, particle_color, unit);
+            appearance, cup, ..
+        } = setup;
         let mut left = initial as usize;
         while left > 0 {
             let n = left.min(PER_PHASE);

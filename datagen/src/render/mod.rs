@@ -1009,17 +1009,7 @@ impl Renderer {
         let slice = targets
             .readback
             .slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
-        let (sender, receiver) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = sender.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Render(e.to_string()))?;
-        receiver
-            .recv()
-            .map_err(|e| RenderError::Render(e.to_string()))?
-            .map_err(|e| RenderError::Render(e.to_string()))?;
+        self.map_blocking(&slice)?;
         let mut images = Vec::with_capacity(n as usize);
         {
             let data = slice
@@ -1028,14 +1018,11 @@ impl Renderer {
             let row_bytes = targets.padded_row as usize;
             for s in 0..n {
                 let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);
-                let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
-                for y in y0..y0 + self.height {
-                    let start = y as usize * row_bytes + x0 as usize * 4;
-                    for px in data[start..start + self.width as usize * 4].chunks_exact(4) {
-                        rgb.extend_from_slice(&px[..3]);
-                    }
-                }
-                images.push(rgb);
+                images.push(self.tile_rgb(
+                    &data,
+                    y0 as usize * row_bytes + x0 as usize * 4,
+                    row_bytes,
+                ));
             }
         }
         targets.readback.unmap();
@@ -1102,6 +1089,35 @@ impl Renderer {
         );
     }
 
+    /// Maps `slice` for reading and waits until it is.
+    fn map_blocking(&self, slice: &wgpu::BufferSlice<'_>) -> Result<(), RenderError> {
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Render(e.to_string()))?;
+        receiver
+            .recv()
+            .map_err(|e| RenderError::Render(e.to_string()))?
+            .map_err(|e| RenderError::Render(e.to_string()))
+    }
+
+    /// One `[height, width, 3]` RGB image cut out of mapped RGBA rows `row_bytes` apart, its
+    /// top-left pixel at byte `first`.
+    fn tile_rgb(&self, data: &[u8], first: usize, row_bytes: usize) -> Vec<u8> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for y in 0..h {
+            let start = first + y * row_bytes;
+            for px in data[start..start + w * 4].chunks_exact(4) {
+                rgb.extend_from_slice(&px[..3]);
+            }
+        }
+        rgb
+    }
+
     /// Submits `encoder`, waits, and cuts the first `n` images out of the readback buffer as
     /// RGB.
     fn read_back(
@@ -1113,34 +1129,16 @@ impl Renderer {
         self.queue.submit([encoder.finish()]);
         let image_bytes = u64::from(targets.padded_row) * u64::from(self.height);
         let slice = targets.readback.slice(..image_bytes * u64::from(n));
-        let (sender, receiver) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = sender.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Render(e.to_string()))?;
-        receiver
-            .recv()
-            .map_err(|e| RenderError::Render(e.to_string()))?
-            .map_err(|e| RenderError::Render(e.to_string()))?;
+        self.map_blocking(&slice)?;
         let mut images = Vec::with_capacity(n as usize);
         {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| RenderError::Render(e.to_string()))?;
             let row_bytes = targets.padded_row as usize;
+            let image_bytes = usize::try_from(image_bytes).expect("a mapped buffer fits in memory");
             for s in 0..n as usize {
-                let base =
-                    s * usize::try_from(image_bytes).expect("a mapped buffer fits in memory");
-                let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
-                for y in 0..self.height as usize {
-                    let start = base + y * row_bytes;
-                    for px in data[start..start + self.width as usize * 4].chunks_exact(4) {
-                        rgb.extend_from_slice(&px[..3]);
-                    }
-                }
-                images.push(rgb);
+                images.push(self.tile_rgb(&data, s * image_bytes, row_bytes));
             }
         }
         targets.readback.unmap();
