@@ -30,10 +30,10 @@ pub const BUILT_IN: [(&str, &str); 4] = [
         "counting-ood-v1",
         include_str!("../suites/counting-ood-v1.toml"),
     ),
-    ("pouring-v1", include_str!("../suites/pouring-v1.toml")),
+    ("pouring-v2", include_str!("../suites/pouring-v2.toml")),
     (
-        "pouring-tilted-v1",
-        include_str!("../suites/pouring-tilted-v1.toml"),
+        "pouring-tilted-v2",
+        include_str!("../suites/pouring-tilted-v2.toml"),
     ),
 ];
 
@@ -317,7 +317,7 @@ mod tests {
         }
         let c = Suite::load("counting-v1").unwrap();
         assert_eq!(c.len(), 800);
-        let p = Suite::load("pouring-v1").unwrap();
+        let p = Suite::load("pouring-v2").unwrap();
         assert_eq!(p.len(), 260);
         assert_eq!(p.goal_count(12), 276);
         assert_eq!(c.goal_count(15), 0);
@@ -358,10 +358,10 @@ mod tests {
             .collect();
         shards.sort_by_key(|t| t.index);
         assert_eq!(shards, reduced);
-        // Tilted pouring: the same worlds as pouring-v1, rolled 15-25 degrees.
+        // Tilted pouring: the same worlds as pouring-v2, rolled 15-25 degrees.
         let (p, tilted) = (
-            Suite::load("pouring-v1").unwrap(),
-            Suite::load("pouring-tilted-v1").unwrap(),
+            Suite::load("pouring-v2").unwrap(),
+            Suite::load("pouring-tilted-v2").unwrap(),
         );
         for t in 0..40 {
             let (a, b) = (p.trial(t), tilted.trial(t));

@@ -248,7 +248,7 @@ fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> Simu
             "appearance": appearance,
             "cup": cup,
             "particle_color": particle_color,
-            "particle_radius": crate::sim::pouring::PARTICLE_RADIUS,
+            "particle_radius": world.radius,
             "views": views,
         }),
         appearance,

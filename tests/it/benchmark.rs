@@ -114,7 +114,7 @@ fn the_oracle_cleans_and_spreads_exactly_and_rows_say_where_they_come_from() {
 #[test]
 fn the_oracle_pours_within_one_pour_and_tilted_cameras_are_recorded() {
     let dir = tempfile::tempdir().unwrap();
-    for suite in ["pouring-v1", "pouring-tilted-v1"] {
+    for suite in ["pouring-v2", "pouring-tilted-v2"] {
         let out = dir.path().join(suite);
         let r = run(suite, "oracle", &out, &[]);
         assert!(r.status.success(), "{}", text(&r));
@@ -124,7 +124,7 @@ fn the_oracle_pours_within_one_pour_and_tilted_cameras_are_recorded() {
         assert!(errors.iter().all(|e| e.unwrap().abs() <= 15), "{errors:?}");
         let roll =
             column(&batch, "camera_roll_deg").as_primitive::<arrow::datatypes::Float32Type>();
-        if suite == "pouring-tilted-v1" {
+        if suite == "pouring-tilted-v2" {
             assert!(
                 roll.iter()
                     .all(|r| (15.0..=25.0).contains(&r.unwrap().abs()))

@@ -2,6 +2,11 @@
 //! 1-1.45, height by 1-1.45, rotated about its vertical axis, random colour and transparency)
 //! and spherical particles poured in from above that settle under physics. Full = 345
 //! particles; phase k holds 23·k.
+//!
+//! The particles are sized to their cup ([`particle_radius`]): 345 of them settle to about
+//! 90 % of its height whatever its shape, so the fill level says the phase (with one size for
+//! every cup, as before scene version 2, a full cup was filled only a third to a half and the
+//! smallest cups would overflow at any size that fills the median one).
 
 use std::sync::Arc;
 
@@ -18,15 +23,22 @@ use crate::render::{Instance, Material, Mesh};
 pub const FULL: usize = 345;
 /// Particles added per phase.
 pub const PER_PHASE: usize = 23;
-/// Particle radius, metres.
-pub const PARTICLE_RADIUS: f32 = 0.0045;
+/// Settled fill height of a full cup, as a fraction of its height ([`particle_radius`]).
+pub const FULL_FILL: f32 = 0.9;
+/// Sphere volume over the cup volume below the pile's top, calibrated so that full cups settle
+/// at ~`FULL_FILL` (test `a_full_cup_fills_to_its_rim`: median 0.87, 0.78-0.95 over random and
+/// extreme cups, none overflowing). Higher than a real random packing's ~0.64: rapier's
+/// particles interpenetrate a little under the pile's weight at 2 solver iterations.
+const PACKING: f32 = 0.82;
 const BASE_RADIUS: f32 = 0.04;
 const BASE_HEIGHT: f32 = 0.085;
 const WALL: f32 = 0.003;
 
 pub use phasebench_dataset::scene::Cup;
 
-/// A random cup: the rim scaled by 1-1.45 along one axis, the height by 1-1.45.
+/// A random cup: the rim scaled by 1-1.45 along one axis, the height by 1-1.45, opacity
+/// 0.15-0.5 (a glass: the contents always show through; up to scene version 1 it was 0.25-1 and
+/// most cups hid their fill from the side).
 pub fn random_cup(rng: &mut ChaCha8Rng, color: [f32; 3]) -> Cup {
     let ellipse = rng.random_range(1.0f32..=1.45);
     Cup {
@@ -34,17 +46,31 @@ pub fn random_cup(rng: &mut ChaCha8Rng, color: [f32; 3]) -> Cup {
         ry: BASE_RADIUS,
         height: BASE_HEIGHT * rng.random_range(1.0f32..=1.45),
         yaw: rng.random_range(0.0..std::f32::consts::TAU),
-        color: [color[0], color[1], color[2], rng.random_range(0.25f32..1.0)],
+        color: [color[0], color[1], color[2], rng.random_range(0.15f32..0.5)],
     }
 }
 
-/// Whether a world point is inside the cup (inner walls, bottom to rim).
-pub fn cup_contains(cup: &Cup, p: Vec3) -> bool {
+/// The cup's inner volume (inside the walls, bottom to rim), cubic metres.
+pub fn inner_volume(cup: &Cup) -> f32 {
+    std::f32::consts::PI * (cup.rx - WALL) * (cup.ry - WALL) * cup.height
+}
+
+/// The particle radius for `cup`: [`FULL`] particles packed at the measured packing fraction
+/// fill [`FULL_FILL`] of its inner volume: 5.7-7.4 mm over the cups [`random_cup`] draws.
+#[expect(clippy::cast_precision_loss, reason = "FULL = 345 is exact as a float")]
+pub fn particle_radius(cup: &Cup) -> f32 {
+    let sphere = FULL_FILL * PACKING * inner_volume(cup) / FULL as f32;
+    (sphere * 3.0 / (4.0 * std::f32::consts::PI)).cbrt()
+}
+
+/// Whether a world point (a particle's centre, of `radius`) is inside the cup (inner walls,
+/// bottom to rim).
+pub fn cup_contains(cup: &Cup, radius: f32, p: Vec3) -> bool {
     let local = Quat::from_rotation_z(-cup.yaw) * p;
     let (ix, iy) = (cup.rx - WALL, cup.ry - WALL);
     (local.x / ix).powi(2) + (local.y / iy).powi(2) <= 1.0
         && local.z > 0.0
-        && local.z < cup.height + PARTICLE_RADIUS
+        && local.z < cup.height + radius
 }
 
 /// The pouring world.
@@ -52,6 +78,8 @@ pub struct PouringWorld {
     physics: PhysicsWorld,
     /// The cup.
     pub cup: Cup,
+    /// Particle radius, metres ([`particle_radius`] of the cup).
+    pub radius: f32,
     cup_mesh: Arc<Mesh>,
     particles: Vec<RigidBodyHandle>,
     particle_color: [f32; 4],
@@ -109,6 +137,7 @@ impl PouringWorld {
         Self {
             physics,
             cup,
+            radius: particle_radius(&cup),
             cup_mesh: Arc::new(Mesh::cup(cup.rx, cup.ry, cup.height, WALL, 40)),
             particles: Vec::new(),
             particle_color,
@@ -127,7 +156,8 @@ impl PouringWorld {
         let rotation = Quat::from_rotation_z(self.cup.yaw);
         // Layers of particles on a jittered grid over the cup mouth, just above the pile.
         let (ix, iy) = ((self.cup.rx - WALL) * 0.8, (self.cup.ry - WALL) * 0.8);
-        let spacing = 2.3 * PARTICLE_RADIUS;
+        let r = self.radius;
+        let spacing = 2.3 * r;
         let mut grid = Vec::new();
         let (nx, ny) = ((ix / spacing) as i32, (iy / spacing) as i32);
         for gx in -nx..=nx {
@@ -138,7 +168,7 @@ impl PouringWorld {
                 }
             }
         }
-        let top = self.highest_particle().max(0.0) + 3.0 * PARTICLE_RADIUS;
+        let top = self.highest_particle().max(0.0) + 3.0 * r;
         let mut slots = Vec::new();
         let mut layer = 0;
         while slots.len() < n {
@@ -156,7 +186,7 @@ impl PouringWorld {
                 rng.random_range(-0.2..0.2),
                 rng.random_range(-0.2..0.2),
                 0.0,
-            ) * PARTICLE_RADIUS;
+            ) * r;
             let local = slot + jitter;
             let body = self.physics.insert_body(
                 RigidBodyBuilder::dynamic()
@@ -166,7 +196,7 @@ impl PouringWorld {
                     .angular_damping(1.0),
             );
             self.physics.insert_collider(
-                ColliderBuilder::ball(PARTICLE_RADIUS)
+                ColliderBuilder::ball(r)
                     .density(1500.0)
                     .friction(0.3)
                     .restitution(0.1),
@@ -222,7 +252,9 @@ impl PouringWorld {
         let n = self
             .particles
             .iter()
-            .filter(|&&h| cup_contains(&self.cup, self.physics.bodies[h].translation()))
+            .filter(|&&h| {
+                cup_contains(&self.cup, self.radius, self.physics.bodies[h].translation())
+            })
             .count();
         u32::try_from(n).expect("few particles")
     }
@@ -235,7 +267,7 @@ impl PouringWorld {
             phase,
             particles_in_cup: self.count_in_cup(),
             cup: self.cup,
-            particle_radius: PARTICLE_RADIUS,
+            particle_radius: self.radius,
             particle_color: self.particle_color,
             particles: self
                 .particle_positions()
@@ -254,7 +286,7 @@ impl PouringWorld {
             transform: Mat4::from_rotation_z(self.cup.yaw),
             material: Material::Color(self.cup.color),
         }]);
-        let scale = Vec3::splat(PARTICLE_RADIUS);
+        let scale = Vec3::splat(self.radius);
         for &h in &self.particles {
             out.push(Instance {
                 mesh: unit.sphere.clone(),
@@ -287,5 +319,58 @@ mod tests {
         }
         world.pour_out(10);
         assert_eq!(world.count_in_cup(), 59);
+    }
+
+    /// The fill level of a full cup: the height below which 95 % of the particles' tops lie,
+    /// as a fraction of the cup's height.
+    fn fill_level(world: &PouringWorld) -> f32 {
+        let mut tops: Vec<f32> = world
+            .particle_positions()
+            .iter()
+            .map(|p| p[2] + world.radius)
+            .collect();
+        tops.sort_by(f32::total_cmp);
+        tops[tops.len() * 95 / 100] / world.cup.height
+    }
+
+    #[test]
+    fn a_full_cup_fills_to_its_rim() {
+        // Random cups, and the extremes of the cup distribution: the smallest must not overflow,
+        // the largest must still fill.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut cups: Vec<Cup> = (0..6).map(|_| random_cup(&mut rng, [0.5; 3])).collect();
+        let base = cups[0];
+        for (ex, eh) in [(1.0, 1.0), (1.45, 1.45), (1.0, 1.45), (1.45, 1.0)] {
+            cups.push(Cup {
+                rx: BASE_RADIUS * ex,
+                ry: BASE_RADIUS,
+                height: BASE_HEIGHT * eh,
+                ..base
+            });
+        }
+        let mut levels = Vec::new();
+        for cup in cups {
+            let mut world = PouringWorld::new(cup, [0.9, 0.3, 0.1, 1.0], UnitMeshes::new(6));
+            for _ in 0..FULL / PER_PHASE {
+                world.pour_in(PER_PHASE, &mut rng);
+            }
+            let level = fill_level(&world);
+            eprintln!(
+                "cup {:.3}x{:.3}x{:.3} r {:.4}: level {level:.3}, in cup {}",
+                cup.rx,
+                cup.ry,
+                cup.height,
+                world.radius,
+                world.count_in_cup()
+            );
+            assert_eq!(world.count_in_cup() as usize, FULL, "{cup:?} overflowed");
+            levels.push(level);
+        }
+        levels.sort_by(f32::total_cmp);
+        let median = levels[levels.len() / 2];
+        assert!(
+            (0.85..=1.0).contains(&median) && levels[0] > 0.75,
+            "fill levels {levels:?}"
+        );
     }
 }
