@@ -7,9 +7,9 @@ use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_train::data::SamplerKind;
-use phasebench_train::model::{ConvInit, ModelPreset};
+use phasebench_train::model::{ConvInit, ModelPreset, Pooling};
 use phasebench_train::training::{
-    DeviceKind, EpochMetrics, RunMode, TrainConfig, TrainProgress, train,
+    DeviceKind, EpochMetrics, LrSchedule, Objective, RunMode, TrainConfig, TrainProgress, train,
 };
 
 /// The defaults of every training option: those of [`TrainConfig::new`], not repeated here.
@@ -19,62 +19,85 @@ fn defaults() -> TrainConfig {
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache.
+    /// A complete training configuration (TOML, the fields of the run's `config.json`; see
+    /// `configs/experiments/`). Unknown keys are refused. The tuning flags conflict with it;
+    /// `--data` overrides its `data`.
     #[arg(long)]
-    data: String,
+    config: Option<PathBuf>,
+    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache.
+    #[arg(long, required_unless_present = "config")]
+    data: Option<String>,
     /// Negative sampler (random: the paper's).
-    #[arg(long, value_enum, default_value_t = defaults().sampler)]
+    #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().sampler)]
     sampler: SamplerKind,
     /// Network preset.
-    #[arg(long, value_enum, default_value_t = ModelPreset::Paper)]
+    #[arg(long, conflicts_with = "config", value_enum, default_value_t = ModelPreset::Paper)]
     model: ModelPreset,
     /// Spatial softmax temperature (overrides the preset's).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     softmax_temperature: Option<f32>,
+    /// Pooling before the fully connected layer (overrides the preset's: the paper's spatial
+    /// softmax).
+    #[arg(long, conflicts_with = "config", value_enum)]
+    pooling: Option<Pooling>,
+    /// Objective: triplet (time-contrastive) or phase-regression (a supervised ceiling that
+    /// uses the phase labels).
+    #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().objective)]
+    objective: Objective,
+    /// `mixed` sampler: probability of an adjacent negative.
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().adjacent_fraction)]
+    adjacent_fraction: f64,
+    /// `curriculum` sampler: share of the run over which the negatives' window shrinks from
+    /// every phase to +-1.
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().curriculum_fraction)]
+    curriculum_fraction: f64,
+    /// Learning-rate schedule.
+    #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().lr_schedule)]
+    lr_schedule: LrSchedule,
     /// Drop the bias of the fully connected layer (the paper's network has one).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     no_fc_bias: bool,
     /// Convolution initialization (overrides the preset's: torch, PyTorch's default).
-    #[arg(long, value_enum)]
+    #[arg(long, conflicts_with = "config", value_enum)]
     conv_init: Option<ConvInit>,
     /// Epochs.
-    #[arg(long, default_value_t = defaults().epochs)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().epochs)]
     epochs: usize,
     /// Optimizer steps per epoch.
-    #[arg(long, default_value_t = defaults().steps_per_epoch)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().steps_per_epoch)]
     steps_per_epoch: usize,
     /// Triplets (or pairs) per step.
-    #[arg(long, default_value_t = defaults().batch)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().batch)]
     batch: usize,
     /// Adam learning rate.
-    #[arg(long, default_value_t = defaults().lr)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().lr)]
     lr: f64,
     /// Triplet margin.
-    #[arg(long, default_value_t = defaults().margin)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().margin)]
     margin: f32,
     /// Probability of drawing the positive from another episode (else another view).
-    #[arg(long, default_value_t = defaults().positive_other_episode)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().positive_other_episode)]
     positive_other_episode: f64,
     /// Positives from another episode keep the anchor's view.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     positive_same_view: bool,
     /// Warm start from the best checkpoint of this run (weights only; same --model).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     init_from: Option<PathBuf>,
     /// Brightness/contrast jitter and horizontal flips.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     augment: bool,
     /// Validation triplets.
-    #[arg(long, default_value_t = defaults().val_triplets)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().val_triplets)]
     val_triplets: usize,
     /// Seed.
-    #[arg(long, default_value_t = defaults().seed)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().seed)]
     seed: u64,
     /// Training split.
-    #[arg(long, default_value_t = defaults().train_split)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().train_split)]
     train_split: String,
     /// Validation split.
-    #[arg(long, default_value_t = defaults().val_split)]
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().val_split)]
     val_split: String,
     /// Device (GPU backends need phasebench built with the matching cargo feature).
     #[arg(long, value_enum, default_value_t = defaults().device)]
@@ -91,34 +114,13 @@ pub struct TrainArgs {
 }
 
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    let mut model = args.model.config();
-    if let Some(t) = args.softmax_temperature {
-        anyhow::ensure!(
-            t.is_finite() && t > 0.0,
-            "--softmax-temperature must be positive, got {t}"
-        );
-        model.softmax_temperature = t;
+    let mut config = match &args.config {
+        Some(path) => TrainConfig::from_toml_file(path)?,
+        None => config_from_flags(args)?,
+    };
+    if let Some(data) = &args.data {
+        config.data = crate::remote_cmd::resolve_data(data)?;
     }
-    model.fc_bias &= !args.no_fc_bias;
-    if let Some(init) = args.conv_init {
-        model.conv_init = init;
-    }
-    let data = crate::remote_cmd::resolve_data(&args.data)?;
-    let mut config = TrainConfig::new(data, args.sampler);
-    config.model = model;
-    config.epochs = args.epochs;
-    config.steps_per_epoch = args.steps_per_epoch;
-    config.batch = args.batch;
-    config.lr = args.lr;
-    config.margin = args.margin;
-    config.positive_other_episode = args.positive_other_episode;
-    config.positive_same_view = args.positive_same_view;
-    config.init_from.clone_from(&args.init_from);
-    config.augment = args.augment;
-    config.val_triplets = args.val_triplets;
-    config.seed = args.seed;
-    config.train_split = args.train_split.clone();
-    config.val_split = args.val_split.clone();
     config.device = args.device;
     let mode = if args.resume {
         RunMode::Resume
@@ -171,6 +173,54 @@ pub struct TrainBenchArgs {
     model: ModelPreset,
 }
 
+fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
+    let mut model = args.model.config();
+    if let Some(t) = args.softmax_temperature {
+        anyhow::ensure!(
+            t.is_finite() && t > 0.0,
+            "--softmax-temperature must be positive, got {t}"
+        );
+        model.softmax_temperature = t;
+    }
+    model.fc_bias &= !args.no_fc_bias;
+    if let Some(init) = args.conv_init {
+        model.conv_init = init;
+    }
+    if let Some(pooling) = args.pooling {
+        model.pooling = pooling;
+    }
+    for (name, v) in [
+        ("--adjacent-fraction", args.adjacent_fraction),
+        ("--curriculum-fraction", args.curriculum_fraction),
+        ("--positive-other-episode", args.positive_other_episode),
+    ] {
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&v),
+            "{name} must be in [0, 1], got {v}"
+        );
+    }
+    let mut config = TrainConfig::new(PathBuf::new(), args.sampler);
+    config.model = model;
+    config.epochs = args.epochs;
+    config.steps_per_epoch = args.steps_per_epoch;
+    config.batch = args.batch;
+    config.lr = args.lr;
+    config.margin = args.margin;
+    config.positive_other_episode = args.positive_other_episode;
+    config.positive_same_view = args.positive_same_view;
+    config.init_from.clone_from(&args.init_from);
+    config.augment = args.augment;
+    config.val_triplets = args.val_triplets;
+    config.seed = args.seed;
+    config.train_split = args.train_split.clone();
+    config.val_split = args.val_split.clone();
+    config.objective = args.objective;
+    config.adjacent_fraction = args.adjacent_fraction;
+    config.curriculum_fraction = args.curriculum_fraction;
+    config.lr_schedule = args.lr_schedule;
+    Ok(config)
+}
+
 /// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images).
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     let model = args.model.config();
@@ -190,17 +240,19 @@ fn burn_device() -> phasebench_train::Device {
     phasebench_train::Device::flex()
 }
 
-const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_spread  images/s  epoch_s";
+const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_ref_acc  val_ref_err  val_spread  images/s  epoch_s";
 
 fn epoch_line(m: &EpochMetrics) -> String {
     format!(
-        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
+        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
         m.epoch,
         m.train_loss,
         m.val_loss,
         m.val_violation_rate,
         m.val_nn_accuracy,
         m.val_nn_phase_error,
+        m.val_ref_accuracy,
+        m.val_ref_phase_error,
         m.val_spread,
         m.images_per_s,
         m.epoch_s

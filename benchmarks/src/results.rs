@@ -22,7 +22,7 @@
 //! | `actions`, `nearest`, `distance_to_goal`, `step_counts` | list | per step: what the robot did, nearest reference frame, embedding distance to the goal frame, ground-truth count when the image was taken |
 //! | `path_length_m`, `planner_retries` | f32, u32 | counting: metres driven, viewpoints/objects/drop points tried again |
 //! | `stop_reason`, `failure?` | utf8, utf8 | `goal`, `cap` or `planner_failure`, and what could not be reached |
-//! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, bool | the spec as given, its kind, width, checkpoint hash, whether it read the ground truth (`oracle`) |
+//! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, bool | the spec as given, its kind (`supervised` for a network trained on the phase labels, the ceiling of issue #12), width, checkpoint hash, whether it read the ground truth (`oracle`) |
 //! | `image_size`, `step_cap` | u32, u32 | as the suite set them |
 //! | `phasebench_version`, `git_commit`, `date`, `hardware` | utf8 | who ran it, when, on what |
 //! | `trial_time_s`, `setup_s`, `act_s`, `plan_s`, `render_s`, `embed_s` | f64 | the trial's time: total and per stage (world setup; physics and driving; motion planning; render and embed: its share of each batch) |
@@ -257,10 +257,7 @@ pub fn to_batch(
         phasebench_datagen::appearance::Preset::Train => "train",
         phasebench_datagen::appearance::Preset::Ood => "ood",
     };
-    let kind = serde_json::to_value(&ctx.embedder.spec)
-        .ok()
-        .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
-        .unwrap_or_default();
+    let kind = ctx.embedder.kind();
     let p = ctx.provenance;
     let columns: Vec<ArrayRef> = vec![
         repeat_str(&s.id),

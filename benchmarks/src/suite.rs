@@ -25,10 +25,10 @@ use sha2::{Digest, Sha256};
 
 /// The suites that ship with phasebench: (id, spec text).
 pub const BUILT_IN: [(&str, &str); 4] = [
-    ("counting-v1", include_str!("../suites/counting-v1.toml")),
+    ("counting-v2", include_str!("../suites/counting-v2.toml")),
     (
-        "counting-ood-v1",
-        include_str!("../suites/counting-ood-v1.toml"),
+        "counting-ood-v2",
+        include_str!("../suites/counting-ood-v2.toml"),
     ),
     ("pouring-v2", include_str!("../suites/pouring-v2.toml")),
     (
@@ -81,6 +81,9 @@ pub struct SuiteSpec {
     pub version: u32,
     /// Counting or pouring.
     pub task: Task,
+    /// The simulator's world version the suite is defined on
+    /// ([`phasebench_datagen::WORLD_VERSION`]); another is refused.
+    pub world_version: u32,
     /// One line on what it measures.
     pub description: String,
     /// Master seed.
@@ -178,6 +181,14 @@ impl Suite {
             if value == 0 {
                 return Err(invalid(format!("{key} must be positive")));
             }
+        }
+        if spec.world_version != phasebench_datagen::WORLD_VERSION {
+            return Err(invalid(format!(
+                "world_version = {} but this build simulates worlds of version {}: the suite's seeds would give other worlds; use a suite defined on version {}",
+                spec.world_version,
+                phasebench_datagen::WORLD_VERSION,
+                phasebench_datagen::WORLD_VERSION
+            )));
         }
         if !spec.id.ends_with(&format!("-v{}", spec.version)) {
             return Err(invalid(format!(
@@ -315,7 +326,7 @@ mod tests {
             assert_eq!(suite.spec.id, id);
             assert_eq!(suite.sha256.len(), 64);
         }
-        let c = Suite::load("counting-v1").unwrap();
+        let c = Suite::load("counting-v2").unwrap();
         assert_eq!(c.len(), 800);
         let p = Suite::load("pouring-v2").unwrap();
         assert_eq!(p.len(), 260);
@@ -325,7 +336,7 @@ mod tests {
 
     #[test]
     fn trials_follow_the_protocol() {
-        let c = Suite::load("counting-v1").unwrap();
+        let c = Suite::load("counting-v2").unwrap();
         let all = c.trials(Selection::default()).unwrap();
         assert_eq!(all.len(), 800);
         let mut starts = [0u32; 16];
@@ -386,12 +397,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("step_limit"), "{e}");
-        let e = Suite::load("counting-v9").unwrap_err().to_string();
+        // A suite defined on other worlds than this build simulates is refused.
+        let e = Suite::parse(
+            &text.replace("world_version = 2", "world_version = 1"),
+            "old.toml",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(
-            e.contains("counting-v9") && e.contains("counting-v1"),
+            e.contains("old.toml") && e.contains("world_version = 1"),
             "{e}"
         );
-        let c = Suite::load("counting-v1").unwrap();
+        let e = Suite::load("counting-v9").unwrap_err().to_string();
+        assert!(
+            e.contains("counting-v9") && e.contains("counting-v2"),
+            "{e}"
+        );
+        let c = Suite::load("counting-v2").unwrap();
         let e = c
             .trials(Selection {
                 tasks_per_goal: Some(51),

@@ -94,6 +94,34 @@ pub fn contrasting_color(
     c
 }
 
+/// A random colour of the preset at least `min` (Euclidean RGB distance) from every colour of
+/// `avoid` (after 64 tries, the draw farthest from them), so that e.g. objects stand out from
+/// the floor they lie on.
+pub fn distinct_color(
+    rng: &mut ChaCha8Rng,
+    preset: Preset,
+    avoid: &[[f32; 3]],
+    min: f32,
+) -> [f32; 3] {
+    let distance = |c: [f32; 3]| {
+        avoid
+            .iter()
+            .map(|a| ((c[0] - a[0]).powi(2) + (c[1] - a[1]).powi(2) + (c[2] - a[2]).powi(2)).sqrt())
+            .fold(f32::INFINITY, f32::min)
+    };
+    let mut best = color(rng, preset);
+    for _ in 0..64 {
+        if distance(best) >= min {
+            return best;
+        }
+        let c = color(rng, preset);
+        if distance(c) > distance(best) {
+            best = c;
+        }
+    }
+    best
+}
+
 /// A random surface of the preset.
 pub fn surface(rng: &mut ChaCha8Rng, preset: Preset, scale: std::ops::Range<f32>) -> Surface {
     let pattern = match preset {

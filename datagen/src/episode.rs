@@ -96,7 +96,12 @@ fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> Sim
     let views = counting_views(&mut rng, appearance.roll);
     let unit = UnitMeshes::new(mesh_detail(resolution).0);
     let mut world = CountingWorld::new(&mut rng, preset, unit);
-    world.drop_objects(&mut rng, preset, COUNTING_OBJECTS);
+    world.drop_objects(
+        &mut rng,
+        preset,
+        COUNTING_OBJECTS,
+        &[appearance.floor.color_a, appearance.floor.color_b],
+    );
     // The robot stands where its head camera is, facing C's centre (the camera does not move).
     let head = views[usize::from(NUM_VIEWS - 1)];
     let robot = RobotPose {

@@ -160,7 +160,12 @@ impl CountingTrial {
         let appearance = counting_appearance(&mut rng, preset);
         let unit = UnitMeshes::new(mesh_detail(resolution).0);
         let mut world = CountingWorld::new(&mut rng, preset, unit);
-        world.drop_objects(&mut rng, preset, COUNTING_OBJECTS);
+        world.drop_objects(
+            &mut rng,
+            preset,
+            COUNTING_OBJECTS,
+            &[appearance.floor.color_a, appearance.floor.color_b],
+        );
         while world.count_in_area() > initial_count {
             let in_area = world.indices_in_area();
             let pick = in_area[rng.random_range(0..in_area.len())];

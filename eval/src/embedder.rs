@@ -149,6 +149,24 @@ pub struct EmbedderInfo {
     pub dim: usize,
     /// SHA-256 of the checkpoint's `model.bpk` (trained embedders).
     pub checkpoint_sha256: Option<String>,
+    /// Trained on the phase labels (`--objective phase-regression`, the supervised ceiling)
+    /// rather than time-contrastively: a baseline that saw labels the TCN does not.
+    #[serde(default)]
+    pub trained_with_labels: bool,
+}
+
+impl EmbedderInfo {
+    /// The kind a result row records: the spec's (`tcn`, `pixels`, ...), or `supervised` for
+    /// a network trained on the phase labels.
+    pub fn kind(&self) -> String {
+        if self.trained_with_labels {
+            return "supervised".into();
+        }
+        serde_json::to_value(&self.spec)
+            .ok()
+            .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
+            .unwrap_or_default()
+    }
 }
 
 /// One picture as the harness holds it: the image, and the ground truth of the world it shows
@@ -276,6 +294,7 @@ fn sha256_of(path: &Path) -> Result<String, EmbedError> {
 /// is the image size it will see (an external embedder is probed with one image of it).
 pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
     let spec: EmbedderSpec = name.parse()?;
+    let mut trained_with_labels = false;
     let (embedder, checkpoint_sha256): (Box<dyn Embedder>, _) = match &spec {
         EmbedderSpec::Oracle => (Box::new(Oracle), None),
         EmbedderSpec::Pixels { side } => (Box::new(Pixels { side: *side }), None),
@@ -289,6 +308,8 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
         EmbedderSpec::Tcn { run, latest } => {
             let which = if *latest { Which::Latest } else { Which::Best };
             let inner = phasebench_train::inference::Embedder::load(run, which)?;
+            trained_with_labels =
+                inner.config.objective == phasebench_train::training::Objective::PhaseRegression;
             let dir = if *latest { "latest" } else { "best" };
             let sha = sha256_of(&run.join("checkpoints").join(dir).join("model.bpk"))?;
             (Box::new(Tcn(inner)), Some(sha))
@@ -307,6 +328,7 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
         name: name.to_string(),
         dim: embedder.dim(),
         checkpoint_sha256,
+        trained_with_labels,
     };
     Ok((embedder, info))
 }

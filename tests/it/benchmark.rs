@@ -43,7 +43,7 @@ fn strings(batch: &RecordBatch, name: &str) -> Vec<String> {
 fn the_oracle_cleans_and_spreads_exactly_and_rows_say_where_they_come_from() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("oracle");
-    let r = run("counting-v1", "oracle", &out, &[]);
+    let r = run("counting-v2", "oracle", &out, &[]);
     assert!(r.status.success(), "{}", text(&r));
     let printed = text(&r);
     assert!(printed.contains("16 trials, success 1.000"), "{printed}");
@@ -72,7 +72,7 @@ fn the_oracle_cleans_and_spreads_exactly_and_rows_say_where_they_come_from() {
     assert!(
         strings(&batch, "suite_id")
             .iter()
-            .all(|s| s == "counting-v1")
+            .all(|s| s == "counting-v2")
     );
     assert!(
         strings(&batch, "suite_sha256")
@@ -102,7 +102,7 @@ fn the_oracle_cleans_and_spreads_exactly_and_rows_say_where_they_come_from() {
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["success_rate"], 1.0);
     // Never overwritten without --force.
-    let again = run("counting-v1", "oracle", &out, &[]);
+    let again = run("counting-v2", "oracle", &out, &[]);
     assert!(!again.status.success());
     assert!(
         text(&again).contains("results.parquet: already exists"),
@@ -157,7 +157,7 @@ fn shards_concatenate_to_the_whole_run_and_rollouts_open_in_viz() {
     let whole = dir.path().join("whole");
     let rollouts = dir.path().join("rollouts");
     let r = run(
-        "counting-v1",
+        "counting-v2",
         "pixels:8",
         &whole,
         &[
@@ -171,7 +171,7 @@ fn shards_concatenate_to_the_whole_run_and_rollouts_open_in_viz() {
     let sliced = dir.path().join("sliced");
     for i in ["0", "1"] {
         let r = run(
-            "counting-v1",
+            "counting-v2",
             "pixels:8",
             &sliced,
             &[
@@ -200,7 +200,7 @@ fn shards_concatenate_to_the_whole_run_and_rollouts_open_in_viz() {
         .map(|e| e.unwrap().path())
         .collect();
     assert_eq!(logs.len(), 16, "{logs:?}");
-    let log = rollouts.join("counting-v1-trial-000050.mcap");
+    let log = rollouts.join("counting-v2-trial-000050.mcap");
     let rrd = dir.path().join("rollout.rrd");
     let v = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
     assert!(v.status.success(), "{}", text(&v));

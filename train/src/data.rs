@@ -6,6 +6,9 @@
 //! sequence, chosen by the sampler:
 //! - `random` (the paper): any other phase, uniformly;
 //! - `adjacent` (the paper's proposed improvement): phase p - 1 or p + 1;
+//! - `curriculum`: within a window of phases around p that shrinks linearly from every phase
+//!   (`random`) to p +- 1 (`adjacent`) over the first `curriculum_fraction` of the run;
+//! - `mixed`: `adjacent` with probability `adjacent_fraction`, else `random`;
 //! - `semi-hard` / `hard`: mined in the batch from the embeddings (FaceNet, original TCN);
 //! - `npairs`: a batch of (anchor, positive) pairs of distinct phases; every other positive is a
 //!   negative (multi-view n-pairs loss).
@@ -35,16 +38,23 @@ pub enum SamplerKind {
     Hard,
     /// Multi-view n-pairs loss.
     Npairs,
+    /// From `random` to `adjacent`: the negative's phase within a window around the anchor's
+    /// that shrinks over the first `curriculum_fraction` of the run.
+    Curriculum,
+    /// `adjacent` with probability `adjacent_fraction`, else `random`.
+    Mixed,
 }
 
 impl SamplerKind {
     /// Every sampler, for `--help` and loops.
-    pub const ALL: [Self; 5] = [
+    pub const ALL: [Self; 7] = [
         Self::Random,
         Self::Adjacent,
         Self::SemiHard,
         Self::Hard,
         Self::Npairs,
+        Self::Curriculum,
+        Self::Mixed,
     ];
 
     /// Name on the command line.
@@ -55,6 +65,63 @@ impl SamplerKind {
             Self::SemiHard => "semi-hard",
             Self::Hard => "hard",
             Self::Npairs => "npairs",
+            Self::Curriculum => "curriculum",
+            Self::Mixed => "mixed",
+        }
+    }
+
+    /// Whether triplets are drawn one by one with a window of negative phases
+    /// ([`PhaseIndex::triplet`]) rather than mined in the batch.
+    pub fn draws_triplets(self) -> bool {
+        matches!(
+            self,
+            Self::Random | Self::Adjacent | Self::Curriculum | Self::Mixed
+        )
+    }
+}
+
+/// How the window of negative phases of the triplet-drawing samplers evolves over a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NegativeSchedule {
+    /// The sampler.
+    pub kind: SamplerKind,
+    /// Phases per sequence.
+    pub num_phases: u16,
+    /// `mixed`: probability of an adjacent negative.
+    pub adjacent_fraction: f64,
+    /// `curriculum`: share of the run over which the window shrinks to +-1.
+    pub curriculum_fraction: f64,
+}
+
+impl NegativeSchedule {
+    /// The largest |phase gap| a negative may have at `progress` (0 = first step, 1 = end of
+    /// the run): `num_phases - 1` is any phase (`random`), 1 the neighbours (`adjacent`).
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "a window between 1 and num_phases - 1"
+    )]
+    pub fn max_gap(&self, progress: f64, rng: &mut ChaCha8Rng) -> u16 {
+        let widest = self.num_phases.saturating_sub(1).max(1);
+        match self.kind {
+            SamplerKind::Adjacent => 1,
+            SamplerKind::Mixed => {
+                if rng.random_bool(self.adjacent_fraction.clamp(0.0, 1.0)) {
+                    1
+                } else {
+                    widest
+                }
+            }
+            SamplerKind::Curriculum => {
+                let t = if self.curriculum_fraction > 0.0 {
+                    (progress / self.curriculum_fraction).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let w = f64::from(widest) - t * f64::from(widest - 1);
+                (w.round() as u16).clamp(1, widest)
+            }
+            _ => widest,
         }
     }
 }
@@ -237,24 +304,24 @@ impl PhaseIndex {
         }
     }
 
-    /// A triplet for the `random` or `adjacent` sampler.
-    pub fn triplet(&self, rng: &mut ChaCha8Rng, kind: SamplerKind, other_episode: f64) -> Triplet {
+    /// A triplet whose negative's phase is uniform among those within `max_gap` of the
+    /// anchor's (1: `adjacent`; `num_phases - 1` or more: `random`, any other phase).
+    pub fn triplet(&self, rng: &mut ChaCha8Rng, max_gap: u16, other_episode: f64) -> Triplet {
         loop {
             let pair = self.pair(rng, other_episode);
             let p = pair.phase;
-            let negative_phase = match kind {
-                SamplerKind::Adjacent => {
-                    let options: Vec<u16> =
-                        [p.checked_sub(1), (p + 1 < self.num_phases).then_some(p + 1)]
-                            .into_iter()
-                            .flatten()
-                            .collect();
-                    options[rng.random_range(0..options.len())]
-                }
-                _ => {
-                    let q = rng.random_range(0..self.num_phases - 1);
-                    if q >= p { q + 1 } else { q }
-                }
+            let max_gap = max_gap.max(1);
+            let negative_phase = if max_gap + 1 >= self.num_phases {
+                let q = rng.random_range(0..self.num_phases - 1);
+                if q >= p { q + 1 } else { q }
+            } else {
+                let (lo, hi) = (
+                    p.saturating_sub(max_gap),
+                    (p + max_gap).min(self.num_phases - 1),
+                );
+                // `hi - lo` phases besides p in the window.
+                let q = lo + rng.random_range(0..hi - lo);
+                if q >= p { q + 1 } else { q }
             };
             if let Some(negative) = self.frame(pair.sequence, negative_phase) {
                 return Triplet {
@@ -327,6 +394,7 @@ pub fn mine(
 
 /// Per-channel input normalization.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Normalization {
     /// RGB mean.
     pub mean: [f32; 3],
@@ -420,9 +488,10 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         for kind in [SamplerKind::Random, SamplerKind::Adjacent] {
             let mut negative_gaps = std::collections::BTreeSet::new();
+            let gap = if kind == SamplerKind::Adjacent { 1 } else { 15 };
             for i in 0..5000 {
                 let other = if i % 2 == 0 { 0.0 } else { 0.5 };
-                let t = index.triplet(&mut rng, kind, other);
+                let t = index.triplet(&mut rng, gap, other);
                 let (a, p, n) = (
                     index.keys[t.anchor],
                     index.keys[t.positive],
@@ -460,6 +529,61 @@ mod tests {
                 );
             }
         }
+    }
+
+    fn schedule(kind: SamplerKind) -> NegativeSchedule {
+        NegativeSchedule {
+            kind,
+            num_phases: 16,
+            adjacent_fraction: 0.25,
+            curriculum_fraction: 0.5,
+        }
+    }
+
+    #[test]
+    fn windowed_negatives_stay_in_their_window_and_reach_its_edges() {
+        let index = index();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for max_gap in 1..=15u16 {
+            let mut seen = std::collections::BTreeSet::new();
+            for _ in 0..3000 {
+                let t = index.triplet(&mut rng, max_gap, 0.3);
+                let (a, p, n) = (
+                    index.keys[t.anchor],
+                    index.keys[t.positive],
+                    index.keys[t.negative],
+                );
+                assert_eq!(a.phase, p.phase);
+                assert_ne!((a.episode, a.view), (p.episode, p.view));
+                assert_eq!((a.episode, a.view), (n.episode, n.view));
+                let gap = a.phase.abs_diff(n.phase);
+                assert!((1..=max_gap).contains(&gap), "gap {gap} > {max_gap}");
+                seen.insert(gap);
+            }
+            assert_eq!(
+                seen.len(),
+                usize::from(max_gap),
+                "every gap up to {max_gap}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_curriculum_shrinks_from_random_to_adjacent_and_mixed_mixes() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let c = schedule(SamplerKind::Curriculum);
+        let gaps: Vec<u16> = [0.0, 0.125, 0.25, 0.5, 0.75, 1.0]
+            .iter()
+            .map(|&t| c.max_gap(t, &mut rng))
+            .collect();
+        assert_eq!(gaps, [15, 12, 8, 1, 1, 1]);
+        assert!(gaps.windows(2).all(|w| w[1] <= w[0]));
+        let m = schedule(SamplerKind::Mixed);
+        let adjacent = (0..4000).filter(|_| m.max_gap(0.3, &mut rng) == 1).count();
+        assert!((900..1100).contains(&adjacent), "{adjacent} of 4000");
+        assert!((0..100).all(|_| matches!(m.max_gap(0.0, &mut rng), 1 | 15)));
+        assert_eq!(schedule(SamplerKind::Random).max_gap(0.5, &mut rng), 15);
+        assert_eq!(schedule(SamplerKind::Adjacent).max_gap(0.0, &mut rng), 1);
     }
 
     #[test]

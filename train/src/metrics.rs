@@ -95,6 +95,59 @@ pub fn nn_accuracy_and_error(nn: &[Option<usize>], keys: &[FrameKey]) -> (f64, f
     }
 }
 
+/// Reference-sequence 1-NN in one view (the policy's question, as `eval offline` reports it):
+/// every frame of `view` of every episode against the `view` sequence of every other episode;
+/// (exact-phase accuracy, mean |phase difference|). Sequences missing a phase are left out;
+/// NaN when fewer than two episodes remain. Ties go to the lower phase.
+pub fn reference_sequence_nn(
+    embeddings: &[f32],
+    dim: usize,
+    keys: &[FrameKey],
+    num_phases: u16,
+    view: u16,
+) -> (f64, f64) {
+    let mut by_episode: std::collections::BTreeMap<u64, Vec<Option<usize>>> =
+        std::collections::BTreeMap::new();
+    for (i, k) in keys.iter().enumerate() {
+        if k.view == view && k.phase < num_phases {
+            by_episode
+                .entry(k.episode)
+                .or_insert_with(|| vec![None; usize::from(num_phases)])[usize::from(k.phase)] =
+                Some(i);
+        }
+    }
+    let sequences: Vec<Vec<usize>> = by_episode
+        .into_values()
+        .filter_map(|s| s.into_iter().collect())
+        .collect();
+    if sequences.len() < 2 {
+        return (f64::NAN, f64::NAN);
+    }
+    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
+    let (mut frames, mut exact, mut error) = (0u64, 0u64, 0u64);
+    for (qi, q) in sequences.iter().enumerate() {
+        for (ri, r) in sequences.iter().enumerate() {
+            if qi == ri {
+                continue;
+            }
+            for (phase, &query) in q.iter().enumerate() {
+                let mut best = (f32::INFINITY, 0usize);
+                for (p, &reference) in r.iter().enumerate() {
+                    let d = sq_dist(row(query), row(reference));
+                    if d < best.0 {
+                        best = (d, p);
+                    }
+                }
+                frames += 1;
+                exact += u64::from(best.1 == phase);
+                error += best.1.abs_diff(phase) as u64;
+            }
+        }
+    }
+    #[expect(clippy::cast_precision_loss, reason = "counts far below 2^52")]
+    (exact as f64 / frames as f64, error as f64 / frames as f64)
+}
+
 /// Mean squared distance of `[N, dim]` embeddings to their centroid (0: all alike).
 #[expect(
     clippy::cast_precision_loss,
@@ -143,6 +196,41 @@ mod tests {
         let nn = cross_episode_nn(&swapped, 1, &keys);
         assert_eq!(nn, [Some(3), Some(2), Some(1), Some(0)]);
         assert_eq!(nn_accuracy_and_error(&nn, &keys), (0.0, 1.0));
+    }
+
+    #[test]
+    fn reference_sequence_nn_of_known_embeddings() {
+        // 3 episodes x 2 views x 4 phases, 1-d embeddings. View 1 embeds phase p at p, except
+        // episode 2's phase 3, which sits at 1.2: nearest to phase 1 in the other episodes.
+        let mut keys = Vec::new();
+        let mut emb = Vec::new();
+        for episode in 0..3u64 {
+            for view in 0..2u16 {
+                for phase in 0..4u16 {
+                    keys.push(FrameKey {
+                        episode,
+                        view,
+                        phase,
+                    });
+                    emb.push(match (episode, view, phase) {
+                        (_, 0, _) => 0.0,
+                        (2, 1, 3) => 1.2,
+                        (_, 1, p) => f32::from(p),
+                        _ => unreachable!(),
+                    });
+                }
+            }
+        }
+        let (acc, err) = reference_sequence_nn(&emb, 1, &keys, 4, 1);
+        // 6 ordered pairs x 4 frames = 24 queries. Wrong: episode 2's phase 3 against episodes
+        // 0 and 1 (predicted 1, error 2 each); and phase 3 of episodes 0 and 1 against episode
+        // 2 (its nearest is phase 2 at 2.0 vs 1.2: still 2 -> error 1 each).
+        assert!((acc - 20.0 / 24.0).abs() < 1e-12, "{acc}");
+        assert!((err - 6.0 / 24.0).abs() < 1e-12, "{err}");
+        // View 0 embeds everything alike: ties go to phase 0.
+        let (acc0, _) = reference_sequence_nn(&emb, 1, &keys, 4, 0);
+        assert!((acc0 - 0.25).abs() < 1e-12);
+        assert!(reference_sequence_nn(&emb, 1, &keys[..8], 4, 1).0.is_nan());
     }
 
     #[test]

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 /// One convolution layer of a variant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ConvLayer {
     /// Output channels.
     pub channels: usize,
@@ -29,6 +30,7 @@ pub struct ConvLayer {
 
 /// The architecture of a TCN variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ModelConfig {
     /// Preset name (or "custom").
     pub name: String,
@@ -46,6 +48,24 @@ pub struct ModelConfig {
     pub fc_bias: bool,
     /// How convolution weights are initialized (the paper does not say).
     pub conv_init: ConvInit,
+    /// What turns the last feature maps into the fully connected layer's input.
+    #[serde(default)]
+    pub pooling: Pooling,
+}
+
+/// The layer between the last convolution and the fully connected layer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Pooling {
+    /// The paper's spatial softmax: each channel's expected (x, y) position, `2 * channels`
+    /// wide. It says *where* a feature is, once per channel.
+    #[default]
+    SpatialSoftmax,
+    /// Global average pooling: each channel's mean activation, `channels` wide. It says *how
+    /// much* of a feature there is: a channel that fires on objects averages to a multiple of
+    /// their number (the inductive bias of density-map counting networks).
+    Average,
 }
 
 /// Initialization of the convolution weights.
@@ -110,6 +130,7 @@ impl ModelConfig {
             softmax_temperature: 1.0,
             fc_bias: true,
             conv_init: ConvInit::Torch,
+            pooling: Pooling::SpatialSoftmax,
         }
     }
 
@@ -181,11 +202,18 @@ impl ModelConfig {
         Tcn {
             convs,
             pool: MaxPool2dConfig::new([2, 2]).init(),
-            fc: LinearConfig::new(2 * c_in, self.embedding)
-                .with_bias(self.fc_bias)
-                .init(device),
+            fc: LinearConfig::new(
+                match self.pooling {
+                    Pooling::SpatialSoftmax => 2 * c_in,
+                    Pooling::Average => c_in,
+                },
+                self.embedding,
+            )
+            .with_bias(self.fc_bias)
+            .init(device),
             temperature: self.softmax_temperature,
             pool_after: self.convs.iter().map(|l| l.pool).collect(),
+            pooling: self.pooling,
         }
     }
 }
@@ -200,6 +228,8 @@ pub struct Tcn {
     temperature: f32,
     #[module(skip)]
     pool_after: Vec<bool>,
+    #[module(skip)]
+    pooling: Pooling,
 }
 
 /// Spatial softmax: each channel becomes the expected (x, y) position of its activation,
@@ -262,11 +292,22 @@ impl Tcn {
             }
             x = relu(x);
         }
-        // [batch, channels, h, w] -> [batch, 2 * channels] feature points -> [batch, embedding]
-        if self.temperature != 1.0 {
-            x = x.mul_scalar(self.temperature);
-        }
-        l2_normalize(self.fc.forward(spatial_softmax(x)))
+        let pooled = match self.pooling {
+            // [batch, channels, h, w] -> [batch, 2 * channels] feature points
+            Pooling::SpatialSoftmax => {
+                if self.temperature != 1.0 {
+                    x = x.mul_scalar(self.temperature);
+                }
+                spatial_softmax(x)
+            }
+            // [batch, channels, h, w] -> [batch, channels] mean activations
+            Pooling::Average => {
+                let [b, c, h, w] = x.dims();
+                x.reshape([b, c, h * w]).mean_dim(2).reshape([b, c])
+            }
+        };
+        // -> [batch, embedding] unit vectors
+        l2_normalize(self.fc.forward(pooled))
     }
 }
 

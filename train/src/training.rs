@@ -23,10 +23,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine};
+use crate::data::{
+    NegativeSchedule, Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine,
+};
 use crate::inference::embed_split;
 use crate::loss::{npairs_loss, triplet_loss};
-use crate::metrics::{cross_episode_nn, nn_accuracy_and_error, spread, triplet_stats};
+use crate::metrics::{
+    cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn, spread, triplet_stats,
+};
 use crate::model::{ModelConfig, Tcn};
 
 /// Compute device.
@@ -65,6 +69,7 @@ impl DeviceKind {
 
 /// Everything that determines a training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrainConfig {
     /// Dataset directory.
     pub data: PathBuf,
@@ -108,6 +113,68 @@ pub struct TrainConfig {
     /// Per-channel input normalization `(x - mean) / std`, pixels in [0, 1]; filled from the
     /// training split's `stats.json` when `None`.
     pub normalization: Option<Normalization>,
+    /// What the network is trained to do.
+    #[serde(default)]
+    pub objective: Objective,
+    /// `mixed` sampler: probability of an adjacent negative.
+    #[serde(default = "half")]
+    pub adjacent_fraction: f64,
+    /// `curriculum` sampler: share of the run over which the negatives' window shrinks from
+    /// every phase to +-1.
+    #[serde(default = "half")]
+    pub curriculum_fraction: f64,
+    /// Learning-rate schedule over the run.
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
+}
+
+fn half() -> f64 {
+    0.5
+}
+
+/// The training objective.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// Time-contrastive: the triplet (or n-pairs) loss of `sampler`'s draws. Uses the phase
+    /// index only to align sequences, as the paper's multi-view positives do.
+    #[default]
+    Triplet,
+    /// Supervised ceiling, *with labels the TCN does not get*: ordinal regression of every
+    /// image's phase label onto fixed points of a half circle of the embedding's first two
+    /// dimensions (phase k at angle pi k / (P - 1)); the loss is the mean squared distance to
+    /// them. Images are drawn uniformly, `3 * batch` per step (the triplet objective's count).
+    PhaseRegression,
+}
+
+/// Learning rate over the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// `lr` throughout (the paper).
+    #[default]
+    Constant,
+    /// Cosine decay from `lr` at the first step to 0 after the last.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The learning rate of step `step` (0-based) of `total`.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "step counts far below 2^52, exact as floats"
+    )]
+    pub fn lr(self, base: f64, step: usize, total: usize) -> f64 {
+        match self {
+            Self::Constant => base,
+            Self::Cosine => {
+                let t = step as f64 / total.max(1) as f64;
+                base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
 }
 
 impl TrainConfig {
@@ -133,7 +200,25 @@ impl TrainConfig {
             seed: 0,
             device: DeviceKind::Flex,
             normalization: None,
+            objective: Objective::Triplet,
+            adjacent_fraction: 0.5,
+            curriculum_fraction: 0.5,
+            lr_schedule: LrSchedule::Constant,
         }
+    }
+}
+
+impl TrainConfig {
+    /// Reads a complete configuration from a TOML file (the fields of a run's `config.json`;
+    /// `configs/experiments/` holds the recorded ones). Unknown keys are refused by name.
+    pub fn from_toml_file(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            TrainError::Config(format!(
+                "{}: cannot read the training config: {e}",
+                path.display()
+            ))
+        })?;
+        toml::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))
     }
 }
 
@@ -202,14 +287,26 @@ pub struct EpochMetrics {
     pub images_per_s: f64,
     /// Wall-clock seconds of this epoch (training + validation).
     pub epoch_s: f64,
+    /// Reference-sequence 1-NN exact-phase accuracy on the validation split: each robot-view
+    /// frame against the robot-view sequence of every other episode (the policy's question);
+    /// NaN when the dataset marks no robot view (and in runs before this column existed).
+    #[serde(default = "nan")]
+    pub val_ref_accuracy: f64,
+    /// Its mean |phase difference|.
+    #[serde(default = "nan")]
+    pub val_ref_phase_error: f64,
 }
 
-const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s";
+fn nan() -> f64 {
+    f64::NAN
+}
+
+const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s,val_ref_accuracy,val_ref_phase_error";
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3}",
+            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3},{:.6},{:.6}",
             self.epoch,
             self.steps,
             self.train_loss,
@@ -219,7 +316,9 @@ impl EpochMetrics {
             self.val_nn_phase_error,
             self.val_spread,
             self.images_per_s,
-            self.epoch_s
+            self.epoch_s,
+            self.val_ref_accuracy,
+            self.val_ref_phase_error
         )
     }
 
@@ -236,6 +335,9 @@ impl EpochMetrics {
             val_spread: f.get(7)?.parse().ok()?,
             images_per_s: f.get(8)?.parse().ok()?,
             epoch_s: f.get(9)?.parse().ok()?,
+            // Absent in runs written before these columns.
+            val_ref_accuracy: f.get(10).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+            val_ref_phase_error: f.get(11).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
         })
     }
 }
@@ -271,8 +373,24 @@ fn int_tensor(values: &[usize], device: &Device) -> Tensor<1, Int> {
     Tensor::from_data(TensorData::new(v, [values.len()]), device)
 }
 
-/// One optimizer step's loss and images, for the chosen sampler.
-fn step_loss(
+/// The fixed regression targets of [`Objective::PhaseRegression`]: phase k of `num_phases` at
+/// angle pi k / (num_phases - 1) on the unit half circle of the first two dimensions,
+/// `[phases.len(), dim]`.
+pub fn phase_targets(phases: &[u16], num_phases: u16, dim: usize) -> Vec<f32> {
+    let span = f32::from(num_phases.saturating_sub(1).max(1));
+    let mut out = vec![0f32; phases.len() * dim];
+    for (i, &k) in phases.iter().enumerate() {
+        let angle = std::f32::consts::PI * f32::from(k) / span;
+        out[i * dim] = angle.cos();
+        if dim > 1 {
+            out[i * dim + 1] = angle.sin();
+        }
+    }
+    out
+}
+
+/// [`Objective::PhaseRegression`]'s loss on `3 * batch` uniformly drawn images.
+fn regression_loss(
     model: &Tcn,
     split: &DecodedSplit,
     index: &PhaseIndex,
@@ -280,12 +398,56 @@ fn step_loss(
     rng: &mut ChaCha8Rng,
     device: &Device,
 ) -> (Tensor<1>, usize) {
+    let norm = config.normalization.unwrap_or(Normalization::IDENTITY);
+    let ids: Vec<usize> = (0..3 * config.batch)
+        .map(|_| index.pair(rng, 0.0).anchor)
+        .collect();
+    let phases: Vec<u16> = ids.iter().map(|&i| split.keys[i].phase).collect();
+    let dim = config.model.embedding;
+    let targets = Tensor::<2>::from_data(
+        TensorData::new(
+            phase_targets(&phases, index.num_phases, dim),
+            [ids.len(), dim],
+        ),
+        device,
+    );
+    let x = batch_tensor(split, &ids, &norm, device, config.augment.then_some(rng));
+    let d = model.forward(x) - targets; // [3b, dim]
+    ((d.clone() * d).sum_dim(1).mean().reshape([1]), ids.len())
+}
+
+/// One optimizer step's loss and images, for the chosen objective and sampler; `progress` is
+/// the share of the run done before this step (the curriculum's clock).
+fn step_loss(
+    model: &Tcn,
+    split: &DecodedSplit,
+    index: &PhaseIndex,
+    config: &TrainConfig,
+    progress: f64,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> (Tensor<1>, usize) {
     let b = config.batch;
     let norm = config.normalization.unwrap_or(Normalization::IDENTITY);
+    if config.objective == Objective::PhaseRegression {
+        return regression_loss(model, split, index, config, rng, device);
+    }
     match config.sampler {
-        SamplerKind::Random | SamplerKind::Adjacent => {
+        SamplerKind::Random
+        | SamplerKind::Adjacent
+        | SamplerKind::Curriculum
+        | SamplerKind::Mixed => {
+            let schedule = NegativeSchedule {
+                kind: config.sampler,
+                num_phases: index.num_phases,
+                adjacent_fraction: config.adjacent_fraction,
+                curriculum_fraction: config.curriculum_fraction,
+            };
             let triplets: Vec<Triplet> = (0..b)
-                .map(|_| index.triplet(rng, config.sampler, config.positive_other_episode))
+                .map(|_| {
+                    let gap = schedule.max_gap(progress, rng);
+                    index.triplet(rng, gap, config.positive_other_episode)
+                })
                 .collect();
             let mut ids: Vec<usize> = triplets.iter().map(|t| t.anchor).collect();
             ids.extend(triplets.iter().map(|t| t.positive));
@@ -579,6 +741,22 @@ pub struct Validation {
     pub nn_phase_error: f64,
     /// Spread of the embeddings around their centroid.
     pub spread: f64,
+    /// Reference-sequence 1-NN accuracy in the robot view (NaN without one).
+    pub ref_accuracy: f64,
+    /// Its mean |phase difference|.
+    pub ref_phase_error: f64,
+}
+
+impl Validation {
+    /// What the best checkpoint maximizes: the reference-sequence accuracy where the dataset
+    /// has a robot view (the policy's question), else the cross-episode accuracy.
+    pub fn score(&self) -> f64 {
+        if self.ref_accuracy.is_finite() {
+            self.ref_accuracy
+        } else {
+            self.nn_accuracy
+        }
+    }
 }
 
 /// Evaluates networks on the validation split with fixed triplets.
@@ -589,14 +767,23 @@ struct Validator<'a> {
     device: Device,
     dim: usize,
     margin: f32,
+    num_phases: u16,
+    robot_view: Option<u16>,
 }
 
 impl<'a> Validator<'a> {
-    fn new(split: &'a DecodedSplit, config: &TrainConfig, num_phases: u16, device: Device) -> Self {
+    fn new(
+        split: &'a DecodedSplit,
+        config: &TrainConfig,
+        dataset: &Dataset,
+        device: Device,
+    ) -> Self {
+        let num_phases = dataset.info().num_phases;
+        let robot_view = robot_view(dataset);
         let index = PhaseIndex::new(&split.keys, num_phases);
         let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, VALIDATION_STREAM));
         let triplets = (0..config.val_triplets)
-            .map(|_| index.triplet(&mut rng, SamplerKind::Random, config.positive_other_episode))
+            .map(|_| index.triplet(&mut rng, num_phases - 1, config.positive_other_episode))
             .collect();
         Self {
             split,
@@ -605,6 +792,8 @@ impl<'a> Validator<'a> {
             device,
             dim: config.model.embedding,
             margin: config.margin,
+            num_phases,
+            robot_view,
         }
     }
 
@@ -615,12 +804,17 @@ impl<'a> Validator<'a> {
             triplet_stats(&embeddings, self.dim, &self.triplets, self.margin);
         let nn = cross_episode_nn(&embeddings, self.dim, &self.split.keys);
         let (nn_accuracy, nn_phase_error) = nn_accuracy_and_error(&nn, &self.split.keys);
+        let (ref_accuracy, ref_phase_error) = self.robot_view.map_or((f64::NAN, f64::NAN), |v| {
+            reference_sequence_nn(&embeddings, self.dim, &self.split.keys, self.num_phases, v)
+        });
         Validation {
             loss,
             violation_rate,
             nn_accuracy,
             nn_phase_error,
             spread: spread(&embeddings, self.dim),
+            ref_accuracy,
+            ref_phase_error,
         }
     }
 }
@@ -638,6 +832,17 @@ impl EpochMetrics {
             val_spread: v.spread,
             images_per_s: 0.0,
             epoch_s: 0.0,
+            val_ref_accuracy: v.ref_accuracy,
+            val_ref_phase_error: v.ref_phase_error,
+        }
+    }
+
+    /// The validation score the best checkpoint maximizes ([`Validation::score`]).
+    pub fn score(&self) -> f64 {
+        if self.val_ref_accuracy.is_finite() {
+            self.val_ref_accuracy
+        } else {
+            self.val_nn_accuracy
         }
     }
 }
@@ -678,6 +883,25 @@ fn resolved_config(config: &TrainConfig, dataset: &Dataset) -> Result<TrainConfi
     Ok(config)
 }
 
+/// The best validation score of the trained epochs (`-inf` before the first).
+fn best_score(metrics: &[EpochMetrics]) -> f64 {
+    metrics
+        .iter()
+        .filter(|m| m.epoch > 0)
+        .map(EpochMetrics::score)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The view a dataset marks as the robot's, if any.
+fn robot_view(dataset: &Dataset) -> Option<u16> {
+    dataset
+        .info()
+        .views
+        .iter()
+        .find(|v| v.is_robot_view)
+        .map(|v| v.index)
+}
+
 /// Trains `config` into the run directory `run`, treated as `mode` says.
 #[expect(
     clippy::cast_precision_loss,
@@ -701,7 +925,7 @@ pub fn train(
     train_index.same_view_positives = config.positive_same_view;
 
     let base = config.device.device()?;
-    let validator = Validator::new(&val_split, config, num_phases, base.clone());
+    let validator = Validator::new(&val_split, config, &dataset, base.clone());
     let device = base.autodiff();
     device.seed(config.seed);
     let mut model = config.model.init(&device);
@@ -725,11 +949,8 @@ pub fn train(
         progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
     }
-    let mut best_accuracy = metrics
-        .iter()
-        .filter(|m| m.epoch > 0)
-        .map(|m| m.val_nn_accuracy)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let mut best_accuracy = best_score(&metrics);
+    let total_steps = config.epochs * config.steps_per_epoch;
 
     for epoch in start_epoch + 1..=config.epochs {
         // Each epoch's randomness derives from (seed, epoch): resuming replays it exactly.
@@ -737,11 +958,13 @@ pub fn train(
         let started = Instant::now();
         let (mut images, mut loss_sum) = (0usize, 0.0f64);
         for step in 1..=config.steps_per_epoch {
+            let done = steps as f64 / total_steps.max(1) as f64;
             let (loss, n) = step_loss(
                 &model,
                 &train_split,
                 &train_index,
                 config,
+                done,
                 &mut rng,
                 &device,
             );
@@ -755,7 +978,8 @@ pub fn train(
                 });
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(config.lr, model, grads);
+            let lr = config.lr_schedule.lr(config.lr, steps, total_steps);
+            model = optim.step(lr, model, grads);
             images += n;
             loss_sum += f64::from(value);
             steps += 1;
@@ -781,8 +1005,8 @@ pub fn train(
             metrics: m.clone(),
         };
         save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
-        if m.val_nn_accuracy > best_accuracy {
-            best_accuracy = m.val_nn_accuracy;
+        if m.score() > best_accuracy {
+            best_accuracy = m.score();
             save_checkpoint(&dir.best, &model, None, &state)?;
         }
         csv.push(&m)?;

@@ -11,11 +11,14 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::prelude::*;
 
-use crate::appearance::{Preset, color};
+use crate::appearance::{Preset, color, distinct_color};
 use crate::render::{Instance, Material, Mesh};
 
 /// Half side of area C (2 m x 2 m).
 pub const AREA_HALF: f32 = 1.0;
+/// Least RGB distance of an object's colour from the floor's colours (world version 2; before,
+/// objects could take the floor's colour and vanish at 64 px).
+pub const OBJECT_CONTRAST: f32 = 0.35;
 /// Storage tray: centre x, half extents in x and y, wall height.
 pub const STORAGE_CENTER: [f32; 2] = [1.75, 0.0];
 /// Storage tray half extents (x, y).
@@ -273,12 +276,19 @@ impl CountingWorld {
     }
 
     /// Drops `n` random objects into area C and lets them settle: they touch, tip over and
-    /// occlude each other.
+    /// occlude each other. Their colours stand at least [`OBJECT_CONTRAST`] from every colour
+    /// of `floor` (the floor's pattern), so that a few-pixel object stays visible.
     #[expect(
         clippy::cast_precision_loss,
         reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
     )]
-    pub fn drop_objects(&mut self, rng: &mut ChaCha8Rng, preset: Preset, n: usize) {
+    pub fn drop_objects(
+        &mut self,
+        rng: &mut ChaCha8Rng,
+        preset: Preset,
+        n: usize,
+        floor: &[[f32; 3]],
+    ) {
         for i in 0..n {
             let shape = random_shape(rng);
             let alpha = if rng.random_bool(0.8) {
@@ -286,7 +296,7 @@ impl CountingWorld {
             } else {
                 rng.random_range(0.45..0.9)
             };
-            let c = color(rng, preset);
+            let c = distinct_color(rng, preset, floor, OBJECT_CONTRAST);
             let margin = AREA_HALF - 0.3;
             let at = Vec3::new(
                 rng.random_range(-margin..margin),
@@ -527,7 +537,7 @@ mod tests {
     fn objects_settle_in_the_area_and_move_to_storage() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut world = CountingWorld::new(&mut rng, Preset::Train, UnitMeshes::new(8));
-        world.drop_objects(&mut rng, Preset::Train, 15);
+        world.drop_objects(&mut rng, Preset::Train, 15, &[[0.5; 3]]);
         assert_eq!(world.count_in_area(), 15, "{:?}", world.states());
         // Everything rests on the floor or on other objects, not in the air.
         assert!(world.states().iter().all(|s| s.position[2] < 0.5));

@@ -7,9 +7,9 @@ use phasebench_dataset::WriterOptions;
 use phasebench_dataset::fixture::FixtureConfig;
 use phasebench_train::data::SamplerKind;
 use phasebench_train::inference::{Embedder, Which};
-use phasebench_train::model::ModelConfig;
+use phasebench_train::model::{ModelConfig, Pooling};
 use phasebench_train::training::{
-    RunMode, TrainConfig, TrainError, TrainProgress, read_metrics, train,
+    LrSchedule, Objective, RunMode, TrainConfig, TrainError, TrainProgress, read_metrics, train,
 };
 
 /// Writes the procedural fixture of `config` to `root`.
@@ -119,6 +119,43 @@ fn a_short_run_learns_phases() {
     ));
 }
 
+/// Issue #12's recipe (`random` negatives, lr 3e-4 with cosine decay) against the one before it
+/// (lr 1e-4 throughout, which trained the 2026-12-14 checkpoints), same steps, data and seed: the
+/// learning test's fixture, where each episode has its own look. (Half the positives from
+/// another episode at the same phase, tried here as well, collapsed the embedding: spread 4e-6,
+/// violation rate 1.0.)
+#[test]
+fn the_recipe_beats_the_old_one_on_the_fixture() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    learnable_dataset(&data);
+    let run = |name: &str, f: &dyn Fn(&mut TrainConfig)| {
+        let mut c = TrainConfig::new(data.clone(), SamplerKind::Random);
+        c.batch = 16;
+        c.epochs = 3;
+        c.steps_per_epoch = 50;
+        c.lr = 1e-4;
+        c.val_triplets = 512;
+        c.seed = 1;
+        f(&mut c);
+        let m = train(&c, &dir.path().join(name), RunMode::New, |_| {})
+            .unwrap()
+            .metrics;
+        m.last().unwrap().clone()
+    };
+    let old = run("old", &|_| {});
+    let new = run("new", &|c| {
+        c.lr = 3e-4;
+        c.lr_schedule = LrSchedule::Cosine;
+    });
+    eprintln!("old {old:?}\nnew {new:?}");
+    assert!(
+        new.val_nn_accuracy > old.val_nn_accuracy
+            && new.val_nn_phase_error < old.val_nn_phase_error,
+        "old {old:?}\nnew {new:?}"
+    );
+}
+
 #[test]
 fn every_sampler_trains_without_error() {
     let dir = tempfile::tempdir().unwrap();
@@ -129,6 +166,8 @@ fn every_sampler_trains_without_error() {
         SamplerKind::SemiHard,
         SamplerKind::Hard,
         SamplerKind::Npairs,
+        SamplerKind::Curriculum,
+        SamplerKind::Mixed,
     ] {
         let mut c = config(&data, sampler, 1);
         c.steps_per_epoch = 3;
@@ -137,6 +176,49 @@ fn every_sampler_trains_without_error() {
             .metrics;
         assert!(m.last().unwrap().train_loss.is_finite(), "{sampler:?}");
     }
+    // The supervised ceiling, with average pooling and a cosine schedule.
+    let mut c = config(&data, SamplerKind::Random, 1);
+    c.steps_per_epoch = 3;
+    c.objective = Objective::PhaseRegression;
+    c.model.pooling = Pooling::Average;
+    c.lr_schedule = LrSchedule::Cosine;
+    let m = train(&c, &dir.path().join("supervised"), RunMode::New, |_| {})
+        .unwrap()
+        .metrics;
+    let last = m.last().unwrap();
+    assert!(
+        last.train_loss.is_finite() && last.train_loss < 4.0,
+        "{last:?}"
+    );
+}
+
+#[test]
+fn experiment_configs_parse_and_unknown_keys_are_refused() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/experiments");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let c = TrainConfig::from_toml_file(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert_eq!(c.model.convs.len(), 6, "{}", path.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "{n} configs in {}", dir.display());
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.toml");
+    let good = std::fs::read_to_string(dir.join("count-sup-average.toml")).unwrap();
+    std::fs::write(&bad, good.replace("margin = ", "margn = ")).unwrap();
+    let e = TrainConfig::from_toml_file(&bad).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("margn"), "{e}");
+    std::fs::write(
+        &bad,
+        good.replace("pooling = \"average\"", "pooling = \"sum\""),
+    )
+    .unwrap();
+    let e = TrainConfig::from_toml_file(&bad).unwrap_err().to_string();
+    assert!(e.contains("sum"), "{e}");
 }
 
 #[test]

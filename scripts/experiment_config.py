@@ -1,0 +1,49 @@
+#!/usr/bin/env python3
+"""Writes a complete training config (TOML, the fields of a run's config.json) for
+configs/experiments/: python3 scripts/experiment_config.py NAME key=value ... > FILE.
+
+Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoch, batch,
+positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
+curriculum_fraction, conv_init, embedding, init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+unknown keys too)."""
+import sys
+
+PAPER_CONVS = [(32, 10, 1, False), (32, 3, 1, True), (64, 3, 1, True), (64, 3, 1, True),
+               (128, 3, 1, True), (128, 3, 1, False)]
+
+def main():
+    name, *pairs = sys.argv[1:]
+    c = dict(data="data/counting-64", train_split="train", val_split="val", sampler="random",
+             margin=0.2, lr=1e-4, adam_epsilon=1e-8, batch=16, epochs=10, steps_per_epoch=100,
+             positive_other_episode=0.0, positive_same_view=False, augment=False,
+             val_triplets=512, seed=0, device="flex", objective="triplet",
+             adjacent_fraction=0.5, curriculum_fraction=0.5, lr_schedule="constant")
+    model = dict(name="paper", embedding=32, softmax_temperature=1.0, fc_bias=True,
+                 conv_init="torch", pooling="spatial-softmax")
+    for kv in pairs:
+        k, v = kv.split("=", 1)
+        if k == "init_from":
+            c["init_from"] = v
+            continue
+        target = model if k in ("pooling", "conv_init", "embedding") else c
+        if k not in c and k not in model:
+            sys.exit(f"unknown key {k!r}")
+        old = target[k]
+        target[k] = (v == "true") if isinstance(old, bool) else type(old)(v)
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return f'"{v}"'
+        return repr(v)
+    print(f"# {name}: written by scripts/experiment_config.py; rerun with")
+    print(f"#   phasebench train --config configs/experiments/{name}.toml --out runs/{name}")
+    for k, v in c.items():
+        print(f"{k} = {val(v)}")
+    print("\n[model]")
+    for k, v in model.items():
+        print(f"{k} = {val(v)}")
+    for ch, k, s, p in PAPER_CONVS:
+        print(f"\n[[model.convs]]\nchannels = {ch}\nkernel = {k}\nstride = {s}\npool = {val(p)}")
+
+main()

@@ -1,0 +1,49 @@
+#!/usr/bin/env python3
+"""The experiment table of issue #12: one line per config in configs/experiments/ that has a
+run under runs/NAME (metrics.csv), its learning curve copied to docs/experiments/NAME.csv, and
+held-out metrics from runs/NAME/offline-{test,test_ood}/offline.json where `eval offline` wrote them.
+
+    python3 scripts/experiments_table.py [--runs runs] > docs/experiments/table.md
+"""
+import csv, json, math, pathlib, shutil, sys, tomllib
+
+root = pathlib.Path(__file__).resolve().parent.parent
+runs = pathlib.Path(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.argv else root / "runs"
+out = root / "docs" / "experiments"
+out.mkdir(parents=True, exist_ok=True)
+
+def f(v, d=3):
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
+
+print("| experiment | data | objective / sampler | pooling | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
+    name = cfg.stem
+    metrics = runs / name / "metrics.csv"
+    if not metrics.exists():
+        continue
+    c = tomllib.loads(cfg.read_text())
+    rows = list(csv.DictReader(metrics.open()))
+    shutil.copyfile(metrics, out / f"{name}.csv")
+    trained = [r for r in rows if int(r["epoch"]) > 0]
+    if not trained:
+        continue
+    key = lambda r: float(r.get("val_ref_accuracy") or "nan")
+    best = max(trained, key=key) if trained else None
+    wall = sum(float(r["epoch_s"]) for r in rows) / 60
+    held = []
+    for split in ("test", "test_ood"):
+        p = runs / name / f"offline-{split}" / "offline.json"
+        if p.exists():
+            r = json.loads(p.read_text())["reference_sequence"]
+            held.append(f"{f(r['accuracy'])} / {f(r['mean_abs_error'], 2)}")
+        else:
+            held.append("-")
+    what = c["objective"] if c["objective"] != "triplet" else c["sampler"]
+    if c["model"]["conv_init"] != "torch":
+        what += f", {c['model']['conv_init']} init"
+    if c["objective"] == "triplet" and c["positive_other_episode"] > 0:
+        what += f", other-episode positives {c['positive_other_episode']}"
+    print(f"| {name} | {c['data']} | {what} | {c['model']['pooling']} | {c['lr']:g} {c['lr_schedule']} "
+          f"| {rows[-1]['steps']} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
+          f"| {f(float(best['val_nn_accuracy']))} | {held[0]} | {held[1]} |")

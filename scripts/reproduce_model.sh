@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Retrains a reference model from its shipped config and compares the learning curve with the
+# shipped metrics.csv (issue #12). Training is deterministic and thread-count independent, so
+# every validation column should match exactly; times differ.
+#
+#   scripts/reproduce_model.sh models/NAME DATA [RUN]
+#
+# DATA is the dataset the card's datagen command makes (generated once, reused). RUN defaults
+# to a temporary directory.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+model=${1:?models/NAME}; data=${2:?dataset directory}
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/phasebench-target}"
+cargo build -q --locked
+run=${3:-$(mktemp -d)/run}
+"$CARGO_TARGET_DIR/debug/phasebench" train --config "$model/config.toml" --data "$data" --out "$run"
+python3 - "$model/metrics.csv" "$run/metrics.csv" <<'PY'
+import csv, sys
+a, b = (list(csv.DictReader(open(p))) for p in sys.argv[1:3])
+cols = ["epoch", "steps", "train_loss", "val_loss", "val_violation_rate", "val_nn_accuracy",
+        "val_ref_accuracy", "val_ref_phase_error"]
+bad = [(r["epoch"], c, r[c], s[c]) for r, s in zip(a, b) for c in cols if r[c] != s[c]]
+if len(a) != len(b) or bad:
+    sys.exit(f"differs from the shipped curve: {len(a)} vs {len(b)} epochs; {bad[:5]}")
+print(f"reproduced: {len(a)} epochs, every validation column identical")
+PY

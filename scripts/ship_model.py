@@ -1,0 +1,74 @@
+#!/usr/bin/env python3
+"""Ships a training run as a reference model under models/NAME (issue #12): the run's
+config.json (so `--embedder tcn:models/NAME` loads it like a run), metrics.csv, the best
+checkpoint, the experiment config it was trained from, its held-out offline reports, and a
+CARD.md saying how to regenerate the data, retrain and what it scored.
+
+    python3 scripts/ship_model.py --run runs/X --config configs/experiments/X.toml \
+        --name tcn-pouring-64 --datagen "phasebench datagen --task pouring ..." [--force]
+"""
+import argparse, csv, hashlib, json, pathlib, shutil, sys
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--run", required=True)
+ap.add_argument("--config", required=True)
+ap.add_argument("--name", required=True)
+ap.add_argument("--datagen", required=True)
+ap.add_argument("--force", action="store_true")
+a = ap.parse_args()
+root = pathlib.Path(__file__).resolve().parent.parent
+run, out = pathlib.Path(a.run), root / "models" / a.name
+if out.exists() and not a.force:
+    sys.exit(f"{out}: exists; pass --force to replace it")
+tmp = out.with_name(out.name + ".partial")
+shutil.rmtree(tmp, ignore_errors=True)
+(tmp / "checkpoints" / "best").mkdir(parents=True)
+for f in ("config.json", "metrics.csv"):
+    shutil.copyfile(run / f, tmp / f)
+for f in ("model.bpk", "state.json"):
+    shutil.copyfile(run / "checkpoints" / "best" / f, tmp / "checkpoints" / "best" / f)
+shutil.copyfile(a.config, tmp / "config.toml")
+reports = {}
+for split in ("test", "test_ood"):
+    p = run / f"offline-{split}" / "offline.json"
+    if p.exists():
+        shutil.copyfile(p, tmp / f"offline-{split}.json")
+        reports[split] = json.loads(p.read_text())
+rows = list(csv.DictReader((run / "metrics.csv").open()))
+state = json.loads((run / "checkpoints" / "best" / "state.json").read_text())
+wall = sum(float(r["epoch_s"]) for r in rows) / 60
+sha = hashlib.sha256((tmp / "checkpoints" / "best" / "model.bpk").read_bytes()).hexdigest()
+cfg = json.loads((run / "config.json").read_text())
+lines = [
+    f"# {a.name}",
+    "",
+    f"A {cfg['model']['name']} TCN ({cfg['model']['embedding']}-d, {cfg['model'].get('pooling', 'spatial-softmax')}) "
+    f"trained with objective `{cfg.get('objective', 'triplet')}`, sampler `{cfg['sampler']}`, "
+    f"{rows[-1]['steps']} steps of {cfg['batch']} triplets, lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')}).",
+    f"Best checkpoint: epoch {state['epoch']} (step {state['steps']}), chosen on validation "
+    f"reference-sequence 1-NN accuracy {state['metrics']['val_ref_accuracy']:.3f}. "
+    f"`model.bpk` SHA-256 `{sha}`.",
+    "",
+    "## Reproduce",
+    "```sh",
+    a.datagen,
+    f"phasebench train --config models/{a.name}/config.toml --data DATA --out runs/{a.name}",
+    "```",
+    f"Training took {wall:.1f} min wall-clock (training and per-epoch validation) on the 2-core "
+    "CPU machine (see docs/experiments for what shared it). Training is deterministic and "
+    "independent of the thread count: the same data and config give the same metrics.csv.",
+    "",
+    "## Held-out metrics (`phasebench eval offline`, never used for a choice)",
+    "",
+    "| split | episodes | reference-sequence 1-NN | mean abs phase error | cross-episode 1-NN (all views) | cross-episode error |",
+    "|---|---|---|---|---|---|",
+]
+for split, r in reports.items():
+    rs, ce = r["reference_sequence"], r["cross_episode"]
+    lines.append(f"| {split} | {r['episodes']} | {rs['accuracy']:.3f} | {rs['mean_abs_error']:.2f} | "
+                 f"{ce['accuracy']:.3f} | {ce['mean_abs_error']:.2f} |")
+lines += ["", "Use it: `phasebench eval run --suite SUITE --embedder tcn:models/" + a.name + " --out DIR`."]
+(tmp / "CARD.md").write_text("\n".join(lines) + "\n")
+shutil.rmtree(out, ignore_errors=True)
+tmp.rename(out)
+print(f"wrote {out}")
