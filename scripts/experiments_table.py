@@ -39,11 +39,15 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
             held.append(f"{f(r['accuracy'])} / {f(r['mean_abs_error'], 2)}")
         else:
             held.append("-")
+    planned = c["epochs"] * c["steps_per_epoch"]
+    stopped = "" if int(rows[-1]["steps"]) >= planned else f" of {planned} (stopped)"
+    if c.get("init_from"):
+        stopped += f", from {pathlib.Path(c['init_from']).name}"
     what = c["objective"] if c["objective"] != "triplet" else c["sampler"]
     if c["model"]["conv_init"] != "torch":
         what += f", {c['model']['conv_init']} init"
     if c["objective"] == "triplet" and c["positive_other_episode"] > 0:
         what += f", other-episode positives {c['positive_other_episode']}"
     print(f"| {name} | {c['data']} | {what} | {c['model']['pooling']} | {c['lr']:g} {c['lr_schedule']} "
-          f"| {rows[-1]['steps']} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
+          f"| {rows[-1]['steps']}{stopped} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
           f"| {f(float(best['val_nn_accuracy']))} | {held[0]} | {held[1]} |")

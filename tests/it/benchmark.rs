@@ -204,7 +204,7 @@ fn shards_concatenate_to_the_whole_run_and_rollouts_open_in_viz() {
     let rrd = dir.path().join("rollout.rrd");
     let v = phasebench(&["viz", log.to_str().unwrap(), "--out", rrd.to_str().unwrap()]);
     assert!(v.status.success(), "{}", text(&v));
-    assert!(text(&v).contains("counting_v1_trial_50"), "{}", text(&v));
+    assert!(text(&v).contains("counting_v2_trial_50"), "{}", text(&v));
     assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
     let read = phasebench_dataset::rollout_log::read_rollout_log(&log).unwrap();
     let steps = column(&whole, "steps")
