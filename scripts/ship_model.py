@@ -52,7 +52,8 @@ lines = [
     "## Reproduce",
     "```sh",
     a.datagen,
-    f"phasebench train --config models/{a.name}/config.toml --data DATA --out runs/{a.name}",
+    f"phasebench train --config models/{a.name}/config.toml --out runs/{a.name}",
+    f"scripts/reproduce_model.sh models/{a.name} {cfg['data']}   # the same, compared with the shipped curve",
     "```",
     f"Training took {wall:.1f} min wall-clock (training and per-epoch validation) on the 2-core "
     "CPU machine (see docs/experiments for what shared it). Training is deterministic and "

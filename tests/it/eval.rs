@@ -151,3 +151,36 @@ fn the_oracle_is_perfect_offline() {
     assert_eq!(r["cross_episode"]["accuracy"], 1.0);
     assert_eq!(r["value_order"]["voc"], 1.0);
 }
+
+/// The reference models under `models/` (issue #12) load as `tcn:` embedders with the checkpoint
+/// their card names, give unit vectors, and their configs parse.
+#[test]
+fn reference_models_load_and_embed() {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&models).unwrap() {
+        let dir = entry.unwrap().path();
+        if !dir.is_dir() {
+            continue;
+        }
+        let spec = format!("tcn:{}", dir.display());
+        let (embedder, info) = phasebench_eval::embedder::load(&spec, [64, 64]).unwrap();
+        let card = std::fs::read_to_string(dir.join("CARD.md")).unwrap();
+        let sha = info.checkpoint_sha256.clone().unwrap();
+        assert!(
+            card.contains(&sha),
+            "{}: the card names another checkpoint",
+            dir.display()
+        );
+        phasebench_train::training::TrainConfig::from_toml_file(&dir.join("config.toml")).unwrap();
+        let image: Vec<u8> = (0..64 * 64 * 3usize)
+            .map(|i| u8::try_from(i * 7 % 251).unwrap())
+            .collect();
+        let e = embedder.embed(&[&image], [64, 64]).unwrap();
+        assert_eq!(e.len(), info.dim);
+        let norm: f32 = e.iter().map(|v| v * v).sum();
+        assert!((norm - 1.0).abs() < 1e-4, "{}: norm {norm}", dir.display());
+        n += 1;
+    }
+    assert!(n >= 2, "{n} models in {}", models.display());
+}
