@@ -69,15 +69,6 @@ impl SamplerKind {
             Self::Mixed => "mixed",
         }
     }
-
-    /// Whether triplets are drawn one by one with a window of negative phases
-    /// ([`PhaseIndex::triplet`]) rather than mined in the batch.
-    pub fn draws_triplets(self) -> bool {
-        matches!(
-            self,
-            Self::Random | Self::Adjacent | Self::Curriculum | Self::Mixed
-        )
-    }
 }
 
 /// How the window of negative phases of the triplet-drawing samplers evolves over a run.

@@ -747,18 +747,6 @@ pub struct Validation {
     pub ref_phase_error: f64,
 }
 
-impl Validation {
-    /// What the best checkpoint maximizes: the reference-sequence accuracy where the dataset
-    /// has a robot view (the policy's question), else the cross-episode accuracy.
-    pub fn score(&self) -> f64 {
-        if self.ref_accuracy.is_finite() {
-            self.ref_accuracy
-        } else {
-            self.nn_accuracy
-        }
-    }
-}
-
 /// Evaluates networks on the validation split with fixed triplets.
 struct Validator<'a> {
     split: &'a DecodedSplit,
@@ -837,7 +825,8 @@ impl EpochMetrics {
         }
     }
 
-    /// The validation score the best checkpoint maximizes ([`Validation::score`]).
+    /// What the best checkpoint maximizes: the reference-sequence accuracy where the dataset
+    /// has a robot view (the policy's question), else the cross-episode accuracy.
     pub fn score(&self) -> f64 {
         if self.val_ref_accuracy.is_finite() {
             self.val_ref_accuracy
