@@ -171,6 +171,13 @@ pub struct TrainBenchArgs {
     /// Network preset.
     #[arg(long, value_enum, default_value_t = ModelPreset::Paper)]
     model: ModelPreset,
+    /// Measure inference instead (no autodiff graph): images/s at `--batch`, and the latency
+    /// of a batch of one image.
+    #[arg(long)]
+    inference: bool,
+    /// Images per inference batch.
+    #[arg(long, default_value_t = 64, requires = "inference")]
+    batch: usize,
 }
 
 fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
@@ -224,16 +231,44 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
 /// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images).
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     let model = args.model.config();
-    let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let threads = rayon_threads();
+    let isa = phasebench_train::kernels::direct::describe();
+    if args.inference {
+        for &r in &args.resolution {
+            let device = burn_device();
+            let t = phasebench_train::bench::inference_benchmark(
+                &model, &device, r, args.batch, args.steps, 3,
+            );
+            let one = phasebench_train::bench::inference_benchmark(
+                &model,
+                &device,
+                r,
+                1,
+                args.steps * 10,
+                10,
+            );
+            println!(
+                "phasebench inference {r}x{r} ({} net, flex, {isa} kernels, {threads} threads): batch {} {:.1} ms, {:.1} images/s; batch 1 {:.2} ms",
+                model.name, t.batch, t.batch_ms, t.images_per_s, one.batch_ms
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     for &r in &args.resolution {
         let t =
             phasebench_train::bench::train_step_benchmark(&model, &burn_device(), r, args.steps, 3);
         println!(
-            "phasebench {r}x{r} batch 48 ({} net, flex, {threads} threads): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
+            "phasebench {r}x{r} batch 48 ({} net, flex, {isa} kernels, {threads} threads): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
             model.name, t.step_ms, t.forward_ms, t.backward_ms, t.images_per_s
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The threads the kernels run on: rayon's global pool (`RAYON_NUM_THREADS`, else one per
+/// core).
+fn rayon_threads() -> usize {
+    phasebench_train::kernels::threads()
 }
 
 fn burn_device() -> phasebench_train::Device {

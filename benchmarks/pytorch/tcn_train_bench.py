@@ -10,6 +10,11 @@ one step = 16 triplets = 48 images, float32, NCHW, on the CPU with a fixed threa
     python3 benchmarks/pytorch/tcn_train_bench.py --resolution 64 --threads 2 --steps 20
 
 Prints one line: `pytorch <res>x<res> batch 48: <ms> ms/step, <images/s> images/s`.
+
+With `--inference` it measures the forward pass alone under `torch.no_grad()` (what
+`phasebench train-bench --inference` measures): images/s at `--batch` (64) and the latency of a
+batch of one image, one line:
+`pytorch inference <res>x<res>: batch 64 <ms> ms, <images/s> images/s; batch 1 <ms> ms`.
 Not part of the test suite.
 """
 
@@ -58,10 +63,15 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=3)
+    ap.add_argument("--inference", action="store_true")
+    ap.add_argument("--batch", type=int, default=64)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     model = Tcn()
+    if args.inference:
+        inference(model, args)
+        return
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, eps=1e-8)
     x = torch.rand(48, 3, args.resolution, args.resolution)
     times = []
@@ -77,6 +87,29 @@ def main():
             times.append(time.perf_counter() - t)
     ms = statistics.median(times) * 1000
     print(f"pytorch {args.resolution}x{args.resolution} batch 48: {ms:.0f} ms/step, {48 / (ms / 1000):.1f} images/s")
+
+
+def time_forward(model, x, warmup, reps):
+    times = []
+    with torch.no_grad():
+        for rep in range(warmup + reps):
+            t = time.perf_counter()
+            e = model(x)
+            e.tolist()
+            if rep >= warmup:
+                times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1000
+
+
+def inference(model, args):
+    model.eval()
+    r = args.resolution
+    ms = time_forward(model, torch.rand(args.batch, 3, r, r), args.warmup, args.steps)
+    one = time_forward(model, torch.rand(1, 3, r, r), 10, args.steps * 10)
+    print(
+        f"pytorch inference {r}x{r}: batch {args.batch} {ms:.1f} ms, "
+        f"{args.batch / (ms / 1000):.1f} images/s; batch 1 {one:.2f} ms"
+    )
 
 
 if __name__ == "__main__":

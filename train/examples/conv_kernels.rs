@@ -1,11 +1,19 @@
-//! The hand-written convolution's pieces alone, on raw buffers (no burn graph): im2col,
-//! forward GEMM, weight gradient, input gradient, for the paper network's layers at 64x64,
-//! batch 48. GFLOP/s counts 2 * c_out * c_in * kh * kw * pixels * batch per pass.
+//! The hand-written convolution's passes alone, on raw buffers (no burn graph), for the paper
+//! network's six layers at one resolution, batch 48: forward, weight gradient and input
+//! gradient, on the GEMM path (im2col + matrixmultiply) and on the direct kernels of this CPU's
+//! instruction set (forward and input gradient only), in GFLOP/s (2 * c_out * c_in * kh * kw * pixels * batch per pass) beside
+//! the FMA peak the same threads reach with no memory traffic at all.
 //!
-//!     cargo run -p phasebench-train --example conv_kernels -- 64
+//!     cargo run --release -p phasebench-train --example conv_kernels -- 64
+//!
+//! `PHASEBENCH_KERNELS=avx2|portable` measures another instruction set.
 use std::time::Instant;
 
-use phasebench_train::kernels::conv::{self, ConvGeometry};
+use phasebench_train::kernels::conv::{self, ConvGeometry, Path};
+use phasebench_train::kernels::direct::{self, Isa};
+
+/// A pass: its name, the path the training step takes, and how to run it on a given path.
+type Pass<'a> = (&'static str, Path, Box<dyn Fn(Path) + 'a>);
 
 fn time(f: impl Fn()) -> f64 {
     let mut t: Vec<f64> = (0..5)
@@ -28,15 +36,23 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(64);
+    let isa = Isa::current();
+    let threads = rayon::current_num_threads();
+    println!(
+        "kernels {isa}, {threads} threads: FMA peak {:.0} GFLOP/s (registers only)",
+        direct::peak_gflops(isa)
+    );
+    // (c_in, c_out, kernel, side): the paper's network; max-pools halve the side after 2-5.
     let layers = [
         (3, 32, 10, res),
         (32, 32, 3, res),
         (32, 64, 3, res / 2),
         (64, 64, 3, res / 4),
+        (64, 128, 3, res / 8),
+        (128, 128, 3, res / 16),
     ];
-    println!(
-        "c_in c_out k side  im2col_ms  forward_ms (GFLOP/s)  weight_grad_ms (GFLOP/s)  input_grad_ms (GFLOP/s)"
-    );
+    println!("c_in c_out  k side  pass         gemm_ms (GFLOP/s)  direct_ms (GFLOP/s)  chosen");
+    let (mut total_gemm, mut total_chosen) = (0.0, 0.0);
     for (c_in, c_out, k, side) in layers {
         let g = ConvGeometry {
             batch: 48,
@@ -57,22 +73,52 @@ fn main() {
             .map(|i| (i % 3) as f32 * 0.1)
             .collect();
         let gflop = 2.0 * (c_out * g.patch() * g.pixels() * 48) as f64 / 1e9;
-        let mut col = vec![0.0; g.patch() * g.pixels()];
-        let t_col = time(|| {
-            for b in 0..48 {
-                let n = c_in * side * side;
-                conv::im2col(&g, &x[b * n..(b + 1) * n], 0..side, &mut col.clone());
+        let passes: [Pass<'_>; 3] = [
+            (
+                "forward",
+                Path::forward(&g, isa),
+                Box::new(|p| drop(conv::forward_on(p, &g, &x, &w, None))),
+            ),
+            (
+                "weight_grad",
+                Path::Gemm,
+                Box::new(|_| drop(conv::weight_grad(&g, &x, &dy))),
+            ),
+            (
+                "input_grad",
+                conv::input_grad_path(&g, isa),
+                Box::new(|p| drop(conv::input_grad_on(p, &g, &w, &dy))),
+            ),
+        ];
+        for (name, chosen, run) in passes {
+            if name == "input_grad" && c_in < 8 {
+                continue; // the network's input needs no gradient
             }
-        });
-        col.clear();
-        let f = time(|| drop(conv::forward(&g, &x, &w, None)));
-        let wg = time(|| drop(conv::weight_grad(&g, &x, &dy)));
-        let ig = time(|| drop(conv::input_grad(&g, &w, &dy)));
-        println!(
-            "{c_in:>4} {c_out:>4} {k:>2} {side:>4}  {t_col:>9.1}  {f:>10.1} ({:>5.1})  {wg:>14.1} ({:>5.1})  {ig:>13.1} ({:>5.1})",
-            gflop / f * 1e3,
-            gflop / wg * 1e3,
-            gflop / ig * 1e3
-        );
+            let gemm = time(|| run(Path::Gemm));
+            // The direct kernels need a vector of output pixels; the weight gradient has none.
+            let direct_applies = side >= direct::LANES && name != "weight_grad";
+            let ours = if direct_applies {
+                time(|| run(Path::Direct(isa)))
+            } else {
+                f64::NAN
+            };
+            let chosen_ms = if chosen == Path::Gemm { gemm } else { ours };
+            total_gemm += gemm;
+            total_chosen += chosen_ms;
+            println!(
+                "{c_in:>4} {c_out:>4} {k:>2} {side:>4}  {name:<11} {gemm:>8.1} ({:>6.1})  {ours:>9.1} ({:>6.1})  {}",
+                gflop / gemm * 1e3,
+                gflop / ours * 1e3,
+                if chosen == Path::Gemm {
+                    "gemm"
+                } else {
+                    "direct"
+                }
+            );
+        }
     }
+    println!(
+        "all passes: gemm {total_gemm:.1} ms, as chosen {total_chosen:.1} ms ({:.2}x)",
+        total_gemm / total_chosen
+    );
 }

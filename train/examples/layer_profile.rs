@@ -38,15 +38,17 @@ fn main() {
             let (mut f, mut b) = (Vec::new(), Vec::new());
             for _ in 0..4 {
                 let t = Instant::now();
-                let y = if ours {
-                    phasebench_train::kernels::conv::apply(&conv, x.clone())
-                } else {
-                    conv.forward(x.clone())
+                // As the model runs them: ours fuses the ReLU into the pool, or into the
+                // convolution where no pool follows.
+                use phasebench_train::kernels::{conv as fast_conv, pool as fast_pool};
+                let y = match (ours, l.pool) {
+                    (true, true) => {
+                        fast_pool::apply_fused(&pool, fast_conv::apply(&conv, x.clone()), true)
+                    }
+                    (true, false) => fast_conv::apply_relu(&conv, x.clone()),
+                    (false, true) => pool.forward(relu(conv.forward(x.clone()))),
+                    (false, false) => relu(conv.forward(x.clone())),
                 };
-                let mut y = relu(y);
-                if l.pool {
-                    y = pool.forward(y);
-                }
                 let loss = y.sum();
                 let _ = loss.clone().into_scalar::<f32>();
                 f.push(t.elapsed().as_secs_f64() * 1e3);

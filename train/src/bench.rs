@@ -1,5 +1,6 @@
-//! Training-step throughput benchmark, matched to `benchmarks/pytorch/tcn_train_bench.py`: the
-//! paper's network, one step = 16 triplets = 48 images, Adam, float32.
+//! Throughput benchmarks, matched to `benchmarks/pytorch/tcn_train_bench.py`: a training step
+//! of the paper's network (16 triplets = 48 images, Adam, float32), and inference (no autodiff
+//! graph) at a given batch size.
 
 use std::time::Instant;
 
@@ -75,5 +76,54 @@ pub fn train_step_benchmark(
         forward_ms: median(fwd),
         backward_ms: median(bwd),
         images_per_s: 48.0 / (step_ms / 1e3),
+    }
+}
+
+/// Inference timings (medians over the measured batches).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct InferenceTimings {
+    /// Image size.
+    pub resolution: usize,
+    /// Images per batch.
+    pub batch: usize,
+    /// One batch, ms (the latency of a batch of 1 when `batch` is 1).
+    pub batch_ms: f64,
+    /// Images per second.
+    pub images_per_s: f64,
+}
+
+/// Embeds random `[batch, 3, r, r]` input `warmup + reps` times with an inference copy of
+/// `model` on `device` (no autodiff graph), reading the embeddings back each time.
+#[expect(clippy::cast_precision_loss, reason = "batch sizes are far below 2^52")]
+pub fn inference_benchmark(
+    model: &ModelConfig,
+    device: &Device,
+    resolution: usize,
+    batch: usize,
+    reps: usize,
+    warmup: usize,
+) -> InferenceTimings {
+    device.seed(0);
+    let net = model.init(device);
+    let x = Tensor::<4>::random(
+        [batch, 3, resolution, resolution],
+        Distribution::Uniform(0.0, 1.0),
+        device,
+    );
+    let mut times = Vec::new();
+    for rep in 0..warmup + reps.max(1) {
+        let t0 = Instant::now();
+        let e = net.forward(x.clone());
+        let _ = e.into_data(); // synchronize: the embeddings are on the host
+        if rep >= warmup {
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let batch_ms = median(times);
+    InferenceTimings {
+        resolution,
+        batch,
+        batch_ms,
+        images_per_s: batch as f64 / (batch_ms / 1e3),
     }
 }

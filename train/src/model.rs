@@ -10,7 +10,7 @@ use burn::nn::Initializer;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::{relu, softmax};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
@@ -284,13 +284,15 @@ impl Tcn {
         let mut x = images;
         for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
             // burn's convolution where ours does not apply (see `conv`).
-            x = crate::kernels::conv::apply(conv, x);
-            // max-pool and ReLU commute (both monotone); pooling first gives ReLU a quarter
-            // of the elements.
-            if pool {
-                x = crate::kernels::pool::apply(&self.pool, x);
-            }
-            x = relu(x);
+            // max-pool and ReLU commute (both monotone): pooling first gives ReLU a quarter
+            // of the elements, and the pool kernel applies it in the same pass; without a pool
+            // the convolution's output pass applies it.
+            x = if pool {
+                let y = crate::kernels::conv::apply(conv, x);
+                crate::kernels::pool::apply_fused(&self.pool, y, true)
+            } else {
+                crate::kernels::conv::apply_relu(conv, x)
+            };
         }
         let pooled = match self.pooling {
             // [batch, channels, h, w] -> [batch, 2 * channels] feature points

@@ -31,6 +31,7 @@
 )]
 
 use std::ops::Range;
+use std::sync::Arc;
 
 use burn::module::Param;
 use burn::nn::PaddingConfig2d;
@@ -45,6 +46,7 @@ use burn_autodiff::ops::{Backward, Ops, OpsKind};
 use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
 
+use super::direct::{self, Isa};
 use super::flex::{Ad, flex_tensor, with_f32};
 use super::gemm::{View, matmul};
 
@@ -230,9 +232,75 @@ fn tile_rows(g: &ConvGeometry) -> usize {
     (TILE_FLOATS / (g.patch() * g.output[1]).max(1)).clamp(1, g.output[0].max(1))
 }
 
+/// How a convolution pass runs: im2col + matrixmultiply's GEMM, or the direct kernels on one
+/// instruction set ([`direct`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Path {
+    /// im2col (in L2-sized tiles) and one GEMM per tile.
+    Gemm,
+    /// The direct kernels on this instruction set.
+    Direct(Isa),
+}
+
+impl Path {
+    /// The path the forward pass (and the input gradient, itself a forward pass) takes for `g`
+    /// with the kernels `isa`: direct where an output row is at least 32 pixels wide (two
+    /// vectors), else the GEMM. Measured per layer by `examples/conv_kernels.rs` (64x64 input,
+    /// AVX-512, four runs): at 64 pixels direct was 1.05-1.8x the GEMM; at 32, 1.25-1.9x for the
+    /// input gradient and 0.8-1.2x for the forward pass; at 16, 0.6-0.9x (idle lanes).
+    pub fn forward(g: &ConvGeometry, isa: Isa) -> Self {
+        if g.output[1] >= 2 * direct::LANES && direct::enabled() {
+            Self::Direct(isa)
+        } else {
+            Self::Gemm
+        }
+    }
+}
+
 /// Forward: `x` `[b, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
-/// `[b, c_out, ho, wo]`.
+/// `[b, c_out, ho, wo]`, on the path [`Path::forward`] picks for this CPU.
 pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    forward_on(Path::forward(g, Isa::current()), g, x, weight, bias)
+}
+
+/// [`forward`] on a given path.
+pub fn forward_on(
+    path: Path,
+    g: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
+    match path {
+        Path::Gemm => forward_gemm(g, x, weight, bias),
+        Path::Direct(isa) => forward_direct(isa, g, x, weight, bias),
+    }
+}
+
+fn forward_direct(
+    isa: Isa,
+    g: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
+    let s = *g;
+    let nr = direct::forward_block(isa);
+    let packed = direct::pack_weights(&s, weight, nr);
+    let mut out = vec![0.0f32; g.batch * g.output_len()];
+    // Images across threads, and within an image its blocks of output channels, so that one
+    // image (a closed-loop step's batch of 1) also runs on every thread.
+    per_image(&mut out, g.output_len(), s.padded_len(), |xp, (b, y)| {
+        direct::pad_image(&s, &x[b * g.input_len()..(b + 1) * g.input_len()], xp);
+        let xp = &*xp;
+        y.par_chunks_mut(nr * g.pixels())
+            .enumerate()
+            .for_each(|(block, y)| direct::forward_image(isa, &s, xp, &packed, bias, block, y));
+    });
+    out
+}
+
+fn forward_gemm(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
     let (kk, p) = (g.patch(), g.pixels());
     let mut out = vec![0.0f32; g.batch * g.output_len()];
     // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the one
@@ -258,14 +326,15 @@ pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>
     out
 }
 
+/// Images per partial weight gradient. One partial per group of GROUP images, summed in order
+/// at the end: the grouping is fixed, so the result does not depend on the thread count or
+/// scheduling (byte-identical runs on any machine with the same kernels).
+const GROUP: usize = 4;
+
 /// Weight gradient `[c_out, c_in, kh, kw]` from `x` `[b, c_in, h, w]` and the output gradient
-/// `dy` `[b, c_out, ho, wo]`.
+/// `dy` `[b, c_out, ho, wo]` (im2col + GEMM; see [`direct`] for why not direct).
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (kk, p) = (g.patch(), g.pixels());
-    // One partial dW per group of GROUP images, summed in order at the end: the grouping is
-    // fixed, so the result does not depend on the thread count or scheduling (byte-identical
-    // runs on any machine).
-    const GROUP: usize = 4;
     let partials: Vec<Vec<f32>> = (0..g.batch.div_ceil(GROUP))
         .into_par_iter()
         .map(|group| {
@@ -336,13 +405,44 @@ pub(crate) fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-/// Input gradient `[b, c_in, h, w]` from `weight` `[c_out, c_in, kh, kw]` and `dy`.
+/// Input gradient `[b, c_in, h, w]` from `weight` `[c_out, c_in, kh, kw]` and `dy`, on the
+/// path [`input_grad_path`] picks for this CPU.
 ///
 /// The correlation of `dy` with the flipped, transposed kernel
 /// (`W'[c, co, i, j] = W[co, c, kh-1-i, kw-1-j]`, padding `kh-1-pad` before): a forward
-/// convolution, so it runs the same (fast) GEMM shape as [`forward`].
+/// convolution, so it runs the same (fast) kernels as [`forward`].
 pub fn input_grad(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    input_grad_on(input_grad_path(g, Isa::current()), g, weight, dy)
+}
+
+/// The geometry of the forward convolution [`input_grad`] runs.
+fn back_geometry(g: &ConvGeometry) -> ConvGeometry {
+    let [kh, kw] = g.kernel;
+    ConvGeometry {
+        batch: g.batch,
+        c_in: g.c_out,
+        c_out: g.c_in,
+        kernel: g.kernel,
+        input: g.output,
+        pad_begin: [kh - 1 - g.pad_begin[0], kw - 1 - g.pad_begin[1]],
+        output: g.input,
+    }
+}
+
+/// The path the input gradient takes with the kernels `isa`: for fewer than 8 input channels
+/// the GEMM with col2im (the correlation would have c_in output channels: the first layer's
+/// 3), else the forward path of the correlation.
+pub fn input_grad_path(g: &ConvGeometry, isa: Isa) -> Path {
     if g.c_in < 8 {
+        Path::Gemm
+    } else {
+        Path::forward(&back_geometry(g), isa)
+    }
+}
+
+/// [`input_grad`] on a given path.
+pub fn input_grad_on(path: Path, g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    if g.c_in < 8 && path == Path::Gemm {
         // The correlation below would be a GEMM with c_in columns: slow when that is a few
         // (the first layer's 3). Scatter Wᵀ · dy back with col2im instead.
         return input_grad_col2im(g, weight, dy);
@@ -359,16 +459,8 @@ pub fn input_grad(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
             }
         }
     }
-    let back = ConvGeometry {
-        batch: g.batch,
-        c_in: g.c_out,
-        c_out: g.c_in,
-        kernel: g.kernel,
-        input: g.output,
-        pad_begin: [kh - 1 - g.pad_begin[0], kw - 1 - g.pad_begin[1]],
-        output: g.input,
-    };
-    forward(&back, dy, &flipped, None)
+    let back = back_geometry(g);
+    forward_on(path, &back, dy, &flipped, None)
 }
 
 /// [`input_grad`] as `col2im(Wᵀ · dy[b])` per image.
@@ -419,15 +511,40 @@ fn geometry(options: &ConvOptions<2>, x: [usize; 4], w: [usize; 4]) -> Option<Co
 struct FastConv2dBackward;
 
 impl Backward<Flex, 3> for FastConv2dBackward {
-    /// (x, weight, geometry, weight shape, bias shape)
-    type State = (NodeId, NodeId, ConvGeometry, [usize; 4], usize);
+    /// (x, weight, geometry, weight shape, bias shape, the fused ReLU's mask: output > 0)
+    type State = (
+        NodeId,
+        NodeId,
+        ConvGeometry,
+        [usize; 4],
+        usize,
+        Option<Arc<Vec<bool>>>,
+    );
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, cp: &mut Checkpointer) {
         let [node_x, node_w, node_b] = ops.parents;
         let dy: FlexTensor = grads.consume::<Flex>(&ops.node);
-        let (x_id, w_id, g, w_shape, b_len) = ops.state;
+        let (x_id, w_id, g, w_shape, b_len, mask) = ops.state;
         // The forward pass only took this path for f32 tensors, so these are f32.
         let f32_only = "conv2d backward: f32 tensors";
+        // Through the fused ReLU first: the gradient flows where its output was positive.
+        let dy = match mask {
+            Some(mask) => {
+                let mut masked = with_f32(&dy, <[f32]>::to_vec).expect(f32_only);
+                masked
+                    .par_chunks_mut(RELU_CHUNK)
+                    .zip(mask.par_chunks(RELU_CHUNK))
+                    .for_each(|(d, m)| {
+                        for (d, &keep) in d.iter_mut().zip(m) {
+                            if !keep {
+                                *d = 0.0;
+                            }
+                        }
+                    });
+                flex_tensor(masked, [g.batch, g.c_out, g.output[0], g.output[1]])
+            }
+            None => dy,
+        };
         with_f32(&dy, |dy| {
             if let Some(node) = node_x {
                 let w: FlexTensor = cp.retrieve_node_output(w_id);
@@ -458,6 +575,7 @@ fn fast(
     x: Tensor<4>,
     weight: Tensor<4>,
     bias: Option<Tensor<1>>,
+    relu: bool,
 ) -> Option<Tensor<4>> {
     let out_shape = [g.batch, g.c_out, g.output[0], g.output[1]];
     // Inference on flex.
@@ -473,7 +591,10 @@ fn fast(
             Some(b) => Some(with_f32(b, <[f32]>::to_vec)?),
             None => None,
         };
-        let y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
+        let mut y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
+        if relu {
+            relu_in_place(&mut y);
+        }
         return Some(Tensor::from_primitive::<Flex>(flex_tensor(y, out_shape)));
     }
     // Training on flex + autodiff.
@@ -489,6 +610,8 @@ fn fast(
             with_f32(wa.primitive(), |w| forward(g, x, w, Some(&b)))
         })??
     };
+    let mut y = y;
+    let mask = relu.then(|| Arc::new(relu_in_place(&mut y)));
     let y = flex_tensor(y, out_shape);
     let out = match FastConv2dBackward
         .prepare::<NoCheckpointing>([xa.node(), wa.node(), ba.node()])
@@ -498,7 +621,7 @@ fn fast(
         OpsKind::Tracked(mut prep) => {
             let x_id = prep.checkpoint(&xa);
             let w_id = prep.checkpoint(&wa);
-            prep.finish((x_id, w_id, *g, w_shape, g.c_out), y)
+            prep.finish((x_id, w_id, *g, w_shape, g.c_out, mask), y)
         }
         OpsKind::UnTracked(prep) => prep.finish(y),
     };
@@ -535,6 +658,26 @@ fn padding_pair(
     }
 }
 
+/// Floats per task of the ReLU passes.
+const RELU_CHUNK: usize = 1 << 16;
+
+/// `y = max(y, 0)` in place (NaN stays NaN, as burn's `relu`), and the mask `y > 0` its
+/// gradient passes through.
+fn relu_in_place(y: &mut [f32]) -> Vec<bool> {
+    let mut mask = vec![false; y.len()];
+    y.par_chunks_mut(RELU_CHUNK)
+        .zip(mask.par_chunks_mut(RELU_CHUNK))
+        .for_each(|(y, m)| {
+            for (v, keep) in y.iter_mut().zip(m) {
+                if *v <= 0.0 {
+                    *v = 0.0;
+                }
+                *keep = *v > 0.0;
+            }
+        });
+    mask
+}
+
 /// `conv` applied to `x`: the fast path ([`try_fast`]) where it applies, else burn's `Conv2d::forward`.
 pub fn apply(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     match try_fast(conv, x.clone()) {
@@ -543,9 +686,23 @@ pub fn apply(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     }
 }
 
+/// `relu(conv(x))`: the fast path with the ReLU fused into the convolution's output pass
+/// (and its mask into the backward pass) where it applies, else burn's convolution and ReLU.
+pub fn apply_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    match try_fast_fused(conv, x.clone(), true) {
+        Some(y) => y,
+        None => burn::tensor::activation::relu(conv.forward(x)),
+    }
+}
+
 /// `conv` applied to `x` the fast way, or `None` where it does not apply (another device,
 /// stride or dilation other than 1, groups, a dtype other than f32).
 pub fn try_fast(conv: &Conv2d, x: Tensor<4>) -> Option<Tensor<4>> {
+    try_fast_fused(conv, x, false)
+}
+
+/// [`try_fast`], followed by a fused ReLU where `relu`.
+pub fn try_fast_fused(conv: &Conv2d, x: Tensor<4>, relu: bool) -> Option<Tensor<4>> {
     let [_, _, h, w] = x.dims();
     let options = ConvOptions::new_with_padding(
         conv.stride,
@@ -557,7 +714,13 @@ pub fn try_fast(conv: &Conv2d, x: Tensor<4>) -> Option<Tensor<4>> {
         conv.groups,
     );
     let g = geometry(&options, x.dims(), conv.weight.dims())?;
-    fast(&g, x, conv.weight.val(), conv.bias.as_ref().map(Param::val))
+    fast(
+        &g,
+        x,
+        conv.weight.val(),
+        conv.bias.as_ref().map(Param::val),
+        relu,
+    )
 }
 
 #[cfg(test)]
@@ -607,6 +770,18 @@ mod tests {
         let ours = try_fast(&conv, x.clone()).expect("the fast path applies");
         let theirs = conv.forward(x.clone());
         assert_eq!(ours.dims(), theirs.dims(), "{pad:?} k{k}");
+        // The fused ReLU, forward and backward, against burn's relu after burn's convolution.
+        let fused = try_fast_fused(&conv, x.clone(), true).expect("the fast path applies");
+        let reference = burn::tensor::activation::relu(conv.forward(x.clone()));
+        assert!(rel_err(&fused, &reference) < 1e-5, "relu forward k{k}");
+        let r = Tensor::<4>::random(reference.dims(), Distribution::Normal(0.0, 1.0), &device);
+        let g_fused = (fused * r.clone()).sum().backward();
+        let g_ref = (reference * r).sum().backward();
+        let e = rel_err(&x.grad(&g_fused).unwrap(), &x.grad(&g_ref).unwrap());
+        assert!(e < 1e-5, "relu input grad k{k} {pad:?}: {e}");
+        let w = conv.weight.val();
+        let e = rel_err(&w.grad(&g_fused).unwrap(), &w.grad(&g_ref).unwrap());
+        assert!(e < 1e-5, "relu weight grad k{k} {pad:?}: {e}");
         let e = rel_err(&ours, &theirs);
         assert!(e < 1e-5, "forward k{k} {pad:?}: {e}");
         // A loss that weights every output differently.
@@ -656,6 +831,107 @@ mod tests {
             &PaddingConfig2d::Explicit(2, 2, 2, 2),
             true,
         );
+    }
+
+    /// Largest |a - b| relative to the largest |b|, on raw buffers.
+    fn rel_err_raw(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+        a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+    }
+
+    /// Deterministic values in [-1, 1).
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "a 24-bit integer, exact as a float"
+    )]
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                ((state >> 40) as f32) / (1u64 << 23) as f32 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_kernel_path_matches_the_gemm_path() {
+        // (batch, c_in, c_out, kernel, input, padding (top, bottom), (left, right)).
+        let cases = [
+            // The paper's first two layers at 32x32, and a 3x3 layer with odd channel counts.
+            (3, 3, 32, 10, [32, 32], (4, 5), (4, 5)),
+            (5, 32, 32, 3, [32, 32], (1, 1), (1, 1)),
+            (2, 7, 13, 3, [16, 48], (1, 1), (1, 1)),
+            // Rows that are not a whole number of vectors (17, 20 and 33 pixels).
+            (2, 4, 9, 3, [5, 17], (1, 1), (1, 1)),
+            (1, 3, 6, 10, [12, 20], (4, 5), (4, 5)),
+            (2, 8, 8, 5, [9, 33], (0, 3), (2, 1)),
+            // Valid padding, a kernel taller than wide.
+            (2, 9, 10, 3, [8, 34], (0, 0), (0, 0)),
+        ];
+        let paths = Isa::all_supported();
+        assert!(
+            paths.contains(&Isa::Portable),
+            "the portable kernels run everywhere"
+        );
+        for (batch, c_in, c_out, k, input, (top, bottom), (left, right)) in cases {
+            let options =
+                ConvOptions::new_with_padding([1, 1], [(top, bottom), (left, right)], [1, 1], 1);
+            let g = geometry(
+                &options,
+                [batch, c_in, input[0], input[1]],
+                [c_out, c_in, k, k],
+            )
+            .expect("stride-1 geometry");
+            let x = values(batch * g.input_len(), 1);
+            let w = values(c_out * g.patch(), 2);
+            let bias = values(c_out, 3);
+            let dy = values(batch * g.output_len(), 4);
+            let y_ref = forward_on(Path::Gemm, &g, &x, &w, Some(&bias));
+            let dx_ref = input_grad_col2im(&g, &w, &dy);
+            for &isa in &paths {
+                let y = forward_on(Path::Direct(isa), &g, &x, &w, Some(&bias));
+                let e = rel_err_raw(&y, &y_ref);
+                assert!(e < 1e-5, "forward {isa} {g:?}: {e}");
+                if back_geometry(&g).output[1] >= direct::LANES {
+                    let dx = input_grad_on(Path::Direct(isa), &g, &w, &dy);
+                    let e = rel_err_raw(&dx, &dx_ref);
+                    assert!(e < 1e-5, "input grad {isa} {g:?}: {e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn direct_kernels_do_not_depend_on_the_thread_count() {
+        let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
+        let g = geometry(&options, [9, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
+        assert_eq!(
+            input_grad_path(&g, Isa::Portable),
+            Path::Direct(Isa::Portable),
+            "32 wide: direct"
+        );
+        let x = values(9 * g.input_len(), 5);
+        let w = values(12 * g.patch(), 6);
+        let dy = values(9 * g.output_len(), 7);
+        for isa in Isa::all_supported() {
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool");
+                pool.install(|| {
+                    (
+                        forward_on(Path::Direct(isa), &g, &x, &w, None),
+                        input_grad_on(Path::Direct(isa), &g, &w, &dy),
+                    )
+                })
+            };
+            assert!(run(1) == run(3), "{isa}: one thread vs three");
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The one GEMM the kernels call: matrixmultiply's `sgemm` over strided views, behind the
-//! crate's only `unsafe` block (the asserts before it keep every access in bounds).
+//! The one GEMM the kernels call: matrixmultiply's `sgemm` over strided views, behind one
+//! `unsafe` block (the asserts before it keep every access in bounds).
 
 /// A matrix view: a slice and its (row, column) strides in elements.
 #[derive(Clone, Copy)]

@@ -1,9 +1,19 @@
 //! Hand-written CPU kernels that plug into burn's flex backend and its autodiff graph: the 2-D
-//! convolution forward and backward ([`conv`]) and the 2x2 max-pool ([`pool`]), on top of one
-//! GEMM (`gemm`, the crate's only `unsafe`) and the flex glue (`flex`). Other devices, dtypes
-//! and shapes fall back to burn's own ops.
+//! convolution forward and backward ([`conv`], with a fused ReLU) and the 2x2 max-pool
+//! ([`pool`], also with a fused ReLU), on top of the direct convolution kernels ([`direct`]:
+//! AVX-512, AVX2 + FMA or portable, chosen at run time), one GEMM (`gemm`, matrixmultiply) and
+//! the flex glue (`flex`). The crate's `unsafe` is in `gemm` (one call) and `direct` (the SIMD
+//! intrinsics and the calls into `#[target_feature]` functions after CPU detection). Other
+//! devices, dtypes and shapes fall back to burn's own ops.
 
 pub mod conv;
+pub mod direct;
 mod flex;
 mod gemm;
 pub mod pool;
+
+/// The threads the kernels split work across: rayon's global pool (`RAYON_NUM_THREADS`, else
+/// one per core).
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}

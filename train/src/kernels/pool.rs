@@ -19,13 +19,28 @@ use rayon::prelude::*;
 
 use super::flex::{Ad, flex_tensor, with_f32};
 
+/// The winner's position of a window whose maximum a fused ReLU clipped to zero: no gradient.
+const CLIPPED: u8 = 4;
+
 /// `x` `[planes, h, w]` -> (`[planes, h/2, w/2]` maxima, the winner's position 0..4 in each
 /// window: `2 * row + column`).
+pub fn forward(x: &[f32], planes: usize, hw: [usize; 2]) -> (Vec<f32>, Vec<u8>) {
+    forward_fused(x, planes, hw, false)
+}
+
+/// [`forward`], followed by a ReLU where `relu` (max-pool and ReLU commute; fused, the ReLU
+/// costs nothing): windows whose maximum is not positive give 0 and no gradient, as burn's
+/// `relu` does at 0.
 #[expect(
     clippy::cast_possible_truncation,
     reason = "the winner is a window position, 0..4"
 )]
-pub fn forward(x: &[f32], planes: usize, [h, w]: [usize; 2]) -> (Vec<f32>, Vec<u8>) {
+pub fn forward_fused(
+    x: &[f32],
+    planes: usize,
+    [h, w]: [usize; 2],
+    relu: bool,
+) -> (Vec<f32>, Vec<u8>) {
     let (ho, wo) = (h / 2, w / 2);
     let mut out = vec![0.0f32; planes * ho * wo];
     let mut arg = vec![0u8; planes * ho * wo];
@@ -44,8 +59,13 @@ pub fn forward(x: &[f32], planes: usize, [h, w]: [usize; 2]) -> (Vec<f32>, Vec<u
                             best = k;
                         }
                     }
-                    out[oy * wo + ox] = v[best];
-                    arg[oy * wo + ox] = best as u8;
+                    if relu && v[best] <= 0.0 {
+                        out[oy * wo + ox] = 0.0;
+                        arg[oy * wo + ox] = CLIPPED;
+                    } else {
+                        out[oy * wo + ox] = v[best];
+                        arg[oy * wo + ox] = best as u8;
+                    }
                 }
             }
         });
@@ -61,7 +81,9 @@ pub fn backward(dy: &[f32], arg: &[u8], planes: usize, [h, w]: [usize; 2]) -> Ve
         for oy in 0..ho {
             for ox in 0..wo {
                 let a = usize::from(arg[oy * wo + ox]);
-                plane[(2 * oy + a / 2) * w + 2 * ox + a % 2] = dy[oy * wo + ox];
+                if a < usize::from(CLIPPED) {
+                    plane[(2 * oy + a / 2) * w + 2 * ox + a % 2] = dy[oy * wo + ox];
+                }
             }
         }
     });
@@ -91,30 +113,46 @@ impl Backward<Flex, 1> for MaxPool2x2Backward {
 /// `pool` applied to `x` `[batch, channels, h, w]`: the fast way for a 2x2, stride-2, unpadded
 /// pool on flex, else burn's.
 pub fn apply(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
+    apply_fused(pool, x, false)
+}
+
+/// `relu(pool(x))` where `relu`, else `pool(x)`: one fused pass on flex for a 2x2, stride-2,
+/// unpadded pool, else burn's pool and ReLU.
+pub fn apply_fused(pool: &MaxPool2d, x: Tensor<4>, relu: bool) -> Tensor<4> {
     let ours = pool.kernel_size == [2, 2]
         && pool.stride == [2, 2]
         && pool.dilation == [1, 1]
         && !pool.ceil_mode
         && matches!(pool.padding, PaddingConfig2d::Valid);
-    if ours && let Some(y) = try_fast(x.clone()) {
+    if ours && let Some(y) = try_fast_fused(x.clone(), relu) {
         return y;
     }
-    pool.forward(x)
+    let y = pool.forward(x);
+    if relu {
+        burn::tensor::activation::relu(y)
+    } else {
+        y
+    }
 }
 
 /// The 2x2 / stride 2 max-pool of `x` on flex (with or without autodiff), `None` elsewhere.
 pub fn try_fast(x: Tensor<4>) -> Option<Tensor<4>> {
+    try_fast_fused(x, false)
+}
+
+/// [`try_fast`] followed by a ReLU where `relu`, fused.
+pub fn try_fast_fused(x: Tensor<4>, relu: bool) -> Option<Tensor<4>> {
     let [b, c, h, w] = x.dims();
     if x.dtype() != DType::F32 {
         return None;
     }
     let out_shape = [b, c, h / 2, w / 2];
     if let Ok(xp) = x.clone().try_into_primitive::<Flex>() {
-        let (y, _) = with_f32(&xp, |x| forward(x, b * c, [h, w]))?;
+        let (y, _) = with_f32(&xp, |x| forward_fused(x, b * c, [h, w], relu))?;
         return Some(Tensor::from_primitive::<Flex>(flex_tensor(y, out_shape)));
     }
     let xa = x.try_into_primitive::<Ad>().ok()?;
-    let (y, arg) = with_f32(xa.primitive(), |x| forward(x, b * c, [h, w]))?;
+    let (y, arg) = with_f32(xa.primitive(), |x| forward_fused(x, b * c, [h, w], relu))?;
     let y = flex_tensor(y, out_shape);
     let out = match MaxPool2x2Backward
         .prepare::<NoCheckpointing>([xa.node()])
@@ -158,6 +196,34 @@ mod tests {
             try_fast(x.clone()).unwrap().to_data(),
             pool.forward(x).to_data()
         );
+    }
+
+    #[test]
+    fn the_fused_relu_matches_burn_pool_then_relu() {
+        let device = Device::flex().autodiff();
+        let pool = MaxPool2dConfig::new([2, 2]).init();
+        // Windows whose maximum is exactly 0 (relu's kink), all-negative ones, positive ones.
+        let kinks = Tensor::<4>::from_data(
+            burn::tensor::TensorData::new(
+                vec![0.0f32, -1.0, -2.0, -4.0, 1.0, -1.0, 2.0, 0.0],
+                [1, 1, 2, 4],
+            ),
+            &device,
+        );
+        let random = Tensor::<4>::random([2, 3, 8, 6], Distribution::Normal(0.0, 1.0), &device);
+        for x in [kinks, random] {
+            let x = x.require_grad();
+            let ours = try_fast_fused(x.clone(), true).expect("the fast path applies");
+            let theirs = burn::tensor::activation::relu(pool.forward(x.clone()));
+            assert_eq!(ours.to_data(), theirs.to_data());
+            let r = Tensor::<4>::random(theirs.dims(), Distribution::Default, &device);
+            let g_ours = (ours * r.clone()).sum().backward();
+            let g_theirs = (theirs * r).sum().backward();
+            assert_eq!(
+                x.grad(&g_ours).unwrap().to_data(),
+                x.grad(&g_theirs).unwrap().to_data()
+            );
+        }
     }
 
     #[test]
