@@ -245,11 +245,13 @@ pub enum Path {
 impl Path {
     /// The path the forward pass (and the input gradient, itself a forward pass) takes for `g`
     /// with the kernels `isa`: direct where an output row is at least 32 pixels wide (two
-    /// vectors), else the GEMM. Measured per layer by `examples/conv_kernels.rs` (64x64 input,
-    /// AVX-512, four runs): at 64 pixels direct was 1.05-1.8x the GEMM; at 32, 1.25-1.9x for the
-    /// input gradient and 0.8-1.2x for the forward pass; at 16, 0.6-0.9x (idle lanes).
+    /// vectors) and the direct kernels are preferred on `isa` ([`direct::preferred`]: AVX-512,
+    /// or any instruction set `PHASEBENCH_KERNELS` names), else the GEMM. Measured per layer by
+    /// `examples/conv_kernels.rs` (64x64 input, AVX-512, four runs): at 64 pixels direct was
+    /// 1.05-1.8x the GEMM; at 32, 1.25-1.9x for the input gradient and 0.8-1.2x for the forward
+    /// pass; at 16, 0.6-0.9x (idle lanes).
     pub fn forward(g: &ConvGeometry, isa: Isa) -> Self {
-        if g.output[1] >= 2 * direct::LANES && direct::enabled() {
+        if g.output[1] >= 2 * direct::LANES && direct::preferred(isa) {
             Self::Direct(isa)
         } else {
             Self::Gemm
@@ -906,14 +908,29 @@ mod tests {
     }
 
     #[test]
+    fn the_direct_kernels_are_the_default_on_avx512_only() {
+        if std::env::var_os("PHASEBENCH_KERNELS").is_some() {
+            return; // an explicit choice overrides the defaults tested here
+        }
+        let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
+        let wide = geometry(&options, [2, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
+        let narrow = geometry(&options, [2, 8, 16, 16], [12, 8, 3, 3]).expect("geometry");
+        assert_eq!(Path::forward(&wide, Isa::Avx512), Path::Direct(Isa::Avx512));
+        assert_eq!(
+            input_grad_path(&wide, Isa::Avx512),
+            Path::Direct(Isa::Avx512)
+        );
+        // Slower than matrixmultiply's own SIMD kernels where measured: the GEMM stays.
+        assert_eq!(Path::forward(&wide, Isa::Avx2), Path::Gemm);
+        assert_eq!(Path::forward(&wide, Isa::Portable), Path::Gemm);
+        // 16 pixels wide: idle lanes, the GEMM.
+        assert_eq!(Path::forward(&narrow, Isa::Avx512), Path::Gemm);
+    }
+
+    #[test]
     fn direct_kernels_do_not_depend_on_the_thread_count() {
         let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
         let g = geometry(&options, [9, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
-        assert_eq!(
-            input_grad_path(&g, Isa::Portable),
-            Path::Direct(Isa::Portable),
-            "32 wide: direct"
-        );
         let x = values(9 * g.input_len(), 5);
         let w = values(12 * g.patch(), 6);
         let dy = values(9 * g.output_len(), 7);

@@ -131,13 +131,19 @@ pub fn enabled() -> bool {
     settings().1
 }
 
-/// What the convolutions run on, for reports: the instruction set's name, or `gemm`.
+/// Whether the direct kernels should run on `isa` where a layer suits them: always when
+/// `PHASEBENCH_KERNELS` names an instruction set, else only on AVX-512. Measured with
+/// `examples/conv_kernels.rs` on this project's AVX-512 machines, the AVX2 kernels reached
+/// 75-83 GFLOP/s against the GEMM's 84-100 and the portable ones 20-26 (matrixmultiply has its
+/// own SIMD kernels for every CPU), so on CPUs without AVX-512 the GEMM stays the default.
+pub fn preferred(isa: Isa) -> bool {
+    enabled() && (choice().is_some() || isa == Isa::Avx512)
+}
+
+/// What the convolutions run on, for reports: the direct kernels' instruction set, or `gemm`.
 pub fn describe() -> &'static str {
-    if enabled() {
-        Isa::current().name()
-    } else {
-        "gemm"
-    }
+    let isa = Isa::current();
+    if preferred(isa) { isa.name() } else { "gemm" }
 }
 
 impl std::fmt::Display for Isa {
