@@ -181,14 +181,11 @@ impl Shape {
     pub fn padded_len(&self) -> usize {
         self.c_in * self.padded_rows() * self.row_stride()
     }
-    fn taps(&self) -> usize {
-        self.c_in * self.kernel[0] * self.kernel[1]
-    }
     /// Offsets of every tap `(c, i, j)` in the padded image, in weight order.
     fn tap_offsets(&self) -> Vec<usize> {
         let (rows, rs) = (self.padded_rows(), self.row_stride());
         let [kh, kw] = self.kernel;
-        let mut offsets = Vec::with_capacity(self.taps());
+        let mut offsets = Vec::with_capacity(self.patch());
         for c in 0..self.c_in {
             for i in 0..kh {
                 for j in 0..kw {
@@ -337,7 +334,7 @@ impl Simd for Avx2 {
 
 /// Weights `[c_out, c_in, kh, kw]` -> `[c_out / nr blocks, taps, nr]`, zero past `c_out`.
 pub(crate) fn pack_weights(s: &Shape, weight: &[f32], nr: usize) -> Vec<f32> {
-    let taps = s.taps();
+    let taps = s.patch();
     let blocks = s.c_out.div_ceil(nr);
     let mut packed = vec![0.0f32; blocks * taps * nr];
     for co in 0..s.c_out {
