@@ -228,47 +228,25 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
     Ok(config)
 }
 
-/// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images).
+/// `phasebench train-bench`: images/s of a training step (16 triplets = 48 images), or of
+/// inference with `--inference`.
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     let model = args.model.config();
-    let threads = rayon_threads();
-    let isa = phasebench_train::kernels::direct::describe();
-    if args.inference {
-        for &r in &args.resolution {
-            let device = burn_device();
-            let t = phasebench_train::bench::inference_benchmark(
-                &model, &device, r, args.batch, args.steps, 3,
-            );
-            let one = phasebench_train::bench::inference_benchmark(
-                &model,
-                &device,
-                r,
-                1,
-                args.steps * 10,
-                10,
-            );
-            println!(
-                "phasebench inference {r}x{r} ({} net, flex, {isa} kernels, {threads} threads): batch {} {:.1} ms, {:.1} images/s; batch 1 {:.2} ms",
-                model.name, t.batch, t.batch_ms, t.images_per_s, one.batch_ms
-            );
-        }
-        return Ok(ExitCode::SUCCESS);
-    }
     for &r in &args.resolution {
-        let t =
-            phasebench_train::bench::train_step_benchmark(&model, &burn_device(), r, args.steps, 3);
-        println!(
-            "phasebench {r}x{r} batch 48 ({} net, flex, {isa} kernels, {threads} threads): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
-            model.name, t.step_ms, t.forward_ms, t.backward_ms, t.images_per_s
-        );
+        let line = if args.inference {
+            phasebench_train::bench::inference_report(
+                &model,
+                &burn_device(),
+                r,
+                args.batch,
+                args.steps,
+            )
+        } else {
+            phasebench_train::bench::training_report(&model, &burn_device(), r, args.steps)
+        };
+        println!("{line}");
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// The threads the kernels run on: rayon's global pool (`RAYON_NUM_THREADS`, else one per
-/// core).
-fn rayon_threads() -> usize {
-    phasebench_train::kernels::threads()
 }
 
 fn burn_device() -> phasebench_train::Device {

@@ -127,3 +127,49 @@ pub fn inference_benchmark(
         images_per_s: batch as f64 / (batch_ms / 1e3),
     }
 }
+
+/// Runs [`train_step_benchmark`] (`steps` measured after 3 warm-up steps) and words it as
+/// `phasebench train-bench` prints it.
+pub fn training_report(
+    model: &ModelConfig,
+    device: &Device,
+    resolution: usize,
+    steps: usize,
+) -> String {
+    let t = train_step_benchmark(model, device, resolution, steps, 3);
+    format!(
+        "phasebench {r}x{r} batch 48 ({} net, flex, {} kernels, {} threads): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
+        model.name,
+        crate::kernels::direct::describe(),
+        rayon::current_num_threads(),
+        t.step_ms,
+        t.forward_ms,
+        t.backward_ms,
+        t.images_per_s,
+        r = resolution,
+    )
+}
+
+/// Runs [`inference_benchmark`] at `batch` (`steps` measured batches) and at batch 1 (`10 *
+/// steps`), and words both as `phasebench train-bench --inference` prints them.
+pub fn inference_report(
+    model: &ModelConfig,
+    device: &Device,
+    resolution: usize,
+    batch: usize,
+    steps: usize,
+) -> String {
+    let t = inference_benchmark(model, device, resolution, batch, steps, 3);
+    let one = inference_benchmark(model, device, resolution, 1, steps * 10, 10);
+    format!(
+        "phasebench inference {r}x{r} ({} net, flex, {} kernels, {} threads): batch {} {:.1} ms, {:.1} images/s; batch 1 {:.2} ms",
+        model.name,
+        crate::kernels::direct::describe(),
+        rayon::current_num_threads(),
+        t.batch,
+        t.batch_ms,
+        t.images_per_s,
+        one.batch_ms,
+        r = resolution,
+    )
+}

@@ -613,7 +613,7 @@ fn fast(
         })??
     };
     let mut y = y;
-    let mask = relu.then(|| Arc::new(relu_in_place(&mut y)));
+    let mask = relu.then(|| Arc::new(relu_in_place_with_mask(&mut y)));
     let y = flex_tensor(y, out_shape);
     let out = match FastConv2dBackward
         .prepare::<NoCheckpointing>([xa.node(), wa.node(), ba.node()])
@@ -663,9 +663,19 @@ fn padding_pair(
 /// Floats per task of the ReLU passes.
 const RELU_CHUNK: usize = 1 << 16;
 
-/// `y = max(y, 0)` in place (NaN stays NaN, as burn's `relu`), and the mask `y > 0` its
-/// gradient passes through.
-fn relu_in_place(y: &mut [f32]) -> Vec<bool> {
+/// `y = max(y, 0)` in place (NaN stays NaN, as burn's `relu`).
+fn relu_in_place(y: &mut [f32]) {
+    y.par_chunks_mut(RELU_CHUNK).for_each(|y| {
+        for v in y {
+            if *v <= 0.0 {
+                *v = 0.0;
+            }
+        }
+    });
+}
+
+/// [`relu_in_place`], also returning the mask `y > 0` its gradient passes through.
+fn relu_in_place_with_mask(y: &mut [f32]) -> Vec<bool> {
     let mut mask = vec![false; y.len()];
     y.par_chunks_mut(RELU_CHUNK)
         .zip(mask.par_chunks_mut(RELU_CHUNK))

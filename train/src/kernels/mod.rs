@@ -11,9 +11,3 @@ pub mod direct;
 mod flex;
 mod gemm;
 pub mod pool;
-
-/// The threads the kernels split work across: rayon's global pool (`RAYON_NUM_THREADS`, else
-/// one per core).
-pub fn threads() -> usize {
-    rayon::current_num_threads()
-}

@@ -171,24 +171,35 @@ mod tests {
     use burn::nn::pool::MaxPool2dConfig;
     use burn::tensor::{Device, Distribution};
 
+    /// Our pool (with the fused ReLU where `relu`) against burn's pool (then burn's `relu`):
+    /// identical values and input gradients.
+    fn check_against_burn(x: Tensor<4>, relu: bool) {
+        let device = x.device();
+        let pool = MaxPool2dConfig::new([2, 2]).init();
+        let x = x.require_grad();
+        let ours = try_fast_fused(x.clone(), relu).expect("the fast path applies");
+        let mut theirs = pool.forward(x.clone());
+        if relu {
+            theirs = burn::tensor::activation::relu(theirs);
+        }
+        assert_eq!(ours.to_data(), theirs.to_data());
+        let r = Tensor::<4>::random(theirs.dims(), Distribution::Default, &device);
+        let g_ours = (ours * r.clone()).sum().backward();
+        let g_theirs = (theirs * r).sum().backward();
+        assert_eq!(
+            x.grad(&g_ours).unwrap().to_data(),
+            x.grad(&g_theirs).unwrap().to_data()
+        );
+    }
+
     #[test]
     fn matches_burn_max_pool_forward_and_backward() {
         let device = Device::flex().autodiff();
         let pool = MaxPool2dConfig::new([2, 2]).init();
         // Odd sizes: the last row / column is dropped (floor), as burn does.
         for shape in [[2, 3, 8, 8], [1, 2, 7, 5]] {
-            let x =
-                Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device).require_grad();
-            let ours = try_fast(x.clone()).expect("the fast path applies");
-            let theirs = pool.forward(x.clone());
-            assert_eq!(ours.to_data(), theirs.to_data());
-            let r = Tensor::<4>::random(theirs.dims(), Distribution::Default, &device);
-            let g_ours = (ours * r.clone()).sum().backward();
-            let g_theirs = (theirs * r).sum().backward();
-            assert_eq!(
-                x.grad(&g_ours).unwrap().to_data(),
-                x.grad(&g_theirs).unwrap().to_data()
-            );
+            let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+            check_against_burn(x, false);
         }
         // Inference device.
         let x = Tensor::<4>::random([1, 2, 6, 6], Distribution::Default, &Device::flex());
@@ -201,7 +212,6 @@ mod tests {
     #[test]
     fn the_fused_relu_matches_burn_pool_then_relu() {
         let device = Device::flex().autodiff();
-        let pool = MaxPool2dConfig::new([2, 2]).init();
         // Windows whose maximum is exactly 0 (relu's kink), all-negative ones, positive ones.
         let kinks = Tensor::<4>::from_data(
             burn::tensor::TensorData::new(
@@ -212,17 +222,7 @@ mod tests {
         );
         let random = Tensor::<4>::random([2, 3, 8, 6], Distribution::Normal(0.0, 1.0), &device);
         for x in [kinks, random] {
-            let x = x.require_grad();
-            let ours = try_fast_fused(x.clone(), true).expect("the fast path applies");
-            let theirs = burn::tensor::activation::relu(pool.forward(x.clone()));
-            assert_eq!(ours.to_data(), theirs.to_data());
-            let r = Tensor::<4>::random(theirs.dims(), Distribution::Default, &device);
-            let g_ours = (ours * r.clone()).sum().backward();
-            let g_theirs = (theirs * r).sum().backward();
-            assert_eq!(
-                x.grad(&g_ours).unwrap().to_data(),
-                x.grad(&g_theirs).unwrap().to_data()
-            );
+            check_against_burn(x, true);
         }
     }
 
