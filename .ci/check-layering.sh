@@ -38,6 +38,9 @@ check phasebench-viz "$heavy|phasebench-hub|object_store|phasebench-(datagen|tra
 check phasebench-eval "phasebench-hub|object_store|phasebench-(benchmarks|site)" \
   "evaluation does not know the suites built on it, nor the network"
 check phasebench-benchmarks "phasebench-site" "results do not know how they are displayed"
+# (polars-error depends on object_store 0.13 and so on tokio/reqwest whatever its features, so
+# only our own network crate can be ruled out here.)
+check phasebench-site "phasebench-hub" "the site is rendered from local files; it does not publish or download"
 
 # Self-test: the check must see dependencies we know are there, or it proves nothing.
 if ! tree phasebench-dataset | grep -qx 'arrow'; then

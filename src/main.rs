@@ -4,7 +4,10 @@
 mod datagen_cmd;
 mod dataset_cmd;
 mod eval_cmd;
+mod leaderboard_cmd;
+mod pipeline_cmd;
 mod remote_cmd;
+mod site_cmd;
 mod train_cmd;
 mod viz_cmd;
 
@@ -36,6 +39,17 @@ enum Command {
     /// Evaluate embedders (offline progress metrics).
     #[command(subcommand)]
     Eval(eval_cmd::EvalCommand),
+    /// Rank embedders: aggregate result files into per-suite tables with bootstrap intervals
+    /// (JSON, Parquet, Markdown); `leaderboard verify FILE` checks a submission.
+    Leaderboard(leaderboard_cmd::LeaderboardArgs),
+    /// Draw a figure (PNG and SVG) from result files or training metrics.
+    Figure(site_cmd::FigureArgs),
+    /// Build the static results site.
+    #[command(subcommand)]
+    Site(site_cmd::SiteCommand),
+    /// Run an experiment pipeline from a TOML config (configs/quickstart.toml): datasets,
+    /// training, benchmarks, leaderboard, figures and site; skips finished stages, resumes.
+    Run(pipeline_cmd::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -47,6 +61,10 @@ fn main() -> ExitCode {
         Command::TrainBench(args) => train_cmd::bench(&args),
         Command::Viz(args) => viz_cmd::run(&args),
         Command::Eval(cmd) => eval_cmd::run(&cmd),
+        Command::Leaderboard(args) => leaderboard_cmd::run(&args),
+        Command::Figure(args) => site_cmd::figure(&args),
+        Command::Site(cmd) => site_cmd::run(&cmd),
+        Command::Run(args) => pipeline_cmd::run(&args),
     };
     match result {
         Ok(code) => code,

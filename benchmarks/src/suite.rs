@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 /// The suites that ship with phasebench: (id, spec text).
-pub const BUILT_IN: [(&str, &str); 4] = [
+pub const BUILT_IN: [(&str, &str); 8] = [
     ("counting-v2", include_str!("../suites/counting-v2.toml")),
     (
         "counting-ood-v2",
@@ -34,6 +34,23 @@ pub const BUILT_IN: [(&str, &str); 4] = [
     (
         "pouring-tilted-v2",
         include_str!("../suites/pouring-tilted-v2.toml"),
+    ),
+    // The same suites at the paper's 300x300 (configs/paper.toml).
+    (
+        "counting-300-v1",
+        include_str!("../suites/counting-300-v1.toml"),
+    ),
+    (
+        "counting-ood-300-v1",
+        include_str!("../suites/counting-ood-300-v1.toml"),
+    ),
+    (
+        "pouring-300-v1",
+        include_str!("../suites/pouring-300-v1.toml"),
+    ),
+    (
+        "pouring-tilted-300-v1",
+        include_str!("../suites/pouring-tilted-300-v1.toml"),
     ),
 ];
 

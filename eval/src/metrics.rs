@@ -147,6 +147,20 @@ fn of_view(seqs: &Sequences, view: u16) -> Result<Vec<(u64, &Vec<usize>)>, Metri
     Ok(out)
 }
 
+/// Reads a metric that JSON holds as `null` where it was undefined (NaN: `serde_json` writes
+/// NaN as `null`) back as NaN, so a report round-trips (issue #14: tau over 2 episodes).
+pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`nan_if_null`] for each element of a list.
+fn nans_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    Ok(Vec::<Option<f64>>::deserialize(d)?
+        .into_iter()
+        .map(|v| v.unwrap_or(f64::NAN))
+        .collect())
+}
+
 /// Nearest-neighbour phase recognition against a reference sequence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NnStats {
@@ -157,8 +171,10 @@ pub struct NnStats {
     /// Ordered (query episode, reference episode) pairs.
     pub pairs: usize,
     /// Fraction of query frames whose neighbour has their phase.
+    #[serde(deserialize_with = "nan_if_null")]
     pub accuracy: f64,
     /// Mean |predicted phase − phase|.
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_abs_error: f64,
     /// `confusion[true phase][predicted phase]`: query frames.
     pub confusion: Vec<Vec<u64>>,
@@ -212,8 +228,10 @@ pub struct Alignment {
     /// Ordered pairs of sequences of different episodes.
     pub pairs: usize,
     /// Mean |σ(i) − i| / (num_phases − 1): 0 is a perfect alignment.
+    #[serde(deserialize_with = "nan_if_null")]
     pub alignment_error: f64,
     /// Mean Kendall's τ-b of (i, σ(i)) over the pairs where it is defined.
+    #[serde(deserialize_with = "nan_if_null")]
     pub kendall_tau: f64,
     /// Pairs where τ is undefined (every frame aligned to the same one) and left out.
     pub tau_undefined: usize,
@@ -268,12 +286,15 @@ pub struct ValueOrder {
     /// Ordered (query, goal) episode pairs.
     pub pairs: usize,
     /// Mean Spearman ρ of (phase, −distance to the goal) over the pairs where it is defined.
+    #[serde(deserialize_with = "nan_if_null")]
     pub voc: f64,
     /// Pairs where ρ is undefined (all distances equal) and left out.
     pub voc_undefined: usize,
     /// Per phase: mean L2 distance to the goal.
+    #[serde(deserialize_with = "nans_if_null")]
     pub distance_mean: Vec<f64>,
     /// Per phase: its standard deviation over the pairs.
+    #[serde(deserialize_with = "nans_if_null")]
     pub distance_std: Vec<f64>,
 }
 

@@ -38,8 +38,10 @@ pub enum OfflineError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrossEpisode {
     /// Exact-phase accuracy.
+    #[serde(deserialize_with = "crate::metrics::nan_if_null")]
     pub accuracy: f64,
     /// Mean |Δphase|.
+    #[serde(deserialize_with = "crate::metrics::nan_if_null")]
     pub mean_abs_error: f64,
 }
 

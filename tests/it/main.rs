@@ -5,7 +5,9 @@ mod cli;
 mod corrupt;
 mod datagen;
 mod eval;
+mod pipeline;
 mod publish;
+mod site;
 mod viz;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,380 @@
+//! Checking a result file before it joins a leaderboard (`phasebench leaderboard verify`):
+//! its schema and format, its suite (a built-in one, same version and spec SHA-256), that it
+//! holds every trial of the selection it claims with the suite's seeds and protocol, and its
+//! provenance. With an embedder at hand, [`rerun_sample`] re-runs a sample of its trials and
+//! compares the outcomes (trials are deterministic given the seeds, so they must be equal).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use arrow::array::{Array, AsArray, RecordBatch};
+use arrow::datatypes::{UInt32Type, UInt64Type};
+
+use crate::results::{self, ResultsError};
+use crate::suite::{Selection, Suite};
+
+/// What a check found: `problems` empty means the file passed.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Report {
+    /// Facts about the file, one per line (suite, embedder, trials).
+    pub facts: Vec<String>,
+    /// What is wrong, one per line.
+    pub problems: Vec<String>,
+}
+
+impl Report {
+    /// Whether nothing is wrong.
+    pub fn ok(&self) -> bool {
+        self.problems.is_empty()
+    }
+}
+
+fn strings(b: &RecordBatch, name: &str) -> Vec<Option<String>> {
+    b.column_by_name(name).map_or_else(Vec::new, |c| {
+        let a = c.as_string::<i32>();
+        (0..a.len())
+            .map(|i| a.is_valid(i).then(|| a.value(i).to_string()))
+            .collect()
+    })
+}
+
+fn u32s(b: &RecordBatch, name: &str) -> Vec<u32> {
+    b.column_by_name(name).map_or_else(Vec::new, |c| {
+        c.as_primitive::<UInt32Type>().values().to_vec()
+    })
+}
+
+fn u64s(b: &RecordBatch, name: &str) -> Vec<u64> {
+    b.column_by_name(name).map_or_else(Vec::new, |c| {
+        c.as_primitive::<UInt64Type>().values().to_vec()
+    })
+}
+
+/// The selection a file claims (from its first row), and the suite it names.
+fn claimed(b: &RecordBatch) -> Option<(String, Selection, bool)> {
+    let id = strings(b, "suite_id").first().cloned().flatten()?;
+    let reduced = b
+        .column_by_name("reduced")
+        .map(|c| c.as_boolean().value(0))?;
+    let tpg = *u32s(b, "tasks_per_goal").first()?;
+    let selection = Selection {
+        tasks_per_goal: reduced.then_some(tpg),
+        shard_index: *u32s(b, "shard_index").first()?,
+        num_shards: *u32s(b, "num_shards").first()?,
+    };
+    Some((id, selection, reduced))
+}
+
+/// Checks one result file (see the module docs). Errors only when it cannot be read at all.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one check after the other, in the order reported"
+)]
+pub fn check(path: &Path) -> Result<Report, ResultsError> {
+    let batch = results::read(path)?;
+    let mut r = Report::default();
+    let expected = results::schema();
+    for f in expected.fields() {
+        match batch.schema().field_with_name(f.name()) {
+            Ok(g) if g.data_type() == f.data_type() && g.is_nullable() == f.is_nullable() => {}
+            Ok(g) => r.problems.push(format!(
+                "column {}: {:?}{} where format {} has {:?}{}",
+                f.name(),
+                g.data_type(),
+                if g.is_nullable() { " (nullable)" } else { "" },
+                results::RESULTS_FORMAT,
+                f.data_type(),
+                if f.is_nullable() { " (nullable)" } else { "" }
+            )),
+            Err(_) => r.problems.push(format!("column {} is missing", f.name())),
+        }
+    }
+    if batch.num_rows() == 0 {
+        r.problems.push("no rows".into());
+    }
+    if !r.problems.is_empty() {
+        return Ok(r);
+    }
+    let Some((id, selection, reduced)) = claimed(&batch) else {
+        r.problems
+            .push("cannot read the suite and selection of the first row".into());
+        return Ok(r);
+    };
+    // Every row must claim the same suite, selection and embedder.
+    for (col, values) in [
+        ("suite_id", strings(&batch, "suite_id")),
+        ("suite_sha256", strings(&batch, "suite_sha256")),
+        ("embedder", strings(&batch, "embedder")),
+        ("checkpoint_sha256", strings(&batch, "checkpoint_sha256")),
+    ] {
+        if values.iter().any(|v| v != &values[0]) {
+            r.problems.push(format!(
+                "column {col} differs between rows (one run per file)"
+            ));
+        }
+    }
+    for col in [
+        "suite_version",
+        "tasks_per_goal",
+        "shard_index",
+        "num_shards",
+    ] {
+        let v = u32s(&batch, col);
+        if v.iter().any(|x| *x != v[0]) {
+            r.problems.push(format!(
+                "column {col} differs between rows (one run per file)"
+            ));
+        }
+    }
+    let sha = strings(&batch, "suite_sha256")[0]
+        .clone()
+        .unwrap_or_default();
+    let version = u32s(&batch, "suite_version")[0];
+    let embedder = strings(&batch, "embedder")[0].clone().unwrap_or_default();
+    r.facts
+        .push(format!("suite {id} version {version}, spec sha256 {sha}"));
+    r.facts.push(format!(
+        "embedder {embedder} ({}), checkpoint {}",
+        strings(&batch, "embedder_kind")[0]
+            .clone()
+            .unwrap_or_default(),
+        strings(&batch, "checkpoint_sha256")[0]
+            .clone()
+            .unwrap_or_else(|| "-".into())
+    ));
+    match Suite::load(&id) {
+        Err(e) => r.problems.push(format!("suite {id}: {e}")),
+        Ok(suite) => {
+            if suite.spec.version != version {
+                r.problems.push(format!(
+                    "suite {id}: the rows say version {version}, this phasebench's spec is version {}",
+                    suite.spec.version
+                ));
+            }
+            if suite.sha256 != sha {
+                r.problems.push(format!(
+                    "suite {id}: the rows' spec sha256 {sha} is not this phasebench's {}",
+                    suite.sha256
+                ));
+            }
+            match suite.trials(selection) {
+                Err(e) => r.problems.push(format!("selection: {e}")),
+                Ok(trials) => check_trials(&batch, &suite, &trials, &mut r),
+            }
+            r.facts.push(format!(
+                "{} trials{}{}",
+                batch.num_rows(),
+                if reduced {
+                    format!(
+                        ", reduced to {} per goal",
+                        selection.tasks_per_goal.unwrap_or(0)
+                    )
+                } else {
+                    String::new()
+                },
+                if selection.num_shards > 1 {
+                    format!(
+                        ", shard {} of {}",
+                        selection.shard_index, selection.num_shards
+                    )
+                } else {
+                    String::new()
+                }
+            ));
+        }
+    }
+    // Provenance.
+    for col in [
+        "phasebench_version",
+        "git_commit",
+        "date",
+        "hardware",
+        "embedder",
+    ] {
+        let v = strings(&batch, col);
+        if let Some(i) = v
+            .iter()
+            .position(|s| s.as_deref().is_none_or(str::is_empty))
+        {
+            r.problems
+                .push(format!("provenance: {col} is empty (row {i})"));
+        }
+    }
+    for (i, d) in strings(&batch, "date").iter().enumerate() {
+        if let Some(d) = d
+            && humantime::parse_rfc3339(d).is_err()
+        {
+            r.problems
+                .push(format!("provenance: date {d:?} of row {i} is not RFC 3339"));
+            break;
+        }
+    }
+    let kinds = strings(&batch, "embedder_kind");
+    let ckpt = strings(&batch, "checkpoint_sha256");
+    if matches!(kinds[0].as_deref(), Some("tcn" | "supervised"))
+        && ckpt[0].as_deref().is_none_or(|c| c.len() != 64)
+    {
+        r.problems
+            .push("provenance: a trained embedder without its checkpoint's sha256".into());
+    }
+    Ok(r)
+}
+
+/// The rows against the suite's own trials: the same set, with the suite's seeds and protocol.
+fn check_trials(
+    batch: &RecordBatch,
+    suite: &Suite,
+    trials: &[phasebench_eval::harness::TrialSpec],
+    r: &mut Report,
+) {
+    let index = u64s(batch, "trial");
+    let world = u64s(batch, "world_seed");
+    let reference = u32s(batch, "reference_index");
+    let reference_seed = u64s(batch, "reference_seed");
+    let goal = u32s(batch, "goal_phase");
+    let initial = u32s(batch, "initial_count");
+    let seeds = suite.reference_seeds();
+    let mut rows: BTreeMap<u64, usize> = BTreeMap::new();
+    for (i, t) in index.iter().enumerate() {
+        if rows.insert(*t, i).is_some() {
+            r.problems.push(format!("trial {t} appears twice"));
+        }
+    }
+    let missing: Vec<u64> = trials
+        .iter()
+        .map(|t| t.index)
+        .filter(|t| !rows.contains_key(t))
+        .collect();
+    if !missing.is_empty() {
+        r.problems.push(format!(
+            "{} of the selection's {} trials are missing (first: {:?})",
+            missing.len(),
+            trials.len(),
+            &missing[..missing.len().min(5)]
+        ));
+    }
+    let wanted: std::collections::BTreeSet<u64> = trials.iter().map(|t| t.index).collect();
+    let extra: Vec<u64> = index
+        .iter()
+        .copied()
+        .filter(|t| !wanted.contains(t))
+        .collect();
+    if !extra.is_empty() {
+        r.problems.push(format!(
+            "{} trials are not in the selection (first: {:?})",
+            extra.len(),
+            &extra[..extra.len().min(5)]
+        ));
+    }
+    let mut bad = 0;
+    let mut first = None;
+    for t in trials {
+        let Some(&i) = rows.get(&t.index) else {
+            continue;
+        };
+        let ok = world[i] == t.seed
+            && reference[i] as usize == t.reference
+            && seeds.get(t.reference) == Some(&reference_seed[i])
+            && goal[i] == u32::from(t.goal_phase)
+            && initial[i] == t.initial_count;
+        if !ok {
+            bad += 1;
+            first.get_or_insert(t.index);
+        }
+    }
+    if bad > 0 {
+        r.problems.push(format!(
+            "{bad} trials' seeds or protocol (world seed, reference, goal, initial count) differ from the suite's (first: trial {})",
+            first.unwrap_or(0)
+        ));
+    }
+}
+
+/// The outcome columns a re-run must reproduce: per trial, `(final_count, steps, stop_reason)`.
+pub fn outcomes(batch: &RecordBatch) -> BTreeMap<u64, (u32, u32, String)> {
+    let index = u64s(batch, "trial");
+    let fin = u32s(batch, "final_count");
+    let steps = u32s(batch, "steps");
+    let stop = strings(batch, "stop_reason");
+    index
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (*t, (fin[i], steps[i], stop[i].clone().unwrap_or_default())))
+        .collect()
+}
+
+/// The selection that re-runs about `n` trials of the file's own selection: one shard of it.
+pub fn sample_selection(path: &Path, n: usize) -> Result<(Suite, Selection), ResultsError> {
+    let batch = results::read(path)?;
+    let fail = |m: String| ResultsError::File {
+        path: path.display().to_string(),
+        message: m,
+    };
+    let (id, selection, _) = claimed(&batch).ok_or_else(|| fail("no rows".into()))?;
+    let suite = Suite::load(&id).map_err(|e| fail(e.to_string()))?;
+    let total = suite
+        .trials(Selection {
+            shard_index: 0,
+            num_shards: 1,
+            ..selection
+        })
+        .map_err(|e| fail(e.to_string()))?
+        .len();
+    let shards = u32::try_from((total / n.max(1)).max(1)).unwrap_or(u32::MAX);
+    Ok((
+        suite,
+        Selection {
+            tasks_per_goal: selection.tasks_per_goal,
+            shard_index: 0,
+            num_shards: shards,
+        },
+    ))
+}
+
+/// Compares re-run outcomes with the file's: one problem line per trial that differs.
+pub fn compare(original: &RecordBatch, rerun: &RecordBatch) -> Vec<String> {
+    let a = outcomes(original);
+    outcomes(rerun)
+        .into_iter()
+        .filter_map(|(t, b)| match a.get(&t) {
+            None => Some(format!("trial {t}: re-run but not in the file")),
+            Some(x) if *x != b => Some(format!(
+                "trial {t}: the file says final {} after {} steps ({}), the re-run {} after {} steps ({})",
+                x.0, x.1, x.2, b.0, b.1, b.2
+            )),
+            Some(_) => None,
+        })
+        .collect()
+}
+
+/// Re-runs about `n` trials of the file's selection with the embedder its rows name (which
+/// must load here), writing into `scratch`, and compares outcomes with the file's. Returns the
+/// embedder, the number of trials re-run and one line per trial that differs.
+pub fn rerun_sample(
+    path: &Path,
+    n: usize,
+    git_commit: &str,
+    scratch: &Path,
+) -> Result<(String, usize, Vec<String>), crate::run::RunError> {
+    let original = results::read(path)?;
+    let spec = strings(&original, "embedder")
+        .first()
+        .cloned()
+        .flatten()
+        .unwrap_or_default();
+    let (suite, selection) = sample_selection(path, n)?;
+    let options = crate::run::RunOptions {
+        selection,
+        embedder: spec.clone(),
+        embedder_name: spec.clone(),
+        concurrency: 16,
+        threads: std::thread::available_parallelism().map_or(1, usize::from),
+        msaa: 4,
+        git_commit: git_commit.to_string(),
+        log_rollouts: None,
+        force: true,
+    };
+    let out = crate::run::run_suite(&suite, &options, scratch, &mut |_, _| {})?;
+    let rerun = results::read(&out.results)?;
+    Ok((spec, rerun.num_rows(), compare(&original, &rerun)))
+}

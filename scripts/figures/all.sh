@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Every figure of docs/figures/, one script after the other.
+set -euo pipefail
+cd "$(dirname "$0")"
+for f in count-error pouring-error pouring-tilted distance-to-go learning-curves confusion embedders; do
+  echo "== $f"; "./$f.sh"
+done

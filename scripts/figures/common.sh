@@ -1,0 +1,31 @@
+# Shared by the figure scripts (sourced, from the repository root). Each script draws one figure
+# into docs/figures/ (PNG and SVG) from cached results committed under benchmarks/results/,
+# docs/experiments/ and models/; FROM_SCRATCH=1 first reruns what the figure is drawn from
+# (the closed-loop suites, the offline metrics) into $WORK (default out/figures-work) and draws
+# from that instead.
+set -euo pipefail
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/phasebench-target}"
+OUT="${OUT:-docs/figures}"
+WORK="${WORK:-out/figures-work}"
+CACHED="benchmarks/results/2026-12-14-world-v2"
+phasebench() { cargo run --quiet --locked -- "$@"; }
+
+# eval_suites SUITE EMBEDDER...: runs the full suite for each embedder into $WORK/SUITE-<n>.
+eval_suites() {
+  local suite=$1; shift
+  local i=0
+  for e in "$@"; do
+    phasebench eval run --suite "$suite" --embedder "$e" --out "$WORK/$suite-$i" --force
+    i=$((i + 1))
+  done
+}
+
+# offline_reports TASK DATA: offline metrics of the reference model and the baselines on the
+# test split of dataset DATA, into $WORK/offline-TASK-<n>.
+offline_reports() {
+  local task=$1 data=$2 i=0
+  for e in oracle pixels random-init "tcn:models/tcn-$task-64"; do
+    phasebench eval offline --data "$data" --split test --embedder "$e" --out "$WORK/offline-$task-$i" --force
+    i=$((i + 1))
+  done
+}

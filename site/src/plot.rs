@@ -1,0 +1,382 @@
+//! Chart kinds drawn with plotters, each to an SVG and a PNG of the same layout.
+//!
+//! PNG text is drawn with the bundled DejaVu Sans (`assets/`, through ab_glyph), so no system
+//! font library is needed; SVG text names `sans-serif` and the viewer's font draws it.
+
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::SiteError;
+
+/// The palette series are drawn in (Tableau 10), by series index.
+pub const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+fn color(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+static FONT: std::sync::Once = std::sync::Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        )
+        .unwrap_or_else(|_| unreachable!("the bundled font parses"));
+    });
+}
+
+/// One line: `(x, y, half-width of its band or whisker)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend entry.
+    pub label: String,
+    /// Points, by x.
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// What a chart shows.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Chart {
+    /// Lines with whiskers (mean ± spread), series offset a little along x so whiskers do not
+    /// hide each other.
+    Whiskers {
+        /// Lines.
+        series: Vec<Series>,
+    },
+    /// Lines with shaded bands (mean ± spread); a spread of 0 draws the line only.
+    Bands {
+        /// Lines.
+        series: Vec<Series>,
+    },
+    /// Horizontal bars with interval whiskers: `(label, value, low, high)`.
+    Bars {
+        /// Bars, top to bottom.
+        bars: Vec<(String, f64, Option<f64>, Option<f64>)>,
+    },
+    /// A matrix of shares in `[0, 1]`, `cells[row][col]`, row 0 at the bottom; the darkest
+    /// cell is the largest.
+    Heatmap {
+        /// Cells.
+        cells: Vec<Vec<f64>>,
+    },
+}
+
+/// A chart with its title and axes, and the panels beside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    /// Title above the panel.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// The chart.
+    pub chart: Chart,
+}
+
+/// A figure: panels side by side (wrapping after `columns`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File stem.
+    pub name: String,
+    /// Panels.
+    pub panels: Vec<Panel>,
+    /// Panels per row.
+    pub columns: usize,
+    /// Size of one panel in pixels.
+    pub panel_size: (u32, u32),
+}
+
+type DrawResult = Result<(), String>;
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = (hi - lo).max(1e-9);
+    (lo - pad * span, hi + pad * span)
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult {
+    let mut builder = ChartBuilder::on(area);
+    let title_size = if area.dim_in_pixel().0 >= 560 { 17 } else { 13 };
+    builder
+        .caption(&p.title, ("sans-serif", title_size))
+        .margin(12)
+        .x_label_area_size(38)
+        .y_label_area_size(58);
+    match &p.chart {
+        Chart::Whiskers { series } => draw_lines(builder, p, series, true),
+        Chart::Bands { series } => draw_lines(builder, p, series, false),
+        Chart::Bars { bars } => draw_bars(builder, p, bars),
+        Chart::Heatmap { cells } => draw_heatmap(builder, p, cells),
+    }
+}
+
+#[expect(clippy::cast_precision_loss, reason = "a handful of series")]
+fn draw_lines<DB: DrawingBackend>(
+    mut builder: ChartBuilder<'_, '_, DB>,
+    p: &Panel,
+    series: &[Series],
+    whiskers: bool,
+) -> DrawResult {
+    let (x0, x1) = range(
+        series.iter().flat_map(|s| s.points.iter().map(|q| q.0)),
+        0.04,
+    );
+    let (y0, y1) = range(
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2])),
+        0.06,
+    );
+    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .label_style(("sans-serif", 12))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    let n = series.len().max(1) as f64;
+    let step = if whiskers {
+        let xs: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|q| q.0))
+            .collect();
+        let mut d: Vec<f64> = xs
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .filter(|d| *d > 0.0)
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d.first().copied().unwrap_or(1.0) * 0.5 / n
+    } else {
+        0.0
+    };
+    for (i, s) in series.iter().enumerate() {
+        let c = color(i);
+        let dx = (i as f64 - (n - 1.0) / 2.0) * step;
+        if whiskers {
+            chart
+                .draw_series(s.points.iter().map(|&(x, y, h)| {
+                    PathElement::new(vec![(x + dx, y - h), (x + dx, y + h)], c.stroke_width(1))
+                }))
+                .map_err(err)?;
+            chart
+                .draw_series(
+                    s.points
+                        .iter()
+                        .map(|&(x, y, _)| Circle::new((x + dx, y), 3, c.filled())),
+                )
+                .map_err(err)?;
+        } else if s.points.iter().any(|q| q.2 > 0.0) {
+            let mut band: Vec<(f64, f64)> = s.points.iter().map(|&(x, y, h)| (x, y + h)).collect();
+            band.extend(s.points.iter().rev().map(|&(x, y, h)| (x, y - h)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))
+                .map_err(err)?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|&(x, y, _)| (x + dx, y)),
+                c.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(&s.label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 12))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+#[expect(clippy::cast_precision_loss, reason = "a handful of bars")]
+fn draw_bars<DB: DrawingBackend>(
+    mut builder: ChartBuilder<'_, '_, DB>,
+    p: &Panel,
+    bars: &[(String, f64, Option<f64>, Option<f64>)],
+) -> DrawResult {
+    let (lo, hi) = range(
+        bars.iter()
+            .flat_map(|b| [b.1, b.2.unwrap_or(b.1), b.3.unwrap_or(b.1), 0.0]),
+        0.05,
+    );
+    let n = bars.len();
+    // At least four bar slots, so one bar is not a wall.
+    let slots = n.max(4);
+    let mut chart = builder
+        .y_label_area_size(0)
+        .build_cartesian_2d(lo..hi, 0.0..slots as f64)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .disable_y_axis()
+        .x_desc(&p.x_label)
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(err)?;
+    for (i, (label, v, l, h)) in bars.iter().enumerate() {
+        let y = (slots - 1 - i) as f64;
+        let c = color(i);
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(0.0_f64.max(lo), y + 0.15), (*v, y + 0.85)],
+                c.mix(0.75).filled(),
+            )))
+            .map_err(err)?;
+        if let (Some(l), Some(h)) = (l, h) {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(*l, y + 0.5), (*h, y + 0.5)],
+                    BLACK.stroke_width(2),
+                )))
+                .map_err(err)?;
+        }
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{label}  {v:.3}"),
+                (lo + 0.01 * (hi - lo), y + 0.93),
+                ("sans-serif", 12),
+            )))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+fn draw_heatmap<DB: DrawingBackend>(
+    mut builder: ChartBuilder<'_, '_, DB>,
+    p: &Panel,
+    cells: &[Vec<f64>],
+) -> DrawResult {
+    let n = cells.len();
+    let m = cells.first().map_or(0, Vec::len);
+    let mut chart = builder.build_cartesian_2d(0..m, 0..n).map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .label_style(("sans-serif", 11))
+        .draw()
+        .map_err(err)?;
+    // Shaded relative to the largest cell, so a diffuse matrix still shows its shape.
+    let top = cells
+        .iter()
+        .flatten()
+        .copied()
+        .fold(0.0_f64, f64::max)
+        .max(1e-12);
+    chart
+        .draw_series(cells.iter().enumerate().flat_map(|(r, row)| {
+            row.iter().enumerate().map(move |(c, &v)| {
+                #[expect(
+                    clippy::cast_possible_truncation,
+                    clippy::cast_sign_loss,
+                    reason = "in 0..=255"
+                )]
+                let shade = (255.0 * (1.0 - (v / top).clamp(0.0, 1.0))) as u8;
+                Rectangle::new(
+                    [(c, r), (c + 1, r + 1)],
+                    RGBColor(shade, shade, 255).filled(),
+                )
+            })
+        }))
+        .map_err(err)?;
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, f: &Figure) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let columns = f.columns.clamp(1, f.panels.len().max(1));
+    let rows = f.panels.len().div_ceil(columns).max(1);
+    let areas = root.split_evenly((rows, columns));
+    for (area, panel) in areas.iter().zip(&f.panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(err)
+}
+
+impl Figure {
+    /// The whole figure's size in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        let columns = self.columns.clamp(1, self.panels.len().max(1));
+        let rows = self.panels.len().div_ceil(columns).max(1);
+        let c = u32::try_from(columns).unwrap_or(1);
+        let r = u32::try_from(rows).unwrap_or(1);
+        (self.panel_size.0 * c, self.panel_size.1 * r)
+    }
+
+    /// Writes `dir/<name>.svg` and `dir/<name>.png` (each through a temporary name); returns
+    /// both paths.
+    pub fn write(&self, dir: &Path) -> Result<[PathBuf; 2], SiteError> {
+        register_font();
+        let (w, h) = self.size();
+        let svg_path = dir.join(format!("{}.svg", self.name));
+        let png_path = dir.join(format!("{}.png", self.name));
+        let fail = |path: &Path, message: String| SiteError::File {
+            path: path.display().to_string(),
+            message,
+        };
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+            draw(&root, self).map_err(|m| fail(&svg_path, m))?;
+        }
+        let mut rgb = vec![0u8; (w as usize) * (h as usize) * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+            draw(&root, self).map_err(|m| fail(&png_path, m))?;
+        }
+        let png = encode_png(&rgb, w, h).map_err(|m| fail(&png_path, m))?;
+        crate::write_atomic(&svg_path, svg.as_bytes())?;
+        crate::write_atomic(&png_path, &png)?;
+        Ok([png_path, svg_path])
+    }
+}
+
+/// RGB8 pixels to PNG bytes.
+pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(err)?;
+        writer.write_image_data(rgb).map_err(err)?;
+    }
+    Ok(out)
+}

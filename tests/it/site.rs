@@ -1,0 +1,306 @@
+//! The leaderboard and the static site, end to end: built from the committed benchmark results
+//! by the real binary, then loaded in a real headless browser (Chromium from Debian's
+//! packages; `.ci/run` installs it): no console errors, the tables hold the result files'
+//! numbers, sorting works, every image renders (issue #14).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::{phasebench, text};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The browser: `$PHASEBENCH_CHROMIUM`, else `chromium` or `chromium-browser` on the PATH.
+fn chromium() -> PathBuf {
+    if let Ok(p) = std::env::var("PHASEBENCH_CHROMIUM") {
+        return PathBuf::from(p);
+    }
+    for name in ["chromium", "chromium-browser"] {
+        if let Ok(out) = Command::new("sh")
+            .args(["-c", &format!("command -v {name}")])
+            .output()
+            && out.status.success()
+        {
+            return PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+        }
+    }
+    panic!(
+        "the site's browser test needs Chromium: `apt-get install chromium` (what .ci/run does), \
+         or set PHASEBENCH_CHROMIUM to a Chromium binary"
+    );
+}
+
+/// Loads `url` headless; returns the DOM after the page's scripts ran, and the browser's log.
+fn load(url: &str, profile: &Path) -> (String, String) {
+    let out = Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-extensions",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--virtual-time-budget=5000",
+            &format!("--user-data-dir={}", profile.display()),
+            "--dump-dom",
+            url,
+        ])
+        .output()
+        .expect("chromium runs");
+    assert!(
+        out.status.success(),
+        "chromium failed on {url}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        String::from_utf8_lossy(&out.stdout).to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+/// Console output of a page (errors, uncaught exceptions): lines Chromium logs as CONSOLE.
+fn console(log: &str) -> Vec<&str> {
+    log.lines().filter(|l| l.contains("CONSOLE")).collect()
+}
+
+fn url(p: &Path) -> String {
+    format!("file://{}", p.display())
+}
+
+/// The `<tr>` rows of the table with `id`, each as its cells' `data-value`s.
+fn table_values(dom: &str, id: &str) -> Vec<Vec<String>> {
+    let start = dom
+        .find(&format!("id=\"{id}\""))
+        .unwrap_or_else(|| panic!("no table {id}"));
+    let end = start + dom[start..].find("</table>").expect("table ends");
+    let body = &dom[start..end];
+    let body = &body[body.find("<tbody>").expect("tbody")..];
+    body.split("<tr>")
+        .skip(1)
+        .map(|row| {
+            row.split("data-value=\"")
+                .skip(1)
+                .map(|c| c[..c.find('"').expect("attribute ends")].to_string())
+                .collect()
+        })
+        .collect()
+}
+
+fn fmt_value(v: f64) -> String {
+    if !v.is_finite() {
+        return "n/a".into();
+    }
+    if v.abs() >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+#[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one end-to-end scenario: build the site, then every browser check in order"
+)]
+fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let site = dir.path().join("site");
+    let results = root().join("benchmarks/results/2026-12-14-world-v2");
+    let models = root().join("models");
+    let fixture = crate::fixture();
+    let out = phasebench(&[
+        "site",
+        "build",
+        "--results",
+        results.to_str().unwrap(),
+        models.to_str().unwrap(),
+        "--data",
+        fixture.to_str().unwrap(),
+        "--resamples",
+        "300",
+        "--out",
+        site.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    let board: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(site.join("leaderboard.json")).unwrap())
+            .unwrap();
+    let tables = board["tables"].as_array().unwrap();
+    assert!(tables.len() >= 4, "{} tables", tables.len());
+
+    // The harness notices a page with an error: it is not blind.
+    let profile = dir.path().join("profile");
+    let bad = dir.path().join("bad.html");
+    std::fs::write(
+        &bad,
+        "<html><body><script>throw new Error('deliberate')</script></body></html>",
+    )
+    .unwrap();
+    let (_, log) = load(&url(&bad), &profile);
+    assert!(
+        console(&log).iter().any(|l| l.contains("deliberate")),
+        "the browser log did not show the error:\n{log}"
+    );
+
+    // Every page loads without console output and with every image.
+    let mut pages: Vec<PathBuf> = ["index.html", "figures.html", "datasets.html", "submit.html"]
+        .iter()
+        .map(|p| site.join(p))
+        .collect();
+    for sub in ["embedders", "datasets"] {
+        for e in std::fs::read_dir(site.join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "html") {
+                pages.push(p);
+            }
+        }
+    }
+    assert!(pages.len() >= 10, "{} pages", pages.len());
+    for p in &pages {
+        let (dom, log) = load(&url(p), &profile);
+        assert!(
+            console(&log).is_empty(),
+            "{}: console output:\n{}",
+            p.display(),
+            console(&log).join("\n")
+        );
+        let images = dom.matches("<img ").count();
+        let mark = format!("data-images=\"{images} loaded {images}\"");
+        assert!(
+            dom.contains(&mark),
+            "{}: not every image loaded (want {mark}): {}",
+            p.display(),
+            dom.lines()
+                .find(|l| l.contains("data-images"))
+                .unwrap_or("no data-images mark")
+        );
+        assert!(
+            !dom.contains("site-warning"),
+            "{}: the page reports missing images",
+            p.display()
+        );
+    }
+    let (figs, _) = load(&url(&site.join("figures.html")), &profile);
+    assert!(
+        figs.matches("<img ").count() >= 6,
+        "figures page holds {} images",
+        figs.matches("<img ").count()
+    );
+
+    // The tables hold the numbers of the leaderboard built from the result files.
+    let (dom, _) = load(&url(&site.join("index.html")), &profile);
+    for t in tables {
+        let id = format!("t-{}", t["id"].as_str().unwrap().replace('.', "-"));
+        let rows = table_values(&dom, &id);
+        let want = t["rows"].as_array().unwrap();
+        assert_eq!(rows.len(), want.len(), "{id}");
+        for (row, w) in rows.iter().zip(want) {
+            assert_eq!(row[1], w["embedder"]["spec"].as_str().unwrap(), "{id}");
+            assert_eq!(row[4], w["trials"].to_string(), "{id}");
+            for (k, v) in w["values"].as_array().unwrap().iter().enumerate() {
+                let value: f64 = row[5 + k].parse().unwrap();
+                match v["value"].as_f64() {
+                    Some(want) => assert_eq!(value, want, "{id} column {}", 5 + k),
+                    None => assert!(
+                        value.is_nan(),
+                        "{id} column {}: undefined in the JSON",
+                        5 + k
+                    ),
+                }
+                assert!(dom.contains(&format!("<span class=\"v\">{}</span>", fmt_value(value))));
+            }
+        }
+    }
+
+    // Sorting: by a metric either way (the page's own sort, as a click runs it).
+    let t = tables
+        .iter()
+        .find(|t| t["id"] == "counting-v2")
+        .expect("a counting-v2 table");
+    let n = t["rows"].as_array().unwrap().len();
+    for dir in ["asc", "desc"] {
+        let (dom, log) = load(
+            &format!("{}#sort=counting-v2:6:{dir}", url(&site.join("index.html"))),
+            &profile,
+        );
+        assert!(console(&log).is_empty(), "{log}");
+        let col: Vec<f64> = table_values(&dom, "t-counting-v2")
+            .iter()
+            .map(|r| r[6].parse().unwrap())
+            .collect();
+        assert_eq!(col.len(), n);
+        let mut sorted = col.clone();
+        sorted.sort_by(f64::total_cmp);
+        if dir == "desc" {
+            sorted.reverse();
+        }
+        assert_eq!(col, sorted, "mean |count error| sorted {dir}");
+        assert!(
+            dom.contains(&format!("data-sorted=\"6:{dir}\"")),
+            "the table says how it is sorted"
+        );
+    }
+    // By text: the embedder column, descending.
+    let (dom, _) = load(
+        &format!("{}#sort=counting-v2:1:desc", url(&site.join("index.html"))),
+        &profile,
+    );
+    let names: Vec<String> = table_values(&dom, "t-counting-v2")
+        .iter()
+        .map(|r| r[1].to_lowercase())
+        .collect();
+    let mut sorted = names.clone();
+    sorted.sort();
+    sorted.reverse();
+    assert_eq!(names, sorted);
+}
+
+#[test]
+fn leaderboard_refuses_mixed_suite_versions_naming_both_files() {
+    // The committed v1 and v2 results of the same suites.
+    let v1 = root().join("benchmarks/results/2026-12-14/suites/counting-v1-oracle");
+    let v2 = root().join("benchmarks/results/2026-12-14-world-v2/suites/counting-v2-oracle");
+    let dir = tempfile::tempdir().unwrap();
+    let out = phasebench(&[
+        "leaderboard",
+        "--results",
+        v1.to_str().unwrap(),
+        v2.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let msg = text(&out);
+    assert!(msg.contains("different suite versions"), "{msg}");
+    assert!(
+        msg.contains("counting-v1-oracle/results.parquet")
+            && msg.contains("counting-v2-oracle/results.parquet"),
+        "{msg}"
+    );
+    assert!(
+        !dir.path().join("leaderboard.json").exists(),
+        "nothing written"
+    );
+}
+
+#[test]
+fn verify_accepts_a_committed_result_file_and_names_what_is_wrong_with_a_doctored_one() {
+    let file = root()
+        .join("benchmarks/results/2026-12-14-world-v2/suites/counting-v2-pixels/results.parquet");
+    let out = phasebench(&["leaderboard", "verify", file.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("800 trials") && text(&out).contains("ok"),
+        "{}",
+        text(&out)
+    );
+    // A v1 file names a suite this phasebench no longer ships.
+    let old =
+        root().join("benchmarks/results/2026-12-14/suites/counting-v1-pixels/results.parquet");
+    let out = phasebench(&["leaderboard", "verify", old.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("counting-v1"), "{}", text(&out));
+}
