@@ -483,6 +483,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         "figure".into(),
         "all".into(),
         "--skip-missing".into(),
+        "--force".into(),
         "--results".into(),
     ];
     args.extend(results.iter().cloned());

@@ -55,6 +55,9 @@ pub struct FigureArgs {
     /// With `all`: skip (and name) the figures the inputs hold nothing for, instead of failing.
     #[arg(long)]
     skip_missing: bool,
+    /// Replace existing NAME.png / NAME.svg.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(cmd: &SiteCommand) -> Result<ExitCode> {
@@ -159,6 +162,15 @@ pub fn figure(args: &FigureArgs) -> Result<ExitCode> {
                 needs(name)
             )
         })?;
+        for ext in ["png", "svg"] {
+            let p = args.out.join(format!("{}.{ext}", fig.name));
+            if p.exists() && !args.force {
+                anyhow::bail!(
+                    "{}: already exists; pass --force to replace it",
+                    p.display()
+                );
+            }
+        }
         for p in fig.write(&args.out)? {
             eprintln!("wrote {}", p.display());
         }

@@ -378,3 +378,51 @@ pub fn rerun_sample(
     let rerun = results::read(&out.results)?;
     Ok((spec, rerun.num_rows(), compare(&original, &rerun)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("results/2026-12-14-world-v2/suites/counting-v2-oracle/results.parquet")
+    }
+
+    #[test]
+    fn a_committed_file_passes_and_a_truncated_or_doctored_one_is_named() {
+        let r = check(&committed()).unwrap();
+        assert!(r.ok(), "{:?}", r.problems);
+        let batch = results::read(&committed()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+
+        // Half the rows: the missing trials are reported.
+        let half = dir.path().join("half.parquet");
+        results::write(&half, &batch.slice(0, 400)).unwrap();
+        let r = check(&half).unwrap();
+        assert!(
+            r.problems
+                .iter()
+                .any(|p| p.contains("400 of the selection's 800 trials are missing")),
+            "{:?}",
+            r.problems
+        );
+
+        // A world seed changed: the trial's protocol no longer matches the suite's.
+        let mut columns = batch.columns().to_vec();
+        let i = batch.schema().index_of("world_seed").unwrap();
+        let mut seeds = u64s(&batch, "world_seed");
+        seeds[3] ^= 1;
+        columns[i] = std::sync::Arc::new(arrow::array::UInt64Array::from(seeds));
+        let doctored = RecordBatch::try_new(batch.schema(), columns).unwrap();
+        let path = dir.path().join("doctored.parquet");
+        results::write(&path, &doctored).unwrap();
+        let r = check(&path).unwrap();
+        assert!(
+            r.problems
+                .iter()
+                .any(|p| p.contains("1 trials' seeds or protocol")),
+            "{:?}",
+            r.problems
+        );
+    }
+}

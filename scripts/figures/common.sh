@@ -9,6 +9,8 @@ OUT="${OUT:-docs/figures}"
 WORK="${WORK:-out/figures-work}"
 CACHED="benchmarks/results/2026-12-14-world-v2"
 phasebench() { cargo run --quiet --locked -- "$@"; }
+# figure: always redraw (these scripts exist to regenerate docs/figures).
+figure() { phasebench figure "$@" --force; }
 
 # eval_suites SUITE EMBEDDER...: runs the full suite for each embedder into $WORK/SUITE-<n>.
 eval_suites() {

@@ -11,4 +11,4 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   offline_reports pouring "$WORK/data-pouring"
   RESULTS=("$WORK")
 fi
-phasebench figure confusion --results "${RESULTS[@]}" --out "$OUT"
+figure confusion --results "${RESULTS[@]}" --out "$OUT"

@@ -7,4 +7,4 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   for s in counting-v2 counting-ood-v2; do eval_suites "$s" oracle pixels random-init tcn:models/tcn-counting-64; done
   RESULTS="$WORK"
 fi
-phasebench figure count-error --results "$RESULTS" --out "$OUT"
+figure count-error --results "$RESULTS" --out "$OUT"

@@ -15,4 +15,4 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   done
   RESULTS=("$WORK")
 fi
-phasebench figure distance-to-go --results "${RESULTS[@]}" --out "$OUT"
+figure distance-to-go --results "${RESULTS[@]}" --out "$OUT"

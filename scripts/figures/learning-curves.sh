@@ -14,4 +14,4 @@ for r in "${RUNS[@]}"; do
     METRICS+=("docs/experiments/$r.csv")
   fi
 done
-phasebench figure learning-curves --metrics "${METRICS[@]}" --out "$OUT"
+figure learning-curves --metrics "${METRICS[@]}" --out "$OUT"

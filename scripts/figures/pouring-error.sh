@@ -7,4 +7,4 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites pouring-v2 oracle pixels tcn:models/tcn-pouring-64
   RESULTS="$WORK"
 fi
-phasebench figure pouring-error --results "$RESULTS" --out "$OUT"
+figure pouring-error --results "$RESULTS" --out "$OUT"

@@ -6,4 +6,4 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites pouring-tilted-v2 tcn:models/tcn-pouring-64
   RESULTS="$WORK"
 fi
-phasebench figure pouring-tilted --results "$RESULTS" --out "$OUT"
+figure pouring-tilted --results "$RESULTS" --out "$OUT"
