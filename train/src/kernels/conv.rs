@@ -787,8 +787,13 @@ mod tests {
         let reference = burn::tensor::activation::relu(conv.forward(x.clone()));
         assert!(rel_err(&fused, &reference) < 1e-5, "relu forward k{k}");
         let r = Tensor::<4>::random(reference.dims(), Distribution::Normal(0.0, 1.0), &device);
+        // The reference gradient goes through our ReLU mask: where a pre-activation is within
+        // rounding of 0, the two convolutions may put it on either side, and one flipped mask
+        // element moves the input gradient by ~3 % (a flaky failure in CI, issue #14). The
+        // mask's values are checked by the forward comparison above.
+        let mask = fused.clone().greater_elem(0.0).float().detach();
         let g_fused = (fused * r.clone()).sum().backward();
-        let g_ref = (reference * r).sum().backward();
+        let g_ref = (conv.forward(x.clone()) * (r * mask)).sum().backward();
         let e = rel_err(&x.grad(&g_fused).unwrap(), &x.grad(&g_ref).unwrap());
         assert!(e < 1e-5, "relu input grad k{k} {pad:?}: {e}");
         let w = conv.weight.val();
