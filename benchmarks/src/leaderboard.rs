@@ -699,12 +699,9 @@ fn closed_loop_row(
     let success = column(&|t| f64::from(u8::from(t.success)));
     let abs = column(&|t| f64::from(t.error.unsigned_abs()));
     let pct = column(&|t| t.error_percent.unwrap_or(f64::NAN).abs());
-    let seed = |m: &str| {
-        stream(
-            options.seed,
-            &[id.suite, id.spec, id.checkpoint.unwrap_or(""), m],
-        )
-    };
+    // Not the checkpoint's hash: burn's records carry random parameter ids, so a rerun with
+    // byte-identical weights has another hash, and should still get the same intervals.
+    let seed = |m: &str| stream(options.seed, &[id.suite, id.spec, m]);
     // Point estimates from the polars aggregation; they must be the plain means the bootstrap
     // resamples around.
     let mean_of = |name: &str, strata: &[Vec<f64>]| {
