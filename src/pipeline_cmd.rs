@@ -530,31 +530,21 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
     });
 }
 
-/// Every file under `dir` with its SHA-256, by path relative to `dir`.
+/// Every file under `dir` with its SHA-256, by `/`-separated path relative to `dir` (the
+/// dataset format's own walk and streamed hash; a dataset's `manifest.json`, derived from its
+/// other files, is left out).
 fn hash_tree(dir: &Path) -> Result<BTreeMap<String, String>> {
-    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, String>) -> Result<()> {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-            .with_context(|| format!("{}: cannot list", dir.display()))?
-            .map(|e| e.map(|e| e.path()))
-            .collect::<Result<_, _>>()?;
-        entries.sort();
-        for p in entries {
-            if p.is_dir() {
-                walk(root, &p, out)?;
-            } else {
-                let bytes =
-                    std::fs::read(&p).with_context(|| format!("{}: cannot read", p.display()))?;
-                let rel = p.strip_prefix(root).unwrap_or(&p).display().to_string();
-                out.insert(rel, hex::encode(Sha256::digest(&bytes)));
-            }
-        }
-        Ok(())
+    use phasebench_dataset::manifest::{hash_file, list_files};
+    if !dir.is_dir() {
+        return Ok(BTreeMap::new());
     }
-    let mut out = BTreeMap::new();
-    if dir.is_dir() {
-        walk(dir, dir, &mut out)?;
-    }
-    Ok(out)
+    list_files(dir)?
+        .into_iter()
+        .map(|rel| {
+            let (_, sha) = hash_file(&dir.join(&rel))?;
+            Ok((rel, sha))
+        })
+        .collect()
 }
 
 fn fingerprint(stage: &Stage, done: &BTreeMap<String, String>) -> String {

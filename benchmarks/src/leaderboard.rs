@@ -105,7 +105,7 @@ impl Default for Options {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Estimate {
     /// The value on all trials (NaN where undefined: `null` in JSON).
-    #[serde(deserialize_with = "nan_if_null")]
+    #[serde(deserialize_with = "phasebench_eval::metrics::nan_if_null")]
     pub value: f64,
     /// Lower end of the interval (`None`: not available for this metric).
     pub ci_low: Option<f64>,
@@ -114,10 +114,6 @@ pub struct Estimate {
     /// What the value refers to, where it is one of several (the worst goal: `n_goal 7`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub at: Option<String>,
-}
-
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// A column of a table.
@@ -507,15 +503,30 @@ pub fn run_dir(spec: &str, checkpoint_sha256: Option<&str>) -> Option<PathBuf> {
         return Some(run.to_path_buf());
     }
     let want = checkpoint_sha256?;
-    let mut models: Vec<PathBuf> = std::fs::read_dir("models")
-        .ok()?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .collect();
-    models.sort();
-    models.into_iter().find(|m| {
-        use sha2::{Digest, Sha256};
-        std::fs::read(m.join("checkpoints/best/model.bpk"))
-            .is_ok_and(|b| hex::encode(Sha256::digest(&b)) == want)
+    shipped_models()
+        .iter()
+        .find(|(sha, _)| sha == want)
+        .map(|(_, dir)| dir.clone())
+}
+
+/// `(SHA-256 of checkpoints/best/model.bpk, run directory)` of every `models/*/` run here,
+/// hashed once per process (every row of every table looks them up).
+fn shipped_models() -> &'static [(String, PathBuf)] {
+    static MODELS: std::sync::OnceLock<Vec<(String, PathBuf)>> = std::sync::OnceLock::new();
+    MODELS.get_or_init(|| {
+        let mut dirs: Vec<PathBuf> = std::fs::read_dir("models")
+            .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+            .unwrap_or_default();
+        dirs.sort();
+        dirs.into_iter()
+            .filter_map(|dir| {
+                let (_, sha) = phasebench_dataset::manifest::hash_file(
+                    &dir.join("checkpoints/best/model.bpk"),
+                )
+                .ok()?;
+                Some((sha, dir))
+            })
+            .collect()
     })
 }
 
@@ -552,24 +563,21 @@ pub struct Loaded {
 /// Reads every `results*.parquet` and `offline*.json` under `dirs` (files are taken as they
 /// are).
 pub fn load(dirs: &[PathBuf]) -> Result<Loaded, LeaderboardError> {
+    let is_input = |n: &str| {
+        (n.starts_with("results") && n.ends_with(".parquet"))
+            || (n.starts_with("offline") && n.ends_with(".json"))
+    };
     let mut results = Vec::new();
-    let mut offline = Vec::new();
     for dir in dirs {
         if !dir.exists() {
             return Err(file_err(dir, "no such file or directory"));
         }
-        find(
-            dir,
-            &|n| n.starts_with("results") && n.ends_with(".parquet"),
-            &mut results,
-        )?;
-        find(
-            dir,
-            &|n| n.starts_with("offline") && n.ends_with(".json"),
-            &mut offline,
-        )?;
+        find(dir, &is_input, &mut results)?;
     }
-    results.retain(|p| p.extension().is_some_and(|e| e == "parquet"));
+    // One walk; then the result files apart from the offline reports.
+    let (mut results, mut offline): (Vec<PathBuf>, Vec<PathBuf>) = results
+        .into_iter()
+        .partition(|p| p.extension().is_some_and(|e| e == "parquet"));
     offline.retain(|p| p.extension().is_some_and(|e| e == "json"));
     results.dedup();
     offline.dedup();
@@ -1055,12 +1063,26 @@ fn offline_tables(
     Ok(tables)
 }
 
+/// Decimals a value is shown with: 1 from 10 up, else 3.
+fn digits(v: f64) -> usize {
+    if v.abs() >= 10.0 { 1 } else { 3 }
+}
+
+/// A value as the Markdown table and the site show it (`n/a` where undefined).
+pub fn fmt_value(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.*}", digits(v))
+    } else {
+        "n/a".into()
+    }
+}
+
 fn fmt_estimate(e: &Estimate) -> String {
     if !e.value.is_finite() {
         return "n/a (undefined)".into();
     }
-    let digits = if e.value.abs() >= 10.0 { 1 } else { 3 };
-    let mut s = format!("{:.*}", digits, e.value);
+    let digits = digits(e.value);
+    let mut s = fmt_value(e.value);
     if let (Some(lo), Some(hi)) = (e.ci_low, e.ci_high) {
         s += &format!(" [{lo:.digits$}, {hi:.digits$}]");
     }

@@ -303,14 +303,18 @@ pub fn outcomes(batch: &RecordBatch) -> BTreeMap<u64, (u32, u32, String)> {
         .collect()
 }
 
-/// The selection that re-runs about `n` trials of the file's own selection: one shard of it.
-pub fn sample_selection(path: &Path, n: usize) -> Result<(Suite, Selection), ResultsError> {
-    let batch = results::read(path)?;
+/// The selection that re-runs about `n` trials of the selection `batch` (read from `path`)
+/// holds: one shard of it.
+pub fn sample_selection(
+    path: &Path,
+    batch: &RecordBatch,
+    n: usize,
+) -> Result<(Suite, Selection), ResultsError> {
     let fail = |m: String| ResultsError::File {
         path: path.display().to_string(),
         message: m,
     };
-    let (id, selection, _) = claimed(&batch).ok_or_else(|| fail("no rows".into()))?;
+    let (id, selection, _) = claimed(batch).ok_or_else(|| fail("no rows".into()))?;
     let suite = Suite::load(&id).map_err(|e| fail(e.to_string()))?;
     let total = suite
         .trials(Selection {
@@ -362,7 +366,7 @@ pub fn rerun_sample(
         .cloned()
         .flatten()
         .unwrap_or_default();
-    let (suite, selection) = sample_selection(path, n)?;
+    let (suite, selection) = sample_selection(path, &original, n)?;
     let options = crate::run::RunOptions {
         selection,
         embedder: spec.clone(),

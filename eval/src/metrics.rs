@@ -148,8 +148,9 @@ fn of_view(seqs: &Sequences, view: u16) -> Result<Vec<(u64, &Vec<usize>)>, Metri
 }
 
 /// Reads a metric that JSON holds as `null` where it was undefined (NaN: `serde_json` writes
-/// NaN as `null`) back as NaN, so a report round-trips (issue #14: tau over 2 episodes).
-pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+/// NaN as `null`) back as NaN, so a report round-trips (issue #14: tau over 2 episodes). For
+/// `#[serde(deserialize_with = ...)]`; the leaderboard's files use it too.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 

@@ -15,7 +15,9 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use phasebench_benchmarks::leaderboard::{self, EmbedderId, Loaded, Row, Table, TrialRow};
+use phasebench_benchmarks::leaderboard::{
+    self, EmbedderId, Leaderboard, Loaded, Row, Table, TrialRow, fmt_value,
+};
 
 use crate::figures::{self, Curve, Inputs};
 use crate::{SiteError, SiteInputs, write_atomic};
@@ -77,17 +79,6 @@ fn page(title: &str, depth: usize, body: &str) -> String {
         t = esc(title),
         v = env!("CARGO_PKG_VERSION"),
     )
-}
-
-fn fmt_value(v: f64) -> String {
-    if !v.is_finite() {
-        return "n/a".into();
-    }
-    if v.abs() >= 10.0 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.3}")
-    }
 }
 
 /// A leaderboard table as sortable HTML; `depth` is how deep the page is (for links).
@@ -164,6 +155,42 @@ fn curve_of(run: &Path) -> Option<Curve> {
     Curve::read(&run.join("metrics.csv"), &label).ok()
 }
 
+/// Each training run's `metrics.csv` (the given runs and every row's own), read once: for the
+/// learning-curves figure and the embedder pages.
+fn run_curves(inputs: &SiteInputs, board: &Leaderboard) -> BTreeMap<PathBuf, Curve> {
+    let mut runs: Vec<PathBuf> = inputs.runs.clone();
+    for t in &board.tables {
+        runs.extend(t.rows.iter().filter_map(|r| run_dir(&r.embedder)));
+    }
+    runs.into_iter()
+        .filter_map(|r| Some((r.clone(), curve_of(&r)?)))
+        .collect()
+}
+
+/// Draws every figure the inputs hold something for into `out/figures`; returns their names.
+fn draw_figures(
+    loaded: &Loaded,
+    board: &Leaderboard,
+    run_curves: &BTreeMap<PathBuf, Curve>,
+    out: &Path,
+) -> Result<Vec<&'static str>, SiteError> {
+    let curves: Vec<Curve> = run_curves.values().cloned().collect();
+    let fig_inputs = Inputs {
+        trials: &loaded.trials,
+        offline: &loaded.offline,
+        curves: &curves,
+        leaderboard: Some(board),
+    };
+    let mut drawn = Vec::new();
+    for name in figures::NAMES {
+        if let Some(f) = figures::build(name, &fig_inputs) {
+            f.write(&out.join("figures"))?;
+            drawn.push(name);
+        }
+    }
+    Ok(drawn)
+}
+
 /// Builds every page; see the module docs for the layout.
 pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, SiteError> {
     let loaded = leaderboard::load(&inputs.results)?;
@@ -176,26 +203,8 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
     write_atomic(&out.join("assets/site.js"), JS.as_bytes())?;
     board.write(out, true)?;
 
-    let mut runs: Vec<PathBuf> = inputs.runs.clone();
-    for t in &board.tables {
-        runs.extend(t.rows.iter().filter_map(|r| run_dir(&r.embedder)));
-    }
-    runs.sort();
-    runs.dedup();
-    let curves: Vec<Curve> = runs.iter().filter_map(|r| curve_of(r)).collect();
-    let fig_inputs = Inputs {
-        trials: &loaded.trials,
-        offline: &loaded.offline,
-        curves: &curves,
-        leaderboard: Some(&board),
-    };
-    let mut drawn = Vec::new();
-    for name in figures::NAMES {
-        if let Some(f) = figures::build(name, &fig_inputs) {
-            f.write(&out.join("figures"))?;
-            drawn.push(name);
-        }
-    }
+    let run_curves = run_curves(inputs, &board);
+    let drawn = draw_figures(&loaded, &board, &run_curves, out)?;
     let mut pages = Vec::new();
     let mut put = |rel: &str, html: String| -> Result<(), SiteError> {
         let p = out.join(rel);
@@ -246,7 +255,7 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
         }
     }
     for (spec, rows) in &by_spec {
-        let html = embedder_page(spec, rows, &loaded, out)?;
+        let html = embedder_page(spec, rows, &loaded, &run_curves, out)?;
         put(&format!("embedders/{}.html", slug(spec)), html)?;
     }
 
@@ -279,6 +288,7 @@ fn embedder_page(
     spec: &str,
     rows: &[(&Table, &Row)],
     loaded: &Loaded,
+    curves: &BTreeMap<PathBuf, Curve>,
     out: &Path,
 ) -> Result<String, SiteError> {
     let e = &rows[0].1.embedder;
@@ -310,11 +320,11 @@ fn embedder_page(
         let config = std::fs::read_to_string(run.join("config.json"))
             .map_err(|e| SiteError::file(&run, e))?;
         let _ = writeln!(body, "<h2>Training config</h2><pre>{}</pre>", esc(&config));
-        if let Some(curve) = curve_of(&run) {
+        if let Some(curve) = curves.get(&run) {
             let fig = figures::build(
                 "learning-curves",
                 &Inputs {
-                    curves: std::slice::from_ref(&curve),
+                    curves: std::slice::from_ref(curve),
                     ..Inputs::default()
                 },
             );

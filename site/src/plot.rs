@@ -361,22 +361,10 @@ impl Figure {
             let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
             draw(&root, self).map_err(|m| fail(&png_path, m))?;
         }
-        let png = encode_png(&rgb, w, h).map_err(|m| fail(&png_path, m))?;
+        let png =
+            phasebench_dataset::image::encode_png(&rgb, w, h).map_err(|m| fail(&png_path, m))?;
         crate::write_atomic(&svg_path, svg.as_bytes())?;
         crate::write_atomic(&png_path, &png)?;
         Ok([png_path, svg_path])
     }
-}
-
-/// RGB8 pixels to PNG bytes.
-pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(err)?;
-        writer.write_image_data(rgb).map_err(err)?;
-    }
-    Ok(out)
 }
