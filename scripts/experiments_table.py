@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""The experiment table of issue #12: one line per config in configs/experiments/ that has a
-run under runs/NAME (metrics.csv), its learning curve copied to docs/experiments/NAME.csv, and
-held-out metrics from runs/NAME/offline-{test,test_ood}/offline.json where `eval offline` wrote them.
+"""The experiment table of issues #12 and #21: one line per config in configs/experiments/ that
+has a run under runs/NAME (metrics.csv) or a recorded curve docs/experiments/NAME.csv. A run's
+curve is copied to docs/experiments/NAME.csv and its held-out reference-sequence metrics (from
+runs/NAME/offline-{test,test_ood}/offline.json, where `eval offline` wrote them) to
+docs/experiments/NAME.held-out.json, so the table regenerates on a machine without the runs.
 
     python3 scripts/experiments_table.py [--runs runs] > docs/experiments/table.md
 """
@@ -20,11 +22,23 @@ print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     name = cfg.stem
     metrics = runs / name / "metrics.csv"
-    if not metrics.exists():
+    if metrics.exists():
+        shutil.copyfile(metrics, out / f"{name}.csv")
+    elif (out / f"{name}.csv").exists():
+        metrics = out / f"{name}.csv"
+    else:
         continue
     c = tomllib.loads(cfg.read_text())
     rows = list(csv.DictReader(metrics.open()))
-    shutil.copyfile(metrics, out / f"{name}.csv")
+    recorded = out / f"{name}.held-out.json"
+    held_out = json.loads(recorded.read_text()) if recorded.exists() else {}
+    for split in ("test", "test_ood"):
+        p = runs / name / f"offline-{split}" / "offline.json"
+        if p.exists():
+            r = json.loads(p.read_text())["reference_sequence"]
+            held_out[split] = {"accuracy": r["accuracy"], "mean_abs_error": r["mean_abs_error"]}
+    if held_out:
+        recorded.write_text(json.dumps(held_out, indent=1, sort_keys=True) + "\n")
     trained = [r for r in rows if int(r["epoch"]) > 0]
     if not trained:
         continue
@@ -33,12 +47,8 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     wall = sum(float(r["epoch_s"]) for r in rows) / 60
     held = []
     for split in ("test", "test_ood"):
-        p = runs / name / f"offline-{split}" / "offline.json"
-        if p.exists():
-            r = json.loads(p.read_text())["reference_sequence"]
-            held.append(f"{f(r['accuracy'])} / {f(r['mean_abs_error'], 2)}")
-        else:
-            held.append("-")
+        r = held_out.get(split)
+        held.append(f"{f(r['accuracy'])} / {f(r['mean_abs_error'], 2)}" if r else "-")
     planned = c["epochs"] * c["steps_per_epoch"]
     stopped = "" if int(rows[-1]["steps"]) >= planned else f" of {planned} (stopped)"
     if c.get("init_from"):
@@ -46,6 +56,8 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     what = c["objective"] if c["objective"] != "triplet" else c["sampler"]
     if c["model"]["conv_init"] != "torch":
         what += f", {c['model']['conv_init']} init"
+    if c.get("robot_anchor_fraction", 0) > 0:
+        what += f", robot anchors {c['robot_anchor_fraction']:g}"
     if c["objective"] == "triplet" and c["positive_other_episode"] > 0:
         what += f", other-episode positives {c['positive_other_episode']}"
     print(f"| {name} | {c['data']} | {what} | {c['model']['pooling']} | {c['lr']:g} {c['lr_schedule']} "

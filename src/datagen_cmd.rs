@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use phasebench_datagen::WorldVersion;
 use phasebench_datagen::episode::{self, NUM_PHASES, NUM_VIEWS};
 use phasebench_datagen::generate::{GenConfig, GenOptions, Slice, generate, open_renderer};
 use phasebench_dataset::Task;
@@ -44,6 +45,10 @@ struct SceneArgs {
     /// Master seed.
     #[arg(long, default_value_t = defaults().seed)]
     seed: u64,
+    /// World version to simulate (each supported version is simulated as it was; the newest
+    /// by default).
+    #[arg(long, default_value_t = defaults().world_version, value_parser = parse_world_version)]
+    world_version: WorldVersion,
 }
 
 #[derive(Debug, Args)]
@@ -67,6 +72,10 @@ struct GenerateArgs {
     /// Master seed.
     #[arg(long, default_value_t = defaults().seed)]
     seed: u64,
+    /// World version to simulate (each supported version is simulated as it was; the newest
+    /// by default).
+    #[arg(long, default_value_t = defaults().world_version, value_parser = parse_world_version)]
+    world_version: WorldVersion,
     /// Fraction of in-distribution episodes in the val split.
     #[arg(long, default_value_t = defaults().val_fraction)]
     val_fraction: f64,
@@ -113,6 +122,12 @@ struct PreviewArgs {
     force: bool,
 }
 
+/// `--world-version`: a version this build simulates.
+fn parse_world_version(text: &str) -> Result<WorldVersion, String> {
+    let n: u32 = text.parse().map_err(|e| format!("{e}"))?;
+    WorldVersion::try_from(n)
+}
+
 pub fn run(args: DatagenArgs) -> Result<ExitCode> {
     match args.command {
         Some(DatagenCommand::Preview(p)) => preview(&p),
@@ -134,6 +149,7 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
         seed: args.seed,
         val_fraction: args.val_fraction,
         test_fraction: args.test_fraction,
+        world_version: args.world_version,
     };
     let out = args.out.as_ref().context("--out is required")?;
     let bar = ProgressBar::new(u64::from(config.total()));
@@ -190,6 +206,7 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
         seed: scene.seed,
         val_fraction: 0.0,
         test_fraction: 0.0,
+        world_version: scene.world_version,
         ..GenConfig::new(scene.task, 1)
     };
     config.check()?;
@@ -211,6 +228,7 @@ fn preview(args: &PreviewArgs) -> Result<ExitCode> {
         config.episode_seed(args.episode),
         preset,
         scene.resolution,
+        config.world_version,
     );
     let counts: Vec<u32> = sim.phases.iter().map(|p| p.count).collect();
     let episode = episode::render(sim, &mut renderer, "preview")?;

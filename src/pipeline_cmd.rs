@@ -65,6 +65,11 @@ struct DatasetConfig {
     seed: u64,
     #[serde(default)]
     msaa: Option<u32>,
+    /// The world version to generate (`phasebench datagen --world-version`; default the
+    /// newest). Keep it the suites' `world_version`, so that models trained on the dataset are
+    /// benchmarked in the worlds they were trained on.
+    #[serde(default)]
+    world_version: Option<u32>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -193,6 +198,11 @@ fn check_datasets(cfg: &PipelineConfig) -> Result<(), Invalid> {
                 format!("{}: 16 to 1024 pixels", d.resolution),
             ));
         }
+        if let Some(w) = d.world_version
+            && let Err(e) = phasebench_datagen::WorldVersion::try_from(w)
+        {
+            return Err((format!("datasets.{name}.world_version"), e));
+        }
         if let Some(m) = d.msaa
             && m != 1
             && m != 4
@@ -236,6 +246,31 @@ fn check_eval(cfg: &PipelineConfig) -> Result<(), Invalid> {
     for (i, id) in cfg.eval.suites.iter().enumerate() {
         let suite = phasebench_benchmarks::suite::Suite::load(id)
             .map_err(|e| (format!("eval.suites[{i}]"), e.to_string()))?;
+        // Models trained on a dataset are benchmarked in the worlds they were trained on.
+        for (name, d) in cfg
+            .datasets
+            .iter()
+            .filter(|(_, d)| d.task == suite.spec.task)
+        {
+            let version = d
+                .world_version
+                .unwrap_or(phasebench_datagen::WORLD_VERSION.number());
+            if version != suite.spec.world_version {
+                return Err((
+                    format!("datasets.{name}.world_version"),
+                    format!(
+                        "{version}{}, but suite {id} (eval.suites[{i}]) is defined on world version {}: set world_version = {} or use a suite of world version {version}",
+                        if d.world_version.is_none() {
+                            " (the default)"
+                        } else {
+                            ""
+                        },
+                        suite.spec.world_version,
+                        suite.spec.world_version
+                    ),
+                ));
+            }
+        }
         if let Some(n) = cfg.eval.tasks_per_goal
             && (n == 0 || n > suite.spec.trials_per_goal)
         {
@@ -312,6 +347,9 @@ fn data_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
         ];
         if let Some(m) = d.msaa {
             args.extend(["--msaa".into(), m.to_string()]);
+        }
+        if let Some(w) = d.world_version {
+            args.extend(["--world-version".into(), w.to_string()]);
         }
         args.extend(["--out".into(), s(&dir), "--force".into()]);
         v.push(Stage {

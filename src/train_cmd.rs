@@ -81,6 +81,10 @@ pub struct TrainArgs {
     /// Positives from another episode keep the anchor's view.
     #[arg(long, conflicts_with = "config")]
     positive_same_view: bool,
+    /// Probability that an anchor is a robot-view image (its negatives then are too); 0: the
+    /// paper's uniform anchors.
+    #[arg(long, conflicts_with = "config", default_value_t = defaults().robot_anchor_fraction)]
+    robot_anchor_fraction: f64,
     /// Warm start from the best checkpoint of this run (weights only; same --model).
     #[arg(long, conflicts_with = "config")]
     init_from: Option<PathBuf>,
@@ -196,16 +200,6 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
     if let Some(pooling) = args.pooling {
         model.pooling = pooling;
     }
-    for (name, v) in [
-        ("--adjacent-fraction", args.adjacent_fraction),
-        ("--curriculum-fraction", args.curriculum_fraction),
-        ("--positive-other-episode", args.positive_other_episode),
-    ] {
-        anyhow::ensure!(
-            (0.0..=1.0).contains(&v),
-            "{name} must be in [0, 1], got {v}"
-        );
-    }
     let mut config = TrainConfig::new(PathBuf::new(), args.sampler);
     config.model = model;
     config.epochs = args.epochs;
@@ -225,6 +219,7 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
     config.adjacent_fraction = args.adjacent_fraction;
     config.curriculum_fraction = args.curriculum_fraction;
     config.lr_schedule = args.lr_schedule;
+    config.robot_anchor_fraction = args.robot_anchor_fraction;
     Ok(config)
 }
 

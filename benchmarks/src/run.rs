@@ -312,12 +312,14 @@ pub fn run_suite(
         &reference_seeds,
         spec.reference_preset,
         size,
+        suite.world_version(),
         &mut renderer,
         embedder.as_ref(),
     )?;
     let config = HarnessConfig {
         task: spec.task,
         resolution: size,
+        world_version: suite.world_version(),
         step_cap: spec.step_cap,
         concurrency: options.concurrency,
         threads: options.threads,

@@ -12,6 +12,7 @@
 
 use std::path::PathBuf;
 
+use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::Preset;
 use phasebench_datagen::episode::NUM_PHASES;
 use phasebench_datagen::sim::pouring::PER_PHASE;
@@ -23,8 +24,39 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-/// The suites that ship with phasebench: (id, spec text).
-pub const BUILT_IN: [(&str, &str); 8] = [
+/// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
+/// older world versions stay: this build still simulates their worlds, so their results can be
+/// checked and re-run.
+pub const BUILT_IN: [(&str, &str); 16] = [
+    // World version 3 (issue #21).
+    ("counting-v3", include_str!("../suites/counting-v3.toml")),
+    (
+        "counting-ood-v3",
+        include_str!("../suites/counting-ood-v3.toml"),
+    ),
+    ("pouring-v3", include_str!("../suites/pouring-v3.toml")),
+    (
+        "pouring-tilted-v3",
+        include_str!("../suites/pouring-tilted-v3.toml"),
+    ),
+    // The same suites at the paper's 300x300 (configs/paper.toml).
+    (
+        "counting-300-v2",
+        include_str!("../suites/counting-300-v2.toml"),
+    ),
+    (
+        "counting-ood-300-v2",
+        include_str!("../suites/counting-ood-300-v2.toml"),
+    ),
+    (
+        "pouring-300-v2",
+        include_str!("../suites/pouring-300-v2.toml"),
+    ),
+    (
+        "pouring-tilted-300-v2",
+        include_str!("../suites/pouring-tilted-300-v2.toml"),
+    ),
+    // World version 2 (issue #12).
     ("counting-v2", include_str!("../suites/counting-v2.toml")),
     (
         "counting-ood-v2",
@@ -35,7 +67,6 @@ pub const BUILT_IN: [(&str, &str); 8] = [
         "pouring-tilted-v2",
         include_str!("../suites/pouring-tilted-v2.toml"),
     ),
-    // The same suites at the paper's 300x300 (configs/paper.toml).
     (
         "counting-300-v1",
         include_str!("../suites/counting-300-v1.toml"),
@@ -99,7 +130,7 @@ pub struct SuiteSpec {
     /// Counting or pouring.
     pub task: Task,
     /// The simulator's world version the suite is defined on
-    /// ([`phasebench_datagen::WORLD_VERSION`]); another is refused.
+    /// ([`phasebench_datagen::WorldVersion`]); one this build does not simulate is refused.
     pub world_version: u32,
     /// One line on what it measures.
     pub description: String,
@@ -199,12 +230,10 @@ impl Suite {
                 return Err(invalid(format!("{key} must be positive")));
             }
         }
-        if spec.world_version != phasebench_datagen::WORLD_VERSION {
+        if let Err(e) = WorldVersion::try_from(spec.world_version) {
             return Err(invalid(format!(
-                "world_version = {} but this build simulates worlds of version {}: the suite's seeds would give other worlds; use a suite defined on version {}",
-                spec.world_version,
-                phasebench_datagen::WORLD_VERSION,
-                phasebench_datagen::WORLD_VERSION
+                "world_version = {}: {e}; the suite's seeds would give other worlds",
+                spec.world_version
             )));
         }
         if !spec.id.ends_with(&format!("-v{}", spec.version)) {
@@ -255,6 +284,11 @@ impl Suite {
             Task::Counting => u32::from(NUM_PHASES - 1 - phase),
             Task::Pouring => u32::from(phase) * u32::try_from(PER_PHASE).expect("23"),
         }
+    }
+
+    /// The world version the suite simulates (checked when parsed).
+    pub fn world_version(&self) -> WorldVersion {
+        WorldVersion::try_from(self.spec.world_version).expect("checked when parsed")
     }
 
     /// Seeds of the reference episodes.
@@ -416,7 +450,7 @@ mod tests {
         assert!(e.contains("step_limit"), "{e}");
         // A suite defined on other worlds than this build simulates is refused.
         let e = Suite::parse(
-            &text.replace("world_version = 2", "world_version = 1"),
+            &text.replace("world_version = 3", "world_version = 1"),
             "old.toml",
         )
         .unwrap_err()

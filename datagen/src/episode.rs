@@ -6,6 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
+use crate::WorldVersion;
 use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
@@ -83,17 +84,24 @@ pub fn simulate(
     seed: u64,
     preset: Preset,
     resolution: u32,
+    version: WorldVersion,
 ) -> SimulatedEpisode {
     match task {
-        Task::Counting => simulate_counting(id, seed, preset, resolution),
-        Task::Pouring => simulate_pouring(id, seed, preset, resolution),
+        Task::Counting => simulate_counting(id, seed, preset, resolution, version),
+        Task::Pouring => simulate_pouring(id, seed, preset, resolution, version),
     }
 }
 
-fn simulate_counting(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
+fn simulate_counting(
+    id: u64,
+    seed: u64,
+    preset: Preset,
+    resolution: u32,
+    version: WorldVersion,
+) -> SimulatedEpisode {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let appearance = counting_appearance(&mut rng, preset);
-    let views = counting_views(&mut rng, appearance.roll);
+    let views = counting_views(&mut rng, appearance.roll, version);
     let unit = UnitMeshes::new(mesh_detail(resolution).0);
     let mut world = CountingWorld::new(&mut rng, preset, unit);
     world.drop_objects(
@@ -222,7 +230,13 @@ pub fn render_view(
     renderer.render_independent(&shots)
 }
 
-fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> SimulatedEpisode {
+fn simulate_pouring(
+    id: u64,
+    seed: u64,
+    preset: Preset,
+    resolution: u32,
+    version: WorldVersion,
+) -> SimulatedEpisode {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let setup = pouring_setup(&mut rng, preset);
     let mut world = setup.world(resolution);
@@ -231,7 +245,7 @@ fn simulate_pouring(id: u64, seed: u64, preset: Preset, resolution: u32) -> Simu
         cup,
         particle_color,
     } = setup;
-    let views = pouring_views(&mut rng, appearance.roll, cup.height);
+    let views = pouring_views(&mut rng, appearance.roll, cup.height, version);
     let mut phases = Vec::new();
     for phase in 0..NUM_PHASES {
         let scene = world.scene(phase);
@@ -304,4 +318,129 @@ pub fn render(
         frames,
         scene: sim.phases.into_iter().map(|p| p.scene).collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::cameras::Framing;
+    use crate::render::project;
+
+    const SIZE: u32 = 64;
+
+    fn inside(camera: &Camera, point: [f32; 3]) -> bool {
+        let (u, v, depth) = project(camera, Vec3::from_array(point));
+        #[expect(clippy::cast_precision_loss, reason = "64 is exact")]
+        let size = SIZE as f32;
+        depth > 0.0 && (0.0..size).contains(&u) && (0.0..size).contains(&v)
+    }
+
+    /// Objects in C at phase 0 that the robot view does not show (centres projected outside
+    /// the image), over `episodes` episodes of world `version`.
+    fn unseen_objects(version: WorldVersion, episodes: u64) -> (usize, usize) {
+        let (mut unseen, mut total) = (0, 0);
+        for id in 0..episodes {
+            let sim = simulate(Task::Counting, id, 100 + id, Preset::Train, SIZE, version);
+            let robot = &sim.cameras[0][usize::from(NUM_VIEWS - 1)];
+            let SceneState::Counting(scene) = &sim.phases[0].scene else {
+                panic!("a counting scene");
+            };
+            for object in scene.objects.iter().filter(|o| o.in_area) {
+                total += 1;
+                unseen += usize::from(!inside(robot, object.position));
+            }
+        }
+        (unseen, total)
+    }
+
+    /// Points of C (its corners, on the floor and 0.15 m up) that the head camera does not
+    /// show from some viewpoint the robot can take (every 0.1 m of the perimeter, both ends of
+    /// the camera's height range) in world `version`.
+    fn unseen_points_of_c(version: WorldVersion) -> usize {
+        let half = crate::sim::counting::AREA_HALF;
+        let mut unseen = 0;
+        for step in 0..80u8 {
+            let t = f32::from(step) * 0.1;
+            for height in Framing::of(version).head_height {
+                let position = crate::cameras::head_position(t, version);
+                let camera = crate::cameras::head_camera(position, height, 0.0, version).sample(
+                    &mut ChaCha8Rng::seed_from_u64(0),
+                    SIZE,
+                    SIZE,
+                );
+                for corner in [[-half, -half], [-half, half], [half, -half], [half, half]] {
+                    for z in [0.0, 0.15] {
+                        unseen += usize::from(!inside(&camera, [corner[0], corner[1], z]));
+                    }
+                }
+            }
+        }
+        unseen
+    }
+
+    /// Issue #21: from world version 3 on, the counting robot's head camera sees all of C
+    /// wherever on the perimeter it stands, and every object in C of generated episodes.
+    /// Version 2's camera (about 1 m up on the perimeter) did not see C's near corners.
+    #[test]
+    fn v3_head_camera_sees_all_of_c() {
+        let (unseen, total) = unseen_objects(WorldVersion::V3, 6);
+        assert_eq!(total, 6 * COUNTING_OBJECTS);
+        assert_eq!(
+            unseen, 0,
+            "{unseen} of {total} objects out of the robot view"
+        );
+        assert_eq!(unseen_points_of_c(WorldVersion::V3), 0);
+        assert!(
+            unseen_points_of_c(WorldVersion::V2) > 0,
+            "version 2 missed C's corners"
+        );
+    }
+
+    /// The image rows (robot view) of a full cup's fill level and of its mid-height, on the
+    /// cup's axis, and the cup's height.
+    fn full_cup_rows(seed: u64, version: WorldVersion) -> (f32, f32) {
+        let sim = simulate(Task::Pouring, 0, seed, Preset::Train, SIZE, version);
+        let full = usize::from(NUM_PHASES - 1);
+        let robot = &sim.cameras[full][usize::from(NUM_VIEWS - 1)];
+        let SceneState::Pouring(scene) = &sim.phases[full].scene else {
+            panic!("a pouring scene");
+        };
+        // The level: the height below which 95 % of the particles' tops lie.
+        let mut tops: Vec<f32> = scene
+            .particles
+            .iter()
+            .map(|p| p[2] + scene.particle_radius)
+            .collect();
+        tops.sort_by(f32::total_cmp);
+        let level = tops[tops.len() * 95 / 100];
+        let height = scene.cup.height;
+        for z in [0.0, level, height] {
+            assert!(inside(robot, [0.0, 0.0, z]), "seed {seed}: z {z} unseen");
+        }
+        let row = |z: f32| project(robot, Vec3::new(0.0, 0.0, z)).1;
+        (row(level), row(0.5 * height))
+    }
+
+    /// Issue #21: in world version 3 a full cup's level is above the cup's mid-height in the
+    /// robot view, and the hand camera sees the cup closer than version 2's did (the level
+    /// rises more pixels per phase).
+    #[test]
+    fn v3_full_cup_level_is_above_mid_height_in_the_robot_view() {
+        for seed in [3, 4, 5] {
+            let (level, mid) = full_cup_rows(seed, WorldVersion::V3);
+            assert!(
+                level < mid,
+                "seed {seed}: level row {level}, mid-height row {mid}"
+            );
+            let (level_v2, mid_v2) = full_cup_rows(seed, WorldVersion::V2);
+            assert!(
+                mid - level > 1.3 * (mid_v2 - level_v2),
+                "seed {seed}: {} px from mid-height to the level, version 2 {} px",
+                mid - level,
+                mid_v2 - level_v2
+            );
+        }
+    }
 }

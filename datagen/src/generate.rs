@@ -8,6 +8,7 @@ use phasebench_dataset::info::{DatasetInfo, GeneratorInfo, ImageInfo, Provenance
 use phasebench_dataset::{DatasetWriter, Task, WriteSummary, WriterOptions};
 use serde::{Deserialize, Serialize};
 
+use crate::WorldVersion;
 use crate::appearance::Preset;
 use crate::episode::{self, NUM_PHASES, NUM_VIEWS, view_names};
 use crate::render::{AdapterDescription, RenderError, Renderer};
@@ -36,6 +37,14 @@ pub struct GenConfig {
     pub val_fraction: f64,
     /// Fraction of in-distribution episodes in `test`.
     pub test_fraction: f64,
+    /// The world version simulated ([`crate::WorldVersion`]). Datasets written before this
+    /// field existed were made on version 2 (or 1, which is no longer simulated).
+    #[serde(default = "version_before_the_field")]
+    pub world_version: WorldVersion,
+}
+
+fn version_before_the_field() -> WorldVersion {
+    WorldVersion::V2
 }
 
 /// Errors of generation, each naming the argument or file at fault.
@@ -70,6 +79,7 @@ impl GenConfig {
             seed: 0,
             val_fraction: 0.1,
             test_fraction: 0.1,
+            world_version: crate::WORLD_VERSION,
         }
     }
 
@@ -323,6 +333,7 @@ pub fn generate(
                         config.episode_seed(id),
                         preset,
                         config.resolution,
+                        config.world_version,
                     );
                     if sender.send((i, sim, t.elapsed())).is_err() {
                         return; // the writer stopped

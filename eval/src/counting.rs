@@ -19,8 +19,11 @@
 //! is retried with another (counted in `planner_retries`); when every try fails the trial stops
 //! with a planner failure that says what could not be reached.
 
+use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::{Appearance, Preset};
-use phasebench_datagen::cameras::{head_camera, perimeter_point};
+use phasebench_datagen::cameras::{
+    head_camera, head_height, head_position, outward_normal, perimeter_point,
+};
 use phasebench_datagen::episode::{
     COUNTING_OBJECTS, counting_appearance, mesh_detail, render_scene,
 };
@@ -86,6 +89,7 @@ pub struct CountingTrial {
     world: CountingWorld,
     appearance: Appearance,
     resolution: u32,
+    world_version: WorldVersion,
     /// Where the robot is.
     pub position: [f32; 2],
     heading: f32,
@@ -115,29 +119,18 @@ fn area_box() -> Aabb {
 }
 
 /// Where the robot stands to look from perimeter point `t` (arc length): its centre
-/// [`VIEW_STANDOFF`] outside C along the side's outward normal, and the camera's position on the
-/// perimeter.
-fn viewpoint(t: f32) -> ([f32; 2], [f32; 2]) {
+/// [`VIEW_STANDOFF`] outside C along the side's outward normal; and where its head camera is
+/// on the floor ([`head_position`]: on the perimeter in world version 2, at the robot's centre
+/// from version 3 on).
+fn viewpoint(t: f32, world_version: WorldVersion) -> ([f32; 2], [f32; 2]) {
     let p = perimeter_point(t);
-    let normal = if p[1] <= -AREA_HALF + 1e-6 && p[0].abs() < AREA_HALF - 1e-6 {
-        [0.0, -1.0]
-    } else if p[0] >= AREA_HALF - 1e-6 && p[1].abs() < AREA_HALF - 1e-6 {
-        [1.0, 0.0]
-    } else if p[1] >= AREA_HALF - 1e-6 && p[0].abs() < AREA_HALF - 1e-6 {
-        [0.0, 1.0]
-    } else if p[0] <= -AREA_HALF + 1e-6 && p[1].abs() < AREA_HALF - 1e-6 {
-        [-1.0, 0.0]
-    } else {
-        // A corner: diagonally out.
-        let s = std::f32::consts::FRAC_1_SQRT_2;
-        [p[0].signum() * s, p[1].signum() * s]
-    };
+    let normal = outward_normal(p);
     (
         [
             p[0] + VIEW_STANDOFF * normal[0],
             p[1] + VIEW_STANDOFF * normal[1],
         ],
-        p,
+        head_position(t, world_version),
     )
 }
 
@@ -155,7 +148,13 @@ impl CountingTrial {
     /// A new world from `seed`: appearance of `preset`, 15 objects dropped into C, then all
     /// but `initial_count` moved into the tray; the robot on C's perimeter. Images are
     /// `resolution` square.
-    pub fn new(seed: u64, preset: Preset, initial_count: u32, resolution: u32) -> Self {
+    pub fn new(
+        seed: u64,
+        preset: Preset,
+        initial_count: u32,
+        resolution: u32,
+        world_version: WorldVersion,
+    ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let appearance = counting_appearance(&mut rng, preset);
         let unit = UnitMeshes::new(mesh_detail(resolution).0);
@@ -176,6 +175,7 @@ impl CountingTrial {
             world,
             appearance,
             resolution,
+            world_version,
             position: [0.0; 2],
             heading: 0.0,
             driven: Vec::new(),
@@ -269,7 +269,10 @@ impl CountingTrial {
         let planner = self.planner(None);
         let mut last = None;
         for attempt in 0..TRIES {
-            let (stand, eye) = viewpoint(self.rng.random_range(0.0..8.0 * AREA_HALF));
+            let (stand, eye) = viewpoint(
+                self.rng.random_range(0.0..8.0 * AREA_HALF),
+                self.world_version,
+            );
             let t0 = std::time::Instant::now();
             let planned = planner.plan(self.position, stand);
             self.plan_s += t0.elapsed().as_secs_f64();
@@ -278,12 +281,9 @@ impl CountingTrial {
                     self.planner_retries += attempt;
                     self.drive(&planner, &path);
                     self.heading = (-eye[1]).atan2(-eye[0]);
-                    let height = self.rng.random_range(0.95..1.05);
-                    let camera = head_camera(eye, height, self.appearance.roll).sample(
-                        &mut self.rng,
-                        self.resolution,
-                        self.resolution,
-                    );
+                    let height = head_height(&mut self.rng, self.world_version);
+                    let camera = head_camera(eye, height, self.appearance.roll, self.world_version)
+                        .sample(&mut self.rng, self.resolution, self.resolution);
                     let scene = render_scene(&self.appearance, self.world.instances());
                     return Ok((scene, camera));
                 }
@@ -447,7 +447,7 @@ mod tests {
 
     #[test]
     fn the_robot_cleans_and_spreads_with_physics_and_free_paths() {
-        let mut trial = CountingTrial::new(7, Preset::Train, 5, 32);
+        let mut trial = CountingTrial::new(7, Preset::Train, 5, 32, WorldVersion::V3);
         trial.audit = Some(Vec::new());
         assert_eq!(trial.count(), 5);
         let (scene, camera) = trial.observe().unwrap();

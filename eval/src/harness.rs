@@ -11,6 +11,7 @@
 
 use std::time::Instant;
 
+use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::Preset;
 use phasebench_datagen::episode::{NUM_VIEWS, render_view, simulate};
 use phasebench_datagen::render::{RenderError, RenderScene, Renderer, Shot};
@@ -111,12 +112,13 @@ pub fn build_references(
     seeds: &[u64],
     preset: Preset,
     resolution: u32,
+    world_version: WorldVersion,
     renderer: &mut Renderer,
     embedder: &dyn Embedder,
 ) -> Result<Vec<Reference>, HarnessError> {
     let mut out = Vec::with_capacity(seeds.len());
     for &seed in seeds {
-        let sim = simulate(task, 0, seed, preset, resolution);
+        let sim = simulate(task, 0, seed, preset, resolution, world_version);
         let images = render_view(&sim, renderer, ROBOT_VIEW)?;
         let counts: Vec<u32> = sim.phases.iter().map(|p| p.count).collect();
         let observations: Vec<Observation<'_>> = images
@@ -157,6 +159,8 @@ pub struct HarnessConfig {
     pub task: Task,
     /// Square image side the robot's camera renders.
     pub resolution: u32,
+    /// The world version the trials simulate.
+    pub world_version: WorldVersion,
     /// Most policy steps (images) per trial.
     pub step_cap: u32,
     /// Trials in flight at once (the embedding and render batch).
@@ -285,7 +289,13 @@ struct Active {
 
 impl Active {
     /// Builds the world, or carries out the last action; then takes the next viewpoint.
-    fn advance(&mut self, task: Task, resolution: u32) {
+    fn advance(&mut self, config: &HarnessConfig) {
+        let HarnessConfig {
+            task,
+            resolution,
+            world_version,
+            ..
+        } = *config;
         let t0 = Instant::now();
         let Some(world) = &mut self.world else {
             let s = &self.spec;
@@ -295,6 +305,7 @@ impl Active {
                     s.preset,
                     s.initial_count,
                     resolution,
+                    world_version,
                 ))),
                 Task::Pouring => World::Pouring(Box::new(PouringTrial::new(
                     s.seed,
@@ -302,6 +313,7 @@ impl Active {
                     s.initial_count,
                     s.roll,
                     resolution,
+                    world_version,
                 ))),
             });
             self.times.setup_s += t0.elapsed().as_secs_f64();
@@ -478,9 +490,7 @@ pub fn run(
             break;
         }
         pool.install(|| {
-            active
-                .par_iter_mut()
-                .for_each(|(_, a)| a.advance(config.task, config.resolution));
+            active.par_iter_mut().for_each(|(_, a)| a.advance(&config));
         });
         round(&mut active, embedder, renderer, config)?;
         let (done, running): (Vec<_>, Vec<_>) =
@@ -577,6 +587,7 @@ mod tests {
         HarnessConfig {
             task,
             resolution: 32,
+            world_version: WorldVersion::V3,
             step_cap: 12,
             concurrency,
             threads: 2,
@@ -600,6 +611,7 @@ mod tests {
             &seeds,
             Preset::Train,
             32,
+            WorldVersion::V3,
             &mut renderer,
             &Oracle,
         )
@@ -651,6 +663,7 @@ mod tests {
             &seeds,
             Preset::Train,
             32,
+            WorldVersion::V3,
             &mut renderer,
             &pixels,
         )
@@ -681,6 +694,7 @@ mod tests {
             &seeds,
             Preset::Train,
             32,
+            WorldVersion::V3,
             &mut renderer,
             &Oracle,
         )

@@ -3,6 +3,7 @@
 //! bang-bang controller: pour [`POUR_STEP`] particles in (the source tilted by +35°), pour
 //! [`POUR_STEP`] out (the cup tilted by -35°), or stop.
 
+use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::{Appearance, Preset};
 use phasebench_datagen::cameras::hand_camera;
 use phasebench_datagen::episode::{PouringSetup, pouring_setup, render_scene};
@@ -57,6 +58,7 @@ impl PouringTrial {
         initial: u32,
         roll: Option<f32>,
         resolution: u32,
+        world_version: WorldVersion,
     ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let setup = pouring_setup(&mut rng, preset);
@@ -71,7 +73,8 @@ impl PouringTrial {
             left -= n;
         }
         let roll = roll.unwrap_or(appearance.roll);
-        let camera = hand_camera(cup.height, roll).sample(&mut rng, resolution, resolution);
+        let camera =
+            hand_camera(cup.height, roll, world_version).sample(&mut rng, resolution, resolution);
         let initial_count = world.count_in_cup();
         Self {
             rng,
@@ -121,7 +124,7 @@ mod tests {
 
     #[test]
     fn pours_move_fifteen_particles() {
-        let mut trial = PouringTrial::new(3, Preset::Train, 40, Some(0.3), 32);
+        let mut trial = PouringTrial::new(3, Preset::Train, 40, Some(0.3), 32, WorldVersion::V3);
         assert_eq!(trial.initial_count, 40);
         assert!((trial.roll - 0.3).abs() < 1e-6);
         trial.pour_in();

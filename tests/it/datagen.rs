@@ -79,10 +79,15 @@ fn counting_dataset_is_valid_and_counts_match_the_world() {
                 assert_eq!(in_c, row.count as usize);
                 assert_eq!(scene.objects_in_area, row.count);
                 assert!(scene.objects.iter().all(|o| !(o.in_area && o.in_storage)));
-                // The robot stands on C's perimeter where its head camera is.
+                // The robot stands where its head camera is: the head camera's standoff
+                // outside C (world version 3: 0.16 m; issue #21).
                 let robot = scene.robot.expect("counting scenes record the robot");
                 let [x, y] = robot.position;
-                assert!((x.abs().max(y.abs()) - 1.0).abs() < 1e-5, "{robot:?}");
+                let outside = ((x.abs() - 1.0).max(0.0)).hypot((y.abs() - 1.0).max(0.0));
+                let standoff =
+                    phasebench_datagen::cameras::Framing::of(phasebench_datagen::WORLD_VERSION)
+                        .head_standoff;
+                assert!((outside - standoff).abs() < 1e-4, "{robot:?}");
             }
             // Views differ, and phases differ.
             let png = |v: u16, p: u16| {

@@ -16,6 +16,7 @@ task = "counting"
 episodes = 20
 resolution = 64
 seed = 5
+world_version = 2
 
 [[train]]
 name = "r"
@@ -52,7 +53,20 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let good = config(&out);
-    let cases: [(&str, String, &[&str]); 7] = [
+    let cases: [(&str, String, &[&str]); 9] = [
+        (
+            "world version of the suites",
+            good.replace("world_version = 2\n", ""),
+            &["datasets.c.world_version", "counting-v2", "world version 2"],
+        ),
+        (
+            "unsupported world version",
+            good.replace("world_version = 2", "world_version = 1"),
+            &[
+                "datasets.c.world_version",
+                "world version 1 is not simulated",
+            ],
+        ),
         (
             "unknown key",
             good.replace("steps_per_epoch = 2", "steps_per_epoch = 2\nepoch = 1"),

@@ -213,6 +213,7 @@ fn scene_records_round_trip_from_the_simulator_through_mcap_to_viz() {
             config.episode_seed(id),
             preset,
             config.resolution,
+            config.world_version,
         );
         let view = phasebench_viz::EpisodeView::from_dataset(&counting, id).unwrap();
         assert_eq!(view.phases.len(), sim.phases.len());

@@ -179,6 +179,11 @@ pub struct PhaseIndex {
     /// Positives drawn from another episode keep the anchor's view (the same nominal camera
     /// in another randomized world) instead of any view.
     pub same_view_positives: bool,
+    /// Robot-view anchors (issue #21): with probability `.1` an anchor is drawn from the
+    /// sequences of view `.0` (the robot's), so that its negatives, phases of the anchor's
+    /// sequence, are robot-view images: the images the policy compares. `None` (or 0): anchors
+    /// uniform over all sequences, as the paper samples.
+    pub robot_anchors: Option<(u16, f64)>,
 }
 
 impl PhaseIndex {
@@ -211,6 +216,7 @@ impl PhaseIndex {
             by_episode,
             keys: keys.to_vec(),
             same_view_positives: false,
+            robot_anchors: None,
         }
     }
 
@@ -284,10 +290,28 @@ impl PhaseIndex {
         })
     }
 
+    /// A random anchor sequence: uniform over all, or of the robot's view with the probability
+    /// [`PhaseIndex::robot_anchors`] says (no extra draw without it, so that runs without it
+    /// sample exactly as before).
+    fn anchor_sequence(&self, rng: &mut ChaCha8Rng) -> usize {
+        if let Some((view, fraction)) = self.robot_anchors
+            && fraction > 0.0
+            && rng.random_bool(fraction.min(1.0))
+        {
+            let robot: Vec<usize> = (0..self.sequences.len())
+                .filter(|&s| self.sequences[s].view == view)
+                .collect();
+            if !robot.is_empty() {
+                return robot[rng.random_range(0..robot.len())];
+            }
+        }
+        rng.random_range(0..self.sequences.len())
+    }
+
     /// An anchor-positive pair at a random sequence and phase.
     pub fn pair(&self, rng: &mut ChaCha8Rng, other_episode: f64) -> Pair {
         loop {
-            let sequence = rng.random_range(0..self.sequences.len());
+            let sequence = self.anchor_sequence(rng);
             let phase = rng.random_range(0..self.num_phases);
             if let Some(pair) = self.pair_at(rng, sequence, phase, other_episode) {
                 return pair;
@@ -519,6 +543,53 @@ mod tests {
                     "random negatives reach every phase gap"
                 );
             }
+        }
+    }
+
+    /// Issue #21: robot-view anchors come at the asked rate with their negatives in the robot
+    /// view; without the option the draws are exactly those of the paper's uniform sampling.
+    #[test]
+    fn robot_view_anchors_come_at_their_rate_and_bring_robot_negatives() {
+        let mut index = index();
+        let draws = |index: &PhaseIndex| {
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            (0..4000)
+                .map(|_| index.triplet(&mut rng, 15, 0.0))
+                .collect::<Vec<_>>()
+        };
+        let uniform = draws(&index);
+        index.robot_anchors = Some((3, 0.0));
+        let zero = draws(&index);
+        assert!(
+            uniform
+                .iter()
+                .zip(&zero)
+                .all(|(a, b)| (a.anchor, a.positive, a.negative)
+                    == (b.anchor, b.positive, b.negative)),
+            "a zero fraction samples as before"
+        );
+        let robot_share = |ts: &[Triplet]| {
+            let robot = ts.iter().filter(|t| index.keys[t.anchor].view == 3).count();
+            #[expect(clippy::cast_precision_loss, reason = "small counts")]
+            let share = robot as f64 / ts.len() as f64;
+            share
+        };
+        let base = robot_share(&uniform);
+        assert!((base - 0.25).abs() < 0.03, "uniform: {base}");
+        index.robot_anchors = Some((3, 0.6));
+        let mixed = draws(&index);
+        // 0.6 + 0.4 * 0.25 = 0.7 of the anchors in the robot view.
+        let share = robot_share(&mixed);
+        assert!((share - 0.7).abs() < 0.03, "robot share {share}");
+        for t in &mixed {
+            let (a, p, n) = (
+                index.keys[t.anchor],
+                index.keys[t.positive],
+                index.keys[t.negative],
+            );
+            assert_eq!((a.episode, a.view), (n.episode, n.view));
+            assert_eq!((a.episode, a.phase), (p.episode, p.phase));
+            assert_ne!(a.view, p.view);
         }
     }
 

@@ -126,6 +126,11 @@ pub struct TrainConfig {
     /// Learning-rate schedule over the run.
     #[serde(default)]
     pub lr_schedule: LrSchedule,
+    /// Probability that a training anchor is a robot-view image (its negatives then are too;
+    /// [`crate::data::PhaseIndex::robot_anchors`]). 0: anchors uniform over all views, the
+    /// paper's sampling (a quarter robot-view with four views). Validation is unaffected.
+    #[serde(default)]
+    pub robot_anchor_fraction: f64,
 }
 
 fn half() -> f64 {
@@ -204,6 +209,7 @@ impl TrainConfig {
             adjacent_fraction: 0.5,
             curriculum_fraction: 0.5,
             lr_schedule: LrSchedule::Constant,
+            robot_anchor_fraction: 0.0,
         }
     }
 }
@@ -844,6 +850,18 @@ fn resolved_config(config: &TrainConfig, dataset: &Dataset) -> Result<TrainConfi
             "--batch, --steps-per-epoch and --epochs must be at least 1".into(),
         ));
     }
+    for (key, value) in [
+        ("positive_other_episode", config.positive_other_episode),
+        ("adjacent_fraction", config.adjacent_fraction),
+        ("curriculum_fraction", config.curriculum_fraction),
+        ("robot_anchor_fraction", config.robot_anchor_fraction),
+    ] {
+        if !(0.0..=1.0).contains(&value) {
+            return Err(TrainError::Config(format!(
+                "{key} = {value}: a probability, in [0, 1]"
+            )));
+        }
+    }
     let image = &dataset.info().image;
     config
         .model
@@ -912,6 +930,7 @@ pub fn train(
     let num_phases = dataset.info().num_phases;
     let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
     train_index.same_view_positives = config.positive_same_view;
+    train_index.robot_anchors = robot_view(&dataset).map(|v| (v, config.robot_anchor_fraction));
 
     let base = config.device.device()?;
     let validator = Validator::new(&val_split, config, &dataset, base.clone());

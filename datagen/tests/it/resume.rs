@@ -16,6 +16,7 @@ fn config() -> GenConfig {
         seed: 21,
         val_fraction: 0.25,
         test_fraction: 0.0,
+        world_version: phasebench_datagen::WORLD_VERSION,
     }
 }
 

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Issue #21's world-version-3 experiments, in the order they ran (one at a time; each
+# `phasebench train` is deterministic, so only its wall-clock depends on what else runs):
+# the same dataset seeds as the world-version-2 datasets of docs/experiments (the same worlds
+# seen through version 3's cameras), then the supervised ceiling and the TCN on each task.
+# Usage: scripts/experiments_v3.sh [PHASEBENCH]   (default target/debug/phasebench)
+set -euo pipefail
+pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
+log() { echo "== $(date -u +%H:%M:%S) $*"; }
+data() { # task episodes ood seed out
+  [ -f "$5/manifest.json" ] || { log "datagen $5"; "$pb" datagen --task "$1" --episodes "$2" --ood-episodes "$3" --resolution 64 --seed "$4" --world-version 3 --out "$5"; }
+}
+train() { # name
+  if [ -f "runs/$1/metrics.csv" ] && [ -f "runs/$1/done" ]; then return; fi
+  log "train $1"
+  if [ -d "runs/$1" ]; then "$pb" train --config "configs/experiments/$1.toml" --out "runs/$1" --resume
+  else "$pb" train --config "configs/experiments/$1.toml" --out "runs/$1"; fi
+  touch "runs/$1/done"
+}
+data pouring 400 40 1202 data/pouring-64-v3
+train pour-v3-sup
+train pour-v3-random
+data counting 800 80 1201 data/counting-64-v3
+train count-v3-sup
+train count-v3-random
+log "all done"
