@@ -7,8 +7,8 @@
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 log() { echo "== $(date -u +%H:%M:%S) $*"; }
-data() { # task episodes ood seed out
-  [ -f "$5/manifest.json" ] || { log "datagen $5"; "$pb" datagen --task "$1" --episodes "$2" --ood-episodes "$3" --resolution 64 --seed "$4" --world-version 3 --out "$5"; }
+data() { # task episodes ood seed out [resolution]
+  [ -f "$5/manifest.json" ] || { log "datagen $5"; "$pb" datagen --task "$1" --episodes "$2" --ood-episodes "$3" --resolution "${6:-64}" --seed "$4" --world-version 3 --out "$5"; }
 }
 train() { # name
   if [ -f "runs/$1/metrics.csv" ] && [ -f "runs/$1/done" ]; then return; fi
@@ -23,4 +23,6 @@ train pour-v3-random
 data counting 800 80 1201 data/counting-64-v3
 train count-v3-sup
 train count-v3-random
+data counting 800 80 1201 data/counting-96-v3 96
+train count-v3-96-sup
 log "all done"

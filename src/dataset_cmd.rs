@@ -238,9 +238,19 @@ fn info(args: &DirArgs) -> Result<ExitCode> {
         ds.manifest().files.len(),
         bytes as f64 / 1048576.0
     )?;
+    // The world version the generator simulated (datasets from before it was recorded: 2 or 1).
+    let world = info
+        .generator
+        .config
+        .get("world_version")
+        .and_then(serde_json::Value::as_u64)
+        .map_or_else(
+            || "2 or older (not recorded)".to_string(),
+            |v| v.to_string(),
+        );
     writeln!(
         s,
-        "generator    {} (seed {})",
+        "generator    {} (seed {}, world version {world})",
         info.generator.name, info.generator.seed
     )?;
     write!(

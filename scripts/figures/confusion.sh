@@ -5,8 +5,8 @@ cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
 RESULTS=(models/tcn-counting-64/offline-test.json models/tcn-pouring-64/offline-test.json \
          benchmarks/results/2026-12-14/offline/counting-pixels.json benchmarks/results/2026-12-14/offline/pouring-pixels.json)
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
-  phasebench datagen --task counting --episodes 40 --resolution 64 --seed 1301 --out "$WORK/data-counting" --force
-  phasebench datagen --task pouring --episodes 40 --resolution 64 --seed 1302 --out "$WORK/data-pouring" --force
+  phasebench datagen --task counting --episodes 40 --resolution 64 --seed 1301 --world-version 2 --out "$WORK/data-counting" --force
+  phasebench datagen --task pouring --episodes 40 --resolution 64 --seed 1302 --world-version 2 --out "$WORK/data-pouring" --force
   offline_reports counting "$WORK/data-counting"
   offline_reports pouring "$WORK/data-pouring"
   RESULTS=("$WORK")

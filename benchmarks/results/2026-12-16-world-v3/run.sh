@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The closed-loop results of issue #21 on world version 3: full v3 suites for the oracle, the
+# baselines, the supervised ceiling and the reference TCNs, into suites/<suite>-<name>/ here.
+# Run from the repository root after the runs of scripts/experiments_v3.sh (the supervised
+# ceilings are copied to runs/ here so that the rows can be re-run from a clean checkout).
+# Usage: benchmarks/results/2026-12-16-world-v3/run.sh [PHASEBENCH] [TASK...]
+set -euo pipefail
+pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"; shift || true
+here=benchmarks/results/2026-12-16-world-v3
+tasks=("${@:-pouring counting}")
+run() { # suite name embedder
+  local out="$here/suites/$1-$2"
+  [ -f "$out/results.parquet" ] && return
+  echo "== $(date -u +%H:%M:%S) $1 $3"
+  /usr/bin/time -f "wall %E" "$pb" eval run --suite "$1" --embedder "$3" --out "$out" 2>&1 | tail -2
+}
+for task in ${tasks[*]}; do
+  case $task in
+    pouring)
+      for e in oracle pixels random-init; do run pouring-v3 "$e" "$e"; done
+      run pouring-v3 tcn-pouring-64-v3 tcn:models/tcn-pouring-64-v3
+      run pouring-v3 supervised "tcn:$here/runs/pour-v3-sup"
+      run pouring-tilted-v3 tcn-pouring-64-v3 tcn:models/tcn-pouring-64-v3
+      run pouring-tilted-v3 supervised "tcn:$here/runs/pour-v3-sup" ;;
+    counting)
+      for e in oracle pixels random-init; do run counting-v3 "$e" "$e"; done
+      run counting-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3
+      run counting-v3 supervised "tcn:$here/runs/count-v3-sup"
+      run counting-ood-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3 ;;
+  esac
+done
