@@ -25,4 +25,6 @@ train count-v3-sup
 train count-v3-random
 data counting 800 80 1201 data/counting-96-v3 96
 train count-v3-96-sup
+data pouring 400 40 1202 data/pouring-96-v3 96
+train pour-v3-96-sup
 log "all done"
