@@ -34,13 +34,13 @@ impl Framing {
     /// The framing of world `version`.
     /// - 2: the head camera about 1 m up on C's perimeter with an 80 degree lens (it sees about
     ///   half of C: objects near its feet and at the near corners are out of view); the hand
-    ///   camera sees the cup in about a third of the frame (50 degrees at the cup's lower third),
-    ///   the level rising 0.4-0.5 px per phase at 64 px.
+    ///   camera sees the cup in about a third of the frame (50 degrees at the cup's lower third):
+    ///   6-8 px from a full cup's mid-height to its level at 64 px.
     /// - 3 (issue #21): a mast camera 1.8-1.9 m up at the robot's centre, 0.16 m outside C,
     ///   with a 78 degree lens: every point of C (up to 0.15 m above the floor) projects inside
     ///   the image from anywhere on the perimeter (test `v3_head_camera_sees_all_of_c`); the hand
-    ///   camera at 32 degrees on the cup's mid-height (the cup fills the frame, the level rises
-    ///   0.6-0.8 px per phase at 64 px), the side cameras at 34 degrees.
+    ///   camera at 32 degrees on the cup's mid-height (the cup fills the frame: 10-13 px from a
+    ///   full cup's mid-height to its level at 64 px), the side cameras at 34 degrees.
     pub fn of(version: WorldVersion) -> Self {
         match version {
             WorldVersion::V2 => Self {

@@ -445,6 +445,24 @@ fn failure(what: &str, last: Option<PlanError>) -> PlannerFailure {
 mod tests {
     use super::*;
 
+    /// Issue #21: from world version 3 on the head camera is at the robot's centre, where the
+    /// robot stands to look (the datagen framing's standoff is this crate's `VIEW_STANDOFF`).
+    #[test]
+    fn v3_head_camera_is_where_the_robot_stands() {
+        for step in 0..80u8 {
+            let t = f32::from(step) * 0.1;
+            let (stand, eye) = viewpoint(t, WorldVersion::V3);
+            assert!((stand[0] - eye[0]).hypot(stand[1] - eye[1]) < 1e-5, "t {t}");
+            let (stand, eye) = viewpoint(t, WorldVersion::V2);
+            assert_eq!(
+                eye,
+                perimeter_point(t),
+                "version 2: the camera on the perimeter"
+            );
+            assert!((stand[0] - eye[0]).hypot(stand[1] - eye[1]) > 0.1);
+        }
+    }
+
     #[test]
     fn the_robot_cleans_and_spreads_with_physics_and_free_paths() {
         let mut trial = CountingTrial::new(7, Preset::Train, 5, 32, WorldVersion::V3);

@@ -179,11 +179,9 @@ pub struct PhaseIndex {
     /// Positives drawn from another episode keep the anchor's view (the same nominal camera
     /// in another randomized world) instead of any view.
     pub same_view_positives: bool,
-    /// Robot-view anchors (issue #21): with probability `.1` an anchor is drawn from the
-    /// sequences of view `.0` (the robot's), so that its negatives, phases of the anchor's
-    /// sequence, are robot-view images: the images the policy compares. `None` (or 0): anchors
-    /// uniform over all sequences, as the paper samples.
-    pub robot_anchors: Option<(u16, f64)>,
+    /// Robot-view anchors (issue #21, [`PhaseIndex::set_robot_anchors`]): the probability of
+    /// drawing an anchor from the robot view's sequences, and those sequences.
+    robot_anchors: Option<(f64, Vec<usize>)>,
 }
 
 impl PhaseIndex {
@@ -290,20 +288,26 @@ impl PhaseIndex {
         })
     }
 
+    /// Robot-view anchors (issue #21): with probability `fraction` an anchor is drawn from the
+    /// sequences of `view` (the robot's), so that its negatives, phases of the anchor's
+    /// sequence, are robot-view images: the images the policy compares. A fraction of 0 (or a
+    /// view without sequences) keeps the anchors uniform over all sequences, as the paper
+    /// samples, with exactly the same draws.
+    pub fn set_robot_anchors(&mut self, view: u16, fraction: f64) {
+        let robot: Vec<usize> = (0..self.sequences.len())
+            .filter(|&s| self.sequences[s].view == view)
+            .collect();
+        self.robot_anchors =
+            (fraction > 0.0 && !robot.is_empty()).then(|| (fraction.min(1.0), robot));
+    }
+
     /// A random anchor sequence: uniform over all, or of the robot's view with the probability
-    /// [`PhaseIndex::robot_anchors`] says (no extra draw without it, so that runs without it
-    /// sample exactly as before).
+    /// [`PhaseIndex::set_robot_anchors`] set (no extra draw without it).
     fn anchor_sequence(&self, rng: &mut ChaCha8Rng) -> usize {
-        if let Some((view, fraction)) = self.robot_anchors
-            && fraction > 0.0
-            && rng.random_bool(fraction.min(1.0))
+        if let Some((fraction, robot)) = &self.robot_anchors
+            && rng.random_bool(*fraction)
         {
-            let robot: Vec<usize> = (0..self.sequences.len())
-                .filter(|&s| self.sequences[s].view == view)
-                .collect();
-            if !robot.is_empty() {
-                return robot[rng.random_range(0..robot.len())];
-            }
+            return robot[rng.random_range(0..robot.len())];
         }
         rng.random_range(0..self.sequences.len())
     }
@@ -558,7 +562,7 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         let uniform = draws(&index);
-        index.robot_anchors = Some((3, 0.0));
+        index.set_robot_anchors(3, 0.0);
         let zero = draws(&index);
         assert!(
             uniform
@@ -568,15 +572,16 @@ mod tests {
                     == (b.anchor, b.positive, b.negative)),
             "a zero fraction samples as before"
         );
+        let keys = index.keys.clone();
         let robot_share = |ts: &[Triplet]| {
-            let robot = ts.iter().filter(|t| index.keys[t.anchor].view == 3).count();
+            let robot = ts.iter().filter(|t| keys[t.anchor].view == 3).count();
             #[expect(clippy::cast_precision_loss, reason = "small counts")]
             let share = robot as f64 / ts.len() as f64;
             share
         };
         let base = robot_share(&uniform);
         assert!((base - 0.25).abs() < 0.03, "uniform: {base}");
-        index.robot_anchors = Some((3, 0.6));
+        index.set_robot_anchors(3, 0.6);
         let mixed = draws(&index);
         // 0.6 + 0.4 * 0.25 = 0.7 of the anchors in the robot view.
         let share = robot_share(&mixed);

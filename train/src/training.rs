@@ -930,7 +930,9 @@ pub fn train(
     let num_phases = dataset.info().num_phases;
     let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
     train_index.same_view_positives = config.positive_same_view;
-    train_index.robot_anchors = robot_view(&dataset).map(|v| (v, config.robot_anchor_fraction));
+    if let Some(view) = robot_view(&dataset) {
+        train_index.set_robot_anchors(view, config.robot_anchor_fraction);
+    }
 
     let base = config.device.device()?;
     let validator = Validator::new(&val_split, config, &dataset, base.clone());
