@@ -127,7 +127,7 @@ pub struct TrainConfig {
     #[serde(default)]
     pub lr_schedule: LrSchedule,
     /// Probability that a training anchor is a robot-view image (its negatives then are too;
-    /// [`crate::data::PhaseIndex::robot_anchors`]). 0: anchors uniform over all views, the
+    /// [`crate::data::PhaseIndex::set_robot_anchors`]). 0: anchors uniform over all views, the
     /// paper's sampling (a quarter robot-view with four views). Validation is unaffected.
     #[serde(default)]
     pub robot_anchor_fraction: f64,
