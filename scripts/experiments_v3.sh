@@ -27,4 +27,9 @@ data counting 800 80 1201 data/counting-96-v3 96
 train count-v3-96-sup
 data pouring 400 40 1202 data/pouring-96-v3 96
 train pour-v3-96-sup
+# Session 2: the counting runs for an hour and more (6000 steps, 288k images; the two ran side by
+# side): the supervised ceiling with only its length changed, and the TCN with robot-view
+# anchors (half the anchors from the robot's view).
+train count-v3-sup-long
+train count-v3-random-long
 log "all done"

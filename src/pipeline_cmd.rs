@@ -294,7 +294,7 @@ fn check_eval(cfg: &PipelineConfig) -> Result<(), Invalid> {
                 "keys are tasks: counting or pouring".into(),
             ));
         }
-        if !run.join("config.json").is_file() || !run.join("checkpoints").is_dir() {
+        if !phasebench_train::run_layout::is_run(run) {
             return Err((
                 format!("eval.reference_models.{task}"),
                 format!(
@@ -527,11 +527,11 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
     args.extend(results.iter().cloned());
     if !cfg.train.is_empty() {
         args.push("--metrics".into());
-        args.extend(
-            cfg.train
-                .iter()
-                .map(|t| s(&out.join("runs").join(&t.name).join("metrics.csv"))),
-        );
+        args.extend(cfg.train.iter().map(|t| {
+            s(&phasebench_train::run_layout::metrics(
+                &out.join("runs").join(&t.name),
+            ))
+        }));
     }
     args.extend(["--out".into(), s(&out.join("figures"))]);
     let mut deps = results_deps.to_vec();
@@ -682,7 +682,13 @@ impl Runner<'_> {
         let partial = self.out.join(".stages").join(format!("{}.started", st.id));
         if st.resumable {
             let same = std::fs::read_to_string(&partial).is_ok_and(|f| f == fp);
-            if same && st.output.join("checkpoints").join("latest").is_dir() {
+            if same
+                && phasebench_train::run_layout::checkpoint(
+                    &st.output,
+                    phasebench_train::inference::Which::Latest,
+                )
+                .is_dir()
+            {
                 stage_args.push("--resume".into());
             } else {
                 stage_args.push("--force".into());
@@ -837,4 +843,60 @@ fn run_stage(exe: &Path, args: &[String], log: &Path, bar: &indicatif::ProgressB
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use clap::Parser;
+
+    use super::*;
+
+    /// The shipped pipeline configs load, and every stage they plan is a command line this
+    /// binary accepts (as the runner calls it: resumable stages with `--resume` or `--force`),
+    /// whose dependencies are earlier stages and whose output is its own.
+    #[test]
+    fn shipped_configs_plan_command_lines_the_cli_accepts() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for name in ["quickstart.toml", "paper.toml"] {
+            let cfg = load_config(&root.join("configs").join(name)).unwrap();
+            let plan = stages(&cfg);
+            assert!(plan.len() > 5, "{name}: {} stages", plan.len());
+            let (mut ids, mut outputs) = (BTreeSet::new(), BTreeSet::new());
+            for st in &plan {
+                let tails: &[&[&str]] = if st.resumable {
+                    &[&["--resume"], &["--force"]]
+                } else {
+                    &[&[]]
+                };
+                for tail in tails {
+                    let argv = std::iter::once("phasebench".to_string())
+                        .chain(st.args.iter().cloned())
+                        .chain(tail.iter().map(|t| (*t).to_string()));
+                    if let Err(e) = crate::Cli::try_parse_from(argv) {
+                        panic!("{name}: stage {}: {}: {e}", st.id, command_line(&st.args));
+                    }
+                }
+                for dep in &st.deps {
+                    assert!(
+                        ids.contains(dep),
+                        "{name}: {} needs {dep}, planned later",
+                        st.id
+                    );
+                }
+                assert!(
+                    ids.insert(st.id.clone()),
+                    "{name}: stage id {} twice",
+                    st.id
+                );
+                assert!(
+                    outputs.insert(st.output.clone()),
+                    "{name}: {} writes {} as another stage does",
+                    st.id,
+                    st.output.display()
+                );
+            }
+        }
+    }
 }

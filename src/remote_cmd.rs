@@ -83,9 +83,12 @@ fn ensure_manifest(dir: &Path) -> Result<()> {
     if Manifest::path_in(dir).exists() {
         return Ok(());
     }
-    let kind = if dir.join("config.json").is_file() && dir.join("checkpoints").is_dir() {
+    let kind = if phasebench_train::run_layout::is_run(dir) {
         Some("training run")
-    } else if dir.join(".staging/slice.json").is_file() {
+    } else if dir
+        .join(phasebench_dataset::layout::SLICE_COMPLETE_PATH)
+        .is_file()
+    {
         Some("finished slice")
     } else {
         None

@@ -499,7 +499,7 @@ fn metric(name: &str, label: &str, higher_is_better: bool) -> Metric {
 pub fn run_dir(spec: &str, checkpoint_sha256: Option<&str>) -> Option<PathBuf> {
     let run = spec.strip_prefix("tcn:")?;
     let run = Path::new(run.strip_suffix("@latest").unwrap_or(run));
-    if run.join("config.json").is_file() {
+    if phasebench_train::run_layout::config(run).is_file() {
         return Some(run.to_path_buf());
     }
     let want = checkpoint_sha256?;
@@ -535,7 +535,7 @@ fn run_info(spec: &str, checkpoint_sha256: Option<&str>) -> (Option<String>, Opt
     let Some(run) = run_dir(spec, checkpoint_sha256) else {
         return (None, None);
     };
-    let Ok(text) = std::fs::read_to_string(run.join("config.json")) else {
+    let Ok(text) = std::fs::read_to_string(phasebench_train::run_layout::config(&run)) else {
         return (None, None);
     };
     let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {

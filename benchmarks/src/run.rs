@@ -115,11 +115,13 @@ pub struct RunSummary {
     pub steps: usize,
 }
 
+/// (mean, population standard deviation) of `values`, (0, 0) when empty: the one copy the
+/// suite summaries and the site's figures both use.
 #[expect(
     clippy::cast_precision_loss,
     reason = "trial counts and errors far below 2^52"
 )]
-fn mean_std(values: &[f64]) -> (f64, f64) {
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let n = values.len().max(1) as f64;
     let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;

@@ -310,8 +310,7 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
             let inner = phasebench_train::inference::Embedder::load(run, which)?;
             trained_with_labels =
                 inner.config.objective == phasebench_train::training::Objective::PhaseRegression;
-            let dir = if *latest { "latest" } else { "best" };
-            let sha = sha256_of(&run.join("checkpoints").join(dir).join("model.bpk"))?;
+            let sha = sha256_of(&phasebench_train::run_layout::model(run, which))?;
             (Box::new(Tcn(inner)), Some(sha))
         }
         EmbedderSpec::External { command } => (

@@ -285,8 +285,11 @@ mod tests {
 
     const SIZE: [u32; 2] = [4, 4];
 
+    /// Python importing pyarrow takes seconds on a loaded 2-core machine (a training run or a
+    /// parallel test beside it): the children that answer get a timeout no load reaches, and
+    /// only the hang test waits for the short one.
     fn start(command: &str) -> Result<External, EmbedError> {
-        External::start(command, SIZE, Duration::from_secs(2))
+        External::start(command, SIZE, Duration::from_secs(60))
     }
 
     /// A Python child that answers every batch with `rows(n)` rows of `width(i)` values `value`
@@ -345,7 +348,11 @@ mod tests {
     #[test]
     fn a_child_that_hangs_is_killed_after_the_timeout() {
         let started = std::time::Instant::now();
-        let m = message(start("cat > /dev/null"));
+        let m = message(External::start(
+            "cat > /dev/null",
+            SIZE,
+            Duration::from_secs(2),
+        ));
         assert!(m.contains("no answer") && m.contains("killed"), "{m}");
         assert!(started.elapsed() < Duration::from_secs(10));
     }

@@ -1,15 +1,14 @@
 //! Evaluation: embedders, offline progress metrics, the nearest-neighbour policy over a
-//! reference sequence, and (to come) the simulated mobile robot and its motion planner and
-//! closed-loop episodes.
+//! reference sequence, the simulated robots with their motion planner, and closed-loop episodes.
 //!
-//! Built so far: [`embedder`] (the `Embedder` trait and the `tcn:RUN`, `pixels`, `random-init`
+//! Modules: [`embedder`] (the `Embedder` trait and the `tcn:RUN`, `pixels`, `random-init`
 //! specs), [`metrics`] (reference-sequence 1-NN, alignment error and Kendall's τ, value-order
 //! correlation and distance-to-go curves, rank correlations with ties) and [`offline`] (all of
 //! them for one embedder on one split, as `phasebench eval offline` writes them) and [`policy`]
 //! (the nearest-neighbour policy over a reference sequence, with its distance to go) and
 //! [`planner`] (A* over an inflated occupancy grid with line-of-sight smoothing, for the mobile
-//! robot). It uses the
-//! trained models (`phasebench-train`) and, for the closed loop, the simulator
+//! robot), the robots' controllers ([`counting`], [`pouring`]) and the closed-loop harness
+//! ([`harness`]). It uses the trained models (`phasebench-train`) and, for the closed loop, the simulator
 //! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
 
 pub mod counting;

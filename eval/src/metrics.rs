@@ -20,139 +20,15 @@
 //!   VOC: 1 when the distance shrinks monotonically toward the goal); the curves' per-phase mean
 //!   and standard deviation too.
 
-use std::collections::BTreeMap;
-
-use phasebench_dataset::FrameKey;
 use serde::{Deserialize, Serialize};
 
-/// Embeddings of a set of frames: `values` is `[keys.len(), dim]`, row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Embeddings {
-    /// Embedding width.
-    pub dim: usize,
-    /// `[N, dim]`.
-    pub values: Vec<f32>,
-    /// `[N]`: the frame each row embeds.
-    pub keys: Vec<FrameKey>,
-}
-
-/// Errors of the metrics: inputs that do not describe complete sequences.
-#[derive(Debug, thiserror::Error)]
-pub enum MetricsError {
-    /// `values` does not hold `keys.len() * dim` numbers.
-    #[error("embeddings: {values} values for {keys} keys of width {dim}")]
-    Shape {
-        /// Values given.
-        values: usize,
-        /// Keys given.
-        keys: usize,
-        /// Width.
-        dim: usize,
-    },
-    /// A sequence lacks a phase, or has one twice.
-    #[error("episode {episode}, view {view}: {problem}")]
-    Sequence {
-        /// Episode.
-        episode: u64,
-        /// View.
-        view: u16,
-        /// What is wrong.
-        problem: String,
-    },
-    /// Fewer than two episodes: nothing to compare across.
-    #[error("{0} episode(s) with this view: the metrics compare different episodes, need two")]
-    TooFewEpisodes(usize),
-}
-
-/// Squared L2 distance.
-fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
-}
-
-/// The row indices of every complete sequence, by (episode, view), each in phase order.
-type Sequences = BTreeMap<(u64, u16), Vec<usize>>;
-
-impl Embeddings {
-    /// Row `i`.
-    pub fn row(&self, i: usize) -> &[f32] {
-        &self.values[i * self.dim..(i + 1) * self.dim]
-    }
-
-    /// The sequences, checked complete: phases `0..num_phases`, each once.
-    fn sequences(&self, num_phases: u16) -> Result<Sequences, MetricsError> {
-        if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
-            return Err(MetricsError::Shape {
-                values: self.values.len(),
-                keys: self.keys.len(),
-                dim: self.dim,
-            });
-        }
-        let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
-        for (i, k) in self.keys.iter().enumerate() {
-            let seq = seqs
-                .entry((k.episode, k.view))
-                .or_insert_with(|| vec![None; usize::from(num_phases)]);
-            let bad = |problem: String| MetricsError::Sequence {
-                episode: k.episode,
-                view: k.view,
-                problem,
-            };
-            let slot = seq
-                .get_mut(usize::from(k.phase))
-                .ok_or_else(|| bad(format!("phase {} >= num_phases {num_phases}", k.phase)))?;
-            if slot.replace(i).is_some() {
-                return Err(bad(format!("phase {} appears twice", k.phase)));
-            }
-        }
-        seqs.into_iter()
-            .map(|((episode, view), seq)| {
-                let complete: Option<Vec<usize>> = seq.iter().copied().collect();
-                complete.map(|s| ((episode, view), s)).ok_or_else(|| {
-                    let missing: Vec<usize> =
-                        (0..seq.len()).filter(|&p| seq[p].is_none()).collect();
-                    MetricsError::Sequence {
-                        episode,
-                        view,
-                        problem: format!("missing phases {missing:?}"),
-                    }
-                })
-            })
-            .collect()
-    }
-
-    /// The phase (position in `reference`) of the nearest neighbour of row `query`.
-    fn nearest(&self, query: usize, reference: &[usize]) -> usize {
-        let q = self.row(query);
-        let mut best = (f32::INFINITY, 0);
-        for (phase, &r) in reference.iter().enumerate() {
-            let d = sq_dist(q, self.row(r));
-            if d < best.0 {
-                best = (d, phase);
-            }
-        }
-        best.1
-    }
-}
-
-/// The sequences of view `view`, by episode, at least two.
-fn of_view(seqs: &Sequences, view: u16) -> Result<Vec<(u64, &Vec<usize>)>, MetricsError> {
-    let out: Vec<(u64, &Vec<usize>)> = seqs
-        .iter()
-        .filter(|((_, v), _)| *v == view)
-        .map(|((e, _), s)| (*e, s))
-        .collect();
-    if out.len() < 2 {
-        return Err(MetricsError::TooFewEpisodes(out.len()));
-    }
-    Ok(out)
-}
-
-/// Reads a metric that JSON holds as `null` where it was undefined (NaN: `serde_json` writes
-/// NaN as `null`) back as NaN, so a report round-trips (issue #14: tau over 2 episodes). For
-/// `#[serde(deserialize_with = ...)]`; the leaderboard's files use it too.
-pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
+// The embeddings table, its complete sequences, the nearest-phase rule and the
+// reference-sequence 1-NN live in `phasebench_train::metrics` (training's validation reports the
+// same number with the same code); re-exported here, where `eval offline` reports them.
+pub use phasebench_train::metrics::{
+    Embeddings, MetricsError, NnStats, nan_if_null, nearest, reference_sequence_nn,
+};
+use phasebench_train::metrics::{of_view, sq_dist};
 
 /// [`nan_if_null`] for each element of a list.
 fn nans_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
@@ -160,65 +36,6 @@ fn nans_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::E
         .into_iter()
         .map(|v| v.unwrap_or(f64::NAN))
         .collect())
-}
-
-/// Nearest-neighbour phase recognition against a reference sequence.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct NnStats {
-    /// Query view.
-    pub query_view: u16,
-    /// Reference view.
-    pub reference_view: u16,
-    /// Ordered (query episode, reference episode) pairs.
-    pub pairs: usize,
-    /// Fraction of query frames whose neighbour has their phase.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub accuracy: f64,
-    /// Mean |predicted phase − phase|.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub mean_abs_error: f64,
-    /// `confusion[true phase][predicted phase]`: query frames.
-    pub confusion: Vec<Vec<u64>>,
-}
-
-/// [`NnStats`] of query view `query_view` against reference view `reference_view`, over every
-/// ordered pair of different episodes.
-#[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
-pub fn reference_sequence_nn(
-    emb: &Embeddings,
-    num_phases: u16,
-    query_view: u16,
-    reference_view: u16,
-) -> Result<NnStats, MetricsError> {
-    let seqs = emb.sequences(num_phases)?;
-    let queries = of_view(&seqs, query_view)?;
-    let references = of_view(&seqs, reference_view)?;
-    let n = usize::from(num_phases);
-    let mut confusion = vec![vec![0u64; n]; n];
-    let (mut pairs, mut frames, mut exact, mut abs_error) = (0usize, 0usize, 0usize, 0usize);
-    for &(qe, q) in &queries {
-        for &(re, r) in &references {
-            if qe == re {
-                continue;
-            }
-            pairs += 1;
-            for (phase, &row) in q.iter().enumerate() {
-                let predicted = emb.nearest(row, r);
-                confusion[phase][predicted] += 1;
-                frames += 1;
-                exact += usize::from(predicted == phase);
-                abs_error += predicted.abs_diff(phase);
-            }
-        }
-    }
-    Ok(NnStats {
-        query_view,
-        reference_view,
-        pairs,
-        accuracy: exact as f64 / frames.max(1) as f64,
-        mean_abs_error: abs_error as f64 / frames.max(1) as f64,
-        confusion,
-    })
 }
 
 /// Nearest-neighbour alignment of sequences of one view.
@@ -437,6 +254,7 @@ pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use phasebench_dataset::FrameKey;
 
     fn key(episode: u64, view: u16, phase: u16) -> FrameKey {
         FrameKey {

@@ -64,14 +64,6 @@ pub struct NnPolicy {
     goal: usize,
 }
 
-fn distance(a: &[f32], b: &[f32]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum::<f32>()
-        .sqrt()
-}
-
 impl NnPolicy {
     /// `reference`: `[frames, dim]` embeddings in phase order; `goal`: a phase of it.
     pub fn new(reference: Vec<f32>, dim: usize, goal: usize) -> Result<Self, PolicyError> {
@@ -108,20 +100,16 @@ impl NnPolicy {
     }
 
     /// The decision for the current embedding `current` (`[dim]`). Ties between equally near
-    /// frames go to the lower phase.
+    /// frames go to the lower phase ([`phasebench_train::metrics::nearest`], the rule the offline
+    /// metrics score).
     ///
     /// # Panics
     /// If `current` is not `dim` wide.
     pub fn decide(&self, current: &[f32]) -> Decision {
         assert_eq!(current.len(), self.dim, "embedding width");
-        let mut nearest = (f32::INFINITY, 0);
-        for phase in 0..self.frames() {
-            let d = distance(current, self.frame(phase));
-            if d < nearest.0 {
-                nearest = (d, phase);
-            }
-        }
-        let nearest = nearest.1;
+        let (nearest, _) =
+            phasebench_train::metrics::nearest(current, self.reference.chunks_exact(self.dim))
+                .expect("a policy has at least one frame");
         let action = match nearest.cmp(&self.goal) {
             std::cmp::Ordering::Less => Action::Forward,
             std::cmp::Ordering::Greater => Action::Back,
@@ -130,7 +118,8 @@ impl NnPolicy {
         Decision {
             nearest,
             action,
-            distance_to_goal: distance(current, self.frame(self.goal)),
+            distance_to_goal: phasebench_train::metrics::sq_dist(current, self.frame(self.goal))
+                .sqrt(),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Publishing and downloading manifest-described directories (datasets and training runs) to and
-//! from object storage: `file://`, `http(s)://`, `s3://` (and the other schemes object_store
-//! parses: `gs://`, `az://`, `memory://`).
+//! from object storage: `file://`, `http(s)://`, `s3://` and `memory://` (object_store is built
+//! with its `http` and `aws` features only: `gs://` and `az://` URLs are refused as unsupported).
 //!
 //! This crate owns the network: object_store, tokio, an HTTP client and TLS live here, so that
 //! the crates that only read and write data (`phasebench-dataset` and everything built on it)

@@ -7,7 +7,11 @@ set -euo pipefail
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/phasebench-target}"
 OUT="${OUT:-docs/figures}"
 WORK="${WORK:-out/figures-work}"
-CACHED="benchmarks/results/2026-12-14-world-v2"
+# The world-version-3 results of issue #21 (the v2 ones stay in benchmarks/results/2026-12-14-world-v2).
+CACHED="benchmarks/results/2026-12-16-world-v3"
+# The shipped reference models these figures show.
+COUNTING_MODEL="models/tcn-counting-64-v3"
+POURING_MODEL="models/tcn-pouring-64-v3"
 phasebench() { cargo run --quiet --locked -- "$@"; }
 # figure: always redraw (these scripts exist to regenerate docs/figures).
 figure() { phasebench figure "$@" --force; }
@@ -26,7 +30,9 @@ eval_suites() {
 # test split of dataset DATA, into $WORK/offline-TASK-<n>.
 offline_reports() {
   local task=$1 data=$2 i=0
-  for e in oracle pixels random-init "tcn:models/tcn-$task-64"; do
+  local model=$COUNTING_MODEL
+  [ "$task" = pouring ] && model=$POURING_MODEL
+  for e in oracle pixels random-init "tcn:$model"; do
     phasebench eval offline --data "$data" --split test --embedder "$e" --out "$WORK/offline-$task-$i" --force
     i=$((i + 1))
   done

@@ -15,6 +15,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use phasebench_benchmarks::leaderboard::{Leaderboard, TrialRow};
+use phasebench_benchmarks::run::mean_std;
 use phasebench_eval::offline::OfflineReport;
 
 use crate::SiteError;
@@ -41,34 +42,25 @@ pub struct Curve {
 }
 
 impl Curve {
-    /// Reads a `metrics.csv` (columns by header name: `steps`, `val_ref_accuracy` or
-    /// `val_nn_accuracy`, `val_loss`).
+    /// Reads a `metrics.csv` with training's reader
+    /// ([`phasebench_train::training::read_metrics_file`]): the reference-sequence accuracy, or
+    /// the cross-episode 1-NN accuracy for runs without a robot view (or from before the
+    /// column).
     pub fn read(path: &Path, label: &str) -> Result<Self, SiteError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SiteError::file(path, e))?;
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        let find = |names: &[&str]| {
-            names
-                .iter()
-                .find_map(|n| header.iter().position(|h| h == n))
-                .ok_or_else(|| SiteError::file(path, format!("no column {}", names.join(" or "))))
-        };
-        let (steps, acc, loss) = (
-            find(&["steps"])?,
-            find(&["val_ref_accuracy", "val_nn_accuracy"])?,
-            find(&["val_loss"])?,
-        );
-        let mut points = Vec::new();
-        for (i, line) in lines.enumerate() {
-            let cells: Vec<&str> = line.split(',').collect();
-            let num = |k: usize| -> Result<f64, SiteError> {
-                cells
-                    .get(k)
-                    .and_then(|c| c.trim().parse::<f64>().ok())
-                    .ok_or_else(|| SiteError::file(path, format!("line {}: bad number", i + 2)))
-            };
-            points.push((num(steps)?, num(acc)?, num(loss)?));
-        }
+        let rows = phasebench_train::training::read_metrics_file(path)?;
+        let reference = rows.iter().any(|r| !r.val_ref_accuracy.is_nan());
+        let points = rows
+            .iter()
+            .map(|r| {
+                let accuracy = if reference {
+                    r.val_ref_accuracy
+                } else {
+                    r.val_nn_accuracy
+                };
+                #[expect(clippy::cast_precision_loss, reason = "step counts far below 2^52")]
+                (r.steps as f64, accuracy, r.val_loss)
+            })
+            .collect();
         Ok(Self {
             label: label.to_string(),
             points,
@@ -87,14 +79,6 @@ pub struct Inputs<'a> {
     pub curves: &'a [Curve],
     /// The leaderboard of the same results.
     pub leaderboard: Option<&'a Leaderboard>,
-}
-
-#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
-    (m, var.sqrt())
 }
 
 /// Trials of one suite, by embedder (sorted).

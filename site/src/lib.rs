@@ -30,6 +30,9 @@ pub enum SiteError {
     /// A dataset could not be read.
     #[error(transparent)]
     Dataset(#[from] phasebench_dataset::DatasetError),
+    /// A training run's file (`metrics.csv`) could not be read; the message names it.
+    #[error(transparent)]
+    Training(#[from] phasebench_train::training::TrainError),
 }
 
 impl SiteError {

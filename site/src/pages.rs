@@ -152,7 +152,7 @@ fn run_dir(e: &EmbedderId) -> Option<PathBuf> {
 
 fn curve_of(run: &Path) -> Option<Curve> {
     let label = run.file_name()?.to_string_lossy().to_string();
-    Curve::read(&run.join("metrics.csv"), &label).ok()
+    Curve::read(&phasebench_train::run_layout::metrics(run), &label).ok()
 }
 
 /// Each training run's `metrics.csv` (the given runs and every row's own), read once: for the
@@ -317,7 +317,7 @@ fn embedder_page(
     }
     body += "</tbody></table>\n";
     if let Some(run) = run_dir(e) {
-        let config = std::fs::read_to_string(run.join("config.json"))
+        let config = std::fs::read_to_string(phasebench_train::run_layout::config(&run))
             .map_err(|e| SiteError::file(&run, e))?;
         let _ = writeln!(body, "<h2>Training config</h2><pre>{}</pre>", esc(&config));
         if let Some(curve) = curves.get(&run) {

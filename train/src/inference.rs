@@ -48,7 +48,7 @@ pub struct Embedder {
 impl Embedder {
     /// Loads `run/checkpoints/{best,latest}` with the run's config.
     pub fn load(run: &Path, which: Which) -> Result<Self, TrainError> {
-        let config_path = run.join("config.json");
+        let config_path = crate::run_layout::config(run);
         let bytes = std::fs::read(&config_path).map_err(|e| TrainError::Checkpoint {
             path: config_path.clone(),
             message: e.to_string(),
@@ -59,10 +59,7 @@ impl Embedder {
                 message: e.to_string(),
             })?;
         let device = config.device.device()?;
-        let dir = run.join("checkpoints").join(match which {
-            Which::Best => "best",
-            Which::Latest => "latest",
-        });
+        let dir = crate::run_layout::checkpoint(run, which);
         let model = load_model(&dir, config.model.init(&device))?;
         Ok(Self {
             model,

@@ -11,6 +11,7 @@ pub mod kernels;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod run_layout;
 pub mod training;
 
 /// The burn device type, re-exported so that callers need not depend on burn.

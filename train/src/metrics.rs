@@ -1,13 +1,37 @@
-//! Offline metrics on embeddings: margin violations of triplets and cross-episode 1-NN phase
+//! Offline metrics on embeddings, the one copy of each rule that training's validation,
+//! `eval offline` and the policy share: the squared L2 distance, the nearest-phase rule
+//! ([`nearest`]), complete sequences ([`Embeddings::sequences`]), the reference-sequence 1-NN
+//! ([`reference_sequence_nn`]), margin violations of triplets and cross-episode 1-NN phase
 //! accuracy.
 
+use std::collections::BTreeMap;
+
 use phasebench_dataset::FrameKey;
+use serde::{Deserialize, Serialize};
 
 use crate::data::Triplet;
 
 /// Squared L2 distance of two embeddings.
 pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// The nearest-phase rule: the position of the frame of `frames` nearest `query` in L2, with
+/// its squared distance; ties go to the lower position (the first of equals). `None` when
+/// `frames` is empty. The NN policy, the reference-sequence metrics and training's validation
+/// all decide with it.
+pub fn nearest<'a>(
+    query: &[f32],
+    frames: impl IntoIterator<Item = &'a [f32]>,
+) -> Option<(usize, f32)> {
+    let mut best: Option<(usize, f32)> = None;
+    for (position, frame) in frames.into_iter().enumerate() {
+        let d = sq_dist(query, frame);
+        if best.is_none_or(|(_, bd)| d < bd) {
+            best = Some((position, d));
+        }
+    }
+    best
 }
 
 /// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over
@@ -95,57 +119,180 @@ pub fn nn_accuracy_and_error(nn: &[Option<usize>], keys: &[FrameKey]) -> (f64, f
     }
 }
 
-/// Reference-sequence 1-NN in one view (the policy's question, as `eval offline` reports it):
-/// every frame of `view` of every episode against the `view` sequence of every other episode;
-/// (exact-phase accuracy, mean |phase difference|). Sequences missing a phase are left out;
-/// NaN when fewer than two episodes remain. Ties go to the lower phase.
-pub fn reference_sequence_nn(
-    embeddings: &[f32],
-    dim: usize,
-    keys: &[FrameKey],
-    num_phases: u16,
-    view: u16,
-) -> (f64, f64) {
-    let mut by_episode: std::collections::BTreeMap<u64, Vec<Option<usize>>> =
-        std::collections::BTreeMap::new();
-    for (i, k) in keys.iter().enumerate() {
-        if k.view == view && k.phase < num_phases {
-            by_episode
-                .entry(k.episode)
-                .or_insert_with(|| vec![None; usize::from(num_phases)])[usize::from(k.phase)] =
-                Some(i);
+/// Embeddings of a set of frames: `values` is `[keys.len(), dim]`, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Embeddings {
+    /// Embedding width.
+    pub dim: usize,
+    /// `[N, dim]`.
+    pub values: Vec<f32>,
+    /// `[N]`: the frame each row embeds.
+    pub keys: Vec<FrameKey>,
+}
+
+/// Errors of the metrics: inputs that do not describe complete sequences.
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    /// `values` does not hold `keys.len() * dim` numbers.
+    #[error("embeddings: {values} values for {keys} keys of width {dim}")]
+    Shape {
+        /// Values given.
+        values: usize,
+        /// Keys given.
+        keys: usize,
+        /// Width.
+        dim: usize,
+    },
+    /// A sequence lacks a phase, or has one twice.
+    #[error("episode {episode}, view {view}: {problem}")]
+    Sequence {
+        /// Episode.
+        episode: u64,
+        /// View.
+        view: u16,
+        /// What is wrong.
+        problem: String,
+    },
+    /// Fewer than two episodes: nothing to compare across.
+    #[error("{0} episode(s) with this view: the metrics compare different episodes, need two")]
+    TooFewEpisodes(usize),
+}
+
+/// The row indices of every complete sequence, by (episode, view), each in phase order.
+pub type Sequences = BTreeMap<(u64, u16), Vec<usize>>;
+
+impl Embeddings {
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.values[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// The sequences, checked complete: phases `0..num_phases`, each once.
+    pub fn sequences(&self, num_phases: u16) -> Result<Sequences, MetricsError> {
+        if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
+            return Err(MetricsError::Shape {
+                values: self.values.len(),
+                keys: self.keys.len(),
+                dim: self.dim,
+            });
         }
+        let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
+        for (i, k) in self.keys.iter().enumerate() {
+            let seq = seqs
+                .entry((k.episode, k.view))
+                .or_insert_with(|| vec![None; usize::from(num_phases)]);
+            let bad = |problem: String| MetricsError::Sequence {
+                episode: k.episode,
+                view: k.view,
+                problem,
+            };
+            let slot = seq
+                .get_mut(usize::from(k.phase))
+                .ok_or_else(|| bad(format!("phase {} >= num_phases {num_phases}", k.phase)))?;
+            if slot.replace(i).is_some() {
+                return Err(bad(format!("phase {} appears twice", k.phase)));
+            }
+        }
+        seqs.into_iter()
+            .map(|((episode, view), seq)| {
+                let complete: Option<Vec<usize>> = seq.iter().copied().collect();
+                complete.map(|s| ((episode, view), s)).ok_or_else(|| {
+                    let missing: Vec<usize> =
+                        (0..seq.len()).filter(|&p| seq[p].is_none()).collect();
+                    MetricsError::Sequence {
+                        episode,
+                        view,
+                        problem: format!("missing phases {missing:?}"),
+                    }
+                })
+            })
+            .collect()
     }
-    let sequences: Vec<Vec<usize>> = by_episode
-        .into_values()
-        .filter_map(|s| s.into_iter().collect())
+
+    /// The phase (position in `reference`, a sequence's rows) of the nearest neighbour of row
+    /// `query` ([`nearest`]).
+    pub fn nearest(&self, query: usize, reference: &[usize]) -> usize {
+        nearest(self.row(query), reference.iter().map(|&r| self.row(r))).map_or(0, |(p, _)| p)
+    }
+}
+
+/// The sequences of view `view`, by episode, at least two.
+pub fn of_view(seqs: &Sequences, view: u16) -> Result<Vec<(u64, &Vec<usize>)>, MetricsError> {
+    let out: Vec<(u64, &Vec<usize>)> = seqs
+        .iter()
+        .filter(|((_, v), _)| *v == view)
+        .map(|((e, _), s)| (*e, s))
         .collect();
-    if sequences.len() < 2 {
-        return (f64::NAN, f64::NAN);
+    if out.len() < 2 {
+        return Err(MetricsError::TooFewEpisodes(out.len()));
     }
-    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
-    let (mut frames, mut exact, mut error) = (0u64, 0u64, 0u64);
-    for (qi, q) in sequences.iter().enumerate() {
-        for (ri, r) in sequences.iter().enumerate() {
-            if qi == ri {
+    Ok(out)
+}
+
+/// Reads a metric that JSON holds as `null` where it was undefined (NaN: `serde_json` writes
+/// NaN as `null`) back as NaN, so a report round-trips (issue #14: tau over 2 episodes). For
+/// `#[serde(deserialize_with = ...)]`; the leaderboard's files use it too.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Nearest-neighbour phase recognition against a reference sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NnStats {
+    /// Query view.
+    pub query_view: u16,
+    /// Reference view.
+    pub reference_view: u16,
+    /// Ordered (query episode, reference episode) pairs.
+    pub pairs: usize,
+    /// Fraction of query frames whose neighbour has their phase.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub accuracy: f64,
+    /// Mean |predicted phase − phase|.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub mean_abs_error: f64,
+    /// `confusion[true phase][predicted phase]`: query frames.
+    pub confusion: Vec<Vec<u64>>,
+}
+
+/// [`NnStats`] of query view `query_view` against reference view `reference_view`, over every
+/// ordered pair of different episodes.
+#[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+pub fn reference_sequence_nn(
+    emb: &Embeddings,
+    num_phases: u16,
+    query_view: u16,
+    reference_view: u16,
+) -> Result<NnStats, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    let queries = of_view(&seqs, query_view)?;
+    let references = of_view(&seqs, reference_view)?;
+    let n = usize::from(num_phases);
+    let mut confusion = vec![vec![0u64; n]; n];
+    let (mut pairs, mut frames, mut exact, mut abs_error) = (0usize, 0usize, 0usize, 0usize);
+    for &(qe, q) in &queries {
+        for &(re, r) in &references {
+            if qe == re {
                 continue;
             }
-            for (phase, &query) in q.iter().enumerate() {
-                let mut best = (f32::INFINITY, 0usize);
-                for (p, &reference) in r.iter().enumerate() {
-                    let d = sq_dist(row(query), row(reference));
-                    if d < best.0 {
-                        best = (d, p);
-                    }
-                }
+            pairs += 1;
+            for (phase, &row) in q.iter().enumerate() {
+                let predicted = emb.nearest(row, r);
+                confusion[phase][predicted] += 1;
                 frames += 1;
-                exact += u64::from(best.1 == phase);
-                error += best.1.abs_diff(phase) as u64;
+                exact += usize::from(predicted == phase);
+                abs_error += predicted.abs_diff(phase);
             }
         }
     }
-    #[expect(clippy::cast_precision_loss, reason = "counts far below 2^52")]
-    (exact as f64 / frames as f64, error as f64 / frames as f64)
+    Ok(NnStats {
+        query_view,
+        reference_view,
+        pairs,
+        accuracy: exact as f64 / frames.max(1) as f64,
+        mean_abs_error: abs_error as f64 / frames.max(1) as f64,
+        confusion,
+    })
 }
 
 /// Mean squared distance of `[N, dim]` embeddings to their centroid (0: all alike).
@@ -221,16 +368,46 @@ mod tests {
                 }
             }
         }
-        let (acc, err) = reference_sequence_nn(&emb, 1, &keys, 4, 1);
+        let emb = Embeddings {
+            dim: 1,
+            values: emb,
+            keys,
+        };
+        let stats = reference_sequence_nn(&emb, 4, 1, 1).unwrap();
         // 6 ordered pairs x 4 frames = 24 queries. Wrong: episode 2's phase 3 against episodes
         // 0 and 1 (predicted 1, error 2 each); and phase 3 of episodes 0 and 1 against episode
         // 2 (its nearest is phase 2 at 2.0 vs 1.2: still 2 -> error 1 each).
-        assert!((acc - 20.0 / 24.0).abs() < 1e-12, "{acc}");
-        assert!((err - 6.0 / 24.0).abs() < 1e-12, "{err}");
+        assert_eq!(stats.pairs, 6);
+        assert!((stats.accuracy - 20.0 / 24.0).abs() < 1e-12, "{stats:?}");
+        assert!(
+            (stats.mean_abs_error - 6.0 / 24.0).abs() < 1e-12,
+            "{stats:?}"
+        );
         // View 0 embeds everything alike: ties go to phase 0.
-        let (acc0, _) = reference_sequence_nn(&emb, 1, &keys, 4, 0);
-        assert!((acc0 - 0.25).abs() < 1e-12);
-        assert!(reference_sequence_nn(&emb, 1, &keys[..8], 4, 1).0.is_nan());
+        let alike = reference_sequence_nn(&emb, 4, 0, 0).unwrap();
+        assert!((alike.accuracy - 0.25).abs() < 1e-12);
+        let one = Embeddings {
+            dim: 1,
+            values: emb.values[..8].to_vec(),
+            keys: emb.keys[..8].to_vec(),
+        };
+        assert!(matches!(
+            reference_sequence_nn(&one, 4, 1, 1),
+            Err(MetricsError::TooFewEpisodes(1))
+        ));
+    }
+
+    #[test]
+    fn the_nearest_phase_rule_breaks_ties_low() {
+        let frames = [[0.0f32, 1.0], [1.0, 0.0], [0.0, 1.0]];
+        let rows = || frames.iter().map(<[f32; 2]>::as_slice);
+        let (position, d) = nearest(&[0.0, 0.9], rows()).unwrap();
+        assert_eq!(position, 0);
+        assert!((d - 0.01).abs() < 1e-6, "{d}");
+        // Equidistant from all three: the first.
+        assert_eq!(nearest(&[0.5, 0.5], rows()).map(|(p, _)| p), Some(0));
+        assert_eq!(nearest(&[1.0, 0.1], rows()).map(|(p, _)| p), Some(1));
+        assert_eq!(nearest(&[0.0, 0.0], std::iter::empty()), None);
     }
 
     #[test]

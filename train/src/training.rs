@@ -2,13 +2,7 @@
 //! curves (`metrics.csv`), checkpoints (latest and best, each with the typed config beside
 //! it), exact `--resume` at epoch boundaries, and a clear stop on a non-finite loss.
 //!
-//! Run directory:
-//! ```text
-//! RUN/config.json                  TrainConfig (typed, complete)
-//! RUN/metrics.csv                  one row per epoch
-//! RUN/checkpoints/latest/{model.bpk, optimizer.bpk, state.json}
-//! RUN/checkpoints/best/{model.bpk, state.json}
-//! ```
+//! The run directory's layout: [`crate::run_layout`].
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -26,12 +20,14 @@ use serde::{Deserialize, Serialize};
 use crate::data::{
     NegativeSchedule, Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine,
 };
-use crate::inference::embed_split;
+use crate::inference::{Which, embed_split};
 use crate::loss::{npairs_loss, triplet_loss};
 use crate::metrics::{
-    cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn, spread, triplet_stats,
+    Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,
+    spread, triplet_stats,
 };
 use crate::model::{ModelConfig, Tcn};
+use crate::run_layout;
 
 /// Compute device.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -237,6 +233,9 @@ pub enum TrainError {
     /// Dataset problems.
     #[error(transparent)]
     Dataset(#[from] phasebench_dataset::DatasetError),
+    /// The validation split's embeddings do not form complete sequences.
+    #[error("validation split: {0}")]
+    Validation(MetricsError),
     /// Checkpoint I/O.
     #[error("{path}: {message}")]
     Checkpoint {
@@ -327,36 +326,82 @@ impl EpochMetrics {
             self.val_ref_phase_error
         )
     }
-
-    fn parse(line: &str) -> Option<Self> {
-        let f: Vec<&str> = line.split(',').collect();
-        Some(Self {
-            epoch: f.first()?.parse().ok()?,
-            steps: f.get(1)?.parse().ok()?,
-            train_loss: f.get(2)?.parse().ok()?,
-            val_loss: f.get(3)?.parse().ok()?,
-            val_violation_rate: f.get(4)?.parse().ok()?,
-            val_nn_accuracy: f.get(5)?.parse().ok()?,
-            val_nn_phase_error: f.get(6)?.parse().ok()?,
-            val_spread: f.get(7)?.parse().ok()?,
-            images_per_s: f.get(8)?.parse().ok()?,
-            epoch_s: f.get(9)?.parse().ok()?,
-            // Absent in runs written before these columns.
-            val_ref_accuracy: f.get(10).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-            val_ref_phase_error: f.get(11).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-        })
-    }
 }
 
-/// Reads `RUN/metrics.csv`.
+/// The columns of `metrics.csv` that every version of the file has; the others
+/// (`val_nn_phase_error`, `val_ref_accuracy`, `val_ref_phase_error`) came later and read as
+/// NaN where absent.
+const METRICS_REQUIRED: [&str; 9] = [
+    "epoch",
+    "steps",
+    "train_loss",
+    "val_loss",
+    "val_violation_rate",
+    "val_nn_accuracy",
+    "val_spread",
+    "images_per_s",
+    "epoch_s",
+];
+
+/// Reads a `metrics.csv` (training's, or a copy such as `docs/experiments/NAME.csv`): columns by
+/// their header names, so files written before a column existed still read. The one reader of
+/// the format (the site's learning curves use it too); a missing column, a short row or a cell
+/// that is not a number is an error naming the file and line.
+pub fn read_metrics_file(path: &Path) -> Result<Vec<EpochMetrics>, TrainError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ckpt_err(path, e))?;
+    let bad = |line: usize, what: String| ckpt_err(path, format!("line {line}: {what}"));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| h.trim() == name);
+    for name in METRICS_REQUIRED {
+        if column(name).is_none() {
+            return Err(bad(1, format!("no column {name}")));
+        }
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let cell = |name: &str| -> Result<Option<f64>, TrainError> {
+            let Some(k) = column(name) else {
+                return Ok(None);
+            };
+            let c = cells
+                .get(k)
+                .ok_or_else(|| bad(i + 2, format!("no {name} cell")))?;
+            c.trim()
+                .parse::<f64>()
+                .map(Some)
+                .map_err(|_| bad(i + 2, format!("{name} = {c:?} is not a number")))
+        };
+        let num = |name: &str| cell(name).map(|v| v.unwrap_or(f64::NAN));
+        let count = |name: &str| -> Result<usize, TrainError> {
+            let k = column(name).expect("a required column");
+            let c = cells.get(k).copied().unwrap_or_default();
+            c.trim()
+                .parse()
+                .map_err(|_| bad(i + 2, format!("{name} = {c:?} is not a count")))
+        };
+        rows.push(EpochMetrics {
+            epoch: count("epoch")?,
+            steps: count("steps")?,
+            train_loss: num("train_loss")?,
+            val_loss: num("val_loss")?,
+            val_violation_rate: num("val_violation_rate")?,
+            val_nn_accuracy: num("val_nn_accuracy")?,
+            val_nn_phase_error: num("val_nn_phase_error")?,
+            val_spread: num("val_spread")?,
+            images_per_s: num("images_per_s")?,
+            epoch_s: num("epoch_s")?,
+            val_ref_accuracy: num("val_ref_accuracy")?,
+            val_ref_phase_error: num("val_ref_phase_error")?,
+        });
+    }
+    Ok(rows)
+}
+
+/// Reads `RUN/metrics.csv` ([`read_metrics_file`]).
 pub fn read_metrics(run: &Path) -> Result<Vec<EpochMetrics>, TrainError> {
-    let path = run.join("metrics.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| ckpt_err(&path, e))?;
-    Ok(text
-        .lines()
-        .skip(1)
-        .filter_map(EpochMetrics::parse)
-        .collect())
+    read_metrics_file(&run_layout::metrics(run))
 }
 
 /// Checkpoint state beside the weights.
@@ -564,20 +609,20 @@ fn save_checkpoint(
         std::fs::remove_dir_all(&tmp).map_err(|e| ckpt_err(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| ckpt_err(&tmp, e))?;
-    let model_path = tmp.join("model.bpk");
+    let model_path = tmp.join(run_layout::MODEL_FILE);
     model
         .clone()
         .into_record()
         .save(&model_path)
         .map_err(|e| ckpt_err(&model_path, e))?;
     if let Some(optim) = optim {
-        let path = tmp.join("optimizer.bpk");
+        let path = tmp.join(run_layout::OPTIMIZER_FILE);
         optim
             .to_record()
             .save(&path)
             .map_err(|e| ckpt_err(&path, e))?;
     }
-    let state_path = tmp.join("state.json");
+    let state_path = tmp.join(run_layout::STATE_FILE);
     std::fs::write(
         &state_path,
         serde_json::to_vec_pretty(state).expect("plain struct"),
@@ -591,7 +636,7 @@ fn save_checkpoint(
 
 /// Loads the weights of a checkpoint directory into `model`.
 pub fn load_model(dir: &Path, model: Tcn) -> Result<Tcn, TrainError> {
-    let path = dir.join("model.bpk");
+    let path = dir.join(run_layout::MODEL_FILE);
     let record = ModuleRecord::load(&path).map_err(|e| ckpt_err(&path, e))?;
     Ok(model.load_record(record))
 }
@@ -622,10 +667,10 @@ impl RunDir {
     fn open(root: &Path, mode: RunMode, config: &TrainConfig) -> Result<Self, TrainError> {
         let dir = Self {
             root: root.to_path_buf(),
-            config: root.join("config.json"),
-            latest: root.join("checkpoints/latest"),
-            best: root.join("checkpoints/best"),
-            metrics: root.join("metrics.csv"),
+            config: run_layout::config(root),
+            latest: run_layout::checkpoint(root, Which::Latest),
+            best: run_layout::checkpoint(root, Which::Best),
+            metrics: run_layout::metrics(root),
         };
         let non_empty = std::fs::read_dir(root).is_ok_and(|mut d| d.next().is_some());
         match mode {
@@ -660,7 +705,7 @@ impl RunDir {
 
     /// The state of `checkpoints/latest`, if there is one.
     fn latest_state(&self) -> Result<Option<CheckpointState>, TrainError> {
-        let path = self.latest.join("state.json");
+        let path = self.latest.join(run_layout::STATE_FILE);
         if path.exists() {
             read_json(&path).map(Some)
         } else {
@@ -677,7 +722,7 @@ impl RunDir {
         state: &CheckpointState,
     ) -> Result<(Tcn, ModuleOptimizer, Vec<EpochMetrics>), TrainError> {
         let model = load_model(&self.latest, model)?;
-        let path = self.latest.join("optimizer.bpk");
+        let path = self.latest.join(run_layout::OPTIMIZER_FILE);
         let optim =
             optim.load_record(OptimizerRecord::load(&path).map_err(|e| ckpt_err(&path, e))?);
         let metrics = read_metrics(&self.root)?
@@ -792,24 +837,36 @@ impl<'a> Validator<'a> {
     }
 
     /// `model` is an inference copy (`model.valid()`).
-    fn evaluate(&self, model: &Tcn) -> Validation {
-        let embeddings = embed_split(model, self.split, &self.norm, &self.device, 64);
-        let (loss, violation_rate) =
-            triplet_stats(&embeddings, self.dim, &self.triplets, self.margin);
-        let nn = cross_episode_nn(&embeddings, self.dim, &self.split.keys);
+    /// A validation split with fewer than two episodes has no reference-sequence score (NaN);
+    /// one with an incomplete sequence is an error.
+    fn evaluate(&self, model: &Tcn) -> Result<Validation, TrainError> {
+        let values = embed_split(model, self.split, &self.norm, &self.device, 64);
+        let (loss, violation_rate) = triplet_stats(&values, self.dim, &self.triplets, self.margin);
+        let nn = cross_episode_nn(&values, self.dim, &self.split.keys);
         let (nn_accuracy, nn_phase_error) = nn_accuracy_and_error(&nn, &self.split.keys);
-        let (ref_accuracy, ref_phase_error) = self.robot_view.map_or((f64::NAN, f64::NAN), |v| {
-            reference_sequence_nn(&embeddings, self.dim, &self.split.keys, self.num_phases, v)
-        });
-        Validation {
+        let spread = spread(&values, self.dim);
+        let embeddings = Embeddings {
+            dim: self.dim,
+            values,
+            keys: self.split.keys.clone(),
+        };
+        let (ref_accuracy, ref_phase_error) = match self
+            .robot_view
+            .map(|v| reference_sequence_nn(&embeddings, self.num_phases, v, v))
+        {
+            None | Some(Err(MetricsError::TooFewEpisodes(_))) => (f64::NAN, f64::NAN),
+            Some(Ok(stats)) => (stats.accuracy, stats.mean_abs_error),
+            Some(Err(e)) => return Err(TrainError::Validation(e)),
+        };
+        Ok(Validation {
             loss,
             violation_rate,
             nn_accuracy,
             nn_phase_error,
-            spread: spread(&embeddings, self.dim),
+            spread,
             ref_accuracy,
             ref_phase_error,
-        }
+        })
     }
 }
 
@@ -941,7 +998,7 @@ pub fn train(
     let mut model = config.model.init(&device);
     if let Some(from) = &config.init_from {
         // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
-        model = load_model(&from.join("checkpoints/best"), model)?;
+        model = load_model(&run_layout::checkpoint(from, Which::Best), model)?;
     }
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
     let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());
@@ -954,7 +1011,7 @@ pub fn train(
     let mut csv = MetricsWriter::create(dir.metrics.clone(), &metrics)?;
     if metrics.is_empty() {
         // Epoch 0: the untrained network, the baseline of every learning curve.
-        let m = EpochMetrics::new(0, 0, f64::NAN, validator.evaluate(&model.valid()));
+        let m = EpochMetrics::new(0, 0, f64::NAN, validator.evaluate(&model.valid())?);
         csv.push(&m)?;
         progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
@@ -1005,7 +1062,7 @@ pub fn train(
             epoch,
             steps,
             loss_sum / config.steps_per_epoch as f64,
-            validator.evaluate(&model.valid()),
+            validator.evaluate(&model.valid())?,
         );
         m.images_per_s = images as f64 / train_time.max(1e-9);
         m.epoch_s = started.elapsed().as_secs_f64();
@@ -1027,4 +1084,42 @@ pub fn train(
         metrics,
         run: run.to_path_buf(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_files_read_by_header_and_report_bad_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        // A file from before the nn-error and reference-sequence columns, columns reordered.
+        std::fs::write(
+            &path,
+            "steps,epoch,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_spread,images_per_s,epoch_s\n\
+             0,0,NaN,0.2,1.0,0.1,0.0,0.0,0.0\n100,1,0.5,0.15,0.6,0.2,0.3,120.5,50.0\n",
+        )
+        .unwrap();
+        let rows = read_metrics_file(&path).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!((rows[1].epoch, rows[1].steps), (1, 100));
+        assert!((rows[1].val_nn_accuracy - 0.2).abs() < 1e-12);
+        assert!(rows[0].train_loss.is_nan() && rows[1].val_ref_accuracy.is_nan());
+        // What training writes reads back exactly (to the printed precision).
+        let written = format!("{METRICS_HEADER}\n{}\n", rows[1].csv());
+        std::fs::write(&path, written).unwrap();
+        let again = read_metrics_file(&path).unwrap();
+        assert_eq!(again[0].csv(), rows[1].csv());
+
+        std::fs::write(&path, format!("{METRICS_HEADER}\n1,100,0.5,x\n")).unwrap();
+        let err = read_metrics_file(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("metrics.csv") && err.contains("line 2") && err.contains("val_loss"),
+            "{err}"
+        );
+        std::fs::write(&path, "epoch,steps\n1,100\n").unwrap();
+        let err = read_metrics_file(&path).unwrap_err().to_string();
+        assert!(err.contains("line 1: no column train_loss"), "{err}");
+    }
 }

@@ -26,6 +26,7 @@ for task in ${tasks[*]}; do
       for e in oracle pixels random-init; do run counting-v3 "$e" "$e"; done
       run counting-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3
       run counting-v3 supervised "tcn:$here/runs/count-v3-sup"
+      run counting-v3 supervised-long "tcn:$here/runs/count-v3-sup-long"
       run counting-ood-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3 ;;
   esac
 done
