@@ -5,7 +5,7 @@ mod datagen_cmd;
 mod dataset_cmd;
 mod eval_cmd;
 mod leaderboard_cmd;
-mod pipeline_cmd;
+mod pipeline;
 mod remote_cmd;
 mod site_cmd;
 mod train_cmd;
@@ -49,7 +49,7 @@ enum Command {
     Site(site_cmd::SiteCommand),
     /// Run an experiment pipeline from a TOML config (configs/quickstart.toml): datasets,
     /// training, benchmarks, leaderboard, figures and site; skips finished stages, resumes.
-    Run(pipeline_cmd::RunArgs),
+    Run(pipeline::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,7 +64,7 @@ fn main() -> ExitCode {
         Command::Leaderboard(args) => leaderboard_cmd::run(&args),
         Command::Figure(args) => site_cmd::figure(&args),
         Command::Site(cmd) => site_cmd::run(&cmd),
-        Command::Run(args) => pipeline_cmd::run(&args),
+        Command::Run(args) => pipeline::run(&args),
     };
     match result {
         Ok(code) => code,
