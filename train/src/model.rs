@@ -423,19 +423,36 @@ mod gradcheck {
         y.reshape([b, c * h * w])
     }
 
+    /// The operations the network runs (`Tcn::forward`): our convolution and pooling kernels in
+    /// burn's autodiff graph (each asserted to take the fast path, so that burn's own `Conv2d`
+    /// is not what is checked), the spatial softmax, the L2 normalization, and the whole network.
     #[test]
     fn gradients_match_finite_differences() {
         let ad = Device::flex().autodiff();
+        let probe = |shape: [usize; 4]| Tensor::<4>::zeros(shape, &ad);
         let conv10 = Conv2dConfig::new([2, 3], [10, 10])
             .with_padding(PaddingConfig2d::Same)
             .init(&ad);
-        check("conv10", [1, 2, 12, 12], |x| flat(conv10.forward(x)));
+        assert!(crate::kernels::conv::try_fast(&conv10, probe([1, 2, 12, 12])).is_some());
+        check("conv10", [1, 2, 12, 12], |x| {
+            flat(crate::kernels::conv::apply(&conv10, x))
+        });
         let conv3 = Conv2dConfig::new([2, 3], [3, 3])
             .with_padding(PaddingConfig2d::Same)
             .init(&ad);
-        check("conv3", [1, 2, 8, 8], |x| flat(conv3.forward(x)));
+        assert!(crate::kernels::conv::try_fast(&conv3, probe([1, 2, 8, 8])).is_some());
+        check("conv3", [1, 2, 8, 8], |x| {
+            flat(crate::kernels::conv::apply(&conv3, x))
+        });
+        // The fused ReLU, on an input shifted off its kink (finite differences across it lie).
+        check("conv3+relu", [1, 2, 8, 8], |x| {
+            flat(crate::kernels::conv::apply_relu(&conv3, x.add_scalar(0.05)))
+        });
         let pool = MaxPool2dConfig::new([2, 2]).init();
-        check("maxpool", [1, 2, 8, 8], |x| flat(pool.forward(x)));
+        assert!(crate::kernels::pool::try_fast_fused(probe([1, 2, 8, 8]), false).is_some());
+        check("maxpool", [1, 2, 8, 8], |x| {
+            flat(crate::kernels::pool::apply_fused(&pool, x, false))
+        });
         check("spatial_softmax", [2, 3, 5, 5], |x| {
             spatial_softmax(x.mul_scalar(3.0))
         });
@@ -471,7 +488,9 @@ mod wgradcheck {
             );
         };
         set(&mut conv, wv.clone());
-        let loss = (conv.forward(x.clone()) * r.clone()).sum();
+        // Our kernel's weight gradient (the fast path, asserted), not burn's `Conv2d`.
+        assert!(crate::kernels::conv::try_fast(&conv, x.clone()).is_some());
+        let loss = (crate::kernels::conv::apply(&conv, x.clone()) * r.clone()).sum();
         let grads = loss.backward();
         let values = |t: Tensor<1>| t.into_data().try_to_vec::<f32>().unwrap();
         let g = values(conv.weight.val().grad(&grads).unwrap().flatten(0, 3));
@@ -502,7 +521,7 @@ mod wgradcheck {
                 let mut c2 = conv.clone();
                 set(&mut c2, v);
                 f64::from(
-                    (c2.forward(x.clone()) * r.clone())
+                    (crate::kernels::conv::apply(&c2, x.clone()) * r.clone())
                         .sum()
                         .into_scalar::<f32>(),
                 )

@@ -174,7 +174,14 @@ fn every_sampler_trains_without_error() {
         let m = train(&c, &dir.path().join(sampler.as_str()), RunMode::New, |_| {})
             .unwrap()
             .metrics;
-        assert!(m.last().unwrap().train_loss.is_finite(), "{sampler:?}");
+        // Every sampler's batches reach the optimizer: three steps were taken and they moved
+        // the network (its validation embedding differs from the untrained one's).
+        let (untrained, trained) = (&m[0], m.last().unwrap());
+        assert_eq!((trained.epoch, trained.steps), (1, 3), "{sampler:?}");
+        assert!(
+            trained.val_spread != untrained.val_spread && trained.val_loss != untrained.val_loss,
+            "{sampler:?}: the network did not move: {untrained:?} -> {trained:?}"
+        );
     }
     // The supervised ceiling, with average pooling and a cosine schedule.
     let mut c = config(&data, SamplerKind::Random, 1);
@@ -185,10 +192,11 @@ fn every_sampler_trains_without_error() {
     let m = train(&c, &dir.path().join("supervised"), RunMode::New, |_| {})
         .unwrap()
         .metrics;
-    let last = m.last().unwrap();
+    let (untrained, last) = (&m[0], m.last().unwrap());
+    assert_eq!(last.steps, 3);
     assert!(
-        last.train_loss.is_finite() && last.train_loss < 4.0,
-        "{last:?}"
+        last.val_spread != untrained.val_spread && last.train_loss < 4.0,
+        "{untrained:?} -> {last:?}"
     );
 }
 
