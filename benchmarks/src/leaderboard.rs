@@ -281,6 +281,13 @@ pub const COLUMNS: [&str; 16] = [
 pub fn scan(files: &[PathBuf]) -> Result<DataFrame, LeaderboardError> {
     let mut frames = Vec::with_capacity(files.len());
     for path in files {
+        // The format-version check of every result reader, before polars reads the rows.
+        crate::results::open(path).map_err(
+            |crate::results::ResultsError::File { path, message }| LeaderboardError::File {
+                path,
+                message,
+            },
+        )?;
         let file = File::open(path).map_err(|e| file_err(path, e))?;
         let df = ParquetReader::new(file)
             .with_columns(Some(COLUMNS.iter().map(|c| (*c).to_string()).collect()))
@@ -1260,72 +1267,80 @@ mod tests {
         error: &'a dyn Fn(usize, usize) -> i32,
     }
 
-    /// Writes a result file holding the columns the leaderboard reads (types as format 1).
+    /// Writes a result file as `eval run` does (`results::to_batch`, `results::write`: format
+    /// 1 with its version key), one trial per task of the reduced suite.
     fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
-        let suite = Suite::load("counting-v2").unwrap();
-        let trials = suite
-            .trials(Selection {
-                tasks_per_goal: Some(run.tasks_per_goal),
-                ..Selection::default()
-            })
-            .unwrap();
-        let n = trials.len();
+        use phasebench_eval::harness::{StageTimes, StepRecord, StopReason, TrialRecord};
+        let suite = Suite::load(run.suite_id).unwrap();
+        let selection = Selection {
+            tasks_per_goal: Some(run.tasks_per_goal),
+            ..Selection::default()
+        };
+        let trials = suite.trials(selection).unwrap();
         let per = run.tasks_per_goal as usize;
-        let errors: Vec<i32> = (0..n).map(|k| (run.error)(k / per, k % per)).collect();
-        let col = |name: &str, v: Vec<String>| Column::new(name.into(), v);
-        let mut df = DataFrame::new_infer_height(vec![
-            col("suite_id", vec![run.suite_id.to_string(); n]),
-            Column::new("suite_version".into(), vec![2u32; n]),
-            col("suite_sha256", vec![suite.sha256.clone(); n]),
-            col("task", vec!["counting".to_string(); n]),
-            Column::new("reduced".into(), vec![true; n]),
-            Column::new("tasks_per_goal".into(), vec![run.tasks_per_goal; n]),
-            Column::new(
-                "trial".into(),
-                trials.iter().map(|t| t.index).collect::<Vec<u64>>(),
-            ),
-            Column::new(
-                "goal_phase".into(),
-                trials
-                    .iter()
-                    .map(|t| u32::from(t.goal_phase))
-                    .collect::<Vec<u32>>(),
-            ),
-            Column::new(
-                "goal_count".into(),
-                trials.iter().map(|t| t.goal_count).collect::<Vec<u32>>(),
-            ),
-            Column::new("error".into(), errors.clone()),
-            Column::new("error_percent".into(), vec![None::<f64>; n]),
-            Column::new(
-                "success".into(),
-                errors.iter().map(|e| *e == 0).collect::<Vec<bool>>(),
-            ),
-            col("embedder", vec![run.embedder.to_string(); n]),
-            col("embedder_kind", vec!["pixels".to_string(); n]),
-            Column::new("checkpoint_sha256".into(), vec![None::<String>; n]),
-            Column::new(
-                "distance_to_goal".into(),
-                (0..n)
-                    .map(|_| Series::new("".into(), vec![1.0f32, 0.5]))
-                    .collect::<Vec<Series>>(),
-            ),
-        ])
-        .unwrap();
+        let step = |distance_to_goal: f32| StepRecord {
+            count: 0,
+            nearest: 0,
+            distance_to_goal,
+            action: "stop".into(),
+            robot: [0.0, 0.0],
+        };
+        let records: Vec<TrialRecord> = trials
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                let error = (run.error)(k / per, k % per);
+                TrialRecord {
+                    spec: *t,
+                    initial_count: t.initial_count,
+                    final_count: u32::try_from(i64::from(t.goal_count) + i64::from(error))
+                        .expect("errors keep counts >= 0"),
+                    steps: vec![step(1.0), step(0.5)],
+                    path_length_m: 0.0,
+                    planner_retries: 0,
+                    stop: StopReason::Goal,
+                    failure: None,
+                    roll: None,
+                    times: StageTimes::default(),
+                }
+            })
+            .collect();
+        let embedder = phasebench_eval::embedder::EmbedderInfo {
+            spec: run.embedder.parse().unwrap(),
+            name: run.embedder.to_string(),
+            dim: 8,
+            checkpoint_sha256: None,
+            trained_with_labels: false,
+        };
+        let provenance = crate::results::Provenance {
+            phasebench_version: "test".into(),
+            git_commit: "test".into(),
+            date: "2026-12-16".into(),
+            hardware: "test".into(),
+        };
+        let reference_seeds: Vec<u64> = (0..64).collect();
+        let ctx = crate::results::RunContext {
+            suite: &suite,
+            selection,
+            embedder: &embedder,
+            reference_seeds: &reference_seeds,
+            provenance: &provenance,
+        };
         let path = dir
             .join(format!("{}-{}", run.suite_id, run.embedder))
             .join("results.parquet");
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        ParquetWriter::new(File::create(&path).unwrap())
-            .finish(&mut df)
-            .unwrap();
+        let batch = crate::results::to_batch(&records, &ctx).unwrap();
+        crate::results::write(&path, &batch).unwrap();
         path
     }
 
     fn spread(g: usize, j: usize) -> i32 {
-        // Per goal a different mix of exact hits and misses of either sign.
+        // Per goal a different mix of exact hits and misses of either sign; never below the
+        // goal's count (goal index g of a counting suite asks for g objects).
         let pattern = [0, 0, 1, -2, 0, 3, -1, 0];
-        pattern[(g * 3 + j * 5) % pattern.len()] * i32::try_from(1 + g % 3).unwrap()
+        let e = pattern[(g * 3 + j * 5) % pattern.len()] * i32::try_from(1 + g % 3).unwrap();
+        e.max(-i32::try_from(g).unwrap())
     }
 
     /// Independent of the code above: plain means over the same error pattern, and the
@@ -1558,17 +1573,41 @@ mod tests {
                 error: &spread,
             },
         );
-        let df = ParquetReader::new(File::open(&p).unwrap())
-            .finish()
-            .unwrap();
-        let mut half = df.slice(0, 16);
-        ParquetWriter::new(File::create(&p).unwrap())
-            .finish(&mut half)
-            .unwrap();
+        let half = crate::results::read(&p).unwrap().slice(0, 16);
+        crate::results::write(&p, &half).unwrap();
         let e = build(&[dir.path().to_path_buf()], Options::default())
             .unwrap_err()
             .to_string();
         assert!(e.contains("16 of the selection's 32 trials"), "{e}");
+    }
+
+    /// The leaderboard reads result files through the results module's format check: a
+    /// Parquet file with the right columns but no format version is refused by name.
+    #[test]
+    fn a_file_without_the_format_version_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write_run(
+            dir.path(),
+            &Run {
+                suite_id: "counting-v2",
+                embedder: "pixels",
+                tasks_per_goal: 2,
+                error: &spread,
+            },
+        );
+        let mut df = ParquetReader::new(File::open(&p).unwrap())
+            .finish()
+            .unwrap();
+        ParquetWriter::new(File::create(&p).unwrap())
+            .finish(&mut df)
+            .unwrap();
+        let e = build(&[dir.path().to_path_buf()], Options::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&p.display().to_string()) && e.contains("not a phasebench result file"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -359,25 +359,29 @@ pub fn write(path: &Path, batch: &RecordBatch) -> Result<(), ResultsError> {
     std::fs::rename(&partial, path).map_err(|e| file_err(path, e))
 }
 
-/// Reads a result file back as one batch, checking its format version.
-pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
+/// Opens a result file's Parquet reader, refusing a file of another format version (or none):
+/// the one check every reader of result files goes through ([`read`], the leaderboard's scan).
+/// Reads the footer only.
+pub fn open(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>, ResultsError> {
     let file = File::open(path).map_err(|e| file_err(path, e))?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| file_err(path, e))?;
     // The format key travels in the Arrow schema's metadata (parquet's `ARROW:schema`).
-    let format = builder.schema().metadata().get(FORMAT_KEY).cloned();
+    match builder.schema().metadata().get(FORMAT_KEY) {
+        Some(v) if v == RESULTS_FORMAT => Ok(builder),
+        other => Err(file_err(
+            path,
+            format!(
+                "not a phasebench result file of format {RESULTS_FORMAT} ({FORMAT_KEY} is {other:?})"
+            ),
+        )),
+    }
+}
+
+/// Reads a result file back as one batch, checking its format version ([`open`]).
+pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
+    let builder = open(path)?;
     let schema = builder.schema().clone();
     let reader = builder.build().map_err(|e| file_err(path, e))?;
-    match format {
-        Some(v) if v == RESULTS_FORMAT => {}
-        other => {
-            return Err(file_err(
-                path,
-                format!(
-                    "not a phasebench result file of format {RESULTS_FORMAT} ({FORMAT_KEY} is {other:?})"
-                ),
-            ));
-        }
-    }
     let batches: Vec<RecordBatch> = reader
         .collect::<Result<_, _>>()
         .map_err(|e| file_err(path, e))?;
