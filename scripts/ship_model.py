@@ -44,7 +44,9 @@ lines = [
     "",
     f"A {cfg['model']['name']} TCN ({cfg['model']['embedding']}-d, {cfg['model'].get('pooling', 'spatial-softmax')}) "
     f"trained with objective `{cfg.get('objective', 'triplet')}`, sampler `{cfg['sampler']}`, "
-    f"{rows[-1]['steps']} steps of {cfg['batch']} triplets, lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')}).",
+    f"{rows[-1]['steps']} steps of {cfg['batch']} triplets, lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')})"
+    + (f", {cfg['robot_anchor_fraction']:g} of the anchors from the robot's view"
+       if cfg.get("robot_anchor_fraction", 0) > 0 else "") + ".",
     f"Best checkpoint: epoch {state['epoch']} (step {state['steps']}), chosen on validation "
     f"reference-sequence 1-NN accuracy {state['metrics']['val_ref_accuracy']:.3f}. "
     f"`model.bpk` SHA-256 `{sha}`.",
@@ -57,7 +59,9 @@ lines = [
     "```",
     f"Training took {wall:.1f} min wall-clock (training and per-epoch validation) on the 2-core "
     "CPU machine (see docs/experiments for what shared it). Training is deterministic and "
-    "independent of the thread count: the same data and config give the same metrics.csv.",
+    "independent of the thread count: the same data and config give the same metrics.csv. "
+    "The learning curve is `metrics.csv` here (validation after every epoch; epoch 0 is the "
+    "untrained network).",
     "",
     "## Held-out metrics (`phasebench eval offline`, never used for a choice)",
     "",
