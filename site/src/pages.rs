@@ -150,20 +150,32 @@ fn run_dir(e: &EmbedderId) -> Option<PathBuf> {
     leaderboard::run_dir(&e.spec, e.checkpoint_sha256.as_deref())
 }
 
-fn curve_of(run: &Path) -> Option<Curve> {
-    let label = run.file_name()?.to_string_lossy().to_string();
-    Curve::read(&phasebench_train::run_layout::metrics(run), &label).ok()
+/// The run's learning curve; `None` when it has no `metrics.csv`. A file that is there but
+/// cannot be read is an error naming it, never a silently missing curve.
+fn curve_of(run: &Path) -> Result<Option<Curve>, SiteError> {
+    let path = phasebench_train::run_layout::metrics(run);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let label = run.file_name().map_or_else(
+        || run.display().to_string(),
+        |n| n.to_string_lossy().to_string(),
+    );
+    Curve::read(&path, &label).map(Some)
 }
 
 /// Each training run's `metrics.csv` (the given runs and every row's own), read once: for the
 /// learning-curves figure and the embedder pages.
-fn run_curves(inputs: &SiteInputs, board: &Leaderboard) -> BTreeMap<PathBuf, Curve> {
+fn run_curves(
+    inputs: &SiteInputs,
+    board: &Leaderboard,
+) -> Result<BTreeMap<PathBuf, Curve>, SiteError> {
     let mut runs: Vec<PathBuf> = inputs.runs.clone();
     for t in &board.tables {
         runs.extend(t.rows.iter().filter_map(|r| run_dir(&r.embedder)));
     }
     runs.into_iter()
-        .filter_map(|r| Some((r.clone(), curve_of(&r)?)))
+        .filter_map(|r| curve_of(&r).map(|c| c.map(|c| (r, c))).transpose())
         .collect()
 }
 
@@ -203,7 +215,7 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
     write_atomic(&out.join("assets/site.js"), JS.as_bytes())?;
     board.write(out, true)?;
 
-    let run_curves = run_curves(inputs, &board);
+    let run_curves = run_curves(inputs, &board)?;
     let drawn = draw_figures(&loaded, &board, &run_curves, out)?;
     let mut pages = Vec::new();
     let mut put = |rel: &str, html: String| -> Result<(), SiteError> {
