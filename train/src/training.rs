@@ -361,24 +361,26 @@ pub fn read_metrics_file(path: &Path) -> Result<Vec<EpochMetrics>, TrainError> {
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let cells: Vec<&str> = line.split(',').collect();
-        let cell = |name: &str| -> Result<Option<f64>, TrainError> {
-            let Some(k) = column(name) else {
-                return Ok(None);
-            };
-            let c = cells
-                .get(k)
-                .ok_or_else(|| bad(i + 2, format!("no {name} cell")))?;
-            c.trim()
-                .parse::<f64>()
-                .map(Some)
-                .map_err(|_| bad(i + 2, format!("{name} = {c:?} is not a number")))
+        // The row's cell of column `name`; `None` when the file has no such column.
+        let cell = |name: &str| -> Result<Option<&str>, TrainError> {
+            column(name)
+                .map(|k| {
+                    cells
+                        .get(k)
+                        .map(|c| c.trim())
+                        .ok_or_else(|| bad(i + 2, format!("no {name} cell")))
+                })
+                .transpose()
         };
-        let num = |name: &str| cell(name).map(|v| v.unwrap_or(f64::NAN));
+        let num = |name: &str| -> Result<f64, TrainError> {
+            cell(name)?.map_or(Ok(f64::NAN), |c| {
+                c.parse()
+                    .map_err(|_| bad(i + 2, format!("{name} = {c:?} is not a number")))
+            })
+        };
         let count = |name: &str| -> Result<usize, TrainError> {
-            let k = column(name).expect("a required column");
-            let c = cells.get(k).copied().unwrap_or_default();
-            c.trim()
-                .parse()
+            let c = cell(name)?.expect("a required column");
+            c.parse()
                 .map_err(|_| bad(i + 2, format!("{name} = {c:?} is not a count")))
         };
         rows.push(EpochMetrics {
