@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Dependency direction (STYLE.md): dataset <- datagen, train <- eval <- benchmarks <- site; the
-# network (phasebench-hub: object_store, tokio) only under the CLI.
+# Dependency direction (ARCHITECTURE.md, CODE_STYLE.md): dataset <- datagen, train <- eval <-
+# benchmarks <- site; the network (phasebench-hub: object_store, tokio) only under the CLI.
 # Reads `cargo tree` (normal and build dependencies, not dev) and fails if a crate depends on
 # something it must not. rerun keeps its layering with exactly such a check.
 set -euo pipefail
@@ -37,10 +37,12 @@ check phasebench-viz "$heavy|phasebench-hub|object_store|phasebench-(datagen|tra
   "visualization reads datasets and logs; it does not simulate, render, train or download"
 check phasebench-eval "phasebench-hub|object_store|phasebench-(benchmarks|site)" \
   "evaluation does not know the suites built on it, nor the network"
-check phasebench-benchmarks "phasebench-site" "results do not know how they are displayed"
-# (polars-error depends on object_store 0.13 and so on tokio/reqwest whatever its features, so
-# only our own network crate can be ruled out here.)
-check phasebench-site "phasebench-hub" "the site is rendered from local files; it does not publish or download"
+# polars (leaderboard aggregation) brings tokio as its async runtime, but no network client
+# since it is built without its parquet/streaming features (#22): those brought a second
+# object_store and reqwest.
+client='phasebench-hub|object_store|reqwest|hyper|rustls|aws-lc-rs|aws-lc-sys'
+check phasebench-benchmarks "phasebench-site|$client" "results do not know how they are displayed; they are read from local files"
+check phasebench-site "$client" "the site is rendered from local files; it does not publish or download"
 
 # Self-test: the check must see dependencies we know are there, or it proves nothing.
 if ! tree phasebench-dataset | grep -qx 'arrow'; then

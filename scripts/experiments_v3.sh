@@ -7,8 +7,10 @@
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 log() { echo "== $(date -u +%H:%M:%S) $*"; }
-data() { # task episodes ood seed out [resolution]
-  [ -f "$5/manifest.json" ] || { log "datagen $5"; "$pb" datagen --task "$1" --episodes "$2" --ood-episodes "$3" --resolution "${6:-64}" --seed "$4" --world-version 3 --out "$5"; }
+data() { # task episodes ood seed out [resolution [datagen options...]]
+  local task="$1" episodes="$2" ood="$3" seed="$4" out="$5" resolution="${6:-64}"
+  shift $(($# < 6 ? $# : 6))
+  [ -f "$out/manifest.json" ] || { log "datagen $out"; "$pb" datagen --task "$task" --episodes "$episodes" --ood-episodes "$ood" --resolution "$resolution" --seed "$seed" --world-version 3 --out "$out" "$@"; }
 }
 train() { # name
   if [ -f "runs/$1/metrics.csv" ] && [ -f "runs/$1/done" ]; then return; fi
@@ -32,4 +34,10 @@ train pour-v3-96-sup
 # anchors (half the anchors from the robot's view).
 train count-v3-sup-long
 train count-v3-random-long
+# Session 3: the data lever. The same worlds' generator with 3200 in-distribution episodes: ids
+# 0-639 are the 640 training episodes above (an episode's seed is derived from --seed and its
+# id), 3040 training episodes in all (4.75x), 80 new val and 80 new test episodes, 80 test_ood.
+# The supervised ceiling with only its data changed.
+data counting 3200 80 1201 data/counting-64-v3-3k 64 --val-fraction 0.025 --test-fraction 0.025
+train count-v3-3k-sup-long
 log "all done"

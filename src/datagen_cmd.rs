@@ -9,8 +9,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use phasebench_datagen::WorldVersion;
 use phasebench_datagen::episode::{self, NUM_PHASES, NUM_VIEWS};
 use phasebench_datagen::generate::{GenConfig, GenOptions, Slice, generate, open_renderer};
-use phasebench_dataset::Task;
 use phasebench_dataset::preview::contact_sheet_rgb;
+use phasebench_dataset::{RunMode, Task};
 
 use crate::dataset_cmd::provenance;
 
@@ -161,8 +161,7 @@ fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
     );
     let started = std::time::Instant::now();
     let options = GenOptions {
-        force: args.force,
-        resume: args.resume,
+        mode: RunMode::from_flags(args.force, args.resume),
         slice: match (args.shard_index, args.num_shards) {
             (Some(index), Some(count)) => Some(Slice { index, count }),
             _ => None,

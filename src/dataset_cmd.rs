@@ -265,19 +265,17 @@ fn info(args: &DirArgs) -> Result<ExitCode> {
 fn run_validate(args: &DirArgs) -> Result<ExitCode> {
     let report = validate(&args.dir);
     if args.json {
-        let problems: Vec<_> = report
-            .problems
-            .iter()
-            .map(|p| serde_json::json!({"file": p.file, "message": p.message}))
-            .collect();
-        emit(&serde_json::to_string_pretty(&serde_json::json!({
-            "ok": report.is_ok(),
-            "rows": report.rows,
-            "images": report.images,
-            "files_verified": report.files_verified,
-            "episode_logs": report.episode_logs,
-            "problems": problems,
-        }))?)?;
+        /// `--json`: whether it passed, then the report.
+        #[derive(serde::Serialize)]
+        struct Output<'a> {
+            ok: bool,
+            #[serde(flatten)]
+            report: &'a phasebench_dataset::validate::Report,
+        }
+        emit(&serde_json::to_string_pretty(&Output {
+            ok: report.is_ok(),
+            report: &report,
+        })?)?;
     } else {
         for p in &report.problems {
             emit(&format!(

@@ -120,18 +120,19 @@ pub fn figure(args: &FigureArgs) -> Result<ExitCode> {
         );
     };
     let loaded = if args.results.is_empty() {
-        leaderboard::Loaded::default()
+        leaderboard::ResultSet::default()
     } else {
         leaderboard::load(&args.results)?
     };
     // The leaderboard (and its refusal to mix suites or datasets) only for the figure drawn
     // from it.
-    let board =
-        if names.contains(&"embedders") && (loaded.goals.is_some() || !loaded.offline.is_empty()) {
-            Some(leaderboard::build_from(&loaded, Options::default())?)
-        } else {
-            None
-        };
+    let board = if names.contains(&"embedders")
+        && (!loaded.trials.is_empty() || !loaded.offline.is_empty())
+    {
+        Some(leaderboard::build_from(&loaded, Options::default())?)
+    } else {
+        None
+    };
     let curves: Vec<Curve> = args
         .metrics
         .iter()
@@ -139,6 +140,7 @@ pub fn figure(args: &FigureArgs) -> Result<ExitCode> {
         .collect::<Result<_, _>>()?;
     let inputs = Inputs {
         trials: &loaded.trials,
+        goals: loaded.goals(),
         offline: &loaded.offline,
         curves: &curves,
         leaderboard: board.as_ref(),

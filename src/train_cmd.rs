@@ -126,13 +126,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         config.data = crate::remote_cmd::resolve_data(data)?;
     }
     config.device = args.device;
-    let mode = if args.resume {
-        RunMode::Resume
-    } else if args.force {
-        RunMode::Replace
-    } else {
-        RunMode::New
-    };
+    let mode = RunMode::from_flags(args.force, args.resume);
     let total = (config.epochs * config.steps_per_epoch) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -229,7 +223,7 @@ pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     let model = args.model.config();
     for &r in &args.resolution {
         let line = if args.inference {
-            phasebench_train::bench::inference_report(
+            phasebench_train::throughput::inference_report(
                 &model,
                 &burn_device(),
                 r,
@@ -237,7 +231,7 @@ pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
                 args.steps,
             )
         } else {
-            phasebench_train::bench::training_report(&model, &burn_device(), r, args.steps)
+            phasebench_train::throughput::training_report(&model, &burn_device(), r, args.steps)
         };
         println!("{line}");
     }

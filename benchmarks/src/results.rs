@@ -36,10 +36,12 @@ use std::sync::Arc;
 
 use arrow::array::Float32Builder;
 use arrow::array::{
-    ArrayRef, BooleanArray, Float32Array, Float64Array, Int32Array, ListBuilder, RecordBatch,
-    StringArray, StringBuilder, UInt32Array, UInt32Builder, UInt64Array,
+    Array, ArrayRef, AsArray, BooleanArray, Float32Array, Float64Array, Int32Array, ListBuilder,
+    RecordBatch, StringArray, StringBuilder, UInt32Array, UInt32Builder, UInt64Array,
 };
-use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use arrow::datatypes::{
+    DataType, Field, Float32Type, Float64Type, Int32Type, Schema, SchemaRef, UInt32Type, UInt64Type,
+};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};
@@ -47,7 +49,7 @@ use parquet::file::properties::WriterProperties;
 use phasebench_datagen::sim::pouring::FULL;
 use phasebench_eval::embedder::EmbedderInfo;
 use phasebench_eval::harness::TrialRecord;
-use phasebench_eval::pouring::POUR_STEP;
+use phasebench_eval::robot::pouring::POUR_STEP;
 use serde::{Deserialize, Serialize};
 
 use crate::suite::{Selection, Suite};
@@ -360,7 +362,8 @@ pub fn write(path: &Path, batch: &RecordBatch) -> Result<(), ResultsError> {
 }
 
 /// Opens a result file's Parquet reader, refusing a file of another format version (or none):
-/// the one check every reader of result files goes through ([`read`], the leaderboard's scan).
+/// the one check every reader of result files goes through ([`read`], and through it
+/// [`read_trials`] and `leaderboard verify`).
 /// Reads the footer only.
 pub fn open(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>, ResultsError> {
     let file = File::open(path).map_err(|e| file_err(path, e))?;
@@ -386,4 +389,139 @@ pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
         .collect::<Result<_, _>>()
         .map_err(|e| file_err(path, e))?;
     arrow::compute::concat_batches(&schema, &batches).map_err(|e| file_err(path, e))
+}
+
+/// How a file's `schema` differs from format [`RESULTS_FORMAT`]'s ([`schema`]): one line per
+/// column that is missing or has another type or nullability; empty when it matches. The one
+/// schema rule of every reader ([`read_trials`], `phasebench leaderboard verify`).
+pub fn schema_problems(schema: &Schema) -> Vec<String> {
+    let nullable = |f: &Field| if f.is_nullable() { " (nullable)" } else { "" };
+    self::schema()
+        .fields()
+        .iter()
+        .filter_map(|f| match schema.field_with_name(f.name()) {
+            Ok(g) if g.data_type() == f.data_type() && g.is_nullable() == f.is_nullable() => None,
+            Ok(g) => Some(format!(
+                "column {}: {:?}{} where format {RESULTS_FORMAT} has {:?}{}",
+                f.name(),
+                g.data_type(),
+                nullable(g),
+                f.data_type(),
+                nullable(f)
+            )),
+            Err(_) => Some(format!("column {} is missing", f.name())),
+        })
+        .collect()
+}
+
+/// One closed-loop trial as the leaderboard and the site read it: the columns that rank, plot
+/// and trace it (the others are for `leaderboard verify` and for provenance).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialRow {
+    /// Suite id.
+    pub suite_id: String,
+    /// Suite version.
+    pub suite_version: u32,
+    /// SHA-256 of the suite's spec file.
+    pub suite_sha256: String,
+    /// Task (`counting`, `pouring`).
+    pub task: String,
+    /// Whether the run was reduced (`--tasks-per-goal`).
+    pub reduced: bool,
+    /// Trials per goal that ran.
+    pub tasks_per_goal: u32,
+    /// Trial index in the full suite.
+    pub trial: u64,
+    /// Goal phase (the bootstrap's stratum).
+    pub goal_phase: u32,
+    /// The count the goal phase stands for.
+    pub goal_count: u32,
+    /// `final - goal`.
+    pub error: i32,
+    /// Pouring: the error in % of full.
+    pub error_percent: Option<f64>,
+    /// Success as the suite defines it.
+    pub success: bool,
+    /// Embedder spec as given to `eval`.
+    pub embedder: String,
+    /// Its kind.
+    pub embedder_kind: String,
+    /// Checkpoint SHA-256 of a trained embedder.
+    pub checkpoint_sha256: Option<String>,
+    /// Per policy step: the embedding distance to the goal frame.
+    pub distance_to_goal: Vec<f32>,
+    /// The file it came from.
+    pub source: String,
+}
+
+/// Reads the trials of a result file: its format version ([`open`]), every column of the
+/// format with its type ([`schema_problems`]), then the rows, in file order.
+pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
+    let batch = read(path)?;
+    let problems = schema_problems(&batch.schema());
+    if !problems.is_empty() {
+        return Err(file_err(
+            path,
+            format!(
+                "not a phasebench result file of format {RESULTS_FORMAT}: {}",
+                problems.join("; ")
+            ),
+        ));
+    }
+    // The schema check makes every downcast below the type it names.
+    let col = |name: &str| {
+        batch
+            .column_by_name(name)
+            .expect("checked by schema_problems")
+    };
+    let text = |name: &str| col(name).as_string::<i32>().clone();
+    let (suite_id, suite_sha256, task, embedder, kind, ckpt) = (
+        text("suite_id"),
+        text("suite_sha256"),
+        text("task"),
+        text("embedder"),
+        text("embedder_kind"),
+        text("checkpoint_sha256"),
+    );
+    let u32s = |name: &str| col(name).as_primitive::<UInt32Type>().clone();
+    let (version, tasks_per_goal, goal_phase, goal_count) = (
+        u32s("suite_version"),
+        u32s("tasks_per_goal"),
+        u32s("goal_phase"),
+        u32s("goal_count"),
+    );
+    let trial = col("trial").as_primitive::<UInt64Type>().clone();
+    let error = col("error").as_primitive::<Int32Type>().clone();
+    let percent = col("error_percent").as_primitive::<Float64Type>().clone();
+    let (reduced, success) = (
+        col("reduced").as_boolean().clone(),
+        col("success").as_boolean().clone(),
+    );
+    let distance = col("distance_to_goal").as_list::<i32>().clone();
+    let source = path.display().to_string();
+    Ok((0..batch.num_rows())
+        .map(|i| TrialRow {
+            suite_id: suite_id.value(i).to_string(),
+            suite_version: version.value(i),
+            suite_sha256: suite_sha256.value(i).to_string(),
+            task: task.value(i).to_string(),
+            reduced: reduced.value(i),
+            tasks_per_goal: tasks_per_goal.value(i),
+            trial: trial.value(i),
+            goal_phase: goal_phase.value(i),
+            goal_count: goal_count.value(i),
+            error: error.value(i),
+            error_percent: percent.is_valid(i).then(|| percent.value(i)),
+            success: success.value(i),
+            embedder: embedder.value(i).to_string(),
+            embedder_kind: kind.value(i).to_string(),
+            checkpoint_sha256: ckpt.is_valid(i).then(|| ckpt.value(i).to_string()),
+            distance_to_goal: distance
+                .value(i)
+                .as_primitive::<Float32Type>()
+                .values()
+                .to_vec(),
+            source: source.clone(),
+        })
+        .collect())
 }

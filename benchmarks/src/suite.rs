@@ -102,6 +102,9 @@ pub enum SuiteError {
         /// Why the file could not be read.
         message: String,
     },
+    /// A suite id that names none of this build's suites (where a file is not accepted).
+    #[error("suite {0:?} is not one of this build's suites ({ids})", ids = built_in_ids())]
+    NotBuiltIn(String),
     /// The spec does not parse or is inconsistent.
     #[error("{source_name}: {message}")]
     Invalid {
@@ -204,6 +207,15 @@ impl Suite {
             message: e.to_string(),
         })?;
         Self::parse(&text, &path.display().to_string())
+    }
+
+    /// A built-in suite by id, never a file: what a result file names is untrusted, and is
+    /// checked against the suites this build ships.
+    pub fn built_in(id: &str) -> Result<Self, SuiteError> {
+        match BUILT_IN.iter().find(|(i, _)| *i == id) {
+            Some((id, text)) => Self::parse(text, id),
+            None => Err(SuiteError::NotBuiltIn(id.to_string())),
+        }
     }
 
     /// Parses and checks a spec; `source` names it in errors.

@@ -73,22 +73,7 @@ fn claimed(b: &RecordBatch) -> Option<(String, Selection, bool)> {
 pub fn check(path: &Path) -> Result<Report, ResultsError> {
     let batch = results::read(path)?;
     let mut r = Report::default();
-    let expected = results::schema();
-    for f in expected.fields() {
-        match batch.schema().field_with_name(f.name()) {
-            Ok(g) if g.data_type() == f.data_type() && g.is_nullable() == f.is_nullable() => {}
-            Ok(g) => r.problems.push(format!(
-                "column {}: {:?}{} where format {} has {:?}{}",
-                f.name(),
-                g.data_type(),
-                if g.is_nullable() { " (nullable)" } else { "" },
-                results::RESULTS_FORMAT,
-                f.data_type(),
-                if f.is_nullable() { " (nullable)" } else { "" }
-            )),
-            Err(_) => r.problems.push(format!("column {} is missing", f.name())),
-        }
-    }
+    r.problems.extend(results::schema_problems(&batch.schema()));
     if batch.num_rows() == 0 {
         r.problems.push("no rows".into());
     }
@@ -142,7 +127,7 @@ pub fn check(path: &Path) -> Result<Report, ResultsError> {
             .clone()
             .unwrap_or_else(|| "-".into())
     ));
-    match Suite::load(&id) {
+    match Suite::built_in(&id) {
         Err(e) => r.problems.push(format!("suite {id}: {e}")),
         Ok(suite) => {
             if suite.spec.version != version {
@@ -315,7 +300,7 @@ pub fn sample_selection(
         message: m,
     };
     let (id, selection, _) = claimed(batch).ok_or_else(|| fail("no rows".into()))?;
-    let suite = Suite::load(&id).map_err(|e| fail(e.to_string()))?;
+    let suite = Suite::built_in(&id).map_err(|e| fail(e.to_string()))?;
     let total = suite
         .trials(Selection {
             shard_index: 0,

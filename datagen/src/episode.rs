@@ -1,17 +1,17 @@
 //! One episode: simulate the task's phases, place the cameras, render every (phase, view).
 
-use phasebench_dataset::scene::{RobotPose, SceneState};
+use phasebench_dataset::scene::{ObjectInfo, RobotPose, SceneState};
 use phasebench_dataset::{Camera, Episode, Frame, Task};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
+use serde::Serialize;
 
 use crate::WorldVersion;
 use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
 use crate::sim::counting::{CountingWorld, UnitMeshes};
-use crate::sim::pouring::{PER_PHASE, PouringWorld, random_cup};
+use crate::sim::pouring::{Cup, PER_PHASE, PouringWorld, random_cup};
 
 /// Phases per sequence for both tasks.
 pub const NUM_PHASES: u16 = 16;
@@ -36,6 +36,27 @@ pub struct PhaseState {
     pub count: u32,
     /// Scene state for the episode log.
     pub scene: SceneState,
+}
+
+/// What was drawn for a counting episode, recorded with it (`SimulatedEpisode::randomization`;
+/// a JSON object, its keys sorted as every record's are).
+#[derive(Serialize)]
+struct CountingRandomization<'a> {
+    appearance: &'a Appearance,
+    objects: &'a [ObjectInfo],
+    preset: Preset,
+    views: &'a [Nominal],
+}
+
+/// What was drawn for a pouring episode, recorded with it.
+#[derive(Serialize)]
+struct PouringRandomization<'a> {
+    appearance: &'a Appearance,
+    cup: &'a Cup,
+    particle_color: [f32; 4],
+    particle_radius: f32,
+    preset: Preset,
+    views: &'a [Nominal],
 }
 
 /// A simulated episode, ready to render.
@@ -133,16 +154,17 @@ fn simulate_counting(
         }
     }
     let cameras = cameras(&views, &mut rng, resolution);
-    let objects: Vec<_> = world.objects().cloned().collect();
+    let objects: Vec<ObjectInfo> = world.objects().cloned().collect();
+    let randomization = CountingRandomization {
+        appearance: &appearance,
+        objects: &objects,
+        preset,
+        views: &views,
+    };
     SimulatedEpisode {
         id,
         seed,
-        randomization: json!({
-            "preset": preset,
-            "appearance": appearance,
-            "objects": objects,
-            "views": views,
-        }),
+        randomization: serde_json::to_value(randomization).expect("plain data serializes"),
         appearance,
         phases,
         cameras,
@@ -161,7 +183,7 @@ pub struct PouringSetup {
     /// Table and wall patterns of 4-15 cm, light, camera roll.
     pub appearance: Appearance,
     /// The cup.
-    pub cup: crate::sim::pouring::Cup,
+    pub cup: Cup,
     /// Particle colour (RGBA; alpha < 1 for translucent particles).
     pub particle_color: [f32; 4],
 }
@@ -262,14 +284,15 @@ fn simulate_pouring(
     SimulatedEpisode {
         id,
         seed,
-        randomization: json!({
-            "preset": preset,
-            "appearance": appearance,
-            "cup": cup,
-            "particle_color": particle_color,
-            "particle_radius": world.radius,
-            "views": views,
-        }),
+        randomization: serde_json::to_value(PouringRandomization {
+            appearance: &appearance,
+            cup: &cup,
+            particle_color,
+            particle_radius: world.radius,
+            preset,
+            views: &views,
+        })
+        .expect("plain data serializes"),
         appearance,
         phases,
         cameras,

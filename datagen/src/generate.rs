@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use phasebench_dataset::info::{DatasetInfo, GeneratorInfo, ImageInfo, Provenance, ViewInfo};
-use phasebench_dataset::{DatasetWriter, Task, WriteSummary, WriterOptions};
+use phasebench_dataset::{DatasetWriter, RunMode, Task, WriteSummary, WriterOptions};
 use serde::{Deserialize, Serialize};
 
 use crate::WorldVersion;
@@ -208,10 +208,9 @@ pub struct Slice {
 /// How to run.
 #[derive(Debug, Clone, Default)]
 pub struct GenOptions {
-    /// Replace an existing dataset.
-    pub force: bool,
-    /// Continue an interrupted run in the output directory, skipping finished episodes.
-    pub resume: bool,
+    /// An existing dataset: refused ([`RunMode::New`]), replaced, or continued, its finished
+    /// episodes kept ([`RunMode::Resume`]).
+    pub mode: RunMode,
     /// Generate only one slice (then `phasebench dataset merge` the slices).
     pub slice: Option<Slice>,
     /// Written into `info.json`.
@@ -295,11 +294,11 @@ pub fn generate(
     options.check()?;
     let mut renderer = open_renderer(config)?;
     let writer_options = WriterOptions {
-        force: options.force,
+        force: options.mode == RunMode::Replace,
         provenance: options.provenance.clone(),
         ..WriterOptions::default()
     };
-    let mut writer = if options.resume && !options.force {
+    let mut writer = if options.mode == RunMode::Resume {
         DatasetWriter::resume(out, config.info(), writer_options)?
     } else {
         DatasetWriter::create(out, config.info(), writer_options)?

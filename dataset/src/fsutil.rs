@@ -1,4 +1,5 @@
-//! Small filesystem helpers: atomic writes and renames.
+//! Small filesystem helpers: atomic writes and renames, and how a command treats the output
+//! directory it is given ([`RunMode`]).
 
 use std::io::Write;
 use std::path::Path;
@@ -51,4 +52,30 @@ pub fn rename(from: &Path, to: &Path) -> Result<()> {
 /// Creates `dir` and its parents.
 pub fn create_dir_all(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| DatasetError::io(dir, e))
+}
+
+/// How a command that writes a directory (`datagen`, `train`) treats one that exists.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum RunMode {
+    /// A new directory: it must be missing or empty.
+    #[default]
+    New,
+    /// Start over: whatever the directory holds is replaced (`--force`).
+    Replace,
+    /// Continue an interrupted run in it, keeping what is finished (`--resume`).
+    Resume,
+}
+
+impl RunMode {
+    /// The mode of a command's `--force` and `--resume` flags (clap refuses both at once;
+    /// `--resume` wins here).
+    pub fn from_flags(force: bool, resume: bool) -> Self {
+        if resume {
+            Self::Resume
+        } else if force {
+            Self::Replace
+        } else {
+            Self::New
+        }
+    }
 }

@@ -44,6 +44,7 @@ pub mod writer;
 
 pub use error::{DatasetError, Result};
 pub use frame::{Camera, Episode, Frame, FrameKey, FrameRow};
+pub use fsutil::RunMode;
 pub use info::{DatasetInfo, FORMAT_VERSION, Task};
 pub use reader::{Dataset, DecodedSplit};
 pub use scene::SceneState;

@@ -28,7 +28,7 @@ use crate::shard::ShardReader;
 use crate::stats::{DatasetStats, SplitAccumulator};
 
 /// One problem found, in one file.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
 pub struct Problem {
     /// The file (or directory), relative to the dataset root.
     pub file: String,
@@ -36,8 +36,8 @@ pub struct Problem {
     pub message: String,
 }
 
-/// The outcome of [`validate`].
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// The outcome of [`validate`] (`phasebench dataset validate --json` prints it with `ok`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Report {
     /// Every problem, sorted by file then message.
     pub problems: Vec<Problem>,

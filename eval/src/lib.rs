@@ -7,11 +7,10 @@
 //! them for one embedder on one split, as `phasebench eval offline` writes them) and [`policy`]
 //! (the nearest-neighbour policy over a reference sequence, with its distance to go) and
 //! [`planner`] (A* over an inflated occupancy grid with line-of-sight smoothing, for the mobile
-//! robot), the robots' controllers ([`counting`], [`pouring`]) and the closed-loop harness
+//! robot), the simulated robots ([`robot`]: [`robot::counting`], [`robot::pouring`]) and the closed-loop harness
 //! ([`harness`]). It uses the trained models (`phasebench-train`) and, for the closed loop, the simulator
 //! (`phasebench-datagen`); it does not define benchmark suites (`phasebench-benchmarks`).
 
-pub mod counting;
 pub mod embedder;
 pub mod external;
 pub mod harness;
@@ -19,4 +18,4 @@ pub mod metrics;
 pub mod offline;
 pub mod planner;
 pub mod policy;
-pub mod pouring;
+pub mod robot;

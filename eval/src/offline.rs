@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use phasebench_dataset::{Dataset, DatasetError, DecodedSplit};
+use phasebench_dataset::{Dataset, DatasetError, DecodedSplit, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::embedder::{EmbedError, Embedder, EmbedderInfo, Observation};
@@ -50,6 +50,9 @@ pub struct CrossEpisode {
 pub struct OfflineReport {
     /// Dataset name and version from `info.json`.
     pub dataset: String,
+    /// The dataset's task (from `info.json`): the leaderboard's and the site's tables are per
+    /// task.
+    pub task: Task,
     /// Its format version.
     pub format_version: String,
     /// The split.
@@ -132,6 +135,7 @@ pub fn evaluate(
         phasebench_train::metrics::nn_accuracy_and_error(&nn, &emb.keys);
     Ok(OfflineReport {
         dataset: format!("{} {}", meta.name, meta.version),
+        task: meta.task,
         format_version: meta.format_version.clone(),
         split: split.to_string(),
         episodes: meta.splits.get(split).map_or(0, |s| s.episodes.len()),

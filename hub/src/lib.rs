@@ -2,9 +2,10 @@
 //! from object storage: `file://`, `http(s)://`, `s3://` and `memory://` (object_store is built
 //! with its `http` and `aws` features only: `gs://` and `az://` URLs are refused as unsupported).
 //!
-//! This crate owns the network: object_store, tokio, an HTTP client and TLS live here, so that
-//! the crates that only read and write data (`phasebench-dataset` and everything built on it)
-//! never compile them. Only the CLI depends on it.
+//! This crate owns object storage and HTTP: object_store, an HTTP client and TLS live here, so
+//! that the crates that only read and write data (`phasebench-dataset` and everything built on
+//! it) never compile them (checked by `.ci/check-layering.sh`; `phasebench-viz`'s rerun brings
+//! a gRPC stack of its own for streaming to a viewer). Only the CLI depends on it.
 //!
 //! Remote layout under the URL (one "repository"):
 //!

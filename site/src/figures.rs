@@ -14,7 +14,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use phasebench_benchmarks::leaderboard::{Leaderboard, TrialRow};
+use phasebench_benchmarks::leaderboard::{GoalStats, Leaderboard};
+use phasebench_benchmarks::results::TrialRow;
 use phasebench_benchmarks::run::mean_std;
 use phasebench_eval::offline::OfflineReport;
 
@@ -73,6 +74,8 @@ impl Curve {
 pub struct Inputs<'a> {
     /// Closed-loop trials.
     pub trials: &'a [TrialRow],
+    /// Their per-goal statistics (the leaderboard's aggregation).
+    pub goals: &'a [GoalStats],
     /// Offline reports.
     pub offline: &'a [(std::path::PathBuf, OfflineReport)],
     /// Training curves.
@@ -90,33 +93,24 @@ fn by_embedder<'a>(trials: &'a [TrialRow], suite: &str) -> BTreeMap<&'a str, Vec
     m
 }
 
-/// Error vs goal per embedder: `(goal x, mean error, sigmas * std)`.
+/// Error vs goal per embedder (and checkpoint): `(goal x, mean error, sigmas * std)`.
 fn error_series(
-    trials: &[TrialRow],
+    goals: &[GoalStats],
     suite: &str,
     x: &dyn Fn(u32) -> f64,
     sigmas: f64,
 ) -> Vec<Series> {
-    by_embedder(trials, suite)
-        .into_iter()
-        .map(|(name, ts)| {
-            let mut goals: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
-            for t in ts {
-                goals
-                    .entry(t.goal_count)
-                    .or_default()
-                    .push(f64::from(t.error));
-            }
-            Series {
-                label: name.to_string(),
-                points: goals
-                    .into_iter()
-                    .map(|(g, e)| {
-                        let (m, s) = mean_std(&e);
-                        (x(g), m, sigmas * s)
-                    })
-                    .collect(),
-            }
+    let mut rows: BTreeMap<&str, Vec<&GoalStats>> = BTreeMap::new();
+    for g in goals.iter().filter(|g| g.suite_id == suite) {
+        rows.entry(g.embedder.as_str()).or_default().push(g);
+    }
+    rows.into_iter()
+        .map(|(name, goals)| Series {
+            label: name.to_string(),
+            points: goals
+                .iter()
+                .map(|g| (x(g.goal_count), g.mean_error, sigmas * g.std_error))
+                .collect(),
         })
         .collect()
 }
@@ -177,7 +171,7 @@ fn count_error(inputs: &Inputs<'_>) -> Option<Figure> {
             x_label: "n_goal (objects left in the area)".into(),
             y_label: "n_final - n_goal (mean ± std)".into(),
             chart: Chart::Whiskers {
-                series: error_series(inputs.trials, suite, &f64::from, 1.0),
+                series: error_series(inputs.goals, suite, &f64::from, 1.0),
             },
         })
         .collect();
@@ -197,7 +191,7 @@ fn pouring(inputs: &Inputs<'_>, tilted: bool) -> Option<Figure> {
             x_label: "desired fullness (% of full = 345 particles)".into(),
             y_label: "final - goal particles (mean ± 2σ)".into(),
             chart: Chart::Whiskers {
-                series: error_series(inputs.trials, suite, &full, 2.0),
+                series: error_series(inputs.goals, suite, &full, 2.0),
             },
         })
         .collect();
@@ -222,7 +216,7 @@ fn distance_to_go(inputs: &Inputs<'_>) -> Option<Figure> {
         let series: Vec<Series> = inputs
             .offline
             .iter()
-            .filter(|(_, r)| r.dataset.contains(task) && !r.value_order.distance_mean.is_empty())
+            .filter(|(_, r)| r.task.as_str() == task && !r.value_order.distance_mean.is_empty())
             .map(|(_, r)| reference_distance(r))
             .collect();
         if !series.is_empty() {
@@ -304,14 +298,7 @@ fn confusion(inputs: &Inputs<'_>) -> Option<Figure> {
             Panel {
                 title: format!(
                     "{} · {} {}: 1-NN {:.3}",
-                    r.embedder.name,
-                    if r.dataset.contains("pouring") {
-                        "pouring"
-                    } else {
-                        "counting"
-                    },
-                    r.split,
-                    r.reference_sequence.accuracy
+                    r.embedder.name, r.task, r.split, r.reference_sequence.accuracy
                 ),
                 x_label: "nearest reference phase".into(),
                 y_label: "true phase".into(),

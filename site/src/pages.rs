@@ -16,8 +16,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use phasebench_benchmarks::leaderboard::{
-    self, EmbedderId, Leaderboard, Loaded, Row, Table, TrialRow, fmt_value,
+    self, EmbedderId, GoalStats, Leaderboard, ResultSet, Row, Table, fmt_value,
 };
+use phasebench_benchmarks::results::TrialRow;
 
 use crate::figures::{self, Curve, Inputs};
 use crate::{SiteError, SiteInputs, write_atomic};
@@ -181,7 +182,7 @@ fn run_curves(
 
 /// Draws every figure the inputs hold something for into `out/figures`; returns their names.
 fn draw_figures(
-    loaded: &Loaded,
+    loaded: &ResultSet,
     board: &Leaderboard,
     run_curves: &BTreeMap<PathBuf, Curve>,
     out: &Path,
@@ -189,6 +190,7 @@ fn draw_figures(
     let curves: Vec<Curve> = run_curves.values().cloned().collect();
     let fig_inputs = Inputs {
         trials: &loaded.trials,
+        goals: loaded.goals(),
         offline: &loaded.offline,
         curves: &curves,
         leaderboard: Some(board),
@@ -299,7 +301,7 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
 fn embedder_page(
     spec: &str,
     rows: &[(&Table, &Row)],
-    loaded: &Loaded,
+    loaded: &ResultSet,
     curves: &BTreeMap<PathBuf, Curve>,
     out: &Path,
 ) -> Result<String, SiteError> {
@@ -351,16 +353,12 @@ fn embedder_page(
             }
         }
     }
-    // Per-suite breakdown by goal, and rollout traces.
-    let mut suites: BTreeMap<&str, Vec<&TrialRow>> = BTreeMap::new();
-    for t in loaded.trials.iter().filter(|t| t.embedder == spec) {
-        suites.entry(t.suite_id.as_str()).or_default().push(t);
+    // Per-suite breakdown by goal (the leaderboard's per-goal statistics), and rollout traces.
+    let mut suites: BTreeMap<&str, Vec<&GoalStats>> = BTreeMap::new();
+    for g in loaded.goals().iter().filter(|g| g.embedder == spec) {
+        suites.entry(g.suite_id.as_str()).or_default().push(g);
     }
-    for (suite, trials) in &suites {
-        let mut goals: BTreeMap<u32, Vec<&TrialRow>> = BTreeMap::new();
-        for t in trials {
-            goals.entry(t.goal_count).or_default().push(t);
-        }
+    for (suite, goals) in &suites {
         let _ = writeln!(
             body,
             "<h2>{s}: by goal</h2><table class=\"sortable\" id=\"g-{sl}\"><thead><tr><th data-type=\"num\">goal</th>\
@@ -369,29 +367,30 @@ fn embedder_page(
             s = esc(suite),
             sl = slug(suite)
         );
-        for (g, ts) in &goals {
-            #[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
-            let (n, hits) = (
-                ts.len() as f64,
-                ts.iter().filter(|t| t.success).count() as f64,
-            );
-            let mean = ts.iter().map(|t| f64::from(t.error)).sum::<f64>() / n;
-            let abs = ts
-                .iter()
-                .map(|t| f64::from(t.error.unsigned_abs()))
-                .sum::<f64>()
-                / n;
-            let ok = hits / n;
+        for g in goals {
             let _ = writeln!(
                 body,
-                "<tr><td data-value=\"{g}\">{g}</td><td data-value=\"{n}\">{n}</td><td data-value=\"{mean}\">{mean:+.2}</td>\
-                 <td data-value=\"{abs}\">{abs:.2}</td><td data-value=\"{ok}\">{ok:.2}</td></tr>"
+                "<tr><td data-value=\"{c}\">{c}</td><td data-value=\"{n}\">{n}</td><td data-value=\"{mean}\">{mean:+.2}</td>\
+                 <td data-value=\"{abs}\">{abs:.2}</td><td data-value=\"{ok}\">{ok:.2}</td></tr>",
+                c = g.goal_count,
+                n = g.trials,
+                mean = g.mean_error,
+                abs = g.mean_abs_error,
+                ok = g.success_rate,
             );
         }
         body += "</tbody></table>\n<h3>Rollout traces</h3><p class=\"caption\">Distance to the goal frame at each policy step, \
                  first trial of each goal (title: goal → final).</p><div class=\"traces\">\n";
-        for ts in goals.values() {
-            body += &trace_svg(ts[0]);
+        let mut first: BTreeMap<u32, &TrialRow> = BTreeMap::new();
+        for t in loaded
+            .trials
+            .iter()
+            .filter(|t| t.embedder == spec && t.suite_id == *suite)
+        {
+            first.entry(t.goal_count).or_insert(t);
+        }
+        for t in first.values() {
+            body += &trace_svg(t);
         }
         body += "</div>\n";
     }

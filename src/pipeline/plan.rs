@@ -16,7 +16,8 @@ pub(super) struct Stage {
     pub(super) resumable: bool,
 }
 
-fn s(p: &Path) -> String {
+/// A path as a command-line argument.
+fn path_arg(p: &Path) -> String {
     p.display().to_string()
 }
 
@@ -53,7 +54,7 @@ fn data_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
         if let Some(w) = d.world_version {
             args.extend(["--world-version".into(), w.to_string()]);
         }
-        args.extend(["--out".into(), s(&dir), "--force".into()]);
+        args.extend(["--out".into(), path_arg(&dir), "--force".into()]);
         v.push(Stage {
             id: format!("data-{name}"),
             args,
@@ -72,7 +73,7 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
         let mut args = vec![
             "train".into(),
             "--data".into(),
-            s(&out.join("data").join(&t.data)),
+            path_arg(&out.join("data").join(&t.data)),
             "--sampler".into(),
             sampler,
             "--epochs".into(),
@@ -88,7 +89,7 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
         if let Some(lr) = t.lr {
             args.extend(["--lr".into(), lr.to_string()]);
         }
-        args.extend(["--out".into(), s(&dir)]);
+        args.extend(["--out".into(), path_arg(&dir)]);
         v.push(Stage {
             id: format!("train-{}", t.name),
             args,
@@ -115,7 +116,7 @@ fn embedders(cfg: &PipelineConfig, task: &str) -> Vec<(String, Vec<String>)> {
     for t in &cfg.train {
         if cfg.datasets[&t.data].task.as_str() == task {
             e.push((
-                format!("tcn:{}", s(&out.join("runs").join(&t.name))),
+                format!("tcn:{}", path_arg(&out.join("runs").join(&t.name))),
                 vec![format!("train-{}", t.name)],
             ));
         }
@@ -147,7 +148,7 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
             if let Some(c) = cfg.eval.concurrency {
                 args.extend(["--concurrency".into(), c.to_string()]);
             }
-            args.extend(["--out".into(), s(&dir), "--force".into()]);
+            args.extend(["--out".into(), path_arg(&dir), "--force".into()]);
             let id = format!("eval-{suite}-{slug}");
             results_deps.push(id.clone());
             v.push(Stage {
@@ -169,13 +170,13 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
                     "eval".into(),
                     "offline".into(),
                     "--data".into(),
-                    s(&out.join("data").join(name)),
+                    path_arg(&out.join("data").join(name)),
                     "--split".into(),
                     split.clone(),
                     "--embedder".into(),
                     spec.clone(),
                     "--out".into(),
-                    s(&dir),
+                    path_arg(&dir),
                     "--force".into(),
                 ];
                 let id = format!("offline-{name}-{slug}");
@@ -196,7 +197,7 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
 /// Leaderboard, figures and site over everything the evaluation stages wrote.
 fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[String]) {
     let out = &cfg.out;
-    let results = [s(&out.join("eval")), s(&out.join("offline"))];
+    let results = [path_arg(&out.join("eval")), path_arg(&out.join("offline"))];
     let lb = out.join("leaderboard");
     let mut args = vec!["leaderboard".into(), "--results".into()];
     args.extend(results.iter().cloned());
@@ -206,7 +207,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         "--seed".into(),
         cfg.leaderboard.seed.to_string(),
         "--out".into(),
-        s(&lb),
+        path_arg(&lb),
         "--force".into(),
     ]);
     v.push(Stage {
@@ -227,12 +228,12 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
     if !cfg.train.is_empty() {
         args.push("--metrics".into());
         args.extend(cfg.train.iter().map(|t| {
-            s(&phasebench_train::run_layout::metrics(
+            path_arg(&phasebench_train::run_layout::metrics(
                 &out.join("runs").join(&t.name),
             ))
         }));
     }
-    args.extend(["--out".into(), s(&out.join("figures"))]);
+    args.extend(["--out".into(), path_arg(&out.join("figures"))]);
     let mut deps = results_deps.to_vec();
     deps.extend(cfg.train.iter().map(|t| format!("train-{}", t.name)));
     v.push(Stage {
@@ -245,16 +246,24 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
     let mut args = vec!["site".into(), "build".into(), "--results".into()];
     args.extend(results.iter().cloned());
     args.push("--data".into());
-    args.extend(cfg.datasets.keys().map(|n| s(&out.join("data").join(n))));
+    args.extend(
+        cfg.datasets
+            .keys()
+            .map(|n| path_arg(&out.join("data").join(n))),
+    );
     if !cfg.train.is_empty() {
         args.push("--runs".into());
-        args.extend(cfg.train.iter().map(|t| s(&out.join("runs").join(&t.name))));
+        args.extend(
+            cfg.train
+                .iter()
+                .map(|t| path_arg(&out.join("runs").join(&t.name))),
+        );
     }
     args.extend([
         "--resamples".into(),
         cfg.leaderboard.resamples.to_string(),
         "--out".into(),
-        s(&out.join("site")),
+        path_arg(&out.join("site")),
         "--force".into(),
     ]);
     deps.extend(cfg.datasets.keys().map(|n| format!("data-{n}")));

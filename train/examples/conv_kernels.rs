@@ -9,11 +9,11 @@
 //! `PHASEBENCH_KERNELS=avx2|portable` measures another instruction set.
 use std::time::Instant;
 
-use phasebench_train::kernels::conv::{self, ConvGeometry, Path};
+use phasebench_train::kernels::conv::{self, Algorithm, ConvGeometry};
 use phasebench_train::kernels::direct::{self, Isa};
 
 /// A pass: its name, the path the training step takes, and how to run it on a given path.
-type Pass<'a> = (&'static str, Path, Box<dyn Fn(Path) + 'a>);
+type Pass<'a> = (&'static str, Algorithm, Box<dyn Fn(Algorithm) + 'a>);
 
 fn time(f: impl Fn()) -> f64 {
     let mut t: Vec<f64> = (0..5)
@@ -76,17 +76,17 @@ fn main() {
         let passes: [Pass<'_>; 3] = [
             (
                 "forward",
-                Path::forward(&g, isa),
+                Algorithm::forward(&g, isa),
                 Box::new(|p| drop(conv::forward_on(p, &g, &x, &w, None))),
             ),
             (
                 "weight_grad",
-                Path::Gemm,
+                Algorithm::Gemm,
                 Box::new(|_| drop(conv::weight_grad(&g, &x, &dy))),
             ),
             (
                 "input_grad",
-                conv::input_grad_path(&g, isa),
+                conv::input_grad_algorithm(&g, isa),
                 Box::new(|p| drop(conv::input_grad_on(p, &g, &w, &dy))),
             ),
         ];
@@ -94,22 +94,26 @@ fn main() {
             if name == "input_grad" && c_in < 8 {
                 continue; // the network's input needs no gradient
             }
-            let gemm = time(|| run(Path::Gemm));
+            let gemm = time(|| run(Algorithm::Gemm));
             // The direct kernels need a vector of output pixels; the weight gradient has none.
             let direct_applies = side >= direct::LANES && name != "weight_grad";
             let ours = if direct_applies {
-                time(|| run(Path::Direct(isa)))
+                time(|| run(Algorithm::Direct(isa)))
             } else {
                 f64::NAN
             };
-            let chosen_ms = if chosen == Path::Gemm { gemm } else { ours };
+            let chosen_ms = if chosen == Algorithm::Gemm {
+                gemm
+            } else {
+                ours
+            };
             total_gemm += gemm;
             total_chosen += chosen_ms;
             println!(
                 "{c_in:>4} {c_out:>4} {k:>2} {side:>4}  {name:<11} {gemm:>8.1} ({:>6.1})  {ours:>9.1} ({:>6.1})  {}",
                 gflop / gemm * 1e3,
                 gflop / ours * 1e3,
-                if chosen == Path::Gemm {
+                if chosen == Algorithm::Gemm {
                     "gemm"
                 } else {
                     "direct"

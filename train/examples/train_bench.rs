@@ -7,8 +7,8 @@
 //!
 //! Prints the same lines as `phasebench train-bench` (`--steps N` measured steps, default 10).
 use phasebench_train::Device;
-use phasebench_train::bench::{inference_report, training_report};
 use phasebench_train::model::ModelConfig;
+use phasebench_train::throughput::{inference_report, training_report};
 
 fn main() {
     let (mut inference, mut steps, mut resolutions) = (false, 10, Vec::new());

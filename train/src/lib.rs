@@ -1,10 +1,10 @@
 //! TCN training in burn: the paper's network and its variants (`model`), triplet and n-pairs
 //! losses (`loss`), negative samplers (`data`), the training loop with learning curves and
-//! checkpoints (`training`), offline metrics (`metrics`) and an inference API (`inference`).
+//! checkpoints (`training`), offline metrics (`metrics`), an inference API (`inference`) and the
+//! training and inference throughput benchmark (`throughput`).
 //!
 //! It reads datasets through `phasebench-dataset`; it does not simulate or render.
 
-pub mod bench;
 pub mod data;
 pub mod inference;
 pub mod kernels;
@@ -12,6 +12,7 @@ pub mod loss;
 pub mod metrics;
 pub mod model;
 pub mod run_layout;
+pub mod throughput;
 pub mod training;
 
 /// The burn device type, re-exported so that callers need not depend on burn.

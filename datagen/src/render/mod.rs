@@ -14,17 +14,23 @@
 //! [`Renderer::render_independent`] draws one pass per shot at the origin, so that an image
 //! depends on its shot alone (the closed-loop benchmarks, which batch shots of many worlds).
 
+mod camera;
 pub mod mesh;
+mod pipelines;
+mod scene;
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat3, Mat4, Vec3, Vec4};
-use phasebench_dataset::Camera;
+use glam::{Mat3, Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
+pub use camera::{project, projection, world_from_camera};
 pub use mesh::{Mesh, Vertex};
+pub use scene::{Instance, Light, Material, Pattern, RenderScene, Shot, Surface};
+
+use pipelines::{COLOR_FORMAT, DEPTH_FORMAT, Pipelines, Surfaces, begin_pass, surfaces};
 
 /// Errors of the renderer.
 #[derive(Debug, thiserror::Error)]
@@ -53,116 +59,6 @@ pub enum RenderError {
     Invalid(String),
 }
 
-/// A procedural surface pattern.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Pattern {
-    /// One colour.
-    Solid,
-    /// Checkerboard.
-    Checker,
-    /// Diagonal stripes.
-    Stripes,
-    /// Smooth value noise.
-    Noise,
-    /// Concentric rings (reserved for out-of-distribution scenes).
-    Rings,
-    /// Polka dots (reserved for out-of-distribution scenes).
-    Dots,
-}
-
-impl Pattern {
-    fn code(self) -> f32 {
-        match self {
-            Self::Solid => 0.0,
-            Self::Checker => 1.0,
-            Self::Stripes => 2.0,
-            Self::Noise => 3.0,
-            Self::Rings => 4.0,
-            Self::Dots => 5.0,
-        }
-    }
-}
-
-/// A textured surface: a pattern mixing two colours at a spatial scale.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Surface {
-    /// The pattern.
-    pub pattern: Pattern,
-    /// First colour, linear RGB in [0, 1].
-    pub color_a: [f32; 3],
-    /// Second colour.
-    pub color_b: [f32; 3],
-    /// Pattern period, metres.
-    pub scale: f32,
-}
-
-impl Surface {
-    /// Shader parameters: (pattern code, period), padded to a vec4.
-    fn params(&self) -> [f32; 4] {
-        [self.pattern.code(), self.scale.max(1e-3), 0.0, 0.0]
-    }
-}
-
-/// A directional light plus ambient light.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Light {
-    /// Direction towards the light (normalized when rendering).
-    pub direction: [f32; 3],
-    /// Light colour.
-    pub color: [f32; 3],
-    /// Intensity multiplier of the directional light.
-    pub intensity: f32,
-    /// Ambient light colour x intensity.
-    pub ambient: [f32; 3],
-}
-
-/// How an instance is shaded.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Material {
-    /// Lit with the instance colour; alpha < 1 makes it transparent.
-    Color([f32; 4]),
-    /// The scene's floor pattern (planar in world x, y).
-    Floor,
-    /// The scene's background pattern (walls: planar in world x + y, z).
-    Background,
-}
-
-/// One mesh placed in the world.
-#[derive(Debug, Clone)]
-pub struct Instance {
-    /// The mesh (shared between instances and scenes).
-    pub mesh: Arc<Mesh>,
-    /// `world_from_mesh`.
-    pub transform: Mat4,
-    /// Shading.
-    pub material: Material,
-}
-
-/// Everything visible in one picture but the camera.
-#[derive(Debug, Clone)]
-pub struct RenderScene {
-    /// The floor pattern.
-    pub floor: Surface,
-    /// The background (walls) pattern.
-    pub background: Surface,
-    /// The light.
-    pub light: Light,
-    /// Clear colour (beyond the walls).
-    pub sky: [f32; 3],
-    /// Meshes.
-    pub instances: Vec<Instance>,
-}
-
-/// One picture to take.
-#[derive(Debug, Clone, Copy)]
-pub struct Shot<'a> {
-    /// What to draw.
-    pub scene: &'a RenderScene,
-    /// From where.
-    pub camera: &'a Camera,
-}
-
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 struct ShotUniform {
@@ -188,41 +84,20 @@ struct InstanceRaw {
 }
 
 const UNIFORM_STRIDE: u64 = 256;
-const NEAR: f32 = 0.01;
-const FAR: f32 = 50.0;
-const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
-/// OpenGL-style clip transform from OpenCV intrinsics: camera x right, y down, z forward;
-/// pixel `(u, v)` covers `[u, u+1] x [v, v+1]`; wgpu depth in [0, 1].
-#[expect(
-    clippy::cast_precision_loss,
-    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
-)]
-pub fn projection(k: &[f32; 9], width: u32, height: u32) -> Mat4 {
-    let (w, h) = (width as f32, height as f32);
-    let (fx, cx, fy, cy) = (k[0], k[2], k[4], k[5]);
-    let a = FAR / (FAR - NEAR);
-    // Columns of the matrix (glam is column-major).
-    Mat4::from_cols(
-        Vec4::new(2.0 * fx / w, 0.0, 0.0, 0.0),
-        Vec4::new(0.0, -2.0 * fy / h, 0.0, 0.0),
-        Vec4::new(2.0 * cx / w - 1.0, 1.0 - 2.0 * cy / h, a, 1.0),
-        Vec4::new(0.0, 0.0, -a * NEAR, 0.0),
-    )
-}
-
-/// `world_from_camera` (row-major, as stored in datasets) as a glam matrix.
-pub fn world_from_camera(camera: &Camera) -> Mat4 {
-    Mat4::from_cols_array(&camera.world_from_camera).transpose()
-}
-
-/// Projects a world point into `camera`'s image: `(u, v)` in pixels and the depth (m). Points
-/// behind the camera have a negative depth.
-pub fn project(camera: &Camera, point: Vec3) -> (f32, f32, f32) {
-    let p = world_from_camera(camera).inverse().transform_point3(point);
-    let k = &camera.intrinsics;
-    (k[0] * p.x / p.z + k[2], k[4] * p.y / p.z + k[5], p.z)
+/// One batch's shots ready to encode ([`Renderer::prepare_batch`]); its buffers live until
+/// the batch is read back.
+struct Batch {
+    /// The shots' uniforms, bound through `bind_group`.
+    _uniforms: wgpu::Buffer,
+    /// Per shot, its draws.
+    draws: Vec<Vec<Draw>>,
+    /// Every shot's instances, one vertex buffer.
+    instances: wgpu::Buffer,
+    /// The shots' uniforms (dynamic offset per shot).
+    bind_group: wgpu::BindGroup,
+    /// The frame's commands.
+    encoder: wgpu::CommandEncoder,
 }
 
 /// A draw: a contiguous run of instances of one mesh.
@@ -265,104 +140,6 @@ struct Atlas {
     padded_row: u32,
 }
 
-/// The color (multisampled), resolve and depth textures of one render target of
-/// `width x height`, and its readback row pitch.
-struct Surfaces {
-    color_texture: wgpu::Texture,
-    color: wgpu::TextureView,
-    resolve: Option<(wgpu::Texture, wgpu::TextureView)>,
-    depth: wgpu::TextureView,
-    padded_row: u32,
-}
-
-fn surfaces(device: &wgpu::Device, width: u32, height: u32, samples: u32) -> Surfaces {
-    let texture = |label, format, samples, usage| {
-        device.create_texture(&wgpu::TextureDescriptor {
-            label: Some(label),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: samples,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage,
-            view_formats: &[],
-        })
-    };
-    let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
-    let copy = wgpu::TextureUsages::COPY_SRC;
-    let color_texture = texture(
-        "color",
-        COLOR_FORMAT,
-        samples,
-        attach
-            | if samples == 1 {
-                copy
-            } else {
-                wgpu::TextureUsages::empty()
-            },
-    );
-    let resolve = (samples > 1).then(|| {
-        let t = texture("resolve", COLOR_FORMAT, 1, attach | copy);
-        let v = t.create_view(&wgpu::TextureViewDescriptor::default());
-        (t, v)
-    });
-    let depth = texture("depth", DEPTH_FORMAT, samples, attach);
-    let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-        * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    Surfaces {
-        color: color_texture.create_view(&wgpu::TextureViewDescriptor::default()),
-        color_texture,
-        resolve,
-        depth: depth.create_view(&wgpu::TextureViewDescriptor::default()),
-        padded_row,
-    }
-}
-
-/// Begins a render pass on (color, resolve, depth) cleared to `sky` and the far plane.
-fn begin_pass<'e>(
-    encoder: &'e mut wgpu::CommandEncoder,
-    label: &str,
-    (color, resolve, depth): (
-        &wgpu::TextureView,
-        Option<&wgpu::TextureView>,
-        &wgpu::TextureView,
-    ),
-    sky: [f32; 3],
-) -> wgpu::RenderPass<'e> {
-    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some(label),
-        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view: color,
-            depth_slice: None,
-            resolve_target: resolve,
-            ops: wgpu::Operations {
-                load: wgpu::LoadOp::Clear(wgpu::Color {
-                    r: f64::from(sky[0]),
-                    g: f64::from(sky[1]),
-                    b: f64::from(sky[2]),
-                    a: 1.0,
-                }),
-                store: wgpu::StoreOp::Store,
-            },
-        })],
-        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-            view: depth,
-            depth_ops: Some(wgpu::Operations {
-                load: wgpu::LoadOp::Clear(1.0),
-                store: wgpu::StoreOp::Discard,
-            }),
-            stencil_ops: None,
-        }),
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    })
-}
-
 /// The renderer: a device, pipelines and reusable buffers for one image size.
 pub struct Renderer {
     device: wgpu::Device,
@@ -397,108 +174,6 @@ pub struct AdapterDescription {
     pub driver: String,
     /// MSAA samples used.
     pub samples: u32,
-}
-
-/// The shot bind group layout and the three render pipelines: opaque, and transparent back
-/// faces then front faces.
-struct Pipelines {
-    bind_layout: wgpu::BindGroupLayout,
-    opaque: wgpu::RenderPipeline,
-    transparent_back: wgpu::RenderPipeline,
-    transparent_front: wgpu::RenderPipeline,
-}
-
-impl Pipelines {
-    fn new(device: &wgpu::Device, samples: u32) -> Self {
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("phasebench shader"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
-        });
-        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("shot"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: wgpu::BufferSize::new(size_of::<ShotUniform>() as u64),
-                },
-                count: None,
-            }],
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("phasebench"),
-            bind_group_layouts: &[Some(&bind_layout)],
-            immediate_size: 0,
-        });
-        let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let instance_attributes = wgpu::vertex_attr_array![
-            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
-            6 => Float32x4, 7 => Float32x4, 8 => Float32x4, 9 => Float32x4
-        ];
-        let buffers = [
-            Some(wgpu::VertexBufferLayout {
-                array_stride: size_of::<Vertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &vertex_attributes,
-            }),
-            Some(wgpu::VertexBufferLayout {
-                array_stride: size_of::<InstanceRaw>() as u64,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &instance_attributes,
-            }),
-        ];
-        let pipeline = |transparent: bool, cull_mode: Option<wgpu::Face>| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(if transparent { "transparent" } else { "opaque" }),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    buffers: &buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode,
-                    ..wgpu::PrimitiveState::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(!transparent),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: wgpu::StencilState::default(),
-                    bias: wgpu::DepthBiasState::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: samples,
-                    ..wgpu::MultisampleState::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some("fs_main"),
-                    compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
-                        blend: transparent.then_some(wgpu::BlendState::ALPHA_BLENDING),
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let opaque = pipeline(false, None);
-        let transparent_back = pipeline(true, Some(wgpu::Face::Front));
-        let transparent_front = pipeline(true, Some(wgpu::Face::Back));
-        Self {
-            bind_layout,
-            opaque,
-            transparent_back,
-            transparent_front,
-        }
-    }
 }
 
 impl Renderer {
@@ -616,7 +291,7 @@ impl Renderer {
         }
         let mut images = Vec::with_capacity(shots.len());
         for batch in shots.chunks(self.shots_per_batch()) {
-            images.extend(self.render_batch(batch, false)?);
+            images.extend(self.render_atlas_batch(batch)?);
         }
         Ok(images)
     }
@@ -628,7 +303,7 @@ impl Renderer {
     pub fn render_independent(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
         let mut images = Vec::with_capacity(shots.len());
         for batch in shots.chunks(self.max_batch as usize) {
-            images.extend(self.render_batch(batch, true)?);
+            images.extend(self.render_shot_batch(batch)?);
         }
         Ok(images)
     }
@@ -757,32 +432,61 @@ impl Renderer {
         });
     }
 
-    /// Renders `shots` in one submission and one readback: per shot its uniforms and
-    /// draws, the buffers, the render pass, then the copy back to RGB images.
-    #[expect(
-        clippy::cast_possible_truncation,
-        reason = "UNIFORM_STRIDE is 256 bytes"
-    )]
-    fn render_batch(
-        &mut self,
-        shots: &[Shot<'_>],
-        independent: bool,
-    ) -> Result<Vec<Vec<u8>>, RenderError> {
+    /// The atlas path's batch ([`Renderer::render`]): `shots` tiled into one atlas texture, one
+    /// viewport each, cleared once to their (shared) sky; one submission and one readback.
+    fn render_atlas_batch(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
         if shots.is_empty() {
             return Ok(Vec::new());
         }
         let n = u32::try_from(shots.len()).expect("batch fits the readback buffer");
-        let mesh_index = self.upload_meshes(shots);
         let per_row = (self.max_atlas / self.width).max(1);
         let cols = n.min(per_row);
         let rows = n.div_ceil(cols);
-        if independent {
-            self.ensure_targets(n);
-        } else {
-            self.ensure_atlas(cols, rows);
-        }
+        let mut batch = self.prepare_batch(shots);
+        self.ensure_atlas(cols, rows);
+        self.encode_atlas_pass(
+            &mut batch.encoder,
+            &batch.draws,
+            &batch.bind_group,
+            &batch.instances,
+            (cols, rows),
+            shots[0].scene.sky,
+        );
+        self.read_back_atlas(batch.encoder, n, (cols, rows))
+    }
 
-        // Uniforms, instances and draws for every shot.
+    /// The per-shot path's batch ([`Renderer::render_independent`]): one render pass per shot
+    /// at the target's origin, cleared to its own sky, each copied into its slot of one
+    /// readback buffer; one submission and one readback.
+    fn render_shot_batch(&mut self, shots: &[Shot<'_>]) -> Result<Vec<Vec<u8>>, RenderError> {
+        if shots.is_empty() {
+            return Ok(Vec::new());
+        }
+        let n = u32::try_from(shots.len()).expect("batch fits the readback buffer");
+        let mut batch = self.prepare_batch(shots);
+        self.ensure_targets(n);
+        for (s, (shot, shot_draws)) in shots.iter().zip(&batch.draws).enumerate() {
+            self.encode_shot_pass(
+                &mut batch.encoder,
+                shot_draws,
+                &batch.bind_group,
+                u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset"),
+                &batch.instances,
+                shot.scene.sky,
+            );
+            self.encode_copy(&mut batch.encoder, u32::try_from(s).expect("batch size"));
+        }
+        self.read_back(batch.encoder, n)
+    }
+
+    /// What both paths draw a batch from: the meshes uploaded, every shot's uniforms (one
+    /// [`UNIFORM_STRIDE`] slot each), instances and draws, and the encoder to record into.
+    #[expect(
+        clippy::cast_possible_truncation,
+        reason = "UNIFORM_STRIDE is 256 bytes"
+    )]
+    fn prepare_batch(&mut self, shots: &[Shot<'_>]) -> Batch {
+        let mesh_index = self.upload_meshes(shots);
         let mut uniforms = vec![0u8; shots.len() * UNIFORM_STRIDE as usize];
         let mut instances: Vec<InstanceRaw> = Vec::new();
         let mut draws: Vec<Vec<Draw>> = Vec::new();
@@ -830,34 +534,18 @@ impl Renderer {
                 }),
             }],
         });
-        let mut encoder = self
+        let encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        if !independent {
-            self.encode_atlas_pass(
-                &mut encoder,
-                &draws,
-                &bind_group,
-                &instance_buffer,
-                (cols, rows),
-                shots[0].scene.sky,
-            );
-            return self.read_back_atlas(encoder, n, (cols, rows));
+        Batch {
+            _uniforms: uniform_buffer,
+            draws,
+            instances: instance_buffer,
+            bind_group,
+            encoder,
         }
-        for (s, (shot, shot_draws)) in shots.iter().zip(&draws).enumerate() {
-            self.encode_shot_pass(
-                &mut encoder,
-                shot_draws,
-                &bind_group,
-                u32::try_from(s as u64 * UNIFORM_STRIDE).expect("offset"),
-                &instance_buffer,
-                shot.scene.sky,
-            );
-            self.encode_copy(&mut encoder, u32::try_from(s).expect("batch size"));
-        }
-        self.read_back(encoder, n)
     }
 
     /// The uniforms of one shot, and its camera's `camera_from_world`.

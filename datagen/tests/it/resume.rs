@@ -68,7 +68,7 @@ fn a_killed_run_resumes_where_it_stopped() {
 
     let mut done = Vec::new();
     let options = GenOptions {
-        resume: true,
+        mode: phasebench_dataset::RunMode::Resume,
         ..GenOptions::default()
     };
     generate(&config(), &resumed, &options, |p| done.push(p.done)).unwrap();

@@ -1,8 +1,9 @@
 //! The counting benchmark's world: datagen's counting world plus a simulated holonomic mobile
 //! robot that looks, drives, picks and drops.
 //!
-//! The robot is a disc of [`ROBOT_RADIUS`] on the floor with the dataset's head camera (about
-//! 1 m up, 80° field of view, looking at C's centre) on a mast at its front, and an arm that
+//! The robot is a disc of [`ROBOT_RADIUS`] on the floor with the dataset's head camera of the
+//! suite's world version (version 2: about 1 m up on C's perimeter, 80° field of view; version
+//! 3: a 1.8-1.9 m mast at the robot's centre, 78°; both looking at C's centre), and an arm that
 //! picks or drops anything within [`ARM_REACH`] of its centre: all of C from anywhere around
 //! it. It never drives over an object, the storage tray or area C itself (it cleans C from
 //! outside, so it cannot be boxed in by the objects it spreads): every move is planned by
@@ -36,7 +37,9 @@ use phasebench_dataset::scene::{RobotPose, SceneState};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::{PlannerFailure, Robot, RobotSummary};
 use crate::planner::{Aabb, Disc, PlanError, Planner, path_length};
+use crate::policy::Action;
 
 /// The robot's radius, metres: a small base (TurtleBot-sized) with a 1 m camera mast, so that
 /// it fits between C and the tray (0.35 m apart).
@@ -53,10 +56,6 @@ pub const FLOOR: ([f32; 2], [f32; 2]) = ([-2.6, -2.6], [3.0, 2.6]);
 pub const CELL: f32 = 0.04;
 /// Tries for each thing to reach (viewpoints, objects, drop points) before a planner failure.
 pub const TRIES: u32 = 24;
-
-/// Why a trial could not go on.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PlannerFailure(pub String);
 
 /// What the robot did for one action.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -439,6 +438,46 @@ fn failure(what: &str, last: Option<PlanError>) -> PlannerFailure {
         Some(e) => format!("could not reach {what} after {TRIES} tries: last {e}"),
         None => format!("could not reach {what}: nothing to try"),
     })
+}
+
+impl Robot for CountingTrial {
+    fn observe(&mut self) -> Result<(RenderScene, Camera), PlannerFailure> {
+        Self::observe(self)
+    }
+
+    fn act(&mut self, action: Action) -> Result<&'static str, PlannerFailure> {
+        match action {
+            Action::Forward => self.remove_one().map(Done::name),
+            Action::Back => self.spread_one().map(Done::name),
+            Action::Stop => unreachable!("a stopped trial does not act"),
+        }
+    }
+
+    fn count(&self) -> u32 {
+        Self::count(self)
+    }
+
+    fn position(&self) -> [f32; 2] {
+        self.position
+    }
+
+    fn scene(&self, step: u16) -> SceneState {
+        Self::scene(self, step)
+    }
+
+    fn driven(&self) -> Vec<[f32; 2]> {
+        self.driven.clone()
+    }
+
+    fn summary(&self) -> RobotSummary {
+        RobotSummary {
+            initial_count: self.initial_count,
+            path_length_m: self.path_length,
+            planner_retries: self.planner_retries,
+            roll: None,
+            plan_s: self.plan_s,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -21,228 +21,36 @@
 //! stride 1, dilation 1, one group and f32 go this way (every layer of the paper's network);
 //! anything else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
 //! never depend on which path ran beyond float rounding (tests compare the two).
+//!
+//! Rooms: the geometry and slice math (`geometry`: im2col, col2im, tiles), the three passes
+//! here (forward, weight and bias gradients, input gradient, each on an [`Algorithm`]), and the
+//! burn integration (`autodiff`: the fast forward on flex, its backward node, [`apply`] and
+//! friends); the fused ReLU is `kernels::relu`.
 
-// Padding makes input offsets signed: they are computed in isize and cast back to usize only
-// after the bounds checks next to each cast.
-#![expect(
-    clippy::cast_possible_wrap,
-    clippy::cast_sign_loss,
-    reason = "image sizes and indices are far below isize::MAX; offsets are bounds-checked before they index"
-)]
-
-use std::ops::Range;
-use std::sync::Arc;
-
-use burn::module::Param;
-use burn::nn::PaddingConfig2d;
-use burn::nn::conv::Conv2d;
-use burn::tensor::Tensor;
-use burn::tensor::ops::ConvOptions;
-use burn_autodiff::NodeId;
-use burn_autodiff::checkpoint::base::Checkpointer;
-use burn_autodiff::checkpoint::strategy::NoCheckpointing;
-use burn_autodiff::grads::Gradients;
-use burn_autodiff::ops::{Backward, Ops, OpsKind};
-use burn_flex::{Flex, FlexTensor};
 use rayon::prelude::*;
 
 use super::direct::{self, Isa};
-use super::flex::{Ad, flex_tensor, with_f32};
 use super::gemm::{View, matmul};
 
-/// The geometry of one convolution (stride 1, dilation 1, one group).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ConvGeometry {
-    /// Images in the batch.
-    pub batch: usize,
-    /// Input channels.
-    pub c_in: usize,
-    /// Output channels.
-    pub c_out: usize,
-    /// Kernel height and width.
-    pub kernel: [usize; 2],
-    /// Input height and width.
-    pub input: [usize; 2],
-    /// Zero padding before the first row and column (top, left).
-    pub pad_begin: [usize; 2],
-    /// Output height and width.
-    pub output: [usize; 2],
-}
+mod autodiff;
+mod geometry;
 
-impl ConvGeometry {
-    /// Rows of the im2col matrix: `c_in * kh * kw`.
-    pub fn patch(&self) -> usize {
-        self.c_in * self.kernel[0] * self.kernel[1]
-    }
-    /// Output pixels per image: `ho * wo`.
-    pub fn pixels(&self) -> usize {
-        self.output[0] * self.output[1]
-    }
-    fn input_len(&self) -> usize {
-        self.c_in * self.input[0] * self.input[1]
-    }
-    fn output_len(&self) -> usize {
-        self.c_out * self.pixels()
-    }
-}
-
-/// For kernel column `j`: the output columns `lo..hi` whose input column `ox + j - pad` lies
-/// inside the image, and the shift `j - pad`.
-fn column_span(g: &ConvGeometry, j: usize) -> (usize, usize, isize) {
-    let (w, wo) = (g.input[1] as isize, g.output[1] as isize);
-    let shift = j as isize - g.pad_begin[1] as isize;
-    let lo = (-shift).clamp(0, wo);
-    let hi = (w - shift).clamp(lo, wo);
-    (lo as usize, hi as usize, shift)
-}
-
-/// `x`: `[c_in, h, w]` of one image -> `col`: `[c_in*kh*kw, rows.len()*wo]`, the patches of
-/// output rows `rows` (all of them: `[c_in*kh*kw, ho*wo]`).
-pub fn im2col(g: &ConvGeometry, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
-    let [h, w] = g.input;
-    let [kh, kw] = g.kernel;
-    let wo = g.output[1];
-    let p = rows.len() * wo;
-    for c in 0..g.c_in {
-        let plane = &x[c * h * w..(c + 1) * h * w];
-        for i in 0..kh {
-            for j in 0..kw {
-                let row = &mut col[((c * kh + i) * kw + j) * p..][..p];
-                let (lo, hi, shift) = column_span(g, j);
-                for (r, oy) in rows.clone().enumerate() {
-                    let dst = &mut row[r * wo..(r + 1) * wo];
-                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
-                    if iy < 0 || iy >= h as isize || lo == hi {
-                        dst.fill(0.0);
-                        continue;
-                    }
-                    let src = &plane[iy as usize * w..(iy as usize + 1) * w];
-                    dst[..lo].fill(0.0);
-                    dst[hi..].fill(0.0);
-                    let (s0, s1) = (
-                        (lo as isize + shift) as usize,
-                        (hi as isize + shift) as usize,
-                    );
-                    dst[lo..hi].copy_from_slice(&src[s0..s1]);
-                }
-            }
-        }
-    }
-}
-
-/// The adjoint of [`im2col`]: `col` `[c_in*kh*kw, ho*wo]` summed back into `x` `[c_in, h, w]`
-/// (which the caller zeroes).
-pub(crate) fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
-    let [h, w] = g.input;
-    let [kh, kw] = g.kernel;
-    let [ho, wo] = g.output;
-    let p = g.pixels();
-    for c in 0..g.c_in {
-        let plane = &mut x[c * h * w..(c + 1) * h * w];
-        for i in 0..kh {
-            for j in 0..kw {
-                let row = &col[((c * kh + i) * kw + j) * p..][..p];
-                let (lo, hi, shift) = column_span(g, j);
-                if lo == hi {
-                    continue;
-                }
-                for oy in 0..ho {
-                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
-                    if iy < 0 || iy >= h as isize {
-                        continue;
-                    }
-                    let src = &row[oy * wo + lo..oy * wo + hi];
-                    let start = iy as usize * w + (lo as isize + shift) as usize;
-                    for (d, s) in plane[start..start + (hi - lo)].iter_mut().zip(src) {
-                        *d += s;
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[rows.len()*wo, kh*kw*c_in]`,
-/// the patches of output rows `rows`, each pixel's contiguous in (row, column, channel) order:
-/// per pixel and kernel row one copy of `kw * c_in` contiguous floats.
-pub(crate) fn im2col_pixel_major(
-    g: &ConvGeometry,
-    xt: &[f32],
-    rows: Range<usize>,
-    col: &mut [f32],
-) {
-    let [h, w] = g.input;
-    let [kh, kw] = g.kernel;
-    let wo = g.output[1];
-    let (c, kk) = (g.c_in, g.patch());
-    for (r, oy) in rows.enumerate() {
-        for ox in 0..wo {
-            let patch = &mut col[(r * wo + ox) * kk..][..kk];
-            let x0 = ox as isize - g.pad_begin[1] as isize;
-            // Kernel columns j with 0 <= x0 + j < w.
-            let j_lo = (-x0).clamp(0, kw as isize) as usize;
-            let j_hi = (w as isize - x0).clamp(j_lo as isize, kw as isize) as usize;
-            for i in 0..kh {
-                let dst = &mut patch[i * kw * c..(i + 1) * kw * c];
-                let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
-                if iy < 0 || iy >= h as isize || j_lo == j_hi {
-                    dst.fill(0.0);
-                    continue;
-                }
-                dst[..j_lo * c].fill(0.0);
-                dst[j_hi * c..].fill(0.0);
-                let start = ((iy as usize * w) as isize + x0 + j_lo as isize) as usize * c;
-                dst[j_lo * c..j_hi * c].copy_from_slice(&xt[start..start + (j_hi - j_lo) * c]);
-            }
-        }
-    }
-}
-
-/// `src` `[rows, cols]` row-major -> `dst` `[cols, rows]`.
-fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
-    const T: usize = 16;
-    for r0 in (0..rows).step_by(T) {
-        for c0 in (0..cols).step_by(T) {
-            for r in r0..(r0 + T).min(rows) {
-                for c in c0..(c0 + T).min(cols) {
-                    dst[c * rows + r] = src[r * cols + c];
-                }
-            }
-        }
-    }
-}
-
-/// Runs `one(scratch, (image, chunk))` for every image's chunk of `out`, images split across
-/// rayon's threads, one zeroed scratch buffer of `scratch` floats per thread.
-fn per_image(
-    out: &mut [f32],
-    chunk: usize,
-    scratch: usize,
-    one: impl Fn(&mut Vec<f32>, (usize, &mut [f32])) + Sync + Send,
-) {
-    out.par_chunks_mut(chunk)
-        .enumerate()
-        .for_each_init(|| vec![0.0f32; scratch], one);
-}
-
-/// Output rows per im2col tile: about 1 MiB of patches, so that a tile is still in the core's
-/// L2 cache when the GEMM reads it (instead of a whole image's im2col going through memory).
-fn tile_rows(g: &ConvGeometry) -> usize {
-    const TILE_FLOATS: usize = 1 << 18;
-    (TILE_FLOATS / (g.patch() * g.output[1]).max(1)).clamp(1, g.output[0].max(1))
-}
+pub use autodiff::{apply, apply_relu, try_fast, try_fast_fused};
+pub use geometry::{ConvGeometry, im2col};
+pub(crate) use geometry::{col2im, im2col_pixel_major};
+use geometry::{per_image, tile_rows, transpose};
 
 /// How a convolution pass runs: im2col + matrixmultiply's GEMM, or the direct kernels on one
-/// instruction set ([`direct`]).
+/// instruction set ([`direct`]). (Named for what it chooses; `std::path::Path` is another thing.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Path {
+pub enum Algorithm {
     /// im2col (in L2-sized tiles) and one GEMM per tile.
     Gemm,
     /// The direct kernels on this instruction set.
     Direct(Isa),
 }
 
-impl Path {
+impl Algorithm {
     /// The path the forward pass (and the input gradient, itself a forward pass) takes for `g`
     /// with the kernels `isa`: direct where an output row is at least 32 pixels wide (two
     /// vectors) and the direct kernels are preferred on `isa` ([`direct::preferred`]: AVX-512,
@@ -260,22 +68,22 @@ impl Path {
 }
 
 /// Forward: `x` `[b, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
-/// `[b, c_out, ho, wo]`, on the path [`Path::forward`] picks for this CPU.
+/// `[b, c_out, ho, wo]`, on the path [`Algorithm::forward`] picks for this CPU.
 pub fn forward(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
-    forward_on(Path::forward(g, Isa::current()), g, x, weight, bias)
+    forward_on(Algorithm::forward(g, Isa::current()), g, x, weight, bias)
 }
 
 /// [`forward`] on a given path.
 pub fn forward_on(
-    path: Path,
+    algorithm: Algorithm,
     g: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
     bias: Option<&[f32]>,
 ) -> Vec<f32> {
-    match path {
-        Path::Gemm => forward_gemm(g, x, weight, bias),
-        Path::Direct(isa) => forward_direct(isa, g, x, weight, bias),
+    match algorithm {
+        Algorithm::Gemm => forward_gemm(g, x, weight, bias),
+        Algorithm::Direct(isa) => forward_direct(isa, g, x, weight, bias),
     }
 }
 
@@ -408,13 +216,13 @@ pub(crate) fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
 }
 
 /// Input gradient `[b, c_in, h, w]` from `weight` `[c_out, c_in, kh, kw]` and `dy`, on the
-/// path [`input_grad_path`] picks for this CPU.
+/// path [`input_grad_algorithm`] picks for this CPU.
 ///
 /// The correlation of `dy` with the flipped, transposed kernel
 /// (`W'[c, co, i, j] = W[co, c, kh-1-i, kw-1-j]`, padding `kh-1-pad` before): a forward
 /// convolution, so it runs the same (fast) kernels as [`forward`].
 pub fn input_grad(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
-    input_grad_on(input_grad_path(g, Isa::current()), g, weight, dy)
+    input_grad_on(input_grad_algorithm(g, Isa::current()), g, weight, dy)
 }
 
 /// The geometry of the forward convolution [`input_grad`] runs.
@@ -434,17 +242,22 @@ fn back_geometry(g: &ConvGeometry) -> ConvGeometry {
 /// The path the input gradient takes with the kernels `isa`: for fewer than 8 input channels
 /// the GEMM with col2im (the correlation would have c_in output channels: the first layer's
 /// 3), else the forward path of the correlation.
-pub fn input_grad_path(g: &ConvGeometry, isa: Isa) -> Path {
+pub fn input_grad_algorithm(g: &ConvGeometry, isa: Isa) -> Algorithm {
     if g.c_in < 8 {
-        Path::Gemm
+        Algorithm::Gemm
     } else {
-        Path::forward(&back_geometry(g), isa)
+        Algorithm::forward(&back_geometry(g), isa)
     }
 }
 
 /// [`input_grad`] on a given path.
-pub fn input_grad_on(path: Path, g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
-    if g.c_in < 8 && path == Path::Gemm {
+pub fn input_grad_on(
+    algorithm: Algorithm,
+    g: &ConvGeometry,
+    weight: &[f32],
+    dy: &[f32],
+) -> Vec<f32> {
+    if g.c_in < 8 && algorithm == Algorithm::Gemm {
         // The correlation below would be a GEMM with c_in columns: slow when that is a few
         // (the first layer's 3). Scatter Wᵀ · dy back with col2im instead.
         return input_grad_col2im(g, weight, dy);
@@ -462,7 +275,7 @@ pub fn input_grad_on(path: Path, g: &ConvGeometry, weight: &[f32], dy: &[f32]) -
         }
     }
     let back = back_geometry(g);
-    forward_on(path, &back, dy, &flipped, None)
+    forward_on(algorithm, &back, dy, &flipped, None)
 }
 
 /// [`input_grad`] as `col2im(Wᵀ · dy[b])` per image.
@@ -483,263 +296,15 @@ fn input_grad_col2im(g: &ConvGeometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     dx
 }
 
-/// The padding and geometry when `conv` runs on `x` the fast way; `None` when burn's own
-/// convolution must (stride or dilation other than 1, groups).
-fn geometry(options: &ConvOptions<2>, x: [usize; 4], w: [usize; 4]) -> Option<ConvGeometry> {
-    if options.stride != [1, 1] || options.dilation != [1, 1] || options.groups != 1 {
-        return None;
-    }
-    let [batch, c_in, h, wi] = x;
-    let [c_out, wc_in, kh, kw] = w;
-    if wc_in != c_in {
-        return None;
-    }
-    let begin = options.padding_begin();
-    let end = options.padding_end();
-    let ho = (h + begin[0] + end[0]).checked_sub(kh)? + 1;
-    let wo = (wi + begin[1] + end[1]).checked_sub(kw)? + 1;
-    Some(ConvGeometry {
-        batch,
-        c_in,
-        c_out,
-        kernel: [kh, kw],
-        input: [h, wi],
-        pad_begin: begin,
-        output: [ho, wo],
-    })
-}
-
-#[derive(Debug)]
-struct FastConv2dBackward;
-
-impl Backward<Flex, 3> for FastConv2dBackward {
-    /// (x, weight, geometry, weight shape, bias shape, the fused ReLU's mask: output > 0)
-    type State = (
-        NodeId,
-        NodeId,
-        ConvGeometry,
-        [usize; 4],
-        usize,
-        Option<Arc<Vec<bool>>>,
-    );
-
-    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, cp: &mut Checkpointer) {
-        let [node_x, node_w, node_b] = ops.parents;
-        let dy: FlexTensor = grads.consume::<Flex>(&ops.node);
-        let (x_id, w_id, g, w_shape, b_len, mask) = ops.state;
-        // The forward pass only took this path for f32 tensors, so these are f32.
-        let f32_only = "conv2d backward: f32 tensors";
-        // Through the fused ReLU first: the gradient flows where its output was positive.
-        let dy = match mask {
-            Some(mask) => {
-                let mut masked = with_f32(&dy, <[f32]>::to_vec).expect(f32_only);
-                masked
-                    .par_chunks_mut(RELU_CHUNK)
-                    .zip(mask.par_chunks(RELU_CHUNK))
-                    .for_each(|(d, m)| {
-                        for (d, &keep) in d.iter_mut().zip(m) {
-                            if !keep {
-                                *d = 0.0;
-                            }
-                        }
-                    });
-                flex_tensor(masked, [g.batch, g.c_out, g.output[0], g.output[1]])
-            }
-            None => dy,
-        };
-        with_f32(&dy, |dy| {
-            if let Some(node) = node_x {
-                let w: FlexTensor = cp.retrieve_node_output(w_id);
-                let dx = with_f32(&w, |w| input_grad(&g, w, dy)).expect(f32_only);
-                let shape = [g.batch, g.c_in, g.input[0], g.input[1]];
-                grads.register::<Flex>(node.id, flex_tensor(dx, shape));
-            }
-            if let Some(node) = node_w {
-                let x: FlexTensor = cp.retrieve_node_output(x_id);
-                let dw = with_f32(&x, |x| weight_grad(&g, x, dy)).expect(f32_only);
-                grads.register::<Flex>(node.id, flex_tensor(dw, w_shape));
-            }
-            if let Some(node) = node_b {
-                grads.register::<Flex>(node.id, flex_tensor(bias_grad(&g, dy), [b_len]));
-            }
-        })
-        .expect(f32_only);
-    }
-}
-
-/// The fast forward of one convolution with geometry `g` on flex (training or inference), or
-/// `None` when the tensors live elsewhere (then the caller runs burn's own).
-///
-/// `x`: `[batch, c_in, h, w]`, `weight`: `[c_out, c_in, kh, kw]`, `bias`: `[c_out]` ->
-/// `[batch, c_out, ho, wo]`.
-fn fast(
-    g: &ConvGeometry,
-    x: Tensor<4>,
-    weight: Tensor<4>,
-    bias: Option<Tensor<1>>,
-    relu: bool,
-) -> Option<Tensor<4>> {
-    let out_shape = [g.batch, g.c_out, g.output[0], g.output[1]];
-    // Inference on flex.
-    if let (Ok(xp), Ok(wp)) = (
-        x.clone().try_into_primitive::<Flex>(),
-        weight.clone().try_into_primitive::<Flex>(),
-    ) {
-        let bp = match bias {
-            Some(b) => Some(b.try_into_primitive::<Flex>().ok()?),
-            None => None,
-        };
-        let b = match &bp {
-            Some(b) => Some(with_f32(b, <[f32]>::to_vec)?),
-            None => None,
-        };
-        let mut y = with_f32(&xp, |x| with_f32(&wp, |w| forward(g, x, w, b.as_deref())))??;
-        if relu {
-            relu_in_place(&mut y);
-        }
-        return Some(Tensor::from_primitive::<Flex>(flex_tensor(y, out_shape)));
-    }
-    // Training on flex + autodiff.
-    let w_shape: [usize; 4] = [g.c_out, g.c_in, g.kernel[0], g.kernel[1]];
-    // A convolution without a bias gets an untracked zero one (no gradient flows to it).
-    let bias = bias.unwrap_or_else(|| Tensor::zeros([g.c_out], &weight.device()));
-    let xa = x.try_into_primitive::<Ad>().ok()?;
-    let wa = weight.try_into_primitive::<Ad>().ok()?;
-    let ba = bias.try_into_primitive::<Ad>().ok()?;
-    let y = {
-        let b = with_f32(ba.primitive(), <[f32]>::to_vec)?;
-        with_f32(xa.primitive(), |x| {
-            with_f32(wa.primitive(), |w| forward(g, x, w, Some(&b)))
-        })??
-    };
-    let mut y = y;
-    let mask = relu.then(|| Arc::new(relu_in_place_with_mask(&mut y)));
-    let y = flex_tensor(y, out_shape);
-    let out = match FastConv2dBackward
-        .prepare::<NoCheckpointing>([xa.node(), wa.node(), ba.node()])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(mut prep) => {
-            let x_id = prep.checkpoint(&xa);
-            let w_id = prep.checkpoint(&wa);
-            prep.finish((x_id, w_id, *g, w_shape, g.c_out, mask), y)
-        }
-        OpsKind::UnTracked(prep) => prep.finish(y),
-    };
-    Some(Tensor::from_primitive::<Ad>(out))
-}
-
-/// (before, after) padding of axis `axis` (0 rows, 1 columns), as `Conv2d::forward` computes
-/// it: `Same` pads an even kernel one more after than before (PyTorch's `padding='same'`).
-fn padding_pair(
-    padding: &PaddingConfig2d,
-    axis: usize,
-    size: usize,
-    kernel: usize,
-    stride: usize,
-) -> (usize, usize) {
-    match *padding {
-        PaddingConfig2d::Valid => (0, 0),
-        PaddingConfig2d::Same => {
-            let out = size.div_ceil(stride);
-            let total = if out > 0 {
-                ((out - 1) * stride + kernel).saturating_sub(size)
-            } else {
-                0
-            };
-            (total / 2, total - total / 2)
-        }
-        PaddingConfig2d::Explicit(top, left, bottom, right) => {
-            if axis == 0 {
-                (top, bottom)
-            } else {
-                (left, right)
-            }
-        }
-    }
-}
-
-/// Floats per task of the ReLU passes.
-const RELU_CHUNK: usize = 1 << 16;
-
-/// `y = max(y, 0)` in place (NaN stays NaN, as burn's `relu`).
-fn relu_in_place(y: &mut [f32]) {
-    y.par_chunks_mut(RELU_CHUNK).for_each(|y| {
-        for v in y {
-            if *v <= 0.0 {
-                *v = 0.0;
-            }
-        }
-    });
-}
-
-/// [`relu_in_place`], also returning the mask `y > 0` its gradient passes through.
-fn relu_in_place_with_mask(y: &mut [f32]) -> Vec<bool> {
-    let mut mask = vec![false; y.len()];
-    y.par_chunks_mut(RELU_CHUNK)
-        .zip(mask.par_chunks_mut(RELU_CHUNK))
-        .for_each(|(y, m)| {
-            for (v, keep) in y.iter_mut().zip(m) {
-                if *v <= 0.0 {
-                    *v = 0.0;
-                }
-                *keep = *v > 0.0;
-            }
-        });
-    mask
-}
-
-/// `conv` applied to `x`: the fast path ([`try_fast`]) where it applies, else burn's `Conv2d::forward`.
-pub fn apply(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    match try_fast(conv, x.clone()) {
-        Some(y) => y,
-        None => conv.forward(x),
-    }
-}
-
-/// `relu(conv(x))`: the fast path with the ReLU fused into the convolution's output pass
-/// (and its mask into the backward pass) where it applies, else burn's convolution and ReLU.
-pub fn apply_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    match try_fast_fused(conv, x.clone(), true) {
-        Some(y) => y,
-        None => burn::tensor::activation::relu(conv.forward(x)),
-    }
-}
-
-/// `conv` applied to `x` the fast way, or `None` where it does not apply (another device,
-/// stride or dilation other than 1, groups, a dtype other than f32).
-pub fn try_fast(conv: &Conv2d, x: Tensor<4>) -> Option<Tensor<4>> {
-    try_fast_fused(conv, x, false)
-}
-
-/// [`try_fast`], followed by a fused ReLU where `relu`.
-pub fn try_fast_fused(conv: &Conv2d, x: Tensor<4>, relu: bool) -> Option<Tensor<4>> {
-    let [_, _, h, w] = x.dims();
-    let options = ConvOptions::new_with_padding(
-        conv.stride,
-        [
-            padding_pair(&conv.padding, 0, h, conv.kernel_size[0], conv.stride[0]),
-            padding_pair(&conv.padding, 1, w, conv.kernel_size[1], conv.stride[1]),
-        ],
-        conv.dilation,
-        conv.groups,
-    );
-    let g = geometry(&options, x.dims(), conv.weight.dims())?;
-    fast(
-        &g,
-        x,
-        conv.weight.val(),
-        conv.bias.as_ref().map(Param::val),
-        relu,
-    )
-}
-
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use burn::nn::PaddingConfig2d;
     use burn::nn::conv::Conv2dConfig;
-    use burn::tensor::{Device, Distribution};
+    use burn::tensor::ops::ConvOptions;
+    use burn::tensor::{Device, Distribution, Tensor};
+
+    use super::autodiff::fast_geometry;
+    use super::*;
 
     /// Largest |a - b| relative to the largest |b|.
     fn rel_err(a: &Tensor<4>, b: &Tensor<4>) -> f32 {
@@ -897,7 +462,7 @@ mod tests {
         for (batch, c_in, c_out, k, input, (top, bottom), (left, right)) in cases {
             let options =
                 ConvOptions::new_with_padding([1, 1], [(top, bottom), (left, right)], [1, 1], 1);
-            let g = geometry(
+            let g = fast_geometry(
                 &options,
                 [batch, c_in, input[0], input[1]],
                 [c_out, c_in, k, k],
@@ -907,14 +472,14 @@ mod tests {
             let w = values(c_out * g.patch(), 2);
             let bias = values(c_out, 3);
             let dy = values(batch * g.output_len(), 4);
-            let y_ref = forward_on(Path::Gemm, &g, &x, &w, Some(&bias));
+            let y_ref = forward_on(Algorithm::Gemm, &g, &x, &w, Some(&bias));
             let dx_ref = input_grad_col2im(&g, &w, &dy);
             for &isa in &paths {
-                let y = forward_on(Path::Direct(isa), &g, &x, &w, Some(&bias));
+                let y = forward_on(Algorithm::Direct(isa), &g, &x, &w, Some(&bias));
                 let e = rel_err_raw(&y, &y_ref);
                 assert!(e < 1e-5, "forward {isa} {g:?}: {e}");
                 if back_geometry(&g).output[1] >= direct::LANES {
-                    let dx = input_grad_on(Path::Direct(isa), &g, &w, &dy);
+                    let dx = input_grad_on(Algorithm::Direct(isa), &g, &w, &dy);
                     let e = rel_err_raw(&dx, &dx_ref);
                     assert!(e < 1e-5, "input grad {isa} {g:?}: {e}");
                 }
@@ -928,24 +493,27 @@ mod tests {
             return; // an explicit choice overrides the defaults tested here
         }
         let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
-        let wide = geometry(&options, [2, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
-        let narrow = geometry(&options, [2, 8, 16, 16], [12, 8, 3, 3]).expect("geometry");
-        assert_eq!(Path::forward(&wide, Isa::Avx512), Path::Direct(Isa::Avx512));
+        let wide = fast_geometry(&options, [2, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
+        let narrow = fast_geometry(&options, [2, 8, 16, 16], [12, 8, 3, 3]).expect("geometry");
         assert_eq!(
-            input_grad_path(&wide, Isa::Avx512),
-            Path::Direct(Isa::Avx512)
+            Algorithm::forward(&wide, Isa::Avx512),
+            Algorithm::Direct(Isa::Avx512)
+        );
+        assert_eq!(
+            input_grad_algorithm(&wide, Isa::Avx512),
+            Algorithm::Direct(Isa::Avx512)
         );
         // Slower than matrixmultiply's own SIMD kernels where measured: the GEMM stays.
-        assert_eq!(Path::forward(&wide, Isa::Avx2), Path::Gemm);
-        assert_eq!(Path::forward(&wide, Isa::Portable), Path::Gemm);
+        assert_eq!(Algorithm::forward(&wide, Isa::Avx2), Algorithm::Gemm);
+        assert_eq!(Algorithm::forward(&wide, Isa::Portable), Algorithm::Gemm);
         // 16 pixels wide: idle lanes, the GEMM.
-        assert_eq!(Path::forward(&narrow, Isa::Avx512), Path::Gemm);
+        assert_eq!(Algorithm::forward(&narrow, Isa::Avx512), Algorithm::Gemm);
     }
 
     #[test]
     fn direct_kernels_do_not_depend_on_the_thread_count() {
         let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
-        let g = geometry(&options, [9, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
+        let g = fast_geometry(&options, [9, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
         let x = values(9 * g.input_len(), 5);
         let w = values(12 * g.patch(), 6);
         let dy = values(9 * g.output_len(), 7);
@@ -957,8 +525,8 @@ mod tests {
                     .expect("thread pool");
                 pool.install(|| {
                     (
-                        forward_on(Path::Direct(isa), &g, &x, &w, None),
-                        input_grad_on(Path::Direct(isa), &g, &w, &dy),
+                        forward_on(Algorithm::Direct(isa), &g, &x, &w, None),
+                        input_grad_on(Algorithm::Direct(isa), &g, &w, &dy),
                     )
                 })
             };

@@ -7,7 +7,10 @@
 //! them are rendered in one renderer submission and embedded in one batch, and each trial's
 //! policy decides. Each trial owns its world and random stream (from its seed), and embedders
 //! embed each image independently of its batch, so a trial's record does not depend on what
-//! ran beside it, on the number of threads or on the number of trials in flight.
+//! ran beside it, on the number of threads or on the number of trials in flight. The records
+//! it writes: `records`; the robots it drives: [`crate::robot::Robot`].
+
+mod records;
 
 use std::time::Instant;
 
@@ -15,15 +18,16 @@ use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::Preset;
 use phasebench_datagen::episode::{NUM_VIEWS, render_view, simulate};
 use phasebench_datagen::render::{RenderError, RenderScene, Renderer, Shot};
-use phasebench_dataset::scene::SceneState;
 use phasebench_dataset::{Camera, Task};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
-use crate::counting::CountingTrial;
 use crate::embedder::{EmbedError, Embedder, Observation};
 use crate::policy::{Action, Decision, NnPolicy, PolicyError};
-use crate::pouring::PouringTrial;
+use crate::robot::{self, Robot};
+
+pub use records::{
+    Rollout, RolloutFrame, StageTimes, StepRecord, StopReason, TrialRecord, TrialSpec,
+};
 
 /// The robot's view in datagen's episodes (the last).
 pub const ROBOT_VIEW: u16 = NUM_VIEWS - 1;
@@ -73,27 +77,6 @@ pub enum HarnessError {
         /// Why.
         message: String,
     },
-}
-
-/// One trial to run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TrialSpec {
-    /// Index in the full suite (seeds and names follow it).
-    pub index: u64,
-    /// The world's seed.
-    pub seed: u64,
-    /// Goal: a frame (phase) of the reference sequence.
-    pub goal_phase: u16,
-    /// The count the goal frame stands for (objects in C; particles in the cup).
-    pub goal_count: u32,
-    /// Objects in C / particles in the cup at the start.
-    pub initial_count: u32,
-    /// Which reference sequence.
-    pub reference: usize,
-    /// The world's appearance distribution.
-    pub preset: Preset,
-    /// Camera roll, radians (pouring; `None`: the appearance's own).
-    pub roll: Option<f32>,
 }
 
 /// An embedded reference sequence: the robot-view frames of one episode.
@@ -171,114 +154,11 @@ pub struct HarnessConfig {
     pub keep_rollouts: bool,
 }
 
-/// Why a trial ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopReason {
-    /// The policy said stop (its nearest neighbour was the goal frame).
-    Goal,
-    /// The step cap was reached first.
-    Cap,
-    /// The robot could not reach a viewpoint, object or drop point (counting).
-    PlannerFailure,
-}
-
-impl StopReason {
-    /// The name results record.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Goal => "goal",
-            Self::Cap => "cap",
-            Self::PlannerFailure => "planner_failure",
-        }
-    }
-}
-
-/// One policy step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepRecord {
-    /// Ground-truth count when the image was taken.
-    pub count: u32,
-    /// Nearest reference frame.
-    pub nearest: u16,
-    /// Distance of the image's embedding to the goal frame's.
-    pub distance_to_goal: f32,
-    /// What the robot then did (`remove`, `spread`, `pour_in`, `pour_out`, `stop`, ... or
-    /// `none` when the trial ended before acting).
-    pub action: String,
-    /// Where the robot took the image (counting; the origin for pouring).
-    pub robot: [f32; 2],
-}
-
-/// Seconds a trial spent per stage (render and embed: its share of each batch).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct StageTimes {
-    /// Building the world.
-    pub setup_s: f64,
-    /// Physics and driving of its actions and viewpoints (planning not included).
-    pub act_s: f64,
-    /// Motion planning: occupancy grids and path search (counting).
-    pub plan_s: f64,
-    /// Rendering its images.
-    pub render_s: f64,
-    /// Embedding its images.
-    pub embed_s: f64,
-}
-
-/// What a trial did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialRecord {
-    /// What was asked.
-    pub spec: TrialSpec,
-    /// Count at the start (as the world has it after setup).
-    pub initial_count: u32,
-    /// Count at the end.
-    pub final_count: u32,
-    /// Every policy step.
-    pub steps: Vec<StepRecord>,
-    /// Metres driven (counting).
-    pub path_length_m: f32,
-    /// Viewpoints, objects or drop points tried again (counting).
-    pub planner_retries: u32,
-    /// Why it ended.
-    pub stop: StopReason,
-    /// What the planner could not do, for `PlannerFailure`.
-    pub failure: Option<String>,
-    /// Camera roll, radians (pouring).
-    pub roll: Option<f32>,
-    /// Where its time went.
-    pub times: StageTimes,
-}
-
-/// One step of a kept rollout.
-#[derive(Debug, Clone)]
-pub struct RolloutFrame {
-    /// The robot's image, RGB.
-    pub image: Vec<u8>,
-    /// Its camera.
-    pub camera: Camera,
-    /// The world when the image was taken.
-    pub scene: SceneState,
-    /// The robot's path driven so far (counting).
-    pub driven: Vec<[f32; 2]>,
-}
-
-/// A trial with every step kept ([`HarnessConfig::keep_rollouts`]).
-#[derive(Debug, Clone)]
-pub struct Rollout {
-    /// Frames, one per step.
-    pub frames: Vec<RolloutFrame>,
-}
-
-enum World {
-    Counting(Box<CountingTrial>),
-    Pouring(Box<PouringTrial>),
-}
-
-struct Active {
+/// A trial in progress: its robot, policy and what it has recorded so far.
+struct RunningTrial {
     spec: TrialSpec,
     policy: NnPolicy,
-    world: Option<World>,
+    robot: Option<Box<dyn Robot>>,
     next: Option<Action>,
     pending: Option<(RenderScene, Camera)>,
     steps: Vec<StepRecord>,
@@ -287,49 +167,24 @@ struct Active {
     rollout: Option<Rollout>,
 }
 
-impl Active {
+impl RunningTrial {
     /// Builds the world, or carries out the last action; then takes the next viewpoint.
     fn advance(&mut self, config: &HarnessConfig) {
-        let HarnessConfig {
-            task,
-            resolution,
-            world_version,
-            ..
-        } = *config;
         let t0 = Instant::now();
-        let Some(world) = &mut self.world else {
-            let s = &self.spec;
-            self.world = Some(match task {
-                Task::Counting => World::Counting(Box::new(CountingTrial::new(
-                    s.seed,
-                    s.preset,
-                    s.initial_count,
-                    resolution,
-                    world_version,
-                ))),
-                Task::Pouring => World::Pouring(Box::new(PouringTrial::new(
-                    s.seed,
-                    s.preset,
-                    s.initial_count,
-                    s.roll,
-                    resolution,
-                    world_version,
-                ))),
-            });
+        let Some(robot) = &mut self.robot else {
+            self.robot = Some(robot::build(
+                config.task,
+                &self.spec,
+                config.resolution,
+                config.world_version,
+            ));
             self.times.setup_s += t0.elapsed().as_secs_f64();
             self.observe(Instant::now());
             return;
         };
         if let Some(action) = self.next.take() {
-            let done = match (world, action) {
-                (World::Counting(w), Action::Forward) => w.remove_one().map(|d| d.name()),
-                (World::Counting(w), Action::Back) => w.spread_one().map(|d| d.name()),
-                (World::Pouring(w), Action::Forward) => Ok(w.pour_in().name()),
-                (World::Pouring(w), Action::Back) => Ok(w.pour_out().name()),
-                (_, Action::Stop) => unreachable!("a stopped trial does not act"),
-            };
             let last = self.steps.last_mut().expect("acts after a step");
-            match done {
+            match robot.act(action) {
                 Ok(name) => last.action = name.to_string(),
                 Err(failure) => {
                     last.action = format!("{}_failed", action_name(action));
@@ -342,52 +197,36 @@ impl Active {
         }
     }
 
+    fn robot(&self) -> &dyn Robot {
+        self.robot.as_deref().expect("built")
+    }
+
     fn observe(&mut self, t0: Instant) {
-        match self.world.as_mut().expect("built") {
-            World::Counting(w) => match w.observe() {
-                Ok(shot) => self.pending = Some(shot),
-                Err(failure) => self.stop = Some((StopReason::PlannerFailure, Some(failure.0))),
-            },
-            World::Pouring(w) => self.pending = Some(w.observe()),
+        match self.robot.as_mut().expect("built").observe() {
+            Ok(shot) => self.pending = Some(shot),
+            Err(failure) => self.stop = Some((StopReason::PlannerFailure, Some(failure.0))),
         }
         self.times.act_s += t0.elapsed().as_secs_f64();
-    }
-
-    fn count(&self) -> u32 {
-        match self.world.as_ref().expect("built") {
-            World::Counting(w) => w.count(),
-            World::Pouring(w) => w.count(),
-        }
-    }
-
-    fn robot(&self) -> [f32; 2] {
-        match self.world.as_ref().expect("built") {
-            World::Counting(w) => w.position,
-            World::Pouring(_) => [0.0; 2],
-        }
     }
 
     fn decide(&mut self, decision: Decision, cap: u32, image: Vec<u8>) {
         let step = u16::try_from(self.steps.len()).unwrap_or(u16::MAX);
         let (_, camera) = self.pending.take().expect("a shot was taken");
         if let Some(rollout) = &mut self.rollout {
-            let (scene, driven) = match self.world.as_ref().expect("built") {
-                World::Counting(w) => (w.scene(step), w.driven.clone()),
-                World::Pouring(w) => (w.scene(step), Vec::new()),
-            };
+            let robot = self.robot.as_deref().expect("built");
             rollout.frames.push(RolloutFrame {
                 image,
                 camera,
-                scene,
-                driven,
+                scene: robot.scene(step),
+                driven: robot.driven(),
             });
         }
         self.steps.push(StepRecord {
-            count: self.count(),
+            count: self.robot().count(),
             nearest: u16::try_from(decision.nearest).expect("16 phases"),
             distance_to_goal: decision.distance_to_goal,
             action: "none".into(),
-            robot: self.robot(),
+            robot: self.robot().position(),
         });
         if decision.action == Action::Stop {
             self.steps.last_mut().expect("pushed").action = "stop".into();
@@ -400,27 +239,22 @@ impl Active {
     }
 
     fn finish(mut self) -> (TrialRecord, Option<Rollout>) {
-        if let Some(World::Counting(w)) = &self.world {
-            self.times.plan_s = w.plan_s;
-            self.times.act_s = (self.times.act_s - w.plan_s).max(0.0);
-        }
+        let summary = self.robot().summary();
+        // Planning is part of acting; the record keeps the two apart.
+        self.times.plan_s = summary.plan_s;
+        self.times.act_s = (self.times.act_s - summary.plan_s).max(0.0);
         let (stop, failure) = self.stop.clone().expect("finished");
-        let final_count = self.count();
-        let world = self.world.as_ref().expect("built");
-        let (initial_count, path_length_m, planner_retries, roll) = match world {
-            World::Counting(w) => (w.initial_count, w.path_length, w.planner_retries, None),
-            World::Pouring(w) => (w.initial_count, 0.0, 0, Some(w.roll)),
-        };
+        let final_count = self.robot().count();
         let record = TrialRecord {
             spec: self.spec,
-            initial_count,
+            initial_count: summary.initial_count,
             final_count,
             steps: self.steps,
-            path_length_m,
-            planner_retries,
+            path_length_m: summary.path_length_m,
+            planner_retries: summary.planner_retries,
             stop,
             failure,
-            roll,
+            roll: summary.roll,
             times: self.times,
         };
         (record, self.rollout)
@@ -453,7 +287,7 @@ pub fn run(
             message: e.to_string(),
         })?;
     let mut queue = specs.iter().enumerate();
-    let mut active: Vec<(usize, Active)> = Vec::new();
+    let mut active: Vec<(usize, RunningTrial)> = Vec::new();
     let mut records: Vec<Option<TrialRecord>> = vec![None; specs.len()];
     let dim = embedder.dim();
     loop {
@@ -473,10 +307,10 @@ pub fn run(
             })?;
             active.push((
                 i,
-                Active {
+                RunningTrial {
                     spec: *spec,
                     policy,
-                    world: None,
+                    robot: None,
                     next: None,
                     pending: None,
                     steps: Vec::new(),
@@ -511,7 +345,7 @@ pub fn run(
 /// Renders and embeds the shots of every trial that took one, and lets each policy decide.
 #[expect(clippy::cast_precision_loss, reason = "batch sizes are far below 2^52")]
 fn round(
-    active: &mut [(usize, Active)],
+    active: &mut [(usize, RunningTrial)],
     embedder: &dyn Embedder,
     renderer: &mut Renderer,
     config: HarnessConfig,
@@ -538,7 +372,7 @@ fn round(
         .zip(&images)
         .map(|(&i, image)| Observation {
             image,
-            count: active[i].1.count(),
+            count: active[i].1.robot().count(),
         })
         .collect();
     let embeddings = embed(embedder, &observations, config.resolution)?;

@@ -14,6 +14,9 @@ use phasebench_dataset::scene::SceneState;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::{PlannerFailure, Robot, RobotSummary};
+use crate::policy::Action;
+
 /// Particles one pour in or out moves.
 pub const POUR_STEP: usize = 15;
 
@@ -115,6 +118,44 @@ impl PouringTrial {
     /// The scene record now, at robot step `step`.
     pub fn scene(&self, step: u16) -> SceneState {
         SceneState::Pouring(self.world.scene(step))
+    }
+}
+
+impl Robot for PouringTrial {
+    fn observe(&mut self) -> Result<(RenderScene, Camera), PlannerFailure> {
+        Ok(Self::observe(self))
+    }
+
+    fn act(&mut self, action: Action) -> Result<&'static str, PlannerFailure> {
+        Ok(match action {
+            Action::Forward => self.pour_in().name(),
+            Action::Back => self.pour_out().name(),
+            Action::Stop => unreachable!("a stopped trial does not act"),
+        })
+    }
+
+    fn count(&self) -> u32 {
+        Self::count(self)
+    }
+
+    fn position(&self) -> [f32; 2] {
+        [0.0; 2]
+    }
+
+    fn scene(&self, step: u16) -> SceneState {
+        Self::scene(self, step)
+    }
+
+    fn driven(&self) -> Vec<[f32; 2]> {
+        Vec::new()
+    }
+
+    fn summary(&self) -> RobotSummary {
+        RobotSummary {
+            initial_count: self.initial_count,
+            roll: Some(self.roll),
+            ..RobotSummary::default()
+        }
     }
 }
 

@@ -1,0 +1,201 @@
+//! The leaderboard's files and text: `leaderboard.json` (the [`Leaderboard`] itself),
+//! `leaderboard.parquet` (long format: one row per table, embedder and metric),
+//! `leaderboard.md`, and how values are shown.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow::array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
+use arrow::datatypes::{DataType, Field, Schema};
+
+use super::{Estimate, LEADERBOARD_FORMAT, Leaderboard, LeaderboardError, Table, file_err};
+
+/// Decimals a value is shown with: 1 from 10 up, else 3.
+fn digits(v: f64) -> usize {
+    if v.abs() >= 10.0 { 1 } else { 3 }
+}
+
+/// A value as the Markdown table and the site show it (`n/a` where undefined).
+pub fn fmt_value(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.*}", digits(v))
+    } else {
+        "n/a".into()
+    }
+}
+
+fn fmt_estimate(e: &Estimate) -> String {
+    if !e.value.is_finite() {
+        return "n/a (undefined)".into();
+    }
+    let digits = digits(e.value);
+    let mut s = fmt_value(e.value);
+    if let (Some(lo), Some(hi)) = (e.ci_low, e.ci_high) {
+        s += &format!(" [{lo:.digits$}, {hi:.digits$}]");
+    }
+    if let Some(at) = &e.at {
+        s += &format!(" ({at})");
+    }
+    s
+}
+
+impl Leaderboard {
+    /// Markdown: one table per suite, with the intervals in brackets.
+    pub fn to_markdown(&self) -> String {
+        let mut out = format!(
+            "<!-- phasebench leaderboard format {}; {:.0} % stratified bootstrap intervals, {} resamples, seed {} -->\n",
+            self.format,
+            self.options.confidence * 100.0,
+            self.options.resamples,
+            self.options.seed
+        );
+        for t in &self.tables {
+            out += &format!("\n## {}\n\n{}\n\n", t.id, t.caption());
+            out += "| rank | embedder | kind | variant | trials |";
+            for m in &t.metrics {
+                out += &format!(" {} |", m.label.replace('|', "\\|"));
+            }
+            out += "\n|---|---|---|---|---|";
+            out += &"---|".repeat(t.metrics.len());
+            out += "\n";
+            for r in &t.rows {
+                out += &format!(
+                    "| {} | `{}` | {} | {} | {} |",
+                    r.rank,
+                    r.embedder.spec,
+                    r.embedder.kind,
+                    r.embedder.variant.as_deref().unwrap_or("-"),
+                    r.trials
+                );
+                for v in &r.values {
+                    out += &format!(" {} |", fmt_estimate(v));
+                }
+                out += "\n";
+            }
+        }
+        out
+    }
+
+    /// Long format for Parquet: one row per (table, embedder, metric). Columns: the text
+    /// columns (`at`, `checkpoint_sha256`, `dataset`, `embedder`, `embedder_kind`, `kind`,
+    /// `metric`, `suite_sha256`, `table`, `task`, `training_data`, `variant`; nullable utf8),
+    /// then `ci_high`, `ci_low`, `value` (nullable f64), then `rank`, `resamples`, `seed`,
+    /// `suite_version`, `tasks_per_goal`, `trials` (u64; 0 where a table has none); the schema
+    /// carries `phasebench.leaderboard_format`.
+    fn to_batch(&self) -> Result<RecordBatch, arrow::error::ArrowError> {
+        let mut text: BTreeMap<&str, Vec<Option<String>>> = BTreeMap::new();
+        let mut num: BTreeMap<&str, Vec<Option<f64>>> = BTreeMap::new();
+        let mut ints: BTreeMap<&str, Vec<u64>> = BTreeMap::new();
+        for t in &self.tables {
+            for r in &t.rows {
+                for (m, v) in t.metrics.iter().zip(&r.values) {
+                    let mut push =
+                        |k: &'static str, v: Option<String>| text.entry(k).or_default().push(v);
+                    push("table", Some(t.id.clone()));
+                    push("kind", Some(t.kind.clone()));
+                    push("task", Some(t.task.clone()));
+                    push("suite_sha256", t.suite_sha256.clone());
+                    push("dataset", t.dataset.clone());
+                    push("embedder", Some(r.embedder.spec.clone()));
+                    push("embedder_kind", Some(r.embedder.kind.clone()));
+                    push("checkpoint_sha256", r.embedder.checkpoint_sha256.clone());
+                    push("variant", r.embedder.variant.clone());
+                    push("training_data", r.embedder.training_data.clone());
+                    push("metric", Some(m.name.clone()));
+                    push("at", v.at.clone());
+                    let mut f = |k: &'static str, v: Option<f64>| num.entry(k).or_default().push(v);
+                    f("value", Some(v.value));
+                    f("ci_low", v.ci_low);
+                    f("ci_high", v.ci_high);
+                    let mut i = |k: &'static str, v: u64| ints.entry(k).or_default().push(v);
+                    i("rank", r.rank as u64);
+                    i("trials", r.trials as u64);
+                    i("suite_version", u64::from(t.suite_version.unwrap_or(0)));
+                    i("tasks_per_goal", u64::from(t.tasks_per_goal.unwrap_or(0)));
+                    i("resamples", self.options.resamples as u64);
+                    i("seed", self.options.seed);
+                }
+            }
+        }
+        let mut fields = Vec::new();
+        let mut columns: Vec<ArrayRef> = Vec::new();
+        for (k, v) in text {
+            fields.push(Field::new(k, DataType::Utf8, true));
+            columns.push(Arc::new(StringArray::from(v)));
+        }
+        for (k, v) in num {
+            fields.push(Field::new(k, DataType::Float64, true));
+            columns.push(Arc::new(Float64Array::from(v)));
+        }
+        for (k, v) in ints {
+            fields.push(Field::new(k, DataType::UInt64, false));
+            columns.push(Arc::new(UInt64Array::from(v)));
+        }
+        let metadata = [(
+            "phasebench.leaderboard_format".to_string(),
+            LEADERBOARD_FORMAT.to_string(),
+        )];
+        let schema = Schema::new_with_metadata(fields, metadata.into_iter().collect());
+        RecordBatch::try_new(Arc::new(schema), columns)
+    }
+
+    /// Writes `leaderboard.json`, `leaderboard.parquet` and `leaderboard.md` into `dir`
+    /// (each through a temporary name). Refuses to replace them without `force`.
+    pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, LeaderboardError> {
+        let paths =
+            ["leaderboard.json", "leaderboard.parquet", "leaderboard.md"].map(|n| dir.join(n));
+        if !force && let Some(p) = paths.iter().find(|p| p.exists()) {
+            return Err(file_err(p, "already exists; pass --force to replace it"));
+        }
+        phasebench_dataset::fsutil::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+        phasebench_dataset::fsutil::write_json_atomic(&paths[0], self)
+            .map_err(|e| file_err(&paths[0], e))?;
+        let batch = self.to_batch().map_err(|e| file_err(&paths[1], e))?;
+        crate::results::write(&paths[1], &batch)?;
+        let tmp = paths[2].with_extension("md.tmp");
+        std::fs::write(&tmp, self.to_markdown()).map_err(|e| file_err(&tmp, e))?;
+        std::fs::rename(&tmp, &paths[2]).map_err(|e| file_err(&paths[2], e))?;
+        Ok(paths.to_vec())
+    }
+
+    /// Reads a `leaderboard.json`.
+    pub fn read(path: &Path) -> Result<Self, LeaderboardError> {
+        let text = std::fs::read_to_string(path).map_err(|e| file_err(path, e))?;
+        let lb: Self = serde_json::from_str(&text).map_err(|e| file_err(path, e))?;
+        if lb.format != LEADERBOARD_FORMAT {
+            return Err(file_err(
+                path,
+                format!(
+                    "leaderboard format {} (this phasebench reads {LEADERBOARD_FORMAT})",
+                    lb.format
+                ),
+            ));
+        }
+        Ok(lb)
+    }
+}
+
+impl Table {
+    /// One line on what the table ranks.
+    pub fn caption(&self) -> String {
+        match self.kind.as_str() {
+            "offline" => format!(
+                "Offline progress metrics on {} split `{}` (trials = query/reference pairs).",
+                self.dataset.as_deref().unwrap_or("?"),
+                self.split.as_deref().unwrap_or("?")
+            ),
+            _ => format!(
+                "Closed-loop suite `{}` (version {}, spec sha256 `{}…`){}.",
+                self.id,
+                self.suite_version.unwrap_or(0),
+                &self.suite_sha256.as_deref().unwrap_or("")
+                    [..12.min(self.suite_sha256.as_deref().map_or(0, str::len))],
+                match self.tasks_per_goal {
+                    Some(n) => format!(", reduced to {n} trials per goal"),
+                    None => String::new(),
+                }
+            ),
+        }
+    }
+}

@@ -1,0 +1,197 @@
+//! The geometry of a convolution and its slice math: im2col (per tile of output rows, or
+//! pixel-major for the direct kernels), its adjoint col2im, and the tiling and per-image
+//! splitting the passes share.
+
+// Padding makes input offsets signed: they are computed in isize and cast back to usize only
+// after the bounds checks next to each cast.
+#![expect(
+    clippy::cast_possible_wrap,
+    clippy::cast_sign_loss,
+    reason = "image sizes and indices are far below isize::MAX; offsets are bounds-checked before they index"
+)]
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+/// The geometry of one convolution (stride 1, dilation 1, one group).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Input height and width.
+    pub input: [usize; 2],
+    /// Zero padding before the first row and column (top, left).
+    pub pad_begin: [usize; 2],
+    /// Output height and width.
+    pub output: [usize; 2],
+}
+
+impl ConvGeometry {
+    /// Rows of the im2col matrix: `c_in * kh * kw`.
+    pub fn patch(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+    /// Output pixels per image: `ho * wo`.
+    pub fn pixels(&self) -> usize {
+        self.output[0] * self.output[1]
+    }
+    pub(crate) fn input_len(&self) -> usize {
+        self.c_in * self.input[0] * self.input[1]
+    }
+    pub(crate) fn output_len(&self) -> usize {
+        self.c_out * self.pixels()
+    }
+}
+
+/// For kernel column `j`: the output columns `lo..hi` whose input column `ox + j - pad` lies
+/// inside the image, and the shift `j - pad`.
+fn column_span(g: &ConvGeometry, j: usize) -> (usize, usize, isize) {
+    let (w, wo) = (g.input[1] as isize, g.output[1] as isize);
+    let shift = j as isize - g.pad_begin[1] as isize;
+    let lo = (-shift).clamp(0, wo);
+    let hi = (w - shift).clamp(lo, wo);
+    (lo as usize, hi as usize, shift)
+}
+
+/// `x`: `[c_in, h, w]` of one image -> `col`: `[c_in*kh*kw, rows.len()*wo]`, the patches of
+/// output rows `rows` (all of them: `[c_in*kh*kw, ho*wo]`).
+pub fn im2col(g: &ConvGeometry, x: &[f32], rows: Range<usize>, col: &mut [f32]) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let wo = g.output[1];
+    let p = rows.len() * wo;
+    for c in 0..g.c_in {
+        let plane = &x[c * h * w..(c + 1) * h * w];
+        for i in 0..kh {
+            for j in 0..kw {
+                let row = &mut col[((c * kh + i) * kw + j) * p..][..p];
+                let (lo, hi, shift) = column_span(g, j);
+                for (r, oy) in rows.clone().enumerate() {
+                    let dst = &mut row[r * wo..(r + 1) * wo];
+                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                    if iy < 0 || iy >= h as isize || lo == hi {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[iy as usize * w..(iy as usize + 1) * w];
+                    dst[..lo].fill(0.0);
+                    dst[hi..].fill(0.0);
+                    let (s0, s1) = (
+                        (lo as isize + shift) as usize,
+                        (hi as isize + shift) as usize,
+                    );
+                    dst[lo..hi].copy_from_slice(&src[s0..s1]);
+                }
+            }
+        }
+    }
+}
+
+/// The adjoint of [`im2col`]: `col` `[c_in*kh*kw, ho*wo]` summed back into `x` `[c_in, h, w]`
+/// (which the caller zeroes).
+pub(crate) fn col2im(g: &ConvGeometry, col: &[f32], x: &mut [f32]) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let [ho, wo] = g.output;
+    let p = g.pixels();
+    for c in 0..g.c_in {
+        let plane = &mut x[c * h * w..(c + 1) * h * w];
+        for i in 0..kh {
+            for j in 0..kw {
+                let row = &col[((c * kh + i) * kw + j) * p..][..p];
+                let (lo, hi, shift) = column_span(g, j);
+                if lo == hi {
+                    continue;
+                }
+                for oy in 0..ho {
+                    let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                    if iy < 0 || iy >= h as isize {
+                        continue;
+                    }
+                    let src = &row[oy * wo + lo..oy * wo + hi];
+                    let start = iy as usize * w + (lo as isize + shift) as usize;
+                    for (d, s) in plane[start..start + (hi - lo)].iter_mut().zip(src) {
+                        *d += s;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `xt`: `[h, w, c_in]` (one image, channels last) -> `col`: `[rows.len()*wo, kh*kw*c_in]`,
+/// the patches of output rows `rows`, each pixel's contiguous in (row, column, channel) order:
+/// per pixel and kernel row one copy of `kw * c_in` contiguous floats.
+pub(crate) fn im2col_pixel_major(
+    g: &ConvGeometry,
+    xt: &[f32],
+    rows: Range<usize>,
+    col: &mut [f32],
+) {
+    let [h, w] = g.input;
+    let [kh, kw] = g.kernel;
+    let wo = g.output[1];
+    let (c, kk) = (g.c_in, g.patch());
+    for (r, oy) in rows.enumerate() {
+        for ox in 0..wo {
+            let patch = &mut col[(r * wo + ox) * kk..][..kk];
+            let x0 = ox as isize - g.pad_begin[1] as isize;
+            // Kernel columns j with 0 <= x0 + j < w.
+            let j_lo = (-x0).clamp(0, kw as isize) as usize;
+            let j_hi = (w as isize - x0).clamp(j_lo as isize, kw as isize) as usize;
+            for i in 0..kh {
+                let dst = &mut patch[i * kw * c..(i + 1) * kw * c];
+                let iy = oy as isize + i as isize - g.pad_begin[0] as isize;
+                if iy < 0 || iy >= h as isize || j_lo == j_hi {
+                    dst.fill(0.0);
+                    continue;
+                }
+                dst[..j_lo * c].fill(0.0);
+                dst[j_hi * c..].fill(0.0);
+                let start = ((iy as usize * w) as isize + x0 + j_lo as isize) as usize * c;
+                dst[j_lo * c..j_hi * c].copy_from_slice(&xt[start..start + (j_hi - j_lo) * c]);
+            }
+        }
+    }
+}
+
+/// `src` `[rows, cols]` row-major -> `dst` `[cols, rows]`.
+pub(super) fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    const T: usize = 16;
+    for r0 in (0..rows).step_by(T) {
+        for c0 in (0..cols).step_by(T) {
+            for r in r0..(r0 + T).min(rows) {
+                for c in c0..(c0 + T).min(cols) {
+                    dst[c * rows + r] = src[r * cols + c];
+                }
+            }
+        }
+    }
+}
+
+/// Runs `one(scratch, (image, chunk))` for every image's chunk of `out`, images split across
+/// rayon's threads, one zeroed scratch buffer of `scratch` floats per thread.
+pub(super) fn per_image(
+    out: &mut [f32],
+    chunk: usize,
+    scratch: usize,
+    one: impl Fn(&mut Vec<f32>, (usize, &mut [f32])) + Sync + Send,
+) {
+    out.par_chunks_mut(chunk)
+        .enumerate()
+        .for_each_init(|| vec![0.0f32; scratch], one);
+}
+
+/// Output rows per im2col tile: about 1 MiB of patches, so that a tile is still in the core's
+/// L2 cache when the GEMM reads it (instead of a whole image's im2col going through memory).
+pub(super) fn tile_rows(g: &ConvGeometry) -> usize {
+    const TILE_FLOATS: usize = 1 << 18;
+    (TILE_FLOATS / (g.patch() * g.output[1]).max(1)).clamp(1, g.output[0].max(1))
+}

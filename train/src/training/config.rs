@@ -1,0 +1,258 @@
+//! What determines a training run: [`TrainConfig`] (a TOML file, or a run's `config.json`)
+//! and the enums it names, and the checks [`super::train`] runs before any work.
+
+use std::path::{Path, PathBuf};
+
+use burn::tensor::Device;
+use phasebench_dataset::Dataset;
+use serde::{Deserialize, Serialize};
+
+use super::TrainError;
+use crate::data::{Normalization, SamplerKind};
+use crate::model::ModelConfig;
+
+/// Compute device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceKind {
+    /// burn's pure-Rust CPU backend.
+    Flex,
+    /// wgpu (Vulkan/Metal/DX12); needs the `wgpu` cargo feature.
+    Wgpu,
+    /// CUDA; needs the `cuda` cargo feature.
+    Cuda,
+}
+
+impl DeviceKind {
+    /// The burn device.
+    pub fn device(self) -> Result<Device, TrainError> {
+        match self {
+            Self::Flex => Ok(Device::flex()),
+            #[cfg(feature = "wgpu")]
+            Self::Wgpu => Ok(Device::wgpu(0)),
+            #[cfg(feature = "cuda")]
+            Self::Cuda => Ok(Device::cuda(0)),
+            #[cfg_attr(
+                all(feature = "wgpu", feature = "cuda"),
+                expect(unreachable_patterns, reason = "every device is built in")
+            )]
+            other => Err(TrainError::Config(format!(
+                "--device {other:?} needs phasebench built with `--features phasebench-train/{}`",
+                format!("{other:?}").to_lowercase()
+            ))),
+        }
+    }
+}
+
+/// Everything that determines a training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Dataset directory.
+    pub data: PathBuf,
+    /// Training split.
+    pub train_split: String,
+    /// Validation split.
+    pub val_split: String,
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Negative sampler.
+    pub sampler: SamplerKind,
+    /// Triplet margin alpha.
+    pub margin: f32,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Adam epsilon (PyTorch's default 1e-8; burn's is 1e-5).
+    pub adam_epsilon: f32,
+    /// Triplets (or pairs) per step.
+    pub batch: usize,
+    /// Epochs.
+    pub epochs: usize,
+    /// Optimizer steps per epoch.
+    pub steps_per_epoch: usize,
+    /// Probability that a positive comes from another episode instead of another view.
+    pub positive_other_episode: f64,
+    /// Positives from another episode keep the anchor's view (validation triplets do not).
+    #[serde(default)]
+    pub positive_same_view: bool,
+    /// Start from the best checkpoint of this run (same architecture) instead of a fresh
+    /// initialization.
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
+    /// Random brightness/contrast jitter and horizontal flips.
+    pub augment: bool,
+    /// Fixed validation triplets (random sampler) for loss and violation rate.
+    pub val_triplets: usize,
+    /// Seed of everything (initialization, sampling, augmentation).
+    pub seed: u64,
+    /// Device.
+    pub device: DeviceKind,
+    /// Per-channel input normalization `(x - mean) / std`, pixels in [0, 1]; filled from the
+    /// training split's `stats.json` when `None`.
+    pub normalization: Option<Normalization>,
+    /// What the network is trained to do.
+    #[serde(default)]
+    pub objective: Objective,
+    /// `mixed` sampler: probability of an adjacent negative.
+    #[serde(default = "half")]
+    pub adjacent_fraction: f64,
+    /// `curriculum` sampler: share of the run over which the negatives' window shrinks from
+    /// every phase to +-1.
+    #[serde(default = "half")]
+    pub curriculum_fraction: f64,
+    /// Learning-rate schedule over the run.
+    #[serde(default)]
+    pub lr_schedule: LrSchedule,
+    /// Probability that a training anchor is a robot-view image (its negatives then are too;
+    /// [`crate::data::PhaseIndex::set_robot_anchors`]). 0: anchors uniform over all views, the
+    /// paper's sampling (a quarter robot-view with four views). Validation is unaffected.
+    #[serde(default)]
+    pub robot_anchor_fraction: f64,
+}
+
+fn half() -> f64 {
+    0.5
+}
+
+/// The training objective.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// Time-contrastive: the triplet (or n-pairs) loss of `sampler`'s draws. Uses the phase
+    /// index only to align sequences, as the paper's multi-view positives do.
+    #[default]
+    Triplet,
+    /// Supervised ceiling, *with labels the TCN does not get*: ordinal regression of every
+    /// image's phase label onto fixed points of a half circle of the embedding's first two
+    /// dimensions (phase k at angle pi k / (P - 1)); the loss is the mean squared distance to
+    /// them. Images are drawn uniformly, `3 * batch` per step (the triplet objective's count).
+    PhaseRegression,
+}
+
+/// Learning rate over the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// `lr` throughout (the paper).
+    #[default]
+    Constant,
+    /// Cosine decay from `lr` at the first step to 0 after the last.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The learning rate of step `step` (0-based) of `total`.
+    #[expect(
+        clippy::cast_precision_loss,
+        reason = "step counts far below 2^52, exact as floats"
+    )]
+    pub fn lr(self, base: f64, step: usize, total: usize) -> f64 {
+        match self {
+            Self::Constant => base,
+            Self::Cosine => {
+                let t = step as f64 / total.max(1) as f64;
+                base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Defaults for `data`, the paper's network and the given sampler.
+    pub fn new(data: PathBuf, sampler: SamplerKind) -> Self {
+        Self {
+            data,
+            train_split: "train".into(),
+            val_split: "val".into(),
+            model: ModelConfig::paper(),
+            sampler,
+            margin: 0.2,
+            lr: 1e-4,
+            adam_epsilon: 1e-8,
+            batch: 16,
+            epochs: 10,
+            steps_per_epoch: 100,
+            positive_other_episode: 0.0,
+            positive_same_view: false,
+            init_from: None,
+            augment: false,
+            val_triplets: 512,
+            seed: 0,
+            device: DeviceKind::Flex,
+            normalization: None,
+            objective: Objective::Triplet,
+            adjacent_fraction: 0.5,
+            curriculum_fraction: 0.5,
+            lr_schedule: LrSchedule::Constant,
+            robot_anchor_fraction: 0.0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reads a complete configuration from a TOML file (the fields of a run's `config.json`;
+    /// `configs/experiments/` holds the recorded ones). Unknown keys are refused by name.
+    pub fn from_toml_file(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            TrainError::Config(format!(
+                "{}: cannot read the training config: {e}",
+                path.display()
+            ))
+        })?;
+        toml::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))
+    }
+}
+
+/// The configuration `train` runs: `normalization` filled from the training split's
+/// statistics when missing; the counts and the image size checked.
+pub(super) fn resolved_config(
+    config: &TrainConfig,
+    dataset: &Dataset,
+) -> Result<TrainConfig, TrainError> {
+    if config.batch == 0 || config.steps_per_epoch == 0 || config.epochs == 0 {
+        return Err(TrainError::Config(
+            "--batch, --steps-per-epoch and --epochs must be at least 1".into(),
+        ));
+    }
+    for (key, value) in [
+        ("positive_other_episode", config.positive_other_episode),
+        ("adjacent_fraction", config.adjacent_fraction),
+        ("curriculum_fraction", config.curriculum_fraction),
+        ("robot_anchor_fraction", config.robot_anchor_fraction),
+    ] {
+        if !(0.0..=1.0).contains(&value) {
+            return Err(TrainError::Config(format!(
+                "{key} = {value}: a probability, in [0, 1]"
+            )));
+        }
+    }
+    let image = &dataset.info().image;
+    config
+        .model
+        .check_input(image.width as usize, image.height as usize)
+        .map_err(|e| TrainError::Config(format!("{}: {e}", config.data.display())))?;
+    let mut config = config.clone();
+    if config.normalization.is_none() {
+        let stats = dataset.stats()?;
+        let split = stats.splits.get(&config.train_split).ok_or_else(|| {
+            TrainError::Config(format!(
+                "{}: no split {:?}",
+                config.data.display(),
+                config.train_split
+            ))
+        })?;
+        #[expect(
+            clippy::cast_possible_truncation,
+            reason = "pixel statistics in [0, 1]"
+        )]
+        let f = |v: [f64; 3]| v.map(|x| x as f32);
+        config.normalization = Some(Normalization {
+            mean: f(split.pixel_mean),
+            std: f(split.pixel_std).map(|s| s.max(1e-3)),
+        });
+    }
+    Ok(config)
+}

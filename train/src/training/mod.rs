@@ -1,0 +1,231 @@
+//! The training loop: samplers -> TCN -> loss -> Adam, with per-epoch validation, learning
+//! curves (`metrics.csv`), checkpoints (latest and best, each with the typed config beside
+//! it), exact `--resume` at epoch boundaries, and a clear stop on a non-finite loss.
+//!
+//! Rooms: the configuration (`config`: [`TrainConfig`] and what it names), the objectives
+//! (`objective`: one loss function per sampler family, and the supervised ceiling's), the run
+//! directory and checkpoints (`run_dir`), the learning curves (`curves`: `metrics.csv`, its
+//! one writer and reader), validation (`validation`), and [`train`] here, the loop that ties
+//! them. The run directory's layout: [`crate::run_layout`].
+
+mod config;
+mod curves;
+mod objective;
+mod run_dir;
+mod validation;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use phasebench_dataset::Dataset;
+use phasebench_dataset::seed::derive_seed;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+pub use config::{DeviceKind, LrSchedule, Objective, TrainConfig};
+pub use curves::{EpochMetrics, read_metrics, read_metrics_file};
+pub use objective::phase_targets;
+pub use run_dir::{CheckpointState, RunMode, load_model};
+pub use validation::Validation;
+
+use crate::data::PhaseIndex;
+use crate::inference::Which;
+use crate::metrics::MetricsError;
+use crate::run_layout;
+use config::resolved_config;
+use curves::{MetricsWriter, best_score};
+use objective::step_loss;
+use run_dir::{RunDir, save_checkpoint};
+use validation::{Validator, robot_view};
+
+/// Training errors.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Bad configuration.
+    #[error("{0}")]
+    Config(String),
+    /// Dataset problems.
+    #[error(transparent)]
+    Dataset(#[from] phasebench_dataset::DatasetError),
+    /// The validation split's embeddings do not form complete sequences.
+    #[error("validation split: {0}")]
+    Validation(MetricsError),
+    /// Checkpoint I/O.
+    #[error("{path}: {message}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The loss became NaN or infinite; the last good checkpoint is kept.
+    #[error(
+        "the loss became {value} at epoch {epoch}, step {step}; stopped. The last good checkpoint ({checkpoint}) is kept: lower --lr or check the data"
+    )]
+    NonFinite {
+        /// Epoch (1-based).
+        epoch: usize,
+        /// Step within the epoch.
+        step: usize,
+        /// The value.
+        value: f32,
+        /// Which checkpoint survives.
+        checkpoint: String,
+    },
+}
+
+pub(crate) fn ckpt_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+    TrainError::Checkpoint {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    /// Every epoch's metrics (including epochs done before a resume).
+    pub metrics: Vec<EpochMetrics>,
+    /// Run directory.
+    pub run: PathBuf,
+}
+
+/// Progress events.
+#[derive(Debug, Clone)]
+pub enum TrainProgress {
+    /// A step finished.
+    Step {
+        /// Epoch (1-based).
+        epoch: usize,
+        /// Step within the epoch (1-based).
+        step: usize,
+        /// Its loss.
+        loss: f32,
+        /// Images per second so far this epoch.
+        images_per_s: f64,
+    },
+    /// An epoch finished (epoch 0: the untrained baseline was evaluated).
+    Epoch(EpochMetrics),
+}
+
+/// Trains `config` into the run directory `run`, treated as `mode` says.
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
+pub fn train(
+    config: &TrainConfig,
+    run: &Path,
+    mode: RunMode,
+    mut progress: impl FnMut(TrainProgress),
+) -> Result<TrainSummary, TrainError> {
+    let dataset = Dataset::open(&config.data)?;
+    let config = &resolved_config(config, &dataset)?;
+    let dir = RunDir::open(run, mode, config)?;
+
+    // Data: decoded once, kept in memory.
+    let train_split = dataset.load_split(&config.train_split)?;
+    let val_split = dataset.load_split(&config.val_split)?;
+    let num_phases = dataset.info().num_phases;
+    let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
+    train_index.same_view_positives = config.positive_same_view;
+    if let Some(view) = robot_view(&dataset) {
+        train_index.set_robot_anchors(view, config.robot_anchor_fraction);
+    }
+
+    let base = config.device.device()?;
+    let validator = Validator::new(&val_split, config, &dataset, base.clone());
+    let device = base.autodiff();
+    device.seed(config.seed);
+    let mut model = config.model.init(&device);
+    if let Some(from) = &config.init_from {
+        // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
+        model = load_model(&run_layout::checkpoint(from, Which::Best), model)?;
+    }
+    let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
+    let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());
+    if mode == RunMode::Resume
+        && let Some(state) = dir.latest_state()?
+    {
+        (model, optim, metrics) = dir.load_latest(model, optim, &state)?;
+        (start_epoch, steps) = (state.epoch, state.steps);
+    }
+    let mut csv = MetricsWriter::create(dir.metrics.clone(), &metrics)?;
+    if metrics.is_empty() {
+        // Epoch 0: the untrained network, the baseline of every learning curve.
+        let m = EpochMetrics::new(0, 0, f64::NAN, validator.evaluate(&model.valid())?);
+        csv.push(&m)?;
+        progress(TrainProgress::Epoch(m.clone()));
+        metrics.push(m);
+    }
+    let mut best_accuracy = best_score(&metrics);
+    let total_steps = config.epochs * config.steps_per_epoch;
+
+    for epoch in start_epoch + 1..=config.epochs {
+        // Each epoch's randomness derives from (seed, epoch): resuming replays it exactly.
+        let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, epoch as u64));
+        let started = Instant::now();
+        let (mut images, mut loss_sum) = (0usize, 0.0f64);
+        for step in 1..=config.steps_per_epoch {
+            let done = steps as f64 / total_steps.max(1) as f64;
+            let (loss, n) = step_loss(
+                &model,
+                &train_split,
+                &train_index,
+                config,
+                done,
+                &mut rng,
+                &device,
+            );
+            let value = loss.clone().into_scalar::<f32>();
+            if !value.is_finite() {
+                return Err(TrainError::NonFinite {
+                    epoch,
+                    step,
+                    value,
+                    checkpoint: dir.surviving_checkpoint(),
+                });
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            let lr = config.lr_schedule.lr(config.lr, steps, total_steps);
+            model = optim.step(lr, model, grads);
+            images += n;
+            loss_sum += f64::from(value);
+            steps += 1;
+            progress(TrainProgress::Step {
+                epoch,
+                step,
+                loss: value,
+                images_per_s: images as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            });
+        }
+        let train_time = started.elapsed().as_secs_f64();
+        let mut m = EpochMetrics::new(
+            epoch,
+            steps,
+            loss_sum / config.steps_per_epoch as f64,
+            validator.evaluate(&model.valid())?,
+        );
+        m.images_per_s = images as f64 / train_time.max(1e-9);
+        m.epoch_s = started.elapsed().as_secs_f64();
+        let state = CheckpointState {
+            epoch,
+            steps,
+            metrics: m.clone(),
+        };
+        save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
+        if m.score() > best_accuracy {
+            best_accuracy = m.score();
+            save_checkpoint(&dir.best, &model, None, &state)?;
+        }
+        csv.push(&m)?;
+        progress(TrainProgress::Epoch(m.clone()));
+        metrics.push(m);
+    }
+    Ok(TrainSummary {
+        metrics,
+        run: run.to_path_buf(),
+    })
+}

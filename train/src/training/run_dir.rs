@@ -1,0 +1,174 @@
+//! The run directory: opened as [`RunMode`] says and checked against the config it was started
+//! with; checkpoints written whole or not at all, and read back for `--resume` and warm starts.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::{ModuleOptimizer, OptimizerRecord};
+use burn::store::ModuleRecord;
+use serde::{Deserialize, Serialize};
+
+use super::curves::{EpochMetrics, read_metrics};
+use super::{TrainConfig, TrainError, ckpt_err};
+use crate::inference::Which;
+use crate::model::Tcn;
+use crate::run_layout;
+
+/// Checkpoint state beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointState {
+    /// Epochs completed.
+    pub epoch: usize,
+    /// Steps completed.
+    pub steps: usize,
+    /// The epoch's metrics.
+    pub metrics: EpochMetrics,
+}
+
+pub(super) fn save_checkpoint(
+    dir: &Path,
+    model: &Tcn,
+    optim: Option<&ModuleOptimizer>,
+    state: &CheckpointState,
+) -> Result<(), TrainError> {
+    // Write into a fresh sibling, then swap it in: a checkpoint is never half-written.
+    let tmp = dir.with_extension("partial");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| ckpt_err(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| ckpt_err(&tmp, e))?;
+    let model_path = tmp.join(run_layout::MODEL_FILE);
+    model
+        .clone()
+        .into_record()
+        .save(&model_path)
+        .map_err(|e| ckpt_err(&model_path, e))?;
+    if let Some(optim) = optim {
+        let path = tmp.join(run_layout::OPTIMIZER_FILE);
+        optim
+            .to_record()
+            .save(&path)
+            .map_err(|e| ckpt_err(&path, e))?;
+    }
+    let state_path = tmp.join(run_layout::STATE_FILE);
+    std::fs::write(
+        &state_path,
+        serde_json::to_vec_pretty(state).expect("plain struct"),
+    )
+    .map_err(|e| ckpt_err(&state_path, e))?;
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| ckpt_err(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| ckpt_err(dir, e))
+}
+
+/// Loads the weights of a checkpoint directory into `model`.
+pub fn load_model(dir: &Path, model: Tcn) -> Result<Tcn, TrainError> {
+    let path = dir.join(run_layout::MODEL_FILE);
+    let record = ModuleRecord::load(&path).map_err(|e| ckpt_err(&path, e))?;
+    Ok(model.load_record(record))
+}
+
+/// How [`super::train`] treats the run directory: [`RunMode::New`] refuses a non-empty one,
+/// [`RunMode::Replace`] removes it first, [`RunMode::Resume`] continues from
+/// `checkpoints/latest` with the configuration the run was started with (a run with no
+/// checkpoint yet starts from the beginning).
+pub use phasebench_dataset::RunMode;
+
+/// A run directory and the files in it (layout in the module docs).
+pub(super) struct RunDir {
+    root: PathBuf,
+    config: PathBuf,
+    pub(super) latest: PathBuf,
+    pub(super) best: PathBuf,
+    pub(super) metrics: PathBuf,
+}
+
+impl RunDir {
+    /// Opens `root` for `mode`, checks it against `config`, and writes `config.json`.
+    pub(super) fn open(
+        root: &Path,
+        mode: RunMode,
+        config: &TrainConfig,
+    ) -> Result<Self, TrainError> {
+        let dir = Self {
+            root: root.to_path_buf(),
+            config: run_layout::config(root),
+            latest: run_layout::checkpoint(root, Which::Latest),
+            best: run_layout::checkpoint(root, Which::Best),
+            metrics: run_layout::metrics(root),
+        };
+        let non_empty = std::fs::read_dir(root).is_ok_and(|mut d| d.next().is_some());
+        match mode {
+            RunMode::Resume => {
+                let stored: TrainConfig = read_json(&dir.config)?;
+                if &stored != config {
+                    return Err(TrainError::Config(format!(
+                        "{}: --resume with a different configuration than the run was started with",
+                        dir.config.display()
+                    )));
+                }
+            }
+            RunMode::New if non_empty => {
+                return Err(TrainError::Config(format!(
+                    "{}: already exists; pass --resume to continue it or --force to start over",
+                    root.display()
+                )));
+            }
+            RunMode::Replace if non_empty => {
+                std::fs::remove_dir_all(root).map_err(|e| ckpt_err(root, e))?;
+            }
+            RunMode::New | RunMode::Replace => {}
+        }
+        std::fs::create_dir_all(root).map_err(|e| ckpt_err(root, e))?;
+        std::fs::write(
+            &dir.config,
+            serde_json::to_vec_pretty(config).expect("plain struct"),
+        )
+        .map_err(|e| ckpt_err(&dir.config, e))?;
+        Ok(dir)
+    }
+
+    /// The state of `checkpoints/latest`, if there is one.
+    pub(super) fn latest_state(&self) -> Result<Option<CheckpointState>, TrainError> {
+        let path = self.latest.join(run_layout::STATE_FILE);
+        if path.exists() {
+            read_json(&path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// The weights and optimizer of `checkpoints/latest` (whose state is `state`), and the
+    /// metrics of the epochs it completed.
+    pub(super) fn load_latest(
+        &self,
+        model: Tcn,
+        optim: ModuleOptimizer,
+        state: &CheckpointState,
+    ) -> Result<(Tcn, ModuleOptimizer, Vec<EpochMetrics>), TrainError> {
+        let model = load_model(&self.latest, model)?;
+        let path = self.latest.join(run_layout::OPTIMIZER_FILE);
+        let optim =
+            optim.load_record(OptimizerRecord::load(&path).map_err(|e| ckpt_err(&path, e))?);
+        let metrics = read_metrics(&self.root)?
+            .into_iter()
+            .filter(|m| m.epoch <= state.epoch)
+            .collect();
+        Ok((model, optim, metrics))
+    }
+
+    /// What survives a failure now: the latest checkpoint, or none.
+    pub(super) fn surviving_checkpoint(&self) -> String {
+        if self.latest.exists() {
+            self.latest.display().to_string()
+        } else {
+            "none yet".into()
+        }
+    }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, TrainError> {
+    let bytes = std::fs::read(path).map_err(|e| ckpt_err(path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| ckpt_err(path, e))
+}
