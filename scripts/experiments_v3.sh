@@ -40,4 +40,6 @@ train count-v3-random-long
 # The supervised ceiling with only its data changed.
 data counting 3200 80 1201 data/counting-64-v3-3k 64 --val-fraction 0.025 --test-fraction 0.025
 train count-v3-3k-sup-long
+# The TCN with the same data change (the two ran side by side).
+train count-v3-3k-random-long
 log "all done"

@@ -46,13 +46,16 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
-use phasebench_datagen::sim::pouring::FULL;
 use phasebench_eval::embedder::EmbedderInfo;
 use phasebench_eval::harness::TrialRecord;
 use phasebench_eval::robot::pouring::POUR_STEP;
 use serde::{Deserialize, Serialize};
 
 use crate::suite::{Selection, Suite};
+
+/// The particle count `error_percent` is a percentage of: a "full" cup, the pouring datasets'
+/// last phase (the simulator's `FULL`).
+pub const FULL_PARTICLES: usize = phasebench_datagen::sim::pouring::FULL;
 
 /// Version of the result file format.
 pub const RESULTS_FORMAT: &str = "1";
@@ -293,7 +296,7 @@ pub fn to_batch(
         Arc::new(Int32Array::from_iter_values(records.iter().map(error))),
         Arc::new(Float64Array::from_iter(records.iter().map(|r| {
             (task == phasebench_dataset::Task::Pouring)
-                .then(|| 100.0 * f64::from(error(r)) / FULL as f64)
+                .then(|| 100.0 * f64::from(error(r)) / FULL_PARTICLES as f64)
         }))),
         Arc::new(BooleanArray::from_iter(
             records.iter().map(|r| Some(success(task, r))),

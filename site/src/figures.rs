@@ -159,7 +159,7 @@ fn of<'a>(inputs: &Inputs<'a>, task: &str, tilted: bool, ood: bool) -> Vec<&'a s
 
 #[expect(clippy::cast_precision_loss, reason = "345 particles")]
 fn full(g: u32) -> f64 {
-    100.0 * f64::from(g) / phasebench_datagen::sim::pouring::FULL as f64
+    100.0 * f64::from(g) / phasebench_benchmarks::results::FULL_PARTICLES as f64
 }
 
 fn count_error(inputs: &Inputs<'_>) -> Option<Figure> {

@@ -75,7 +75,7 @@ pub(super) struct EvalConfig {
     pub(super) baselines: Vec<String>,
     /// Reference runs by task (`counting = "models/tcn-counting-64"`).
     #[serde(default)]
-    pub(super) reference_models: BTreeMap<String, PathBuf>,
+    pub(super) reference_models: BTreeMap<Task, PathBuf>,
     /// Held-out split of the offline metrics (none: no offline stage).
     #[serde(default)]
     pub(super) offline_split: Option<String>,
@@ -232,12 +232,6 @@ fn check_eval(cfg: &PipelineConfig) -> Result<(), Invalid> {
             .map_err(|e| (format!("eval.baselines[{i}]"), e.to_string()))?;
     }
     for (task, run) in &cfg.eval.reference_models {
-        if task != "counting" && task != "pouring" {
-            return Err((
-                format!("eval.reference_models.{task}"),
-                "keys are tasks: counting or pouring".into(),
-            ));
-        }
         if !phasebench_train::run_layout::is_run(run) {
             return Err((
                 format!("eval.reference_models.{task}"),

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use phasebench_dataset::Task;
+
 use super::config::PipelineConfig;
 
 /// One stage: this executable with `args`, writing `output`.
@@ -102,7 +104,7 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
 
 /// The embedders a task's stages evaluate: the baselines, the reference model, this config's
 /// runs on the task's datasets; each with the stages it needs.
-fn embedders(cfg: &PipelineConfig, task: &str) -> Vec<(String, Vec<String>)> {
+fn embedders(cfg: &PipelineConfig, task: Task) -> Vec<(String, Vec<String>)> {
     let out = &cfg.out;
     let mut e: Vec<(String, Vec<String>)> = cfg
         .eval
@@ -110,11 +112,11 @@ fn embedders(cfg: &PipelineConfig, task: &str) -> Vec<(String, Vec<String>)> {
         .iter()
         .map(|b| (b.clone(), vec![]))
         .collect();
-    if let Some(run) = cfg.eval.reference_models.get(task) {
+    if let Some(run) = cfg.eval.reference_models.get(&task) {
         e.push((format!("tcn:{}", run.display()), vec![]));
     }
     for t in &cfg.train {
-        if cfg.datasets[&t.data].task.as_str() == task {
+        if cfg.datasets[&t.data].task == task {
             e.push((
                 format!("tcn:{}", path_arg(&out.join("runs").join(&t.name))),
                 vec![format!("train-{}", t.name)],
@@ -129,8 +131,10 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
     let out = &cfg.out;
     let mut results_deps = Vec::new();
     for suite in &cfg.eval.suites {
+        // Every suite loaded when the config was checked.
         let task = phasebench_benchmarks::suite::Suite::load(suite)
-            .map_or("counting", |x| x.spec.task.as_str());
+            .map(|x| x.spec.task)
+            .expect("a suite the config check loaded");
         for (spec, deps) in embedders(cfg, task) {
             let slug = phasebench_site::pages::slug(&spec);
             let dir = out.join("eval").join(suite).join(&slug);
@@ -162,7 +166,7 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
     }
     if let Some(split) = &cfg.eval.offline_split {
         for (name, d) in &cfg.datasets {
-            for (spec, mut deps) in embedders(cfg, d.task.as_str()) {
+            for (spec, mut deps) in embedders(cfg, d.task) {
                 let slug = phasebench_site::pages::slug(&spec);
                 let dir = out.join("offline").join(name).join(&slug);
                 deps.push(format!("data-{name}"));

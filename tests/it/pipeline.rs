@@ -53,7 +53,7 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let good = config(&out);
-    let cases: [(&str, String, &[&str]); 9] = [
+    let cases: [(&str, String, &[&str]); 10] = [
         (
             "world version of the suites",
             good.replace("world_version = 2\n", ""),
@@ -81,6 +81,14 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
             "missing file",
             good.replace("models/tcn-counting-64", "models/no-such-run"),
             &["eval.reference_models.counting", "models/no-such-run"],
+        ),
+        (
+            "reference model of an unknown task",
+            good.replace(
+                "counting = \"models/tcn-counting-64\"",
+                "cleaning = \"models/tcn-counting-64\"",
+            ),
+            &["unknown variant `cleaning`", "counting", "pouring"],
         ),
         (
             "unknown dataset",
