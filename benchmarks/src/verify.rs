@@ -352,9 +352,24 @@ pub fn rerun_sample(
         .flatten()
         .unwrap_or_default();
     let (suite, selection) = sample_selection(path, &original, n)?;
+    // A trained embedder whose run is not where the file says (result files name the run as it
+    // was when they were written) is the shipped model with the file's checkpoint, found as the
+    // leaderboard finds it.
+    let checkpoint = strings(&original, "checkpoint_sha256")
+        .first()
+        .cloned()
+        .flatten();
+    let missing = spec.strip_prefix("tcn:").is_some_and(|run| {
+        let run = run.strip_suffix("@latest").unwrap_or(run);
+        !phasebench_train::run_layout::config(Path::new(run)).is_file()
+    });
+    let embedder = match crate::leaderboard::run_dir(&spec, checkpoint.as_deref()) {
+        Some(run) if missing => format!("tcn:{}", run.display()),
+        _ => spec.clone(),
+    };
     let options = crate::run::RunOptions {
         selection,
-        embedder: spec.clone(),
+        embedder,
         embedder_name: spec.clone(),
         concurrency: 16,
         threads: std::thread::available_parallelism().map_or(1, usize::from),

@@ -2,8 +2,9 @@
 # Issue #21's learnability study in one figure: validation reference-sequence 1-NN (robot view)
 # per training step (48 images a step) for the same worlds seen through world version 2's and
 # version 3's cameras, the supervised ceiling (phase-regression) and the TCN (random negatives),
-# both tasks, the supervised ceilings at 96 px, and the 6000-step counting runs (the ceiling, and
-# the TCN with robot-view anchors). Drawn from the curves recorded in docs/experiments/ into
+# both tasks, the supervised ceilings at 96 px, the 6000-step counting runs (the ceiling, and
+# the TCN with robot-view anchors), and the same two on 3040 training episodes instead of 640
+# (`-3k-`; their val split is other episodes of the same worlds' generator). Drawn from the curves recorded in docs/experiments/ into
 # docs/experiments/world-v3/{pouring,counting}/ (the experiments' configs: configs/experiments/; rerun them with
 # scripts/experiments_v3.sh).
 cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
@@ -18,4 +19,4 @@ draw() { # out runs...
 }
 draw docs/experiments/world-v3/pouring pour-sup-softmax pour-v3-sup pour-v3-96-sup pour-random-long pour-v3-random
 draw docs/experiments/world-v3/counting count-v2-sup-softmax count-v3-sup count-v3-96-sup count-v3-sup-long \
-  count-v2-random-s1 count-v3-random count-v3-random-long
+  count-v3-3k-sup-long count-v2-random-s1 count-v3-random count-v3-random-long count-v3-3k-random-long
