@@ -359,12 +359,10 @@ pub fn rerun_sample(
         .first()
         .cloned()
         .flatten();
-    let missing = spec.strip_prefix("tcn:").is_some_and(|run| {
-        let run = run.strip_suffix("@latest").unwrap_or(run);
-        !phasebench_train::run_layout::config(Path::new(run)).is_file()
-    });
     let embedder = match crate::leaderboard::run_dir(&spec, checkpoint.as_deref()) {
-        Some(run) if missing => format!("tcn:{}", run.display()),
+        Some(run) if Some(run.as_path()) != crate::leaderboard::spec_run(&spec) => {
+            format!("tcn:{}", run.display())
+        }
         _ => spec.clone(),
     };
     let options = crate::run::RunOptions {

@@ -45,7 +45,7 @@ use phasebench_eval::offline::OfflineReport;
 use serde::{Deserialize, Serialize};
 
 pub use aggregate::GoalStats;
-pub use provenance::{RunInfo, run_dir};
+pub use provenance::{RunInfo, run_dir, spec_run};
 pub use render::fmt_value;
 
 use crate::results::TrialRow;

@@ -28,12 +28,17 @@ struct RunConfig {
     data: Option<String>,
 }
 
+/// The run a `tcn:RUN[@latest]` spec names, as written (readable here or not).
+pub fn spec_run(spec: &str) -> Option<&Path> {
+    let run = spec.strip_prefix("tcn:")?;
+    Some(Path::new(run.strip_suffix("@latest").unwrap_or(run)))
+}
+
 /// The run directory of a trained embedder: `RUN` of `tcn:RUN` when it is readable here, else
 /// the shipped reference model (`models/*/`) whose best checkpoint has the row's SHA-256 (result
 /// files name the run as it was when they were written).
 pub fn run_dir(spec: &str, checkpoint_sha256: Option<&str>) -> Option<PathBuf> {
-    let run = spec.strip_prefix("tcn:")?;
-    let run = Path::new(run.strip_suffix("@latest").unwrap_or(run));
+    let run = spec_run(spec)?;
     if run_layout::config(run).is_file() {
         return Some(run.to_path_buf());
     }
