@@ -42,4 +42,12 @@ data counting 3200 80 1201 data/counting-64-v3-3k 64 --val-fraction 0.025 --test
 train count-v3-3k-sup-long
 # The TCN with the same data change (the two ran side by side).
 train count-v3-3k-random-long
+# Session 4: the ceiling for 10000 steps (only the schedule's length changed), and temporal
+# cycle consistency (TCC) as the TCN's objective: from the paper's initialization (collapsed to
+# the uniform alignment; stopped at step 300), from He initialization, and warm-started from
+# the shipped TCN (models/tcn-counting-64-v3, trained on the 640 episodes within these 3040).
+train count-v3-3k-sup-10k
+train count-v3-3k-tcc
+train count-v3-3k-tcc-he
+train count-v3-3k-tcc-warm
 log "all done"

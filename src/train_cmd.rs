@@ -40,8 +40,9 @@ pub struct TrainArgs {
     /// softmax).
     #[arg(long, conflicts_with = "config", value_enum)]
     pooling: Option<Pooling>,
-    /// Objective: triplet (time-contrastive) or phase-regression (a supervised ceiling that
-    /// uses the phase labels).
+    /// Objective: triplet (time-contrastive), cycle-consistency (TCC: whole sequences of two
+    /// episodes aligned, self-supervised) or phase-regression (a supervised ceiling that uses
+    /// the phase labels).
     #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().objective)]
     objective: Objective,
     /// `mixed` sampler: probability of an adjacent negative.

@@ -352,6 +352,58 @@ impl PhaseIndex {
         }
     }
 
+    /// `n` complete sequences (every phase present) of `n` distinct episodes, for the
+    /// cycle-consistency objective: each drawn as an anchor's sequence is (so robot-view
+    /// anchors apply), its view whatever that draw gives. Fewer when the split has fewer
+    /// episodes with a complete sequence; empty when it has none.
+    pub fn complete_sequences(&self, rng: &mut ChaCha8Rng, n: usize) -> Vec<usize> {
+        let complete = |s: usize| self.sequences[s].frames.iter().all(Option::is_some);
+        let episodes = self
+            .by_episode
+            .values()
+            .filter(|seqs| seqs.iter().any(|&s| complete(s)))
+            .count();
+        let n = n.min(episodes);
+        let mut chosen: Vec<usize> = Vec::with_capacity(n);
+        let fresh = |chosen: &[usize], s: usize| {
+            complete(s)
+                && chosen
+                    .iter()
+                    .all(|&c| self.sequences[c].episode != self.sequences[s].episode)
+        };
+        let mut misses = 0;
+        while chosen.len() < n {
+            let s = self.anchor_sequence(rng);
+            if fresh(&chosen, s) {
+                chosen.push(s);
+                misses = 0;
+            } else if misses < 64 {
+                misses += 1;
+            } else {
+                // The anchor draw keeps missing (robot-view sequences incomplete where other
+                // views are complete): uniform over what is left.
+                let left: Vec<usize> = (0..self.sequences.len())
+                    .filter(|&s| fresh(&chosen, s))
+                    .collect();
+                chosen.push(left[rng.random_range(0..left.len())]);
+            }
+        }
+        chosen
+    }
+
+    /// The image indices of a complete sequence, phase by phase.
+    ///
+    /// # Panics
+    /// If the sequence lacks a phase ([`PhaseIndex::complete_sequences`] draws only complete
+    /// ones).
+    pub fn sequence_frames(&self, sequence: usize) -> Vec<usize> {
+        self.sequences[sequence]
+            .frames
+            .iter()
+            .map(|f| f.expect("a complete sequence"))
+            .collect()
+    }
+
     /// `n` pairs of distinct phases (n <= num_phases), for n-pairs and mining batches.
     pub fn distinct_phase_pairs(
         &self,

@@ -109,6 +109,21 @@ pub struct TrainConfig {
     /// paper's sampling (a quarter robot-view with four views). Validation is unaffected.
     #[serde(default)]
     pub robot_anchor_fraction: f64,
+    /// [`Objective::CycleConsistency`]: the softmax temperature of both soft nearest-neighbour
+    /// steps (distances are divided by the embedding width first, as TCC does).
+    #[serde(default = "cycle_temperature")]
+    pub cycle_temperature: f32,
+    /// [`Objective::CycleConsistency`]: the weight of the log-variance term.
+    #[serde(default = "cycle_variance_lambda")]
+    pub cycle_variance_lambda: f32,
+}
+
+fn cycle_temperature() -> f32 {
+    0.1
+}
+
+fn cycle_variance_lambda() -> f32 {
+    0.001
 }
 
 fn half() -> f64 {
@@ -129,6 +144,15 @@ pub enum Objective {
     /// dimensions (phase k at angle pi k / (P - 1)); the loss is the mean squared distance to
     /// them. Images are drawn uniformly, `3 * batch` per step (the triplet objective's count).
     PhaseRegression,
+    /// Temporal cycle-consistency (Dwibedi et al. 2019, cycle-back regression with the variance
+    /// term; [`crate::loss::cycle_back_regression_loss`]): each step draws `max(2, 3 * batch /
+    /// num_phases)` complete sequences of distinct episodes (3 with the paper's batch of 16
+    /// and 16 phases: the triplet objective's 48 images), each in one view, and aligns every
+    /// ordered pair. Self-supervised like the triplet loss: it uses the frames' time order,
+    /// which in phase-indexed episodes is the phase order, and never the labels themselves;
+    /// unlike it, every term compares two *episodes*, the question the reference-sequence
+    /// policy asks. `sampler`, `margin` and the positive options do not apply.
+    CycleConsistency,
 }
 
 /// Learning rate over the run.
@@ -188,6 +212,8 @@ impl TrainConfig {
             curriculum_fraction: 0.5,
             lr_schedule: LrSchedule::Constant,
             robot_anchor_fraction: 0.0,
+            cycle_temperature: cycle_temperature(),
+            cycle_variance_lambda: cycle_variance_lambda(),
         }
     }
 }
@@ -228,6 +254,18 @@ pub(super) fn resolved_config(
                 "{key} = {value}: a probability, in [0, 1]"
             )));
         }
+    }
+    if !(config.cycle_temperature > 0.0 && config.cycle_temperature.is_finite()) {
+        return Err(TrainError::Config(format!(
+            "cycle_temperature = {}: must be positive",
+            config.cycle_temperature
+        )));
+    }
+    if !(config.cycle_variance_lambda >= 0.0 && config.cycle_variance_lambda.is_finite()) {
+        return Err(TrainError::Config(format!(
+            "cycle_variance_lambda = {}: must be at least 0",
+            config.cycle_variance_lambda
+        )));
     }
     let image = &dataset.info().image;
     config

@@ -110,6 +110,22 @@ pub enum TrainProgress {
     Epoch(EpochMetrics),
 }
 
+/// The training split's sequences as `config` samples them, refused before any step if the
+/// objective cannot draw from them.
+fn train_index(
+    config: &TrainConfig,
+    dataset: &Dataset,
+    split: &phasebench_dataset::DecodedSplit,
+) -> Result<PhaseIndex, TrainError> {
+    let mut index = PhaseIndex::new(&split.keys, dataset.info().num_phases);
+    index.same_view_positives = config.positive_same_view;
+    if let Some(view) = robot_view(dataset) {
+        index.set_robot_anchors(view, config.robot_anchor_fraction);
+    }
+    objective::check_split(config, &index)?;
+    Ok(index)
+}
+
 /// Trains `config` into the run directory `run`, treated as `mode` says.
 #[expect(
     clippy::cast_precision_loss,
@@ -128,12 +144,7 @@ pub fn train(
     // Data: decoded once, kept in memory.
     let train_split = dataset.load_split(&config.train_split)?;
     let val_split = dataset.load_split(&config.val_split)?;
-    let num_phases = dataset.info().num_phases;
-    let mut train_index = PhaseIndex::new(&train_split.keys, num_phases);
-    train_index.same_view_positives = config.positive_same_view;
-    if let Some(view) = robot_view(&dataset) {
-        train_index.set_robot_anchors(view, config.robot_anchor_fraction);
-    }
+    let train_index = train_index(config, &dataset, &train_split)?;
 
     let base = config.device.device()?;
     let validator = Validator::new(&val_split, config, &dataset, base.clone());

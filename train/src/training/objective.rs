@@ -1,16 +1,16 @@
 //! The objectives: the loss of one optimizer step, one function per sampler family (drawn
-//! triplets; mined from a batch of pairs; n-pairs) and the supervised ceiling's phase
-//! regression, chosen by [`step_loss`].
+//! triplets; mined from a batch of pairs; n-pairs), temporal cycle-consistency between whole
+//! sequences, and the supervised ceiling's phase regression, chosen by [`step_loss`].
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use phasebench_dataset::DecodedSplit;
 use rand_chacha::ChaCha8Rng;
 
-use super::{Objective, TrainConfig};
+use super::{Objective, TrainConfig, TrainError};
 use crate::data::{
     NegativeSchedule, Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine,
 };
-use crate::loss::{npairs_loss, triplet_loss};
+use crate::loss::{cycle_back_regression_loss, npairs_loss, triplet_loss};
 use crate::model::Tcn;
 
 #[expect(
@@ -86,8 +86,14 @@ pub(super) fn step_loss(
     rng: &mut ChaCha8Rng,
     device: &Device,
 ) -> (Tensor<1>, usize) {
-    if config.objective == Objective::PhaseRegression {
-        return regression_loss(model, split, index, config, rng, device);
+    match config.objective {
+        Objective::PhaseRegression => {
+            return regression_loss(model, split, index, config, rng, device);
+        }
+        Objective::CycleConsistency => {
+            return cycle_loss(model, split, index, config, rng, device);
+        }
+        Objective::Triplet => {}
     }
     match config.sampler {
         SamplerKind::Random
@@ -210,4 +216,59 @@ fn npairs_step_loss(
         npairs_loss(e.clone().narrow(0, 0, n), e.narrow(0, n, n), 1e-3),
         2 * n,
     )
+}
+
+/// The sequences of one [`Objective::CycleConsistency`] step.
+fn cycle_sequences(config: &TrainConfig, num_phases: u16) -> usize {
+    (3 * config.batch / usize::from(num_phases).max(1)).max(2)
+}
+
+/// Refuses a training split the objective cannot draw from (cycle consistency needs complete
+/// sequences of at least two episodes), before any step.
+pub(super) fn check_split(config: &TrainConfig, index: &PhaseIndex) -> Result<(), TrainError> {
+    if config.objective == Objective::CycleConsistency {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        let found = index.complete_sequences(&mut rng, 2).len();
+        if found < 2 || index.num_phases < 2 {
+            return Err(TrainError::Config(format!(
+                "{}: split {:?} has {found} episode(s) with every one of its {} phases in one view; cycle consistency needs two",
+                config.data.display(),
+                config.train_split,
+                index.num_phases
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// [`Objective::CycleConsistency`]'s loss: complete sequences of distinct episodes, every
+/// ordered pair aligned ([`cycle_back_regression_loss`]), the mean over pairs.
+fn cycle_loss(
+    model: &Tcn,
+    split: &DecodedSplit,
+    index: &PhaseIndex,
+    config: &TrainConfig,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> (Tensor<1>, usize) {
+    let sequences = index.complete_sequences(rng, cycle_sequences(config, index.num_phases));
+    let t = usize::from(index.num_phases);
+    let ids: Vec<usize> = sequences
+        .iter()
+        .flat_map(|&s| index.sequence_frames(s))
+        .collect();
+    let e = model.forward(input(split, &ids, config, rng, device)); // [k * t, dim]
+    let k = sequences.len();
+    let mut losses = Vec::with_capacity(k * (k - 1));
+    for i in 0..k {
+        for j in (0..k).filter(|&j| j != i) {
+            losses.push(cycle_back_regression_loss(
+                e.clone().narrow(0, i * t, t),
+                e.clone().narrow(0, j * t, t),
+                config.cycle_temperature,
+                config.cycle_variance_lambda,
+            ));
+        }
+    }
+    (Tensor::cat(losses, 0).mean(), ids.len())
 }

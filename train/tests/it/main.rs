@@ -183,6 +183,25 @@ fn every_sampler_trains_without_error() {
             "{sampler:?}: the network did not move: {untrained:?} -> {trained:?}"
         );
     }
+    // Temporal cycle consistency: whole sequences of distinct episodes, every ordered pair.
+    let mut c = config(&data, SamplerKind::Random, 1);
+    c.steps_per_epoch = 3;
+    c.objective = Objective::CycleConsistency;
+    let m = train(&c, &dir.path().join("cycle"), RunMode::New, |_| {})
+        .unwrap()
+        .metrics;
+    let (untrained, last) = (&m[0], m.last().unwrap());
+    assert_eq!(last.steps, 3);
+    assert!(
+        last.val_spread != untrained.val_spread && last.train_loss.is_finite(),
+        "cycle consistency: {untrained:?} -> {last:?}"
+    );
+    let mut bad = c.clone();
+    bad.cycle_temperature = 0.0;
+    let e = train(&bad, &dir.path().join("cycle-bad"), RunMode::New, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cycle_temperature"), "{e}");
     // The supervised ceiling, with average pooling and a cosine schedule.
     let mut c = config(&data, SamplerKind::Random, 1);
     c.steps_per_epoch = 3;
