@@ -1,5 +1,6 @@
 //! Checking a result file before it joins a leaderboard (`phasebench leaderboard verify`):
-//! its schema and format, its suite (a built-in one, same version and spec SHA-256), that it
+//! its schema and format, every row against its own per-step record
+//! ([`crate::results::row_problems`]: an edited outcome contradicts the steps it kept), its suite (a built-in one, same version and spec SHA-256), that it
 //! holds every trial of the selection it claims with the suite's seeds and protocol, and its
 //! provenance. With an embedder at hand, [`rerun_sample`] re-runs a sample of its trials and
 //! compares the outcomes (trials are deterministic given the seeds, so they must be equal).
@@ -80,6 +81,11 @@ pub fn check(path: &Path) -> Result<Report, ResultsError> {
     if !r.problems.is_empty() {
         return Ok(r);
     }
+    r.problems.extend(
+        results::row_problems(&batch)
+            .iter()
+            .map(ToString::to_string),
+    );
     let Some((id, selection, reduced)) = claimed(&batch) else {
         r.problems
             .push("cannot read the suite and selection of the first row".into());
@@ -251,27 +257,37 @@ fn check_trials(
             &extra[..extra.len().min(5)]
         ));
     }
-    let mut bad = 0;
-    let mut first = None;
     for t in trials {
         let Some(&i) = rows.get(&t.index) else {
             continue;
         };
-        let ok = world[i] == t.seed
-            && reference[i] as usize == t.reference
-            && seeds.get(t.reference) == Some(&reference_seed[i])
-            && goal[i] == u32::from(t.goal_phase)
-            && initial[i] == t.initial_count;
-        if !ok {
-            bad += 1;
-            first.get_or_insert(t.index);
+        let checks: [(&str, u64, u64); 5] = [
+            ("world_seed", world[i], t.seed),
+            (
+                "reference_index",
+                u64::from(reference[i]),
+                t.reference as u64,
+            ),
+            (
+                "reference_seed",
+                reference_seed[i],
+                seeds.get(t.reference).copied().unwrap_or(u64::MAX),
+            ),
+            ("goal_phase", u64::from(goal[i]), u64::from(t.goal_phase)),
+            (
+                "initial_count",
+                u64::from(initial[i]),
+                u64::from(t.initial_count),
+            ),
+        ];
+        for (column, have, want) in checks {
+            if have != want {
+                r.problems.push(format!(
+                    "trial {}, column {column}: {have}, the suite's is {want}",
+                    t.index
+                ));
+            }
         }
-    }
-    if bad > 0 {
-        r.problems.push(format!(
-            "{bad} trials' seeds or protocol (world seed, reference, goal, initial count) differ from the suite's (first: trial {})",
-            first.unwrap_or(0)
-        ));
     }
 }
 
@@ -419,10 +435,59 @@ mod tests {
         let path = dir.path().join("doctored.parquet");
         results::write(&path, &doctored).unwrap();
         let r = check(&path).unwrap();
+        let trial = u64s(&batch, "trial")[3];
+        assert_eq!(
+            r.problems,
+            vec![format!(
+                "trial {trial}, column world_seed: {}, the suite's is {}",
+                u64s(&doctored, "world_seed")[3],
+                u64s(&batch, "world_seed")[3]
+            )]
+        );
+
+        // A trial duplicated in place of another: both named.
+        let mut order: Vec<u32> = (0..800).collect();
+        order[10] = 11;
+        let duplicated =
+            arrow::compute::take_record_batch(&batch, &arrow::array::UInt32Array::from(order))
+                .unwrap();
+        let path = dir.path().join("duplicated.parquet");
+        results::write(&path, &duplicated).unwrap();
+        let r = check(&path).unwrap();
+        let trials = u64s(&batch, "trial");
         assert!(
             r.problems
-                .iter()
-                .any(|p| p.contains("1 trials' seeds or protocol")),
+                .contains(&format!("trial {} appears twice", trials[11]))
+                && r.problems.iter().any(|p| p
+                    .contains("1 of the selection's 800 trials are missing")
+                    && p.contains(&trials[10].to_string())),
+            "{:?}",
+            r.problems
+        );
+
+        // A truncated file: an error naming it, never a partial read.
+        let bytes = std::fs::read(committed()).unwrap();
+        let cut = dir.path().join("cut.parquet");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let e = check(&cut).unwrap_err().to_string();
+        assert!(e.contains("cut.parquet"), "{e}");
+
+        // A NaN time: the trial and the column.
+        let mut times = vec![0.5f64; 800];
+        times[7] = f64::NAN;
+        let mut columns = batch.columns().to_vec();
+        columns[batch.schema().index_of("render_s").unwrap()] =
+            std::sync::Arc::new(arrow::array::Float64Array::from(times));
+        let path = dir.path().join("nan.parquet");
+        results::write(
+            &path,
+            &RecordBatch::try_new(batch.schema(), columns).unwrap(),
+        )
+        .unwrap();
+        let r = check(&path).unwrap();
+        assert!(
+            r.problems.len() == 1
+                && r.problems[0].starts_with(&format!("trial {}, column render_s: NaN", trials[7])),
             "{:?}",
             r.problems
         );

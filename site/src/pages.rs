@@ -490,7 +490,7 @@ fn dataset_card(
 
 const SUBMIT: &str = r#"<p>Results are Parquet files, one row per trial, written by
 <code>phasebench eval run --suite SUITE --embedder SPEC --out DIR</code>
-(format 1; the columns are documented in <code>benchmarks/src/results.rs</code> and in
+(format 1; the columns are documented in <code>benchmarks/src/results/mod.rs</code> and in
 <code>docs/results-format.md</code>). To submit an embedder:</p>
 <ol>
 <li>Run every trial of a suite (or the same <code>--tasks-per-goal</code> reduction as the rows you compare with):

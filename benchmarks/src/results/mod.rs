@@ -48,10 +48,13 @@ use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
 use phasebench_eval::embedder::EmbedderInfo;
 use phasebench_eval::harness::TrialRecord;
-use phasebench_eval::robot::pouring::POUR_STEP;
 use serde::{Deserialize, Serialize};
 
 use crate::suite::{Selection, Suite};
+
+mod consistency;
+
+pub use consistency::{NUM_PHASES, RowProblem, error_percent_of, row_problems, success_of};
 
 /// The particle count `error_percent` is a percentage of: a "full" cup, the pouring datasets'
 /// last phase (the simulator's `FULL`).
@@ -205,12 +208,9 @@ pub fn error(r: &TrialRecord) -> i32 {
     i32::try_from(i64::from(r.final_count) - i64::from(r.spec.goal_count)).expect("small counts")
 }
 
-/// Whether a record is a success: exact count (counting), within one pour (pouring).
+/// Whether a record is a success ([`success_of`] its error).
 pub fn success(task: phasebench_dataset::Task, r: &TrialRecord) -> bool {
-    match task {
-        phasebench_dataset::Task::Counting => error(r) == 0,
-        phasebench_dataset::Task::Pouring => error(r).unsigned_abs() as usize <= POUR_STEP,
-    }
+    success_of(task, error(r))
 }
 
 fn str_col<'a>(values: impl Iterator<Item = &'a str>) -> ArrayRef {
@@ -221,10 +221,6 @@ fn str_col<'a>(values: impl Iterator<Item = &'a str>) -> ArrayRef {
 #[expect(
     clippy::too_many_lines,
     reason = "one column per line, in schema order: splitting it would hide the order"
-)]
-#[expect(
-    clippy::cast_precision_loss,
-    reason = "errors of at most a few hundred particles"
 )]
 pub fn to_batch(
     records: &[TrialRecord],
@@ -294,10 +290,9 @@ pub fn to_batch(
         u32s(&|r| r.initial_count),
         u32s(&|r| r.final_count),
         Arc::new(Int32Array::from_iter_values(records.iter().map(error))),
-        Arc::new(Float64Array::from_iter(records.iter().map(|r| {
-            (task == phasebench_dataset::Task::Pouring)
-                .then(|| 100.0 * f64::from(error(r)) / FULL_PARTICLES as f64)
-        }))),
+        Arc::new(Float64Array::from_iter(
+            records.iter().map(|r| error_percent_of(task, error(r))),
+        )),
         Arc::new(BooleanArray::from_iter(
             records.iter().map(|r| Some(success(task, r))),
         )),
@@ -458,7 +453,8 @@ pub struct TrialRow {
 }
 
 /// Reads the trials of a result file: its format version ([`open`]), every column of the
-/// format with its type ([`schema_problems`]), then the rows, in file order.
+/// format with its type ([`schema_problems`]), every row consistent with its own record
+/// ([`row_problems`]), then the rows, in file order.
 pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
     let batch = read(path)?;
     let problems = schema_problems(&batch.schema());
@@ -468,6 +464,27 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
             format!(
                 "not a phasebench result file of format {RESULTS_FORMAT}: {}",
                 problems.join("; ")
+            ),
+        ));
+    }
+    let contradictions = row_problems(&batch);
+    if !contradictions.is_empty() {
+        let shown: Vec<String> = contradictions
+            .iter()
+            .take(5)
+            .map(ToString::to_string)
+            .collect();
+        return Err(file_err(
+            path,
+            format!(
+                "{} contradiction(s) between trials' outcomes and their own records (`phasebench leaderboard verify` lists every one): {}{}",
+                contradictions.len(),
+                shown.join("; "),
+                if contradictions.len() > 5 {
+                    "; ..."
+                } else {
+                    ""
+                }
             ),
         ));
     }
