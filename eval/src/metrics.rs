@@ -14,6 +14,11 @@
 //!   nearest-neighbour alignment σ(i) of every frame i; the TCN *alignment error* (mean
 //!   |σ(i) − i| / (num_phases − 1), 0 = perfect, as in Sermanet et al.) and *Kendall's τ* of
 //!   (i, σ(i)) (tau-b, as TCC reports it; 1 = perfectly ordered).
+//!
+//! **Undefined correlations count as 0** (issue #24; OpenGVL's convention for VOC): a pair
+//! whose τ or ρ is undefined (every frame aligned to one frame; every distance equal) enters
+//! the mean as 0, and the count of such pairs is reported beside it. Leaving them out would
+//! let an embedder score better the more it collapses.
 //! - [`value_order`]: the distance-to-go signal. For a query sequence and the goal frame (the
 //!   last phase of a reference sequence of another episode), `d(p)` = distance of frame p to the
 //!   goal; the *Value-Order Correlation* is Spearman's ρ of (p, −d(p)) (as GVL/OpenGVL define
@@ -48,10 +53,10 @@ pub struct Alignment {
     /// Mean |σ(i) − i| / (num_phases − 1): 0 is a perfect alignment.
     #[serde(deserialize_with = "nan_if_null")]
     pub alignment_error: f64,
-    /// Mean Kendall's τ-b of (i, σ(i)) over the pairs where it is defined.
+    /// Mean Kendall's τ-b of (i, σ(i)) over every pair, an undefined τ counted as 0.
     #[serde(deserialize_with = "nan_if_null")]
     pub kendall_tau: f64,
-    /// Pairs where τ is undefined (every frame aligned to the same one) and left out.
+    /// Pairs where τ is undefined (every frame aligned to the same one), counted as 0.
     pub tau_undefined: usize,
 }
 
@@ -79,10 +84,10 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
                 .map(|(i, s)| (i - s).abs() / span)
                 .sum::<f64>()
                 / index.len() as f64;
-            match kendall_tau_b(&index, &sigma) {
-                Some(t) => taus.push(t),
-                None => undefined += 1,
-            }
+            taus.push(kendall_tau_b(&index, &sigma).unwrap_or_else(|| {
+                undefined += 1;
+                0.0
+            }));
         }
     }
     Ok(Alignment {
@@ -103,10 +108,11 @@ pub struct ValueOrder {
     pub goal_view: u16,
     /// Ordered (query, goal) episode pairs.
     pub pairs: usize,
-    /// Mean Spearman ρ of (phase, −distance to the goal) over the pairs where it is defined.
+    /// Mean Spearman ρ of (phase, −distance to the goal) over every pair, an undefined ρ
+    /// counted as 0.
     #[serde(deserialize_with = "nan_if_null")]
     pub voc: f64,
-    /// Pairs where ρ is undefined (all distances equal) and left out.
+    /// Pairs where ρ is undefined (all distances equal), counted as 0.
     pub voc_undefined: usize,
     /// Per phase: mean L2 distance to the goal.
     #[serde(deserialize_with = "nans_if_null")]
@@ -141,10 +147,10 @@ pub fn value_order(
                 .map(|&row| f64::from(sq_dist(emb.row(row), goal)).sqrt())
                 .collect();
             let neg: Vec<f64> = d.iter().map(|v| -v).collect();
-            match spearman_rho(&phases, &neg) {
-                Some(r) => vocs.push(r),
-                None => undefined += 1,
-            }
+            vocs.push(spearman_rho(&phases, &neg).unwrap_or_else(|| {
+                undefined += 1;
+                0.0
+            }));
             curves.push(d);
         }
     }
@@ -362,6 +368,24 @@ mod tests {
     }
 
     #[test]
+    fn undefined_correlations_count_as_zero() {
+        // Episodes 0 and 1 embed phase p at p; episode 2 collapses (every frame at 0). Of the 6
+        // ordered pairs, the 4 with episode 2 on either side align every frame to one frame
+        // (tau undefined); (0, 1) and (1, 0) are perfect: tau = (1 + 1 + 4 * 0) / 6.
+        let emb = line(3, 5, |e, p| if e == 2 { 0.0 } else { f32::from(p) });
+        let a = alignment(&emb, 5, 0).unwrap();
+        assert_eq!((a.pairs, a.tau_undefined), (6, 4));
+        assert!((a.kendall_tau - 2.0 / 6.0).abs() < 1e-12, "{a:?}");
+        // VOC: a query of the collapsed episode has all its distances equal (2 pairs
+        // undefined, each 0); (0, 1) and (1, 0) approach their goal (rho 1); (0, 2) and (1, 2)
+        // recede from the collapsed goal at 0 (rho -1): (1 + 1 - 1 - 1 + 0 + 0) / 6 = 0.
+        let v = value_order(&emb, 5, 0, 0).unwrap();
+        assert_eq!((v.pairs, v.voc_undefined), (6, 2));
+        // (0,1), (1,0): rho 1; (0,2), (1,2): the goal is 0, distance p grows: rho -1.
+        assert!(v.voc.abs() < 1e-12, "{v:?}");
+    }
+
+    #[test]
     fn hand_computed_nearest_neighbours() {
         // Episode 0 embeds phases at [0, 1, 2]; episode 1 at [0, 0.4, 3]. Queries of episode 0
         // against reference 1: 0 -> 0, 1 -> 0.4 (phase 1), 2 -> 3 (phase 2): all exact. Queries
@@ -391,10 +415,10 @@ mod tests {
         // Every frame matches phase 0 (the first of equals).
         assert!((nn.accuracy - 0.25).abs() < 1e-12);
         let a = alignment(&emb, 4, 0).unwrap();
-        assert_eq!(a.tau_undefined, 6);
-        assert!(a.kendall_tau.is_nan());
+        // Every pair undefined: each counts as 0, so a collapse scores no order at all.
+        assert_eq!((a.tau_undefined, a.kendall_tau), (6, 0.0));
         let v = value_order(&emb, 4, 0, 0).unwrap();
-        assert_eq!(v.voc_undefined, 6);
+        assert_eq!((v.voc_undefined, v.voc), (6, 0.0));
     }
 
     #[test]

@@ -48,6 +48,10 @@ pub struct CrossEpisode {
 /// The offline report of one embedder on one split.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OfflineReport {
+    /// The report's own format: [`REPORT_FORMAT`]; reports without it are format 1
+    /// ([`OfflineReport::from_json`] reads both).
+    #[serde(default = "format_1")]
+    pub report_format: u32,
     /// Dataset name and version from `info.json`.
     pub dataset: String,
     /// The dataset's task (from `info.json`): the leaderboard's and the site's tables are per
@@ -75,6 +79,50 @@ pub struct OfflineReport {
     pub alignment: Vec<Alignment>,
     /// Distance to the goal along robot-view sequences, and its value-order correlation.
     pub value_order: ValueOrder,
+}
+
+/// The offline report format. 2 (issue #24): Kendall's τ and the VOC average every pair,
+/// an undefined correlation counted as 0; format 1 averaged the defined pairs only.
+pub const REPORT_FORMAT: u32 = 2;
+
+fn format_1() -> u32 {
+    1
+}
+
+impl OfflineReport {
+    /// Reads a report written by any phasebench: a format-1 report's τ and VOC are converted
+    /// to format 2's convention exactly (the mean over defined pairs times their share, since
+    /// undefined pairs now add 0); a format this build does not know is refused.
+    #[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let mut report: Self = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        match report.report_format {
+            REPORT_FORMAT => {}
+            1 => {
+                let all_pairs = |mean: f64, pairs: usize, undefined: usize| {
+                    if pairs == 0 {
+                        mean
+                    } else if undefined == pairs {
+                        0.0
+                    } else {
+                        mean * (pairs - undefined) as f64 / pairs as f64
+                    }
+                };
+                for a in &mut report.alignment {
+                    a.kendall_tau = all_pairs(a.kendall_tau, a.pairs, a.tau_undefined);
+                }
+                let v = &mut report.value_order;
+                v.voc = all_pairs(v.voc, v.pairs, v.voc_undefined);
+                report.report_format = REPORT_FORMAT;
+            }
+            other => {
+                return Err(format!(
+                    "offline report format {other}; this phasebench reads 1 and {REPORT_FORMAT}"
+                ));
+            }
+        }
+        Ok(report)
+    }
 }
 
 /// Embeds every image of `split` in batches of 64: `[N, dim]`.
@@ -134,6 +182,7 @@ pub fn evaluate(
     let (accuracy, mean_abs_error) =
         phasebench_train::metrics::nn_accuracy_and_error(&nn, &emb.keys);
     Ok(OfflineReport {
+        report_format: REPORT_FORMAT,
         dataset: format!("{} {}", meta.name, meta.version),
         task: meta.task,
         format_version: meta.format_version.clone(),
@@ -155,4 +204,41 @@ pub fn evaluate(
             .map_err(err)?,
         value_order: value_order(&emb, n, robot_view, robot_view).map_err(err)?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_format_1_report_is_read_with_undefined_pairs_as_zero() {
+        // A committed report written before format 2 (no report_format): its tau and VOC were
+        // means over the defined pairs only.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../benchmarks/results/2026-12-16-world-v3/offline/counting-pixels.json");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert!(raw.get("report_format").is_none());
+        let r = OfflineReport::from_json(&text).unwrap();
+        assert_eq!(r.report_format, REPORT_FORMAT);
+        for (a, old) in r.alignment.iter().zip(raw["alignment"].as_array().unwrap()) {
+            let (tau, pairs, undefined) = (
+                old["kendall_tau"].as_f64().unwrap(),
+                old["pairs"].as_f64().unwrap(),
+                old["tau_undefined"].as_f64().unwrap(),
+            );
+            assert!(
+                undefined > 0.0,
+                "the pixels embedder leaves pairs undefined"
+            );
+            assert!((a.kendall_tau - tau * (pairs - undefined) / pairs).abs() < 1e-12);
+        }
+        // Written again, it is format 2 and reads back unchanged.
+        let again = OfflineReport::from_json(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert_eq!(again, r);
+        // A format from the future is refused by number.
+        let future = text.replacen('{', "{\"report_format\": 9, ", 1);
+        let e = OfflineReport::from_json(&future).unwrap_err();
+        assert!(e.contains("format 9"), "{e}");
+    }
 }

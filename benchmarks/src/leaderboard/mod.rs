@@ -289,7 +289,7 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
         })?;
     for path in offline {
         let text = std::fs::read_to_string(&path).map_err(|e| file_err(&path, e))?;
-        let report: OfflineReport = serde_json::from_str(&text)
+        let report = OfflineReport::from_json(&text)
             .map_err(|e| file_err(&path, format!("not an offline report: {e}")))?;
         loaded.offline.push((path, report));
     }

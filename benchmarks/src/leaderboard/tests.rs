@@ -31,11 +31,13 @@ fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
     };
     let trials = suite.trials(selection).unwrap();
     let per = run.tasks_per_goal as usize;
-    let step = |distance_to_goal: f32| StepRecord {
-        count: 0,
-        nearest: 0,
+    // Two steps that agree with the outcome (results::row_problems): the first image at the
+    // initial count, one action toward the final count, the second image at the goal frame.
+    let step = |count: u32, nearest: u16, distance_to_goal: f32, action: &str| StepRecord {
+        count,
+        nearest,
         distance_to_goal,
-        action: "stop".into(),
+        action: action.into(),
         robot: [0.0, 0.0],
     };
     let records: Vec<TrialRecord> = trials
@@ -43,12 +45,21 @@ fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
         .enumerate()
         .map(|(k, t)| {
             let error = (run.error)(k / per, k % per);
+            let final_count = u32::try_from(i64::from(t.goal_count) + i64::from(error))
+                .expect("errors keep counts >= 0");
+            let toward = if final_count <= t.initial_count {
+                "remove"
+            } else {
+                "spread"
+            };
             TrialRecord {
                 spec: *t,
                 initial_count: t.initial_count,
-                final_count: u32::try_from(i64::from(t.goal_count) + i64::from(error))
-                    .expect("errors keep counts >= 0"),
-                steps: vec![step(1.0), step(0.5)],
+                final_count,
+                steps: vec![
+                    step(t.initial_count, 0, 1.0, toward),
+                    step(final_count, t.goal_phase, 0.5, "stop"),
+                ],
                 path_length_m: 0.0,
                 planner_retries: 0,
                 stop: StopReason::Goal,
