@@ -43,10 +43,17 @@ lines = [
     f"# {a.name}",
     "",
     f"A {cfg['model']['name']} TCN ({cfg['model']['embedding']}-d, {cfg['model'].get('pooling', 'spatial-softmax')}) "
-    f"trained with objective `{cfg.get('objective', 'triplet')}`, sampler `{cfg['sampler']}`, "
-    f"{rows[-1]['steps']} steps of {cfg['batch']} triplets, lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')})"
+    + (f"trained with objective `cycle-consistency` (temporal cycle consistency, temperature "
+       f"{cfg.get('cycle_temperature', 0.1):g}, variance weight {cfg.get('cycle_variance_lambda', 0.001):g}), "
+       f"{rows[-1]['steps']} steps of {max(2, 3 * cfg['batch'] // 16)} complete sequences of distinct episodes"
+       if cfg.get('objective') == 'cycle-consistency' else
+       f"trained with objective `{cfg.get('objective', 'triplet')}`, sampler `{cfg['sampler']}`, "
+       f"{rows[-1]['steps']} steps of {cfg['batch']} triplets")
+    + f", lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')})"
     + (f", {cfg['robot_anchor_fraction']:g} of the anchors from the robot's view"
-       if cfg.get("robot_anchor_fraction", 0) > 0 else "") + ".",
+       if cfg.get("robot_anchor_fraction", 0) > 0 else "")
+    + (f", warm-started from `{cfg['init_from']}`'s best checkpoint" if cfg.get("init_from") else "")
+    + ".",
     f"Best checkpoint: epoch {state['epoch']} (step {state['steps']}), chosen on validation "
     f"reference-sequence 1-NN accuracy {state['metrics']['val_ref_accuracy']:.3f}. "
     f"`model.bpk` SHA-256 `{sha}`.",
@@ -72,6 +79,10 @@ for split, r in reports.items():
     rs, ce = r["reference_sequence"], r["cross_episode"]
     lines.append(f"| {split} | {r['episodes']} | {rs['accuracy']:.3f} | {rs['mean_abs_error']:.2f} | "
                  f"{ce['accuracy']:.3f} | {ce['mean_abs_error']:.2f} |")
+digests = {r["embedder"].get("weights_sha256") for r in reports.values()} - {None}
+if len(digests) == 1:
+    lines += ["", f"Weights digest (SHA-256 of the tensors, the same for every byte-identical "
+              f"retraining; `model.bpk`'s file hash is not): `{digests.pop()}`."]
 lines += ["", "Use it: `phasebench eval run --suite SUITE --embedder tcn:models/" + a.name + " --out DIR`."]
 (tmp / "CARD.md").write_text("\n".join(lines) + "\n")
 shutil.rmtree(out, ignore_errors=True)

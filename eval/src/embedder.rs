@@ -147,8 +147,13 @@ pub struct EmbedderInfo {
     pub name: String,
     /// Embedding width.
     pub dim: usize,
-    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders).
+    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders): names the file.
     pub checkpoint_sha256: Option<String>,
+    /// SHA-256 of the weights themselves (trained embedders,
+    /// [`phasebench_train::inference::weights_sha256`]): the same for two byte-identical
+    /// trainings, whose `model.bpk` files differ in burn's random parameter ids.
+    #[serde(default)]
+    pub weights_sha256: Option<String>,
     /// Trained on the phase labels (`--objective phase-regression`, the supervised ceiling)
     /// rather than time-contrastively: a baseline that saw labels the TCN does not.
     #[serde(default)]
@@ -295,6 +300,7 @@ fn sha256_of(path: &Path) -> Result<String, EmbedError> {
 pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderInfo), EmbedError> {
     let spec: EmbedderSpec = name.parse()?;
     let mut trained_with_labels = false;
+    let mut weights_sha256 = None;
     let (embedder, checkpoint_sha256): (Box<dyn Embedder>, _) = match &spec {
         EmbedderSpec::Oracle => (Box::new(Oracle), None),
         EmbedderSpec::Pixels { side } => (Box::new(Pixels { side: *side }), None),
@@ -311,6 +317,7 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
             trained_with_labels =
                 inner.config.objective == phasebench_train::training::Objective::PhaseRegression;
             let sha = sha256_of(&phasebench_train::run_layout::model(run, which))?;
+            weights_sha256 = Some(inner.weights_sha256());
             (Box::new(Tcn(inner)), Some(sha))
         }
         EmbedderSpec::External { command } => (
@@ -327,6 +334,7 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
         name: name.to_string(),
         dim: embedder.dim(),
         checkpoint_sha256,
+        weights_sha256,
         trained_with_labels,
     };
     Ok((embedder, info))

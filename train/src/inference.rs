@@ -105,6 +105,11 @@ impl Embedder {
         self.config.normalization.unwrap_or(Normalization::IDENTITY)
     }
 
+    /// The weights' digest ([`weights_sha256`]).
+    pub fn weights_sha256(&self) -> String {
+        weights_sha256(&self.model)
+    }
+
     /// Embedding width.
     pub fn dim(&self) -> usize {
         self.config.model.embedding
@@ -120,4 +125,43 @@ impl Embedder {
         let images: Vec<&[u8]> = indices.iter().map(|&i| split.image(i)).collect();
         self.embed_images(&images, [split.height, split.width])
     }
+}
+
+/// SHA-256 of a network's weights (issue #24): every float parameter in the module's own
+/// order, each as the path of its module (`convs.0`), its shape and its values (f32,
+/// little-endian).
+/// Unlike the hash of `model.bpk`, whose record also holds burn's random parameter ids, it
+/// is the same for two byte-identical trainings, so it names the weights that ran.
+pub fn weights_sha256(model: &Tcn) -> String {
+    use burn::module::{ModuleVisitor, Param};
+    use sha2::{Digest, Sha256};
+    struct Hasher {
+        path: Vec<String>,
+        sha: Sha256,
+    }
+    impl ModuleVisitor for Hasher {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<burn::tensor::Tensor<D>>) {
+            let tensor = param.val();
+            self.sha.update(self.path.join(".").as_bytes());
+            for d in tensor.dims() {
+                self.sha.update((d as u64).to_le_bytes());
+            }
+            let values = tensor.into_data().convert::<f32>();
+            for v in values.as_slice::<f32>().expect("f32 after convert") {
+                self.sha.update(v.to_le_bytes());
+            }
+        }
+    }
+    let mut h = Hasher {
+        path: Vec::new(),
+        sha: Sha256::new(),
+    };
+    model.visit(&mut h);
+    hex::encode(h.sha.finalize())
 }

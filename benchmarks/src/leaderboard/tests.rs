@@ -74,6 +74,7 @@ fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
         name: run.embedder.to_string(),
         dim: 8,
         checkpoint_sha256: None,
+        weights_sha256: None,
         trained_with_labels: false,
     };
     let provenance = crate::results::Provenance {

@@ -297,3 +297,34 @@ fn resume_after_a_kill_continues_the_same_curve() {
         }
     }
 }
+
+#[test]
+fn two_identical_trainings_have_one_weights_digest() {
+    // issue #24: model.bpk's bytes carry burn's random parameter ids, so its file hash differs
+    // between two byte-identical trainings; the weights digest does not, and another seed's
+    // weights have another.
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    dataset(&data);
+    let mut c = config(&data, SamplerKind::Random, 1);
+    c.steps_per_epoch = 2;
+    let digest = |c: &TrainConfig, name: &str| {
+        let run = dir.path().join(name);
+        train(c, &run, RunMode::New, |_| {}).unwrap();
+        let bytes = std::fs::read(run.join("checkpoints/best/model.bpk")).unwrap();
+        (
+            Embedder::load(&run, Which::Best).unwrap().weights_sha256(),
+            bytes,
+        )
+    };
+    let (a, a_file) = digest(&c, "a");
+    let (b, b_file) = digest(&c, "b");
+    assert_eq!(a, b);
+    assert_eq!(a.len(), 64);
+    if a_file == b_file {
+        eprintln!("note: this burn wrote identical model.bpk files; the digest still agrees");
+    }
+    c.seed += 1;
+    let (other, _) = digest(&c, "other");
+    assert_ne!(a, other);
+}
