@@ -43,11 +43,17 @@ train count-v3-3k-sup-long
 # The TCN with the same data change (the two ran side by side).
 train count-v3-3k-random-long
 # Session 4: the ceiling for 10000 steps (only the schedule's length changed), and temporal
-# cycle consistency (TCC) as the TCN's objective: from the paper's initialization (collapsed to
-# the uniform alignment; stopped at step 300), from He initialization, and warm-started from
-# the shipped TCN (models/tcn-counting-64-v3, trained on the 640 episodes within these 3040).
+# cycle consistency (TCC) as the TCN's objective: from the paper's initialization and from He
+# initialization (temperatures 0.1 and 0.005), and warm-started from the shipped TCN
+# (models/tcn-counting-64-v3, trained on the 640 episodes within these 3040) at 0.1 and 0.005;
+# the control is the same warm start with the triplet loss. The four runs that did not learn
+# (tcc, tcc-he, tcc-he-t005, tcc-warm) were stopped at step 300-400: their recorded curves
+# in docs/experiments end there, and a rerun here trains them to the end of their schedule.
 train count-v3-3k-sup-10k
 train count-v3-3k-tcc
 train count-v3-3k-tcc-he
+train count-v3-3k-tcc-he-t005
 train count-v3-3k-tcc-warm
+train count-v3-3k-tcc-warm-t005   # = models/tcc-counting-64-v3
+train count-v3-3k-random-warm
 log "all done"
