@@ -74,7 +74,7 @@ fn claimed(b: &RecordBatch) -> Option<(String, Selection, bool)> {
 pub fn check(path: &Path) -> Result<Report, ResultsError> {
     let batch = results::read(path)?;
     let mut r = Report::default();
-    r.problems.extend(results::schema_problems(&batch.schema()));
+    r.problems.extend(results::schema_problems(&batch));
     if batch.num_rows() == 0 {
         r.problems.push("no rows".into());
     }

@@ -304,3 +304,40 @@ fn verify_accepts_a_committed_result_file_and_names_what_is_wrong_with_a_doctore
     assert!(!out.status.success());
     assert!(text(&out).contains("counting-v1"), "{}", text(&out));
 }
+
+#[test]
+fn result_files_written_by_pyarrow_verify_with_every_codec_and_list_naming() {
+    // issue #24: the same rows rewritten by pyarrow, the tool most of the field writes Parquet
+    // with: each codec, Parquet-compliant (`element`) and legacy (`item`) list naming, and
+    // pyarrow's nullable columns. Each must read and verify as the original does.
+    let original = root()
+        .join("benchmarks/results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+    let dir = tempfile::tempdir().unwrap();
+    let script = format!(
+        "import pyarrow.parquet as pq\n\
+         t = pq.read_table({original:?})\n\
+         for c in ['snappy', 'gzip', 'lz4', 'zstd', 'none']:\n\
+         \x20   pq.write_table(t, {dir:?} + f'/{{c}}.parquet', compression=c)\n\
+         pq.write_table(t, {dir:?} + '/legacy.parquet', use_compliant_nested_type=False)\n",
+        original = original.display().to_string(),
+        dir = dir.path().display().to_string(),
+    );
+    let out = Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .expect("python3 with pyarrow (pip install pyarrow)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in ["snappy", "gzip", "lz4", "zstd", "none", "legacy"] {
+        let file = dir.path().join(format!("{name}.parquet"));
+        let out = phasebench(&["leaderboard", "verify", file.to_str().unwrap()]);
+        assert!(
+            out.status.success() && text(&out).contains("800 trials"),
+            "{name}: {}",
+            text(&out)
+        );
+    }
+}

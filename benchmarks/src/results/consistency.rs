@@ -418,7 +418,7 @@ mod tests {
                     stack.push(path);
                 } else if path.file_name().is_some_and(|n| n == "results.parquet") {
                     let batch = super::super::read(&path).unwrap();
-                    if !super::super::schema_problems(&batch.schema()).is_empty() {
+                    if !super::super::schema_problems(&batch).is_empty() {
                         continue; // a retired format (version-1 suites), refused by the schema
                     }
                     let problems = row_problems(&batch);

@@ -389,27 +389,51 @@ pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
     arrow::compute::concat_batches(&schema, &batches).map_err(|e| file_err(path, e))
 }
 
-/// How a file's `schema` differs from format [`RESULTS_FORMAT`]'s ([`schema`]): one line per
-/// column that is missing or has another type or nullability; empty when it matches. The one
-/// schema rule of every reader ([`read_trials`], `phasebench leaderboard verify`).
-pub fn schema_problems(schema: &Schema) -> Vec<String> {
+/// What is wrong with a batch's columns against [`schema`]: a column missing or of another
+/// type. Types compare as Parquet means them, not as one writer spells them (issue #24): a
+/// list's child field may have any name (arrow-rs writes `item`, pyarrow and other
+/// Parquet-compliant writers `element`) and any nullability; a column the format declares
+/// non-nullable may be written nullable (pyarrow's default) as long as it holds no null. The
+/// one schema rule of every reader ([`read_trials`], `phasebench leaderboard verify`).
+pub fn schema_problems(batch: &RecordBatch) -> Vec<String> {
+    let schema = batch.schema();
     let nullable = |f: &Field| if f.is_nullable() { " (nullable)" } else { "" };
     self::schema()
         .fields()
         .iter()
-        .filter_map(|f| match schema.field_with_name(f.name()) {
-            Ok(g) if g.data_type() == f.data_type() && g.is_nullable() == f.is_nullable() => None,
-            Ok(g) => Some(format!(
-                "column {}: {:?}{} where format {RESULTS_FORMAT} has {:?}{}",
-                f.name(),
-                g.data_type(),
-                nullable(g),
-                f.data_type(),
-                nullable(f)
-            )),
-            Err(_) => Some(format!("column {} is missing", f.name())),
+        .filter_map(|f| {
+            let Ok(i) = schema.index_of(f.name()) else {
+                return Some(format!("column {} is missing", f.name()));
+            };
+            let g = schema.field(i);
+            if !same_type(g.data_type(), f.data_type()) {
+                return Some(format!(
+                    "column {}: {:?}{} where format {RESULTS_FORMAT} has {:?}{}",
+                    f.name(),
+                    g.data_type(),
+                    nullable(g),
+                    f.data_type(),
+                    nullable(f)
+                ));
+            }
+            let nulls = batch.column(i).null_count();
+            (!f.is_nullable() && nulls > 0).then(|| {
+                format!(
+                    "column {}: {nulls} null(s) where format {RESULTS_FORMAT} allows none",
+                    f.name()
+                )
+            })
         })
         .collect()
+}
+
+/// Whether two column types are the same data: equal, or lists of the same item type whatever
+/// their child fields' names and nullability.
+fn same_type(a: &DataType, b: &DataType) -> bool {
+    match (a, b) {
+        (DataType::List(x), DataType::List(y)) => same_type(x.data_type(), y.data_type()),
+        _ => a == b,
+    }
 }
 
 /// One closed-loop trial as the leaderboard and the site read it: the columns that rank, plot
@@ -457,7 +481,7 @@ pub struct TrialRow {
 /// ([`row_problems`]), then the rows, in file order.
 pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
     let batch = read(path)?;
-    let problems = schema_problems(&batch.schema());
+    let problems = schema_problems(&batch);
     if !problems.is_empty() {
         return Err(file_err(
             path,
@@ -544,4 +568,92 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
             source: source.clone(),
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use arrow::array::{Array, ArrayRef, AsArray, ListArray, RecordBatch};
+    use arrow::datatypes::{DataType, Field, Schema};
+
+    use super::*;
+
+    /// The committed counting-v3 pixels file as pyarrow writes it by default: every column
+    /// nullable, lists' children named `element`.
+    fn as_pyarrow_writes(batch: &RecordBatch) -> RecordBatch {
+        let mut fields = Vec::new();
+        let mut columns: Vec<ArrayRef> = Vec::new();
+        for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
+            if let DataType::List(item) = f.data_type() {
+                let child = Arc::new(Field::new("element", item.data_type().clone(), true));
+                let list = c.as_list::<i32>();
+                columns.push(Arc::new(ListArray::new(
+                    child.clone(),
+                    list.offsets().clone(),
+                    list.values().clone(),
+                    list.nulls().cloned(),
+                )));
+                fields.push(Field::new(f.name(), DataType::List(child), true));
+            } else {
+                columns.push(c.clone());
+                fields.push(Field::new(f.name(), f.data_type().clone(), true));
+            }
+        }
+        let schema = Schema::new_with_metadata(fields, batch.schema().metadata().clone());
+        RecordBatch::try_new(Arc::new(schema), columns).unwrap()
+    }
+
+    #[test]
+    fn compliant_list_names_and_nullable_columns_read_and_nulls_are_named() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+        let batch = read(&path).unwrap();
+        let theirs = as_pyarrow_writes(&batch);
+        assert_eq!(schema_problems(&theirs), Vec::<String>::new());
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("pyarrow-style.parquet");
+        write(&out, &theirs).unwrap();
+        assert_eq!(
+            read_trials(&out).unwrap(),
+            read_trials(&path)
+                .unwrap()
+                .into_iter()
+                .map(|mut r| {
+                    r.source = out.display().to_string();
+                    r
+                })
+                .collect::<Vec<_>>()
+        );
+        // A null where the format allows none is named.
+        let i = theirs.schema().index_of("final_count").unwrap();
+        let mut columns = theirs.columns().to_vec();
+        let mut values: Vec<Option<u32>> = columns[i].as_primitive::<UInt32Type>().iter().collect();
+        values[5] = None;
+        columns[i] = Arc::new(UInt32Array::from(values));
+        let holed = RecordBatch::try_new(theirs.schema(), columns).unwrap();
+        assert_eq!(
+            schema_problems(&holed),
+            vec![format!(
+                "column final_count: 1 null(s) where format {RESULTS_FORMAT} allows none"
+            )]
+        );
+        // Another item type is still another type.
+        let mut fields: Vec<Field> = theirs
+            .schema()
+            .fields()
+            .iter()
+            .map(|f| f.as_ref().clone())
+            .collect();
+        let j = theirs.schema().index_of("nearest").unwrap();
+        fields[j] = Field::new(
+            "nearest",
+            DataType::List(Arc::new(Field::new("element", DataType::Int64, true))),
+            true,
+        );
+        assert!(!same_type(
+            fields[j].data_type(),
+            schema().field(j).data_type()
+        ));
+    }
 }
