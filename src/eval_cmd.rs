@@ -54,9 +54,14 @@ pub struct RunArgs {
     /// Multisampling (4, as datagen; 1 for adapters without it).
     #[arg(long, default_value_t = 4)]
     msaa: u32,
-    /// Replace existing results.
-    #[arg(long)]
+    /// Replace existing results (and an interrupted run's staging file).
+    #[arg(long, conflicts_with = "resume")]
     force: bool,
+    /// Continue an interrupted run: the trials its staging file (OUT/results.partial.jsonl)
+    /// holds are kept, the rest run. The suite, selection, embedder (and its weights), build and
+    /// machine must be the run's own.
+    #[arg(long)]
+    resume: bool,
 }
 
 #[derive(Debug, Args)]
@@ -129,7 +134,7 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         msaa: args.msaa,
         git_commit: env!("PHASEBENCH_GIT_COMMIT").to_string(),
         log_rollouts: args.log_rollouts.clone(),
-        force: args.force,
+        mode: phasebench_dataset::RunMode::from_flags(args.force, args.resume),
     };
     eprintln!(
         "{} ({}, sha256 {}): {total} trials with {}",
@@ -148,10 +153,23 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     // Without a terminal (logs, array jobs) the bar is hidden: a line every tenth instead.
     let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    // The first call says how many trials an interrupted run had finished (0 for a new run).
+    let mut resumed = None;
     let output = run_suite(&suite, &options, &args.out, &mut |done, total| {
         bar.set_position(done as u64);
+        let Some(resumed) = resumed else {
+            resumed = Some(done);
+            if done > 0 {
+                bar.suspend(|| {
+                    eprintln!(
+                        "resuming: {done} of {total} trials finished before the interruption"
+                    );
+                });
+            }
+            return;
+        };
         let elapsed = started.elapsed().as_secs_f64().max(1e-9);
-        let rate = done as f64 / elapsed;
+        let rate = (done - resumed) as f64 / elapsed;
         bar.set_message(format!("{rate:.2} trials/s"));
         if lines && (done * 10 / total.max(1) != (done - 1) * 10 / total.max(1) || done == total) {
             eprintln!(
@@ -161,6 +179,9 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         }
     })?;
     bar.finish_and_clear();
+    for w in &output.warnings {
+        eprintln!("warning: {w}");
+    }
     print!("{}", format_summary(suite.spec.task, &output.summary));
     eprintln!(
         "wrote {} and {}",

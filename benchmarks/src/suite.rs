@@ -310,6 +310,25 @@ impl Suite {
             .collect()
     }
 
+    /// The suite's reference sequences ([`Self::reference_seeds`]) rendered and embedded with
+    /// `embedder`.
+    pub fn build_references(
+        &self,
+        renderer: &mut phasebench_datagen::render::Renderer,
+        embedder: &dyn phasebench_eval::embedder::Embedder,
+    ) -> Result<Vec<phasebench_eval::harness::Reference>, phasebench_eval::harness::HarnessError>
+    {
+        phasebench_eval::harness::build_references(
+            self.spec.task,
+            &self.reference_seeds(),
+            self.spec.reference_preset,
+            self.spec.image_size,
+            self.world_version(),
+            renderer,
+            embedder,
+        )
+    }
+
     /// Trial `t` of the full suite.
     pub fn trial(&self, t: u64) -> TrialSpec {
         let s = &self.spec;

@@ -390,7 +390,7 @@ pub fn rerun_sample(
         msaa: 4,
         git_commit: git_commit.to_string(),
         log_rollouts: None,
-        force: true,
+        mode: phasebench_dataset::RunMode::Replace,
     };
     let out = crate::run::run_suite(&suite, &options, scratch, &mut |_, _| {})?;
     let rerun = results::read(&out.results)?;

@@ -1,5 +1,5 @@
 //! Running stages: this executable as a subprocess per stage, its output to the stage's log, a
-//! progress bar over the stages, and `--resume` for an interrupted training run.
+//! progress bar over the stages, and `--resume` for an interrupted training run or suite.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -59,20 +59,14 @@ pub(super) struct Runner<'a> {
 }
 
 impl Runner<'_> {
-    /// Runs one stage (continuing an interrupted training run of the same fingerprint) and
+    /// Runs one stage (continuing an interrupted training run or suite of the same fingerprint) and
     /// records it.
     pub(super) fn execute(&self, st: &Stage, fp: &str, label: &str) -> Result<StageRecord> {
         let mut stage_args = st.args.clone();
         let partial = self.out.join(".stages").join(format!("{}.started", st.id));
-        if st.resumable {
+        if let Some(marker) = &st.resume_marker {
             let same = std::fs::read_to_string(&partial).is_ok_and(|f| f == fp);
-            if same
-                && phasebench_train::run_layout::checkpoint(
-                    &st.output,
-                    phasebench_train::inference::Which::Latest,
-                )
-                .is_dir()
-            {
+            if same && marker.exists() {
                 stage_args.push("--resume".into());
             } else {
                 stage_args.push("--force".into());

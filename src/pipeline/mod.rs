@@ -9,8 +9,8 @@
 //! A finished stage writes `OUT/.stages/<stage>.json`: a fingerprint of its command and of the
 //! files of the stages it reads, and the SHA-256 of every file it wrote. A later run skips a stage whose
 //! record matches (and says so); anything else (no record, another config, a file changed or
-//! missing) runs it again, a training run with `--resume` when an interrupted run of the same
-//! command left a checkpoint. The config is checked whole before any work starts.
+//! missing) runs it again, a training run or closed-loop suite with `--resume` when an
+//! interrupted run of the same command left a checkpoint or staging file. The config is checked whole before any work starts.
 
 mod config;
 mod exec;
@@ -125,7 +125,7 @@ mod tests {
             assert!(plan.len() > 5, "{name}: {} stages", plan.len());
             let (mut ids, mut outputs) = (BTreeSet::new(), BTreeSet::new());
             for st in &plan {
-                let tails: &[&[&str]] = if st.resumable {
+                let tails: &[&[&str]] = if st.resume_marker.is_some() {
                     &[&["--resume"], &["--force"]]
                 } else {
                     &[&[]]

@@ -14,8 +14,10 @@ pub(super) struct Stage {
     pub(super) args: Vec<String>,
     pub(super) output: PathBuf,
     pub(super) deps: Vec<String>,
-    /// Training: may continue an interrupted run with `--resume`.
-    pub(super) resumable: bool,
+    /// Resumable stages (training, closed-loop suites): what an interrupted run leaves (the
+    /// latest checkpoint, the staging file), so that a rerun with the same fingerprint
+    /// continues it with `--resume` (otherwise it starts over with `--force`).
+    pub(super) resume_marker: Option<PathBuf>,
 }
 
 /// A path as a command-line argument.
@@ -62,7 +64,7 @@ fn data_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
             args,
             output: dir,
             deps: vec![],
-            resumable: false,
+            resume_marker: None,
         });
     }
 }
@@ -92,12 +94,16 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
             args.extend(["--lr".into(), lr.to_string()]);
         }
         args.extend(["--out".into(), path_arg(&dir)]);
+        let latest = phasebench_train::run_layout::checkpoint(
+            &dir,
+            phasebench_train::inference::Which::Latest,
+        );
         v.push(Stage {
             id: format!("train-{}", t.name),
             args,
             output: dir,
             deps: vec![format!("data-{}", t.data)],
-            resumable: true,
+            resume_marker: Some(latest),
         });
     }
 }
@@ -152,15 +158,17 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
             if let Some(c) = cfg.eval.concurrency {
                 args.extend(["--concurrency".into(), c.to_string()]);
             }
-            args.extend(["--out".into(), path_arg(&dir), "--force".into()]);
+            args.extend(["--out".into(), path_arg(&dir)]);
             let id = format!("eval-{suite}-{slug}");
             results_deps.push(id.clone());
+            let marker =
+                phasebench_benchmarks::run::staging::path_for(&dir.join("results.parquet"));
             v.push(Stage {
                 id,
                 args,
                 output: dir,
                 deps,
-                resumable: false,
+                resume_marker: Some(marker),
             });
         }
     }
@@ -190,7 +198,7 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
                     args,
                     output: dir,
                     deps,
-                    resumable: false,
+                    resume_marker: None,
                 });
             }
         }
@@ -219,7 +227,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         args,
         output: lb,
         deps: results_deps.to_vec(),
-        resumable: false,
+        resume_marker: None,
     });
     let mut args = vec![
         "figure".into(),
@@ -245,7 +253,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         args,
         output: out.join("figures"),
         deps: deps.clone(),
-        resumable: false,
+        resume_marker: None,
     });
     let mut args = vec!["site".into(), "build".into(), "--results".into()];
     args.extend(results.iter().cloned());
@@ -276,6 +284,6 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         args,
         output: out.join("site"),
         deps,
-        resumable: false,
+        resume_marker: None,
     });
 }

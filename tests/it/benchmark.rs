@@ -213,3 +213,109 @@ fn shards_concatenate_to_the_whole_run_and_rollouts_open_in_viz() {
     assert_eq!(read.steps.len(), steps);
     assert_eq!(read.frames.images.len(), steps);
 }
+
+/// Lines of a staging file that end with a newline (the header and the trials written whole).
+fn whole_lines(path: &Path) -> usize {
+    std::fs::read(path).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count())
+}
+
+#[test]
+fn a_killed_run_resumes_where_it_stopped_and_equals_an_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let r = run("counting-v2", "pixels:8", &whole, &["--concurrency", "1"]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(
+        !whole.join("results.partial.jsonl").exists(),
+        "a finished run leaves no staging file"
+    );
+
+    // The same run, killed (SIGKILL: no chance to clean up) after a few trials.
+    let cut = dir.path().join("cut");
+    let staging = cut.join("results.partial.jsonl");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_phasebench"))
+        .args([
+            "eval",
+            "run",
+            "--suite",
+            "counting-v2",
+            "--embedder",
+            "pixels:8",
+        ])
+        .args(["--tasks-per-goal", "1", "--concurrency", "1", "--out"])
+        .arg(&cut)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while whole_lines(&staging) < 4 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be killed"
+        );
+        assert!(t0.elapsed().as_secs() < 120, "no trial finished");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !cut.join("results.parquet").exists(),
+        "a cut run never looks complete"
+    );
+    let staged = whole_lines(&staging) - 1;
+    assert!((3..16).contains(&staged), "{staged} trials staged");
+    // As if it had died while writing the next trial.
+    let mut bytes = std::fs::read(&staging).unwrap();
+    bytes.truncate(bytes.iter().rposition(|&b| b == b'\n').unwrap() + 1);
+    bytes.extend_from_slice(b"{\"spec\":{\"index\":");
+    std::fs::write(&staging, &bytes).unwrap();
+
+    // Neither silently restarted nor silently continued.
+    let r = run("counting-v2", "pixels:8", &cut, &["--concurrency", "1"]);
+    assert!(!r.status.success());
+    assert!(
+        text(&r).contains("results.partial.jsonl") && text(&r).contains("--resume"),
+        "{}",
+        text(&r)
+    );
+    // Another embedder cannot continue it.
+    let r = run("counting-v2", "pixels:4", &cut, &["--resume"]);
+    assert!(!r.status.success());
+    assert!(text(&r).contains("another run (embedder"), "{}", text(&r));
+
+    let r = run(
+        "counting-v2",
+        "pixels:8",
+        &cut,
+        &["--resume", "--concurrency", "4"],
+    );
+    assert!(r.status.success(), "{}", text(&r));
+    let printed = text(&r);
+    assert!(
+        printed.contains(&format!("resuming: {staged} of 16 trials"))
+            && printed.contains("dropped a half-written last line")
+            && printed.contains(&format!("({staged} of the trials finished before")),
+        "{printed}"
+    );
+    assert!(
+        !staging.exists(),
+        "the finished run's staging file is removed"
+    );
+    let resumed = results::read(&cut.join("results.parquet")).unwrap();
+    let uninterrupted = results::read(&whole.join("results.parquet")).unwrap();
+    assert_eq!(comparable(&resumed), comparable(&uninterrupted));
+    // The rows keep the run's start.
+    let dates = strings(&resumed, "date");
+    assert!(dates.iter().all(|d| d == &dates[0]), "{dates:?}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cut.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["resumed_trials"], staged);
+    assert_eq!(summary["trials"], 16);
+    let report = phasebench_benchmarks::verify::check(&cut.join("results.parquet")).unwrap();
+    assert!(report.ok(), "{:?}", report.problems);
+
+    let r = run("counting-v2", "pixels:8", &cut, &["--resume"]);
+    assert!(!r.status.success());
+    assert!(text(&r).contains("nothing to resume"), "{}", text(&r));
+}

@@ -1,11 +1,13 @@
 //! Running a suite: the embedder, the renderer, the reference sequences, the harness, the result
-//! file and a summary.
+//! file and a summary; [`staging`]: the file that lets an interrupted run resume.
+
+pub mod staging;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use phasebench_datagen::render::{RenderError, Renderer};
-use phasebench_dataset::Task;
+use phasebench_dataset::{RunMode, Task};
 use phasebench_eval::embedder::{self, EmbedError};
 use phasebench_eval::harness::{self, HarnessConfig, HarnessError, Rollout, TrialRecord};
 use serde::{Deserialize, Serialize};
@@ -34,6 +36,23 @@ pub enum RunError {
     /// An output exists.
     #[error("{}: already exists; pass --force to replace it", .0.display())]
     Exists(PathBuf),
+    /// `--resume` of a run whose result file is already written.
+    #[error("{}: the run is finished, there is nothing to resume; pass --force to run it again", .0.display())]
+    Finished(PathBuf),
+    /// An interrupted run's staging file is there and neither `--resume` nor `--force` was given.
+    #[error(
+        "{}: an interrupted run with {trials} finished trials; pass --resume to continue it or --force to start over",
+        path.display()
+    )]
+    Interrupted {
+        /// The staging file.
+        path: PathBuf,
+        /// Trials it holds.
+        trials: usize,
+    },
+    /// The staging file is unreadable or another run's.
+    #[error(transparent)]
+    Staging(#[from] staging::StagingError),
     /// A rollout log could not be written.
     #[error("rollout log {}: {message}", path.display())]
     Rollout {
@@ -63,8 +82,9 @@ pub struct RunOptions {
     pub git_commit: String,
     /// Write each trial's rollout as an MCAP log under this directory.
     pub log_rollouts: Option<PathBuf>,
-    /// Replace existing outputs.
-    pub force: bool,
+    /// New (refuse existing outputs), replace them (`--force`), or continue an interrupted run
+    /// from its staging file (`--resume`).
+    pub mode: RunMode,
 }
 
 /// Per-goal aggregates of a run.
@@ -107,12 +127,16 @@ pub struct RunSummary {
     pub per_goal: Vec<GoalSummary>,
     /// Wall-clock seconds of the whole run (references included).
     pub wall_s: f64,
-    /// Trials per second of wall clock.
+    /// Trials run per second of this invocation's wall clock.
     pub trials_per_s: f64,
     /// Seconds summed over trials per stage: setup, physics, planning, render, embed.
     pub stage_s: [f64; 5],
     /// Policy steps taken in all.
     pub steps: usize,
+    /// Trials read back from an interrupted run's staging file (`--resume`) rather than run by
+    /// this invocation; `wall_s` and `trials_per_s` are this invocation's.
+    #[serde(default)]
+    pub resumed_trials: usize,
 }
 
 /// (mean, population standard deviation) of `values`, (0, 0) when empty: the one copy the
@@ -199,6 +223,7 @@ pub fn summarize(
         trials_per_s: records.len() as f64 / wall_s.max(1e-9),
         stage_s,
         steps: records.iter().map(|r| r.steps.len()).sum(),
+        resumed_trials: 0,
     }
 }
 
@@ -220,6 +245,12 @@ pub fn format_summary(task: Task, s: &RunSummary) -> String {
         s.stops[1],
         s.stops[2]
     );
+    if s.resumed_trials > 0 {
+        out += &format!(
+            "({} of the trials finished before an interruption and were read back from the staging file)\n",
+            s.resumed_trials
+        );
+    }
     out += &format!("{unit:>16} | trials | final - goal (mean ± std) | mean |err| | success\n");
     for g in &s.per_goal {
         out += &format!(
@@ -255,28 +286,55 @@ pub fn results_name(selection: Selection) -> String {
     }
 }
 
-/// The result and summary files of a run, refusing to replace them (or to fill a non-empty
-/// rollout directory) without `--force`.
-fn output_paths(options: &RunOptions, out: &Path) -> Result<(PathBuf, PathBuf), RunError> {
+/// The result, summary and staging files of a run, in `out` (created). [`RunMode::New`] refuses existing results,
+/// an interrupted run's staging file and a non-empty rollout directory; [`RunMode::Replace`]
+/// removes the staging file; [`RunMode::Resume`] refuses a finished run's results (there is
+/// nothing to resume) and keeps the rollout logs of the staged trials.
+fn output_paths(options: &RunOptions, out: &Path) -> Result<(PathBuf, PathBuf, PathBuf), RunError> {
     let name = results_name(options.selection);
     let results_path = out.join(&name);
     let summary_path = out.join(
         name.replace("results", "summary")
             .replace(".parquet", ".json"),
     );
+    let staging_path = staging::path_for(&results_path);
+    let replace = options.mode == RunMode::Replace;
     for p in [&results_path, &summary_path] {
-        if p.exists() && !options.force {
-            return Err(RunError::Exists(p.clone()));
+        if p.exists() && !replace {
+            return Err(if options.mode == RunMode::Resume {
+                RunError::Finished(results_path.clone())
+            } else {
+                RunError::Exists(p.clone())
+            });
         }
     }
+    match options.mode {
+        RunMode::New if staging_path.exists() => {
+            let trials = staging::read(&staging_path).map_or(0, |s| s.records.len());
+            return Err(RunError::Interrupted {
+                path: staging_path,
+                trials,
+            });
+        }
+        RunMode::Replace if staging_path.exists() => {
+            std::fs::remove_file(&staging_path).map_err(|e| staging::StagingError::Io {
+                path: staging_path.clone(),
+                message: format!("cannot remove: {e}"),
+            })?;
+        }
+        _ => {}
+    }
     if let Some(dir) = &options.log_rollouts
-        && dir.exists()
-        && !options.force
+        && options.mode == RunMode::New
         && std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
     {
         return Err(RunError::Exists(dir.clone()));
     }
-    Ok((results_path, summary_path))
+    phasebench_dataset::fsutil::create_dir_all(out).map_err(|e| ResultsError::File {
+        path: out.display().to_string(),
+        message: e.to_string(),
+    })?;
+    Ok((results_path, summary_path, staging_path))
 }
 
 /// What a run wrote.
@@ -289,10 +347,16 @@ pub struct RunOutput {
     pub results: PathBuf,
     /// The summary file.
     pub summary_path: PathBuf,
+    /// What the caller should say but that did not stop the run (a dropped half-written
+    /// staging line, a staging file that could not be written).
+    pub warnings: Vec<String>,
 }
 
 /// Runs the trials of `suite` that `options` select and writes `out/results*.parquet` and
-/// `out/summary*.json`. `on_trial(done, total)` is called as trials end.
+/// `out/summary*.json`; while it runs, each finished trial is appended to the staging file
+/// ([`staging`]), which [`RunMode::Resume`] continues from. `on_trial(done, total)` is called
+/// as trials end (`done` counts resumed trials; the first call, with the resumed count, comes
+/// before any trial runs).
 pub fn run_suite(
     suite: &Suite,
     options: &RunOptions,
@@ -300,7 +364,7 @@ pub fn run_suite(
     on_trial: &mut dyn FnMut(usize, usize),
 ) -> Result<RunOutput, RunError> {
     let t0 = Instant::now();
-    let (results_path, summary_path) = output_paths(options, out)?;
+    let (results_path, summary_path, staging_path) = output_paths(options, out)?;
     let spec = &suite.spec;
     let size = spec.image_size;
     let trials = suite.trials(options.selection)?;
@@ -308,28 +372,39 @@ pub fn run_suite(
     info.name.clone_from(&options.embedder_name);
     let mut renderer = Renderer::new(size, size, options.msaa)?;
     let provenance = Provenance::here(&options.git_commit, &renderer.adapter().name);
-    let reference_seeds = suite.reference_seeds();
-    let references = harness::build_references(
-        spec.task,
-        &reference_seeds,
-        spec.reference_preset,
-        size,
-        suite.world_version(),
-        &mut renderer,
-        embedder.as_ref(),
+    let header = staging::Header::new(suite, options.selection, &info, options.msaa, &provenance);
+    let indices: Vec<u64> = trials.iter().map(|t| t.index).collect();
+    let staging::Opened {
+        writer,
+        records: mut done_records,
+        header,
+        warning,
+    } = staging::open(
+        &staging_path,
+        options.mode == RunMode::Resume,
+        header,
+        &indices,
     )?;
-    let config = HarnessConfig {
-        task: spec.task,
-        resolution: size,
-        world_version: suite.world_version(),
-        step_cap: spec.step_cap,
-        concurrency: options.concurrency,
-        threads: options.threads,
-        keep_rollouts: options.log_rollouts.is_some(),
-    };
+    let mut warnings: Vec<String> = warning.into_iter().collect();
+    // The run's start, as its first invocation recorded it.
+    let provenance = header.provenance;
+    let resumed = done_records.len();
+    let remaining: Vec<_> = trials
+        .iter()
+        .filter(|t| !done_records.contains_key(&t.index))
+        .copied()
+        .collect();
+    let reference_seeds = suite.reference_seeds();
+    let references = suite.build_references(&mut renderer, embedder.as_ref())?;
     let total = trials.len();
-    let mut done = 0;
-    let mut rollout_error = None;
+    let mut done = resumed;
+    on_trial(done, total);
+    let mut sink = Sink {
+        writer,
+        rollouts: options.log_rollouts.as_deref(),
+        staging_error: None,
+        rollout_error: None,
+    };
     let ctx = RunContext {
         suite,
         selection: options.selection,
@@ -337,56 +412,124 @@ pub fn run_suite(
         reference_seeds: &reference_seeds,
         provenance: &provenance,
     };
-    let records = harness::run(
-        &trials,
+    let new_records = harness::run(
+        &remaining,
         &references,
         embedder.as_ref(),
         &mut renderer,
-        config,
+        HarnessConfig {
+            task: spec.task,
+            resolution: size,
+            world_version: suite.world_version(),
+            step_cap: spec.step_cap,
+            concurrency: options.concurrency,
+            threads: options.threads,
+            keep_rollouts: options.log_rollouts.is_some(),
+        },
         &mut |record: &TrialRecord, rollout: Option<Rollout>| {
             done += 1;
-            if let (Some(dir), Some(rollout)) = (&options.log_rollouts, rollout)
-                && rollout_error.is_none()
-                && let Err(e) = crate::rollouts::write(dir, &ctx, record, &rollout)
-            {
-                rollout_error = Some(e);
-            }
+            sink.take(&ctx, record, rollout);
             on_trial(done, total);
         },
     )?;
-    if let Some(e) = rollout_error {
-        return Err(e);
-    }
-    let batch = results::to_batch(&records, &ctx).map_err(|e| ResultsError::File {
-        path: results_path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    phasebench_dataset::fsutil::create_dir_all(out).map_err(|e| ResultsError::File {
-        path: out.display().to_string(),
-        message: e.to_string(),
-    })?;
-    results::write(&results_path, &batch)?;
-    let summary = summarize(
-        spec.task,
+    warnings.extend(sink.finish()?);
+    done_records.extend(new_records.into_iter().map(|r| (r.spec.index, r)));
+    let records: Vec<TrialRecord> = trials
+        .iter()
+        .map(|t| {
+            done_records
+                .remove(&t.index)
+                .expect("every trial staged or run")
+        })
+        .collect();
+    let summary = write_outputs(
         &records,
-        &spec.id,
-        &info.name,
-        options
-            .selection
-            .tasks_per_goal
-            .is_some_and(|n| n < spec.trials_per_goal),
+        &ctx,
+        (&results_path, &summary_path),
+        resumed,
         t0.elapsed().as_secs_f64(),
-    );
-    phasebench_dataset::fsutil::write_json_atomic(&summary_path, &summary).map_err(|e| {
-        ResultsError::File {
-            path: summary_path.display().to_string(),
-            message: e.to_string(),
-        }
-    })?;
+    )?;
+    // Only now is the run complete; its staging file goes.
+    warnings.extend(staging::remove(&staging_path));
     Ok(RunOutput {
         records,
         summary,
         results: results_path,
         summary_path,
+        warnings,
     })
+}
+
+/// Where finished trials go while a suite runs: the staging file (a failure to write it is kept
+/// and reported, not fatal: the run can still finish) and the rollout logs.
+struct Sink<'a> {
+    writer: staging::Writer,
+    rollouts: Option<&'a Path>,
+    staging_error: Option<staging::StagingError>,
+    rollout_error: Option<RunError>,
+}
+
+impl Sink<'_> {
+    /// Stages a finished trial and writes its rollout log.
+    fn take(&mut self, ctx: &RunContext<'_>, record: &TrialRecord, rollout: Option<Rollout>) {
+        if self.staging_error.is_none()
+            && let Err(e) = self.writer.push(record)
+        {
+            self.staging_error = Some(e);
+        }
+        if let (Some(dir), Some(rollout)) = (self.rollouts, rollout)
+            && self.rollout_error.is_none()
+            && let Err(e) = crate::rollouts::write(dir, ctx, record, &rollout)
+        {
+            self.rollout_error = Some(e);
+        }
+    }
+
+    /// After the last trial: a rollout log that could not be written is an error; a staging
+    /// failure a warning.
+    fn finish(self) -> Result<Option<String>, RunError> {
+        if let Some(e) = self.rollout_error {
+            return Err(e);
+        }
+        Ok(self
+            .staging_error
+            .map(|e| format!("{e} (the run went on; it cannot be resumed from there)")))
+    }
+}
+
+/// Writes the result file and the summary of a finished run (`resumed` of its trials read back
+/// from the staging file, `wall_s` this invocation's).
+#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
+fn write_outputs(
+    records: &[TrialRecord],
+    ctx: &RunContext<'_>,
+    (results_path, summary_path): (&Path, &Path),
+    resumed: usize,
+    wall_s: f64,
+) -> Result<RunSummary, RunError> {
+    let spec = &ctx.suite.spec;
+    let batch = results::to_batch(records, ctx).map_err(|e| ResultsError::File {
+        path: results_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    results::write(results_path, &batch)?;
+    let mut summary = summarize(
+        spec.task,
+        records,
+        &spec.id,
+        &ctx.embedder.name,
+        ctx.selection
+            .tasks_per_goal
+            .is_some_and(|n| n < spec.trials_per_goal),
+        wall_s,
+    );
+    summary.resumed_trials = resumed;
+    summary.trials_per_s = (records.len() - resumed) as f64 / wall_s.max(1e-9);
+    phasebench_dataset::fsutil::write_json_atomic(summary_path, &summary).map_err(|e| {
+        ResultsError::File {
+            path: summary_path.display().to_string(),
+            message: e.to_string(),
+        }
+    })?;
+    Ok(summary)
 }
