@@ -4,7 +4,8 @@ configs/experiments/: python3 scripts/experiment_config.py NAME key=value ... > 
 
 Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoch, batch,
 positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
-curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda, conv_init, embedding, init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda,
+cycle_weight, conv_init, embedding, init_from (a run to warm-start from). Anything else is refused (the trainer refuses
 unknown keys too)."""
 import sys
 
@@ -18,7 +19,8 @@ def main():
              positive_other_episode=0.0, positive_same_view=False, augment=False,
              val_triplets=512, seed=0, device="flex", objective="triplet",
              adjacent_fraction=0.5, curriculum_fraction=0.5, lr_schedule="constant",
-             robot_anchor_fraction=0.0, cycle_temperature=0.1, cycle_variance_lambda=0.001)
+             robot_anchor_fraction=0.0, cycle_temperature=0.1, cycle_variance_lambda=0.001,
+             cycle_weight=1.0)
     model = dict(name="paper", embedding=32, softmax_temperature=1.0, fc_bias=True,
                  conv_init="torch", pooling="spatial-softmax")
     for kv in pairs:

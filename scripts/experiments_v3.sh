@@ -56,4 +56,7 @@ train count-v3-3k-tcc-he-t005
 train count-v3-3k-tcc-warm
 train count-v3-3k-tcc-warm-t005   # = models/tcc-counting-64-v3
 train count-v3-3k-random-warm
+# Session 5: the triplet loss and TCC in one step from scratch (the recipe of
+# count-v3-3k-random-long, a 4000-step cosine schedule, plus the cycle term at temperature 0.005).
+train count-v3-3k-tcn-tcc
 log "all done"

@@ -39,16 +39,30 @@ state = json.loads((run / "checkpoints" / "best" / "state.json").read_text())
 wall = sum(float(r["epoch_s"]) for r in rows) / 60
 sha = hashlib.sha256((tmp / "checkpoints" / "best" / "model.bpk").read_bytes()).hexdigest()
 cfg = json.loads((run / "config.json").read_text())
+
+
+def describe_objective(cfg, steps):
+    """The objective as a card describes it."""
+    objective = cfg.get("objective", "triplet")
+    sequences = max(2, 3 * cfg["batch"] // 16)
+    cycle = (f"temporal cycle consistency (temperature {cfg.get('cycle_temperature', 0.1):g}, "
+             f"variance weight {cfg.get('cycle_variance_lambda', 0.001):g})")
+    if objective == "cycle-consistency":
+        return (f"trained with objective `cycle-consistency` ({cycle}), {steps} steps of "
+                f"{sequences} complete sequences of distinct episodes")
+    if objective == "triplet-cycle":
+        return (f"trained with objective `triplet-cycle` (the triplet loss of sampler "
+                f"`{cfg['sampler']}` plus {cfg.get('cycle_weight', 1.0):g} x {cycle}), {steps} "
+                f"steps of {cfg['batch']} triplets and {sequences} complete sequences")
+    return (f"trained with objective `{objective}`, sampler `{cfg['sampler']}`, "
+            f"{steps} steps of {cfg['batch']} triplets")
+
+
 lines = [
     f"# {a.name}",
     "",
     f"A {cfg['model']['name']} TCN ({cfg['model']['embedding']}-d, {cfg['model'].get('pooling', 'spatial-softmax')}) "
-    + (f"trained with objective `cycle-consistency` (temporal cycle consistency, temperature "
-       f"{cfg.get('cycle_temperature', 0.1):g}, variance weight {cfg.get('cycle_variance_lambda', 0.001):g}), "
-       f"{rows[-1]['steps']} steps of {max(2, 3 * cfg['batch'] // 16)} complete sequences of distinct episodes"
-       if cfg.get('objective') == 'cycle-consistency' else
-       f"trained with objective `{cfg.get('objective', 'triplet')}`, sampler `{cfg['sampler']}`, "
-       f"{rows[-1]['steps']} steps of {cfg['batch']} triplets")
+    + describe_objective(cfg, rows[-1]['steps'])
     + f", lr {cfg['lr']:g} ({cfg.get('lr_schedule', 'constant')})"
     + (f", {cfg['robot_anchor_fraction']:g} of the anchors from the robot's view"
        if cfg.get("robot_anchor_fraction", 0) > 0 else "")

@@ -27,6 +27,9 @@ for task in ${tasks[*]}; do
       run counting-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3
       run counting-v3 supervised "tcn:$here/runs/count-v3-sup"
       run counting-v3 supervised-long "tcn:$here/runs/count-v3-sup-long"
-      run counting-ood-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3 ;;
+      run counting-ood-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3
+      # Session 5: temporal cycle consistency warm-started from the TCN (issue #21).
+      run counting-v3 tcc-counting-64-v3 tcn:models/tcc-counting-64-v3
+      run counting-ood-v3 tcc-counting-64-v3 tcn:models/tcc-counting-64-v3 ;;
   esac
 done

@@ -109,13 +109,21 @@ pub struct TrainConfig {
     /// paper's sampling (a quarter robot-view with four views). Validation is unaffected.
     #[serde(default)]
     pub robot_anchor_fraction: f64,
-    /// [`Objective::CycleConsistency`]: the softmax temperature of both soft nearest-neighbour
+    /// [`Objective::CycleConsistency`] (and [`Objective::TripletCycle`]'s cycle term): the softmax temperature of both soft nearest-neighbour
     /// steps (distances are divided by the embedding width first, as TCC does).
     #[serde(default = "cycle_temperature")]
     pub cycle_temperature: f32,
     /// [`Objective::CycleConsistency`]: the weight of the log-variance term.
     #[serde(default = "cycle_variance_lambda")]
     pub cycle_variance_lambda: f32,
+    /// [`Objective::TripletCycle`]: the weight of the cycle-consistency term beside the
+    /// triplet loss (weight 1).
+    #[serde(default = "one")]
+    pub cycle_weight: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 fn cycle_temperature() -> f32 {
@@ -153,6 +161,11 @@ pub enum Objective {
     /// unlike it, every term compares two *episodes*, the question the reference-sequence
     /// policy asks. `sampler`, `margin` and the positive options do not apply.
     CycleConsistency,
+    /// Both in one step (TCC's paper found the sum better than either): the triplet loss of
+    /// `sampler`'s draws plus `cycle_weight` times the cycle-consistency loss of its own
+    /// sequences, each on its own images (`3 * batch` + the sequences' frames: 96 with the
+    /// paper's batch and 16 phases).
+    TripletCycle,
 }
 
 /// Learning rate over the run.
@@ -214,6 +227,7 @@ impl TrainConfig {
             robot_anchor_fraction: 0.0,
             cycle_temperature: cycle_temperature(),
             cycle_variance_lambda: cycle_variance_lambda(),
+            cycle_weight: one(),
         }
     }
 }
@@ -265,6 +279,12 @@ pub(super) fn resolved_config(
         return Err(TrainError::Config(format!(
             "cycle_variance_lambda = {}: must be at least 0",
             config.cycle_variance_lambda
+        )));
+    }
+    if !(config.cycle_weight > 0.0 && config.cycle_weight.is_finite()) {
+        return Err(TrainError::Config(format!(
+            "cycle_weight = {}: must be positive",
+            config.cycle_weight
         )));
     }
     let image = &dataset.info().image;

@@ -1,6 +1,7 @@
 //! The objectives: the loss of one optimizer step, one function per sampler family (drawn
 //! triplets; mined from a batch of pairs; n-pairs), temporal cycle-consistency between whole
-//! sequences, and the supervised ceiling's phase regression, chosen by [`step_loss`].
+//! sequences, both at once, and the supervised ceiling's phase regression, chosen by
+//! [`step_loss`].
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use phasebench_dataset::DecodedSplit;
@@ -87,14 +88,30 @@ pub(super) fn step_loss(
     device: &Device,
 ) -> (Tensor<1>, usize) {
     match config.objective {
-        Objective::PhaseRegression => {
-            return regression_loss(model, split, index, config, rng, device);
+        Objective::PhaseRegression => regression_loss(model, split, index, config, rng, device),
+        Objective::CycleConsistency => cycle_loss(model, split, index, config, rng, device),
+        Objective::Triplet => {
+            time_contrastive_loss(model, split, index, config, progress, rng, device)
         }
-        Objective::CycleConsistency => {
-            return cycle_loss(model, split, index, config, rng, device);
+        Objective::TripletCycle => {
+            let (triplet, a) =
+                time_contrastive_loss(model, split, index, config, progress, rng, device);
+            let (cycle, b) = cycle_loss(model, split, index, config, rng, device);
+            (triplet + cycle * config.cycle_weight, a + b)
         }
-        Objective::Triplet => {}
     }
+}
+
+/// The time-contrastive loss of `config.sampler`'s draws.
+fn time_contrastive_loss(
+    model: &Tcn,
+    split: &DecodedSplit,
+    index: &PhaseIndex,
+    config: &TrainConfig,
+    progress: f64,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> (Tensor<1>, usize) {
     match config.sampler {
         SamplerKind::Random
         | SamplerKind::Adjacent
@@ -226,7 +243,10 @@ fn cycle_sequences(config: &TrainConfig, num_phases: u16) -> usize {
 /// Refuses a training split the objective cannot draw from (cycle consistency needs complete
 /// sequences of at least two episodes), before any step.
 pub(super) fn check_split(config: &TrainConfig, index: &PhaseIndex) -> Result<(), TrainError> {
-    if config.objective == Objective::CycleConsistency {
+    if matches!(
+        config.objective,
+        Objective::CycleConsistency | Objective::TripletCycle
+    ) {
         let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
         let found = index.complete_sequences(&mut rng, 2).len();
         if found < 2 || index.num_phases < 2 {

@@ -202,6 +202,36 @@ fn every_sampler_trains_without_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("cycle_temperature"), "{e}");
+    // Both in one step: the first step's triplets are the triplet objective's (same seed, same
+    // start), and the cycle term is added on top with its weight.
+    let first_loss = |objective: Objective, weight: f32, name: &str| {
+        let mut c = config(&data, SamplerKind::Random, 1);
+        c.steps_per_epoch = 1;
+        c.objective = objective;
+        c.cycle_weight = weight;
+        let m = train(&c, &dir.path().join(name), RunMode::New, |_| {})
+            .unwrap()
+            .metrics;
+        assert!(m[1].val_spread != m[0].val_spread, "{name}: did not move");
+        m[1].train_loss
+    };
+    let triplet = first_loss(Objective::Triplet, 1.0, "first-triplet");
+    let both = first_loss(Objective::TripletCycle, 1.0, "first-both");
+    let both2 = first_loss(Objective::TripletCycle, 2.0, "first-both2");
+    // The cycle term at its flat start is about 1 (1 + lambda ln(1/t^2) ...).
+    let cycle = both - triplet;
+    assert!(cycle > 0.3, "{triplet} {both}");
+    assert!(
+        ((both2 - triplet) - 2.0 * cycle).abs() < 1e-4 * (1.0 + cycle),
+        "weight 2: {triplet} {both} {both2}"
+    );
+    let mut bad = c.clone();
+    bad.objective = Objective::TripletCycle;
+    bad.cycle_weight = -1.0;
+    let e = train(&bad, &dir.path().join("both-bad"), RunMode::New, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cycle_weight"), "{e}");
     // The supervised ceiling, with average pooling and a cosine schedule.
     let mut c = config(&data, SamplerKind::Random, 1);
     c.steps_per_epoch = 3;
