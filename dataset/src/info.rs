@@ -147,6 +147,17 @@ impl DatasetInfo {
         self.views.len() * usize::from(self.num_phases)
     }
 
+    /// The simulator's world version that generated the episodes, as `phasebench-datagen`
+    /// records it in its configuration (`None` for other generators and for datasets made
+    /// before the field existed, which were world version 1).
+    pub fn world_version(&self) -> Option<u32> {
+        self.generator
+            .config
+            .get("world_version")
+            .and_then(serde_json::Value::as_u64)
+            .and_then(|v| u32::try_from(v).ok())
+    }
+
     /// The split an episode belongs to.
     pub fn split_of(&self, episode: u64) -> Option<&str> {
         self.splits
@@ -254,5 +265,37 @@ mod tests {
             assert_eq!(task.as_str().parse::<Task>().unwrap(), task);
         }
         assert!("folding".parse::<Task>().is_err());
+    }
+
+    #[test]
+    fn the_world_version_is_read_from_datagens_config() {
+        // datagen's configuration since world version 2, one from before, and a wrong type.
+        let generator = |config: serde_json::Value| GeneratorInfo {
+            name: "phasebench-datagen".into(),
+            seed: 1,
+            config,
+        };
+        let info = |g| DatasetInfo {
+            format_version: FORMAT_VERSION.into(),
+            name: "x".into(),
+            version: "0.1.0".into(),
+            task: Task::Pouring,
+            num_phases: 16,
+            views: vec![],
+            image: ImageInfo {
+                width: 8,
+                height: 8,
+                channels: 3,
+            },
+            splits: BTreeMap::new(),
+            generator: g,
+            provenance: Provenance::default(),
+        };
+        let v3 = serde_json::json!({"world_version": 3, "seed": 1});
+        assert_eq!(info(generator(v3)).world_version(), Some(3));
+        let v1 = serde_json::json!({"seed": 1});
+        assert_eq!(info(generator(v1)).world_version(), None);
+        let bad = serde_json::json!({"world_version": "three"});
+        assert_eq!(info(generator(bad)).world_version(), None);
     }
 }

@@ -114,6 +114,18 @@ pub fn list_files(root: &Path) -> Result<Vec<String>> {
 }
 
 impl Manifest {
+    /// The dataset's content digest: SHA-256 of one line `path<TAB>bytes<TAB>sha256<LF>` per
+    /// listed file, in the manifest's (path) order. It names the exact files (their bytes, not
+    /// the manifest's JSON layout): a byte-identical regeneration has the same digest, and any
+    /// change to a shard, log or `info.json` (which records the commit that wrote it) changes it.
+    pub fn content_sha256(&self) -> String {
+        let mut hasher = Sha256::new();
+        for f in &self.files {
+            hasher.update(format!("{}\t{}\t{}\n", f.path, f.bytes, f.sha256).as_bytes());
+        }
+        hex::encode(hasher.finalize())
+    }
+
     /// Hashes every file under `root` (but the manifest) into a manifest.
     pub fn build(root: &Path) -> Result<Self> {
         let mut files = Vec::new();

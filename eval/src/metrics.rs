@@ -58,6 +58,11 @@ pub struct Alignment {
     pub kendall_tau: f64,
     /// Pairs where τ is undefined (every frame aligned to the same one), counted as 0.
     pub tau_undefined: usize,
+    /// Per query episode (in episode order): the mean τ of its pairs, undefined as 0. Pairs
+    /// share episodes, so an interval resamples these, not the pairs (`kendall_tau` is their
+    /// mean: every episode has the same number of pairs). Empty in reports before format 3.
+    #[serde(default)]
+    pub tau_per_episode: Vec<f64>,
 }
 
 /// [`Alignment`] of the sequences of `view`.
@@ -71,7 +76,9 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
     let span = f64::from(num_phases.saturating_sub(1).max(1));
     let index: Vec<f64> = (0..num_phases).map(f64::from).collect();
     let (mut pairs, mut error, mut taus, mut undefined) = (0usize, 0.0f64, Vec::new(), 0usize);
+    let mut tau_per_episode = Vec::with_capacity(views.len());
     for &(ue, u) in &views {
+        let first = taus.len();
         for &(ve, v) in &views {
             if ue == ve {
                 continue;
@@ -89,6 +96,7 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
                 0.0
             }));
         }
+        tau_per_episode.push(mean(&taus[first..]));
     }
     Ok(Alignment {
         view,
@@ -96,6 +104,7 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
         alignment_error: error / pairs.max(1) as f64,
         kendall_tau: mean(&taus),
         tau_undefined: undefined,
+        tau_per_episode,
     })
 }
 
@@ -114,6 +123,10 @@ pub struct ValueOrder {
     pub voc: f64,
     /// Pairs where ρ is undefined (all distances equal), counted as 0.
     pub voc_undefined: usize,
+    /// Per query episode (in episode order): the mean ρ of its pairs, undefined as 0 (see
+    /// [`Alignment::tau_per_episode`]). Empty in reports before format 3.
+    #[serde(default)]
+    pub voc_per_episode: Vec<f64>,
     /// Per phase: mean L2 distance to the goal.
     #[serde(deserialize_with = "nans_if_null")]
     pub distance_mean: Vec<f64>,
@@ -136,7 +149,9 @@ pub fn value_order(
     let phases: Vec<f64> = (0..num_phases).map(f64::from).collect();
     let mut curves: Vec<Vec<f64>> = Vec::new();
     let (mut vocs, mut undefined) = (Vec::new(), 0usize);
+    let mut voc_per_episode = Vec::with_capacity(queries.len());
     for &(qe, q) in &queries {
+        let first = vocs.len();
         for &(ge, g) in &goals {
             if qe == ge {
                 continue;
@@ -153,6 +168,7 @@ pub fn value_order(
             }));
             curves.push(d);
         }
+        voc_per_episode.push(mean(&vocs[first..]));
     }
     let n = curves.len().max(1) as f64;
     let distance_mean: Vec<f64> = (0..phases.len())
@@ -170,6 +186,7 @@ pub fn value_order(
         pairs: curves.len(),
         voc: mean(&vocs),
         voc_undefined: undefined,
+        voc_per_episode,
         distance_mean,
         distance_std,
     })
@@ -383,6 +400,15 @@ mod tests {
         assert_eq!((v.pairs, v.voc_undefined), (6, 2));
         // (0,1), (1,0): rho 1; (0,2), (1,2): the goal is 0, distance p grows: rho -1.
         assert!(v.voc.abs() < 1e-12, "{v:?}");
+        // Per query episode (what intervals resample): episodes 0 and 1 each have one perfect
+        // pair and one undefined (tau 1/2), the collapsed episode two undefined (0); VOC:
+        // episode 0 has (0,1) = 1 and (0,2) = -1 (0), the same for 1, episode 2 undefined (0).
+        // Every episode has the same number of pairs, so the reported means are theirs.
+        assert_eq!(a.tau_per_episode, [0.5, 0.5, 0.0]);
+        assert_eq!(v.voc_per_episode.len(), 3);
+        assert!(v.voc_per_episode.iter().all(|x| x.abs() < 1e-12), "{v:?}");
+        let m = |x: &[f64]| x.iter().sum::<f64>() / 3.0;
+        assert!((m(&a.tau_per_episode) - a.kendall_tau).abs() < 1e-12);
     }
 
     #[test]

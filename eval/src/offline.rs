@@ -54,6 +54,13 @@ pub struct OfflineReport {
     pub report_format: u32,
     /// Dataset name and version from `info.json`.
     pub dataset: String,
+    /// The dataset's content digest ([`phasebench_dataset::manifest::Manifest::content_sha256`]): which
+    /// files exactly were scored (format 3; `None` before).
+    #[serde(default)]
+    pub dataset_sha256: Option<String>,
+    /// The simulator world version that generated it (`info.json`'s generator; format 3).
+    #[serde(default)]
+    pub world_version: Option<u32>,
     /// The dataset's task (from `info.json`): the leaderboard's and the site's tables are per
     /// task.
     pub task: Task,
@@ -82,8 +89,10 @@ pub struct OfflineReport {
 }
 
 /// The offline report format. 2 (issue #24): Kendall's τ and the VOC average every pair,
-/// an undefined correlation counted as 0; format 1 averaged the defined pairs only.
-pub const REPORT_FORMAT: u32 = 2;
+/// an undefined correlation counted as 0; format 1 averaged the defined pairs only. 3: adds the
+/// dataset's content digest and world version, and τ and the VOC per query episode (what their
+/// intervals resample); a format-2 report reads with those empty.
+pub const REPORT_FORMAT: u32 = 3;
 
 fn format_1() -> u32 {
     1
@@ -97,7 +106,7 @@ impl OfflineReport {
     pub fn from_json(text: &str) -> Result<Self, String> {
         let mut report: Self = serde_json::from_str(text).map_err(|e| e.to_string())?;
         match report.report_format {
-            REPORT_FORMAT => {}
+            2 | REPORT_FORMAT => report.report_format = REPORT_FORMAT,
             1 => {
                 let all_pairs = |mean: f64, pairs: usize, undefined: usize| {
                     if pairs == 0 {
@@ -117,7 +126,7 @@ impl OfflineReport {
             }
             other => {
                 return Err(format!(
-                    "offline report format {other}; this phasebench reads 1 and {REPORT_FORMAT}"
+                    "offline report format {other}; this phasebench reads 1 to {REPORT_FORMAT}"
                 ));
             }
         }
@@ -184,6 +193,8 @@ pub fn evaluate(
     Ok(OfflineReport {
         report_format: REPORT_FORMAT,
         dataset: format!("{} {}", meta.name, meta.version),
+        dataset_sha256: Some(ds.manifest().content_sha256()),
+        world_version: meta.world_version(),
         task: meta.task,
         format_version: meta.format_version.clone(),
         split: split.to_string(),

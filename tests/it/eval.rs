@@ -35,6 +35,21 @@ fn offline_report_of_pixels_on_the_fixture() {
     assert_eq!(r["embedder"]["name"], "pixels");
     assert_eq!(r["embedder"]["dim"], 16 * 16 * 3);
     assert_eq!(r["robot_view"], 3);
+    // Format 3: which files exactly were scored, and tau and VOC per query episode.
+    assert_eq!(r["report_format"], 3);
+    let ds = phasebench_dataset::Dataset::open(&fixture()).unwrap();
+    assert_eq!(r["dataset_sha256"], ds.manifest().content_sha256());
+    assert!(r["world_version"].is_null(), "the fixture is not datagen's");
+    for a in r["alignment"].as_array().unwrap() {
+        assert_eq!(a["tau_per_episode"].as_array().unwrap().len(), 2);
+    }
+    assert_eq!(
+        r["value_order"]["voc_per_episode"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     let rs = &r["reference_sequence"];
     // Two training episodes: two ordered pairs; every phase of every query counted once.
     assert_eq!(rs["pairs"], 2);

@@ -1,7 +1,9 @@
 //! Offline tables: one per (task, split) of offline reports (`phasebench eval offline`), a row
 //! per embedder; the reference-sequence 1-NN accuracy with a bootstrap interval over its
 //! query/reference pairs stratified by true phase, Kendall's tau and the value-order
-//! correlation as reported.
+//! correlation with bootstrap intervals over query episodes (their pairs share episodes, so
+//! the episode is the unit resampled; reports before format 3 carry no per-episode values and
+//! get no interval).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -35,6 +37,21 @@ fn hit_strata(r: &OfflineReport) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Per query episode: the mean of `per_episode` over the views that have a defined value (the
+/// column's point value is their mean), or `None` when the report has no per-episode values
+/// (format 2) or its views list different episode counts.
+#[expect(clippy::cast_precision_loss, reason = "view counts far below 2^52")]
+fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
+    let n = per_view.first()?.len();
+    if n == 0 || per_view.iter().any(|v| v.len() != n) {
+        return None;
+    }
+    let values: Vec<f64> = (0..n)
+        .map(|i| per_view.iter().map(|v| v[i]).sum::<f64>() / per_view.len() as f64)
+        .collect();
+    values.iter().all(|v| v.is_finite()).then_some(values)
+}
+
 /// One embedder's row of an offline table.
 fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
     let name = &r.embedder.name;
@@ -63,6 +80,32 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
     } else {
         pooled_mean(&[taus])
     };
+    let with_interval = |value: f64, episodes: Option<Vec<f64>>, metric: &str| {
+        let interval = episodes.map(|e| {
+            let seed = interval_seed(
+                options.seed,
+                &["offline", r.task.as_str(), &r.split, name, metric],
+            );
+            stratified_bootstrap(&[e], &pooled_mean, options, seed)
+        });
+        Estimate {
+            ci_low: interval.map(|i| i.0),
+            ci_high: interval.map(|i| i.1),
+            ..point(value)
+        }
+    };
+    let tau_views: Vec<&[f64]> = r
+        .alignment
+        .iter()
+        .filter(|a| a.kendall_tau.is_finite())
+        .map(|a| a.tau_per_episode.as_slice())
+        .collect();
+    let tau = with_interval(tau, episode_means(&tau_views), "kendall_tau");
+    let voc = with_interval(
+        r.value_order.voc,
+        episode_means(&[r.value_order.voc_per_episode.as_slice()]),
+        "voc",
+    );
     let info = super::provenance::run_info(name, r.embedder.checkpoint_sha256.as_deref());
     Row {
         rank: 0,
@@ -74,7 +117,7 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
             training_data: info.training_data,
         },
         trials: r.reference_sequence.pairs,
-        values: vec![accuracy, point(tau), point(r.value_order.voc)],
+        values: vec![accuracy, tau, voc],
         sources: vec![path.display().to_string()],
     }
 }
@@ -101,9 +144,23 @@ pub fn offline_tables(
         let (p0, r0) = &reports[0];
         let mut rows = Vec::new();
         for (path, r) in reports.iter().map(|e| (&e.0, &e.1)) {
-            if r.dataset != r0.dataset || r.episodes != r0.episodes {
+            let digests_differ = matches!(
+                (&r.dataset_sha256, &r0.dataset_sha256),
+                (Some(a), Some(b)) if a != b
+            );
+            if r.dataset != r0.dataset || r.episodes != r0.episodes || digests_differ {
                 let side = |p: &Path, r: &OfflineReport| {
-                    format!("{} ({}, {} episodes)", p.display(), r.dataset, r.episodes)
+                    let digest: String = r
+                        .dataset_sha256
+                        .as_deref()
+                        .map_or_else(String::new, |d| d.chars().take(12).collect());
+                    format!(
+                        "{} ({}, {} episodes{}{digest})",
+                        p.display(),
+                        r.dataset,
+                        r.episodes,
+                        if digest.is_empty() { "" } else { ", content " }
+                    )
                 };
                 return Err(LeaderboardError::Mixed {
                     what: format!("offline reports on different datasets ({task}, split {split})"),
@@ -128,4 +185,96 @@ pub fn offline_tables(
         });
     }
     Ok(tables)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> OfflineReport {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("results/2026-12-16-world-v3/offline/counting-pixels.json");
+        OfflineReport::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn tau_and_voc_get_intervals_over_episodes_and_other_data_is_refused() {
+        // A report from before format 3: its tau and VOC as reported, without an interval.
+        let old = committed();
+        let options = Options {
+            resamples: 400,
+            ..Options::default()
+        };
+        let row = offline_row(Path::new("old.json"), &old, options);
+        assert!(row.values[1].ci_low.is_none() && row.values[2].ci_low.is_none());
+        assert!(
+            row.values[0].ci_low.is_some(),
+            "1-NN always has its interval"
+        );
+
+        // Per-episode values whose means are the reported ones: intervals around them, wider
+        // for the noisier metric, and the same interval twice (seeded).
+        let mut r = old.clone();
+        let n = r.episodes;
+        for a in &mut r.alignment {
+            let t = a.kendall_tau;
+            a.tau_per_episode = (0..n)
+                .map(|i| t + if i % 2 == 0 { 0.01 } else { -0.01 })
+                .collect();
+        }
+        let v = r.value_order.voc;
+        r.value_order.voc_per_episode = (0..n)
+            .map(|i| v + if i % 2 == 0 { 0.2 } else { -0.2 })
+            .collect();
+        let row = offline_row(Path::new("new.json"), &r, options);
+        let (tau, voc) = (&row.values[1], &row.values[2]);
+        for e in [tau, voc] {
+            let (lo, hi) = (e.ci_low.unwrap(), e.ci_high.unwrap());
+            assert!(lo < e.value && e.value < hi, "{e:?}");
+        }
+        let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
+        assert!(width(voc) > 5.0 * width(tau), "{tau:?} {voc:?}");
+        assert_eq!(
+            offline_row(Path::new("new.json"), &r, options).values,
+            row.values
+        );
+        // Views that disagree on their episodes: no interval rather than a wrong one.
+        let mut odd = r.clone();
+        odd.alignment[0].tau_per_episode.pop();
+        assert!(
+            offline_row(Path::new("odd.json"), &odd, options).values[1]
+                .ci_low
+                .is_none()
+        );
+
+        // Two reports that name one dataset but scored different files are not one table.
+        let mut a = r.clone();
+        a.dataset_sha256 = Some("a".repeat(64));
+        let mut b = r.clone();
+        b.dataset_sha256 = Some("b".repeat(64));
+        b.embedder.name = "other".into();
+        let e = offline_tables(
+            &[
+                (PathBuf::from("a.json"), a.clone()),
+                (PathBuf::from("b.json"), b),
+            ],
+            options,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("content aaaaaaaaaaaa") && e.contains("content bbbbbbbbbbbb"),
+            "{e}"
+        );
+        // A report without a digest (before format 3) still joins by name and episodes.
+        let tables = offline_tables(
+            &[
+                (PathBuf::from("a.json"), a),
+                (PathBuf::from("old.json"), old),
+            ],
+            options,
+        )
+        .unwrap();
+        assert_eq!(tables[0].rows.len(), 2);
+    }
 }
