@@ -50,6 +50,14 @@ struct VerifyArgs {
     /// Re-run about N trials with the file's embedder (which must load here) and compare.
     #[arg(long)]
     rerun: Option<usize>,
+    /// With --rerun: keep what it found as DIR/rerun-SHA256.json (the file's digest), which
+    /// the leaderboard and the site read from the directories they are given (the row's
+    /// "re-run" mark).
+    #[arg(long, requires = "rerun")]
+    record: Option<PathBuf>,
+    /// Replace an existing record of the same file.
+    #[arg(long, requires = "record")]
+    force: bool,
 }
 
 pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
@@ -88,13 +96,20 @@ fn verify(args: &VerifyArgs) -> Result<ExitCode> {
             std::env::temp_dir().join(format!("phasebench-verify-{}", std::process::id()));
         let result = verify::rerun_sample(&args.file, n, env!("PHASEBENCH_GIT_COMMIT"), &scratch);
         let _ = std::fs::remove_dir_all(&scratch);
-        let (spec, ran, diffs) =
+        let record =
             result.with_context(|| format!("re-running trials of {}", args.file.display()))?;
         report.facts.push(format!(
-            "re-ran {ran} trials with {spec}: {} differ",
-            diffs.len()
+            "re-ran {} trials with {}: {} agree, {} differ",
+            record.trials.len(),
+            record.embedder,
+            record.agreed(),
+            record.differing.len()
         ));
-        report.problems.extend(diffs);
+        if let Some(dir) = &args.record {
+            let path = record.write(dir, args.force)?;
+            report.facts.push(format!("recorded in {}", path.display()));
+        }
+        report.problems.extend(record.problems);
     }
     println!("{}", args.file.display());
     for f in &report.facts {

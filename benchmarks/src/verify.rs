@@ -11,7 +11,7 @@ use std::path::Path;
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{UInt32Type, UInt64Type};
 
-use crate::results::{self, ResultsError};
+use crate::results::{self, ResultsError, file_err};
 use crate::suite::{Selection, Suite};
 
 /// What a check found: `problems` empty means the file passed.
@@ -97,6 +97,7 @@ pub fn check(path: &Path) -> Result<Report, ResultsError> {
         ("suite_sha256", strings(&batch, "suite_sha256")),
         ("embedder", strings(&batch, "embedder")),
         ("checkpoint_sha256", strings(&batch, "checkpoint_sha256")),
+        ("weights_sha256", strings(&batch, "weights_sha256")),
     ] {
         if values.iter().any(|v| v != &values[0]) {
             r.problems.push(format!(
@@ -336,31 +337,155 @@ pub fn sample_selection(
     ))
 }
 
-/// Compares re-run outcomes with the file's: one problem line per trial that differs.
-pub fn compare(original: &RecordBatch, rerun: &RecordBatch) -> Vec<String> {
+/// Compares re-run outcomes with the file's: one problem line per trial that differs, and
+/// the trials that did.
+pub fn compare(original: &RecordBatch, rerun: &RecordBatch) -> (Vec<String>, Vec<u64>) {
     let a = outcomes(original);
     outcomes(rerun)
         .into_iter()
         .filter_map(|(t, b)| match a.get(&t) {
-            None => Some(format!("trial {t}: re-run but not in the file")),
-            Some(x) if *x != b => Some(format!(
-                "trial {t}: the file says final {} after {} steps ({}), the re-run {} after {} steps ({})",
-                x.0, x.1, x.2, b.0, b.1, b.2
+            None => Some((format!("trial {t}: re-run but not in the file"), t)),
+            Some(x) if *x != b => Some((
+                format!(
+                    "trial {t}: the file says final {} after {} steps ({}), the re-run {} after {} steps ({})",
+                    x.0, x.1, x.2, b.0, b.1, b.2
+                ),
+                t,
             )),
             Some(_) => None,
         })
-        .collect()
+        .unzip()
+}
+
+/// The `format` of a [`RerunRecord`].
+pub const RERUN_FORMAT: &str = "phasebench.rerun";
+/// The record's version.
+pub const RERUN_VERSION: u32 = 1;
+
+/// What a spot re-run of a result file found (`phasebench leaderboard verify FILE --rerun N
+/// --record DIR` writes it to `DIR/rerun-<results_sha256>.json`). The leaderboard and the site
+/// read records found beside the result files and mark the rows they stand for: a record is
+/// about the exact bytes it names, so a changed file loses its mark.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RerunRecord {
+    /// [`RERUN_FORMAT`].
+    pub format: String,
+    /// [`RERUN_VERSION`].
+    pub version: u32,
+    /// The result file as it was named to `verify` (for people; the digest is what binds).
+    pub results_file: String,
+    /// SHA-256 of the result file's bytes.
+    pub results_sha256: String,
+    /// The embedder spec the file names.
+    pub embedder: String,
+    /// The weights digest of the embedder that re-ran (`None` for untrained kinds).
+    pub weights_sha256: Option<String>,
+    /// The trials re-run, ascending.
+    pub trials: Vec<u64>,
+    /// The re-run trials whose outcome (final count, steps, stop reason) differed.
+    pub differing: Vec<u64>,
+    /// What differed, one line each; a weights mismatch comes first.
+    pub problems: Vec<String>,
+    /// Who re-ran them: the re-run's own provenance.
+    pub provenance: results::Provenance,
+}
+
+impl RerunRecord {
+    /// Re-run trials that agreed with the file: none when other weights ran.
+    pub fn agreed(&self) -> usize {
+        if self.weights_mismatch() {
+            0
+        } else {
+            self.trials.len() - self.differing.len()
+        }
+    }
+
+    /// Whether the re-run's weights are not the file's.
+    pub fn weights_mismatch(&self) -> bool {
+        self.problems
+            .first()
+            .is_some_and(|p| p.starts_with("weights_sha256:"))
+    }
+
+    /// The record's file name: `rerun-<results_sha256>.json`.
+    pub fn file_name(&self) -> String {
+        record_name(&self.results_sha256)
+    }
+
+    /// Writes the record into `dir` (created) through a temporary name; an existing record of
+    /// the same file is replaced only with `force`.
+    pub fn write(&self, dir: &Path, force: bool) -> Result<std::path::PathBuf, ResultsError> {
+        let path = dir.join(self.file_name());
+        if path.exists() && !force {
+            return Err(file_err(
+                &path,
+                "already exists; pass --force to replace it",
+            ));
+        }
+        let err = |e| file_err(&path, e);
+        phasebench_dataset::fsutil::create_dir_all(dir).map_err(err)?;
+        phasebench_dataset::fsutil::write_json_atomic(&path, self).map_err(err)?;
+        Ok(path)
+    }
+
+    /// Reads a record, refusing another format or version, and a file name that is not its
+    /// own digest (a record copied beside another file).
+    pub fn read(path: &Path) -> Result<Self, ResultsError> {
+        let err = |message: String| file_err(path, message);
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let r: Self =
+            serde_json::from_str(&text).map_err(|e| err(format!("not a re-run record: {e}")))?;
+        if r.format != RERUN_FORMAT || r.version != RERUN_VERSION {
+            return Err(err(format!(
+                "format {:?} version {} (this build reads {RERUN_FORMAT:?} version {RERUN_VERSION})",
+                r.format, r.version
+            )));
+        }
+        let named = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if named != r.file_name() || r.results_sha256.len() != 64 {
+            return Err(err(format!(
+                "names result file digest {} but is called {named}",
+                r.results_sha256.chars().take(64).collect::<String>()
+            )));
+        }
+        let ran: std::collections::BTreeSet<u64> = r.trials.iter().copied().collect();
+        if ran.len() != r.trials.len() || r.differing.iter().any(|t| !ran.contains(t)) {
+            return Err(err(
+                "lists a trial twice, or a differing trial it did not re-run".into(),
+            ));
+        }
+        Ok(r)
+    }
+}
+
+/// `rerun-<results_sha256>.json`.
+pub fn record_name(results_sha256: &str) -> String {
+    format!("rerun-{results_sha256}.json")
+}
+
+/// Whether a file name is a re-run record's.
+pub fn is_record_name(name: &str) -> bool {
+    name.strip_prefix("rerun-")
+        .and_then(|n| n.strip_suffix(".json"))
+        .is_some_and(|h| h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()))
+}
+
+/// SHA-256 of a file's bytes, hex.
+pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    Ok(hex::encode(Sha256::digest(&bytes)))
 }
 
 /// Re-runs about `n` trials of the file's selection with the embedder its rows name (which
-/// must load here), writing into `scratch`, and compares outcomes with the file's. Returns the
-/// embedder, the number of trials re-run and one line per trial that differs.
+/// must load here), writing into `scratch`, and compares outcomes with the file's.
 pub fn rerun_sample(
     path: &Path,
     n: usize,
     git_commit: &str,
     scratch: &Path,
-) -> Result<(String, usize, Vec<String>), crate::run::RunError> {
+) -> Result<RerunRecord, crate::run::RunError> {
+    let results_sha256 = file_sha256(path)?;
     let original = results::read(path)?;
     let spec = strings(&original, "embedder")
         .first()
@@ -394,7 +519,43 @@ pub fn rerun_sample(
     };
     let out = crate::run::run_suite(&suite, &options, scratch, &mut |_, _| {})?;
     let rerun = results::read(&out.results)?;
-    Ok((spec, rerun.num_rows(), compare(&original, &rerun)))
+    let (mut problems, differing) = compare(&original, &rerun);
+    // The weights that ran (format 2): a re-run with other weights proves nothing about them.
+    let weights = |b: &RecordBatch| strings(b, "weights_sha256").first().cloned().flatten();
+    if let (Some(file), Some(here)) = (weights(&original), weights(&rerun))
+        && file != here
+    {
+        problems.insert(
+            0,
+            format!(
+                "weights_sha256: the file's weights are {file}, the embedder re-run here has {here}"
+            ),
+        );
+    }
+    let first = |name: &str| {
+        strings(&rerun, name)
+            .first()
+            .cloned()
+            .flatten()
+            .unwrap_or_default()
+    };
+    Ok(RerunRecord {
+        format: RERUN_FORMAT.into(),
+        version: RERUN_VERSION,
+        results_file: path.display().to_string(),
+        results_sha256,
+        embedder: spec,
+        weights_sha256: weights(&rerun),
+        trials: outcomes(&rerun).into_keys().collect(),
+        differing,
+        problems,
+        provenance: results::Provenance {
+            phasebench_version: first("phasebench_version"),
+            git_commit: first("git_commit"),
+            date: first("date"),
+            hardware: first("hardware"),
+        },
+    })
 }
 
 #[cfg(test)]
@@ -491,5 +652,47 @@ mod tests {
             "{:?}",
             r.problems
         );
+    }
+
+    #[test]
+    fn a_spot_rerun_agrees_with_an_honest_file_names_a_doctored_trial_and_is_recorded() {
+        let dir = tempfile::tempdir().unwrap();
+        let record = rerun_sample(&committed(), 2, "test", &dir.path().join("a")).unwrap();
+        assert_eq!(record.trials.len(), 2, "800 trials in 400 shards: shard 0");
+        assert_eq!((record.agreed(), record.problems.len()), (2, 0));
+        assert_eq!(record.results_sha256, file_sha256(&committed()).unwrap());
+        assert_eq!(record.weights_sha256, None, "the oracle has no weights");
+        let written = record.write(&dir.path().join("records"), false).unwrap();
+        assert!(is_record_name(
+            written.file_name().unwrap().to_str().unwrap()
+        ));
+        assert_eq!(RerunRecord::read(&written).unwrap(), record);
+
+        // The first re-run trial's final count edited: the re-run names it.
+        let batch = results::read(&committed()).unwrap();
+        let row = u64s(&batch, "trial")
+            .iter()
+            .position(|t| *t == record.trials[0])
+            .unwrap();
+        let i = batch.schema().index_of("final_count").unwrap();
+        let mut finals = u32s(&batch, "final_count");
+        finals[row] += 1;
+        let mut columns = batch.columns().to_vec();
+        columns[i] = std::sync::Arc::new(arrow::array::UInt32Array::from(finals));
+        let doctored = dir.path().join("doctored.parquet");
+        results::write(
+            &doctored,
+            &RecordBatch::try_new(batch.schema(), columns).unwrap(),
+        )
+        .unwrap();
+        let r = rerun_sample(&doctored, 2, "test", &dir.path().join("b")).unwrap();
+        assert_eq!(r.differing, vec![record.trials[0]]);
+        assert_eq!(r.agreed(), 1);
+        assert!(
+            r.problems[0].starts_with(&format!("trial {}: the file says final", record.trials[0])),
+            "{:?}",
+            r.problems
+        );
+        assert_ne!(r.results_sha256, record.results_sha256);
     }
 }

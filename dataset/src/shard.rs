@@ -1,4 +1,5 @@
-//! Parquet shards: encoding rows into record batches, one row group per episode, and back.
+//! Parquet shards: encoding rows into record batches, one row group per episode, and back
+//! (any row grouping reads: [`ShardReader`]).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -262,10 +263,22 @@ pub(crate) fn batch_to_rows(batch: &RecordBatch) -> std::result::Result<Vec<Fram
     Ok(rows)
 }
 
-/// An opened shard: its schema checked, ready to stream row groups (episodes).
+/// An opened shard: its schema checked, ready to stream episodes.
+///
+/// phasebench writes one row group per episode, but a shard rewritten by another tool (pandas
+/// and pyarrow put a whole table in one row group) is read all the same: the reader streams
+/// batches of at most [`READ_BATCH_ROWS`] rows and yields each run of rows with one
+/// `episode_id`, so an episode is one item as long as its rows are contiguous
+/// (`dataset validate` reports one that is not).
 pub struct ShardReader {
     path: PathBuf,
     reader: ParquetRecordBatchReader,
+    /// Rows read but not yet yielded: the start of the next episode.
+    pending: Vec<FrameRow>,
+    /// Whether the file has no more batches.
+    exhausted: bool,
+    /// A read error, returned once the rows before it are out.
+    failed: Option<DatasetError>,
     /// Rows in the file, from the footer.
     pub num_rows: usize,
     /// Row groups in the file, from the footer.
@@ -307,19 +320,25 @@ impl ShardReader {
         let metadata = builder.metadata().clone();
         let num_rows = usize::try_from(metadata.file_metadata().num_rows()).unwrap_or(0);
         let num_row_groups = metadata.num_row_groups();
-        // A batch never spans row groups, so with a batch size as large as the largest row group
-        // every batch is exactly one episode.
+        // A batch never spans row groups, so for phasebench's own shards (an episode's row
+        // group is far below the cap) every batch is exactly one episode.
         let largest = (0..num_row_groups)
             .map(|i| metadata.row_group(i).num_rows())
             .max()
             .unwrap_or(1);
+        let batch = usize::try_from(largest.max(1))
+            .unwrap_or(READ_BATCH_ROWS)
+            .min(READ_BATCH_ROWS);
         let reader = builder
-            .with_batch_size(usize::try_from(largest.max(1)).unwrap_or(1024))
+            .with_batch_size(batch)
             .build()
             .map_err(|e| DatasetError::parquet(path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
             reader,
+            pending: Vec::new(),
+            exhausted: false,
+            failed: None,
             num_rows,
             num_row_groups,
         })
@@ -331,20 +350,45 @@ impl ShardReader {
     }
 }
 
+/// The most rows a [`ShardReader`] decodes at once (a 64 px frame's PNG is ~8 KB: ~32 MB).
+pub const READ_BATCH_ROWS: usize = 4096;
+
 impl Iterator for ShardReader {
-    /// One row group (one episode's rows).
+    /// One episode's rows (a run of rows with one `episode_id`).
     type Item = Result<Vec<FrameRow>>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let batch = match self.reader.next()? {
-            Ok(batch) => batch,
-            Err(e) => {
-                return Some(Err(DatasetError::parquet(
+        loop {
+            if let Some(first) = self.pending.first() {
+                let id = first.episode_id;
+                if let Some(end) = self.pending.iter().position(|r| r.episode_id != id) {
+                    let rest = self.pending.split_off(end);
+                    return Some(Ok(std::mem::replace(&mut self.pending, rest)));
+                }
+            }
+            if self.exhausted {
+                // The rows before an error (a whole episode as far as they go), then the error.
+                if !self.pending.is_empty() {
+                    return Some(Ok(std::mem::take(&mut self.pending)));
+                }
+                return self.failed.take().map(Err);
+            }
+            let failure = match self.reader.next() {
+                None => None,
+                Some(Ok(batch)) => match batch_to_rows(&batch) {
+                    Ok(rows) => {
+                        self.pending.extend(rows);
+                        continue;
+                    }
+                    Err(e) => Some(DatasetError::parquet(&self.path, e)),
+                },
+                Some(Err(e)) => Some(DatasetError::parquet(
                     &self.path,
                     format!("cannot read rows (truncated or corrupt?): {e}"),
-                )));
-            }
-        };
-        Some(batch_to_rows(&batch).map_err(|e| DatasetError::parquet(&self.path, e)))
+                )),
+            };
+            self.exhausted = true;
+            self.failed = failure;
+        }
     }
 }

@@ -3,8 +3,9 @@
 //!
 //! Checks, in order: `info.json` (parses, format version supported, layout sane); the manifest
 //! (present, no entry escapes the dataset, every file's size and SHA-256, no unlisted or partial
-//! files); every shard (readable, schema and format version, one episode per row group, every
-//! column consistent with `info.json`, every image decodes at the declared size); that every
+//! files); every shard (readable, schema and format version, each episode's rows contiguous:
+//! phasebench writes an episode per row group, and any row grouping reads), every column
+//! consistent with `info.json`, every image decodes at the declared size); that every
 //! (episode, view, phase) row exists exactly once; `stats.json` against recomputed statistics;
 //! every MCAP log (readable, names its episode, holds every image, calibration, transform and
 //! ground truth, and its images and counts equal the Parquet rows).
@@ -279,7 +280,7 @@ fn check_shards(
                 }
             };
             let mut row_offset = 0usize;
-            let mut groups = 0usize;
+            let mut seen: BTreeSet<u64> = BTreeSet::new();
             for group in reader {
                 let group: Vec<FrameRow> = match group {
                     Ok(group) => group,
@@ -288,12 +289,15 @@ fn check_shards(
                         break;
                     }
                 };
-                groups += 1;
-                let group_episodes: BTreeSet<u64> = group.iter().map(|r| r.episode_id).collect();
-                if group_episodes.len() > 1 {
+                // The reader yields runs of one episode; a second run of an episode means its
+                // rows are not contiguous, which streaming readers rely on.
+                let episode = group[0].episode_id;
+                if !seen.insert(episode) {
                     c.problem(
                         &file,
-                        format!("row group {} holds episodes {group_episodes:?}; format v1 stores one episode per row group", groups - 1),
+                        format!(
+                            "row {row_offset}: episode {episode} again after other episodes' rows; an episode's rows must be contiguous"
+                        ),
                     );
                 }
                 // Decode every image of the group in parallel.

@@ -82,6 +82,27 @@ fn page(title: &str, depth: usize, body: &str) -> String {
     )
 }
 
+/// A row's re-run mark: how many re-run trials agreed with its files, and who re-ran them.
+fn rerun_mark(r: &Row) -> String {
+    match &r.rerun {
+        Some(m) => format!(
+            " <span class=\"rerun {}\" title=\"re-run by {} ({} of {} files)\">re-run {}</span>",
+            if m.agreed == m.trials {
+                "agreed"
+            } else {
+                "differed"
+            },
+            esc(&m.by.join("; ")),
+            m.files,
+            r.sources.len(),
+            esc(&m.summary())
+        ),
+        None => {
+            " <span class=\"rerun none\" title=\"no spot re-run recorded\">not re-run</span>".into()
+        }
+    }
+}
+
 /// A leaderboard table as sortable HTML; `depth` is how deep the page is (for links).
 pub fn table_html(t: &Table, depth: usize) -> String {
     let up = "../".repeat(depth);
@@ -113,13 +134,18 @@ pub fn table_html(t: &Table, depth: usize) -> String {
         let _ = write!(
             s,
             "<tr><td data-value=\"{rank}\">{rank}</td><td data-value=\"{spec}\"><a href=\"{up}embedders/{slug}.html\"><code>{spec}</code></a></td>\
-             <td data-value=\"{kind}\">{kind}</td><td data-value=\"{var}\">{var}</td><td data-value=\"{n}\">{n}</td>",
+             <td data-value=\"{kind}\">{kind}</td><td data-value=\"{var}\">{var}</td><td data-value=\"{n}\">{n}{mark}</td>",
             rank = r.rank,
             spec = esc(&r.embedder.spec),
             slug = slug(&r.embedder.spec),
             kind = esc(&r.embedder.kind),
             var = esc(r.embedder.variant.as_deref().unwrap_or("-")),
             n = r.trials,
+            mark = if t.kind == "closed-loop" {
+                rerun_mark(r)
+            } else {
+                String::new()
+            },
         );
         for v in &r.values {
             let ci = match (v.ci_low, v.ci_high) {
@@ -490,7 +516,7 @@ fn dataset_card(
 
 const SUBMIT: &str = r#"<p>Results are Parquet files, one row per trial, written by
 <code>phasebench eval run --suite SUITE --embedder SPEC --out DIR</code>
-(format 1; the columns are documented in <code>benchmarks/src/results/mod.rs</code> and in
+(format 2; format 1 still reads; the columns are documented in <code>benchmarks/src/results/mod.rs</code> and in
 <code>docs/results-format.md</code>). To submit an embedder:</p>
 <ol>
 <li>Run every trial of a suite (or the same <code>--tasks-per-goal</code> reduction as the rows you compare with):
@@ -498,7 +524,9 @@ const SUBMIT: &str = r#"<p>Results are Parquet files, one row per trial, written
 Any program speaking the Arrow IPC protocol of <code>benchmarks/external/README.md</code> can be an embedder.</li>
 <li>Check the file: <pre>phasebench leaderboard verify results/counting-v2-mine/results.parquet</pre>
 It checks the schema, the suite version and spec SHA-256, that every trial and seed of the selection is there,
-and the provenance fields; with <code>--rerun N</code> and the embedder available, it re-runs N trials and compares.</li>
+and the provenance fields; with <code>--rerun N</code> and the embedder available, it re-runs N trials and compares,
+and with <code>--record DIR</code> keeps what it found as <code>DIR/rerun-&lt;file sha256&gt;.json</code>: the leaderboard's
+"re-run k/n agreed" mark beside the trials (a record binds the file's bytes; a changed file loses its mark).</li>
 <li>Build the leaderboard with yours beside the others:
 <pre>phasebench leaderboard --results results/ --out leaderboard/</pre>
 Results of different suite versions, spec files or reductions are refused, naming both files.</li>

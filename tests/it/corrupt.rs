@@ -292,3 +292,71 @@ fn malformed_scene_state_is_reported_by_file() {
     );
     assert!(!rrd.exists());
 }
+
+/// Every episode of every split, as the reader streams them.
+fn all_episodes(root: &Path) -> Vec<Vec<FrameRow>> {
+    let ds = phasebench_dataset::Dataset::open(root).unwrap();
+    ["train", "val"]
+        .iter()
+        .flat_map(|s| ds.episodes(s).unwrap().map(Result::unwrap))
+        .collect()
+}
+
+#[test]
+fn shards_rewritten_by_pyarrow_read_the_same_with_every_codec_and_list_naming() {
+    // issue #24: a user who rewrites the shards with pyarrow (or pandas, which writes through
+    // it) gets one row group per file instead of one per episode, `element` for the nested
+    // lists' children (or `item` with legacy naming), and another codec. Every variant reads
+    // as the original, and validates once the manifest is rebuilt; an episode whose rows are
+    // no longer contiguous is named.
+    let (_dir, original) = fixture_copy();
+    let before = all_episodes(&original);
+    assert!(before.len() > 2);
+    let variants = ["snappy", "gzip", "lz4", "zstd", "none", "legacy", "by-view"];
+    let base = original.parent().unwrap();
+    for v in variants {
+        crate::copy_dir(&original, &base.join(v));
+    }
+    let script = format!(
+        "import glob, pyarrow.parquet as pq\n\
+         base = {base:?}\n\
+         for v in {variants:?}:\n\
+         \x20   for f in glob.glob(base + '/' + v + '/data/*/*.parquet'):\n\
+         \x20       t = pq.read_table(f)\n\
+         \x20       if v == 'by-view':\n\
+         \x20           t = t.sort_by([('view', 'ascending'), ('episode_id', 'ascending'), ('phase', 'ascending')])\n\
+         \x20       if v == 'legacy':\n\
+         \x20           pq.write_table(t, f, use_compliant_nested_type=False)\n\
+         \x20       else:\n\
+         \x20           pq.write_table(t, f, compression=v if v != 'by-view' else 'snappy')\n",
+        base = base.display().to_string(),
+    );
+    crate::python_pyarrow(&script);
+    for v in variants {
+        let root = base.join(v);
+        let shard = ShardReader::open(&root.join(TRAIN_SHARD)).unwrap();
+        assert_eq!(shard.num_row_groups, 1, "{v}: pyarrow wrote one row group");
+        // The manifest still has the old sizes and checksums: validate names the shard.
+        let t = validate_fails(&root);
+        let prefix = format!("{}: ", root.join(TRAIN_SHARD).display());
+        assert!(
+            t.lines().any(|l| l.starts_with(&prefix)
+                && (l.contains("the manifest says") || l.contains("checksum mismatch"))),
+            "{v}: {t}"
+        );
+        Manifest::build(&root).unwrap().write(&root).unwrap();
+        if v == "by-view" {
+            let t = validate_fails(&root);
+            assert_line(
+                &t,
+                &root,
+                TRAIN_SHARD,
+                &["again after other episodes' rows"],
+            );
+            continue;
+        }
+        assert_eq!(all_episodes(&root), before, "{v}");
+        let out = phasebench_on(&["dataset", "validate"], &root);
+        assert!(out.status.success(), "{v}: {}", text(&out));
+    }
+}

@@ -18,6 +18,20 @@ pub fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/counting-tiny")
 }
 
+/// Runs a Python script that needs pyarrow (`pip install pyarrow`; `.ci/run` installs it),
+/// asserting that it succeeds.
+pub fn python_pyarrow(script: &str) {
+    let out = Command::new("python3")
+        .args(["-c", script])
+        .output()
+        .expect("python3 with pyarrow (pip install pyarrow)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Runs `phasebench` with `args`.
 pub fn phasebench(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_phasebench"))

@@ -322,15 +322,7 @@ fn result_files_written_by_pyarrow_verify_with_every_codec_and_list_naming() {
         original = original.display().to_string(),
         dir = dir.path().display().to_string(),
     );
-    let out = Command::new("python3")
-        .args(["-c", &script])
-        .output()
-        .expect("python3 with pyarrow (pip install pyarrow)");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::python_pyarrow(&script);
     for name in ["snappy", "gzip", "lz4", "zstd", "none", "legacy"] {
         let file = dir.path().join(format!("{name}.parquet"));
         let out = phasebench(&["leaderboard", "verify", file.to_str().unwrap()]);

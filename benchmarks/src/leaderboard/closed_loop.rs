@@ -3,9 +3,12 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use super::aggregate::{Aggregates, RowKey};
+use super::aggregate::RowKey;
 use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap, worst_stratum};
-use super::{EmbedderId, Estimate, LeaderboardError, Metric, Options, Row, Table, metric, rank};
+use super::{
+    EmbedderId, Estimate, LeaderboardError, Metric, Options, RerunMark, ResultSet, Row, Table,
+    metric, rank,
+};
 use crate::results::TrialRow;
 use crate::suite::{Selection, Suite};
 
@@ -134,10 +137,11 @@ fn metrics(counting: bool) -> Vec<Metric> {
 fn closed_loop_row(
     key: &RowKey,
     trials: &[&TrialRow],
-    aggregates: &Aggregates,
+    loaded: &ResultSet,
     options: Options,
     counting: bool,
 ) -> Row {
+    let aggregates = &loaded.aggregates;
     let (suite, spec, checkpoint) = key;
     // The bootstrap's strata: the row's trials by goal, in goal-phase order.
     let mut strata: BTreeMap<u32, Vec<&TrialRow>> = BTreeMap::new();
@@ -206,28 +210,35 @@ fn closed_loop_row(
         vec![mae, p, sr, worst]
     };
     let info = super::provenance::run_info(spec, checkpoint.as_deref());
-    let sources: BTreeSet<String> = trials.iter().map(|t| t.source.clone()).collect();
+    let sources: Vec<String> = trials
+        .iter()
+        .map(|t| t.source.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
     Row {
         rank: 0,
         embedder: EmbedderId {
             spec: spec.clone(),
             kind: trials[0].embedder_kind.clone(),
             checkpoint_sha256: checkpoint.clone(),
+            weights_sha256: trials[0].weights_sha256.clone(),
             variant: info.variant,
             training_data: info.training_data,
         },
         trials: trials.len(),
         values,
-        sources: sources.into_iter().collect(),
+        rerun: RerunMark::of(&sources, &loaded.reruns),
+        sources,
     }
 }
 
 /// One table per suite family of `trials`, refusing what must not be ranked together.
 pub fn closed_loop_tables(
-    trials: &[TrialRow],
-    aggregates: &Aggregates,
+    loaded: &ResultSet,
     options: Options,
 ) -> Result<Vec<Table>, LeaderboardError> {
+    let trials = &loaded.trials;
     let mut families: BTreeMap<&str, Vec<&TrialRow>> = BTreeMap::new();
     for r in trials {
         families.entry(family(&r.suite_id)).or_default().push(r);
@@ -252,9 +263,7 @@ pub fn closed_loop_tables(
         let mut table_rows = Vec::new();
         for (key, trials) in by_embedder {
             check_complete(&key.1, &trials)?;
-            table_rows.push(closed_loop_row(
-                &key, &trials, aggregates, options, counting,
-            ));
+            table_rows.push(closed_loop_row(&key, &trials, loaded, options, counting));
         }
         rank(&mut table_rows, metrics[0].higher_is_better);
         tables.push(Table {

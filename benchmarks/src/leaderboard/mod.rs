@@ -39,6 +39,7 @@ mod render;
 #[cfg(test)]
 mod tests;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use phasebench_eval::offline::OfflineReport;
@@ -49,9 +50,13 @@ pub use provenance::{RunInfo, run_dir, spec_run};
 pub use render::fmt_value;
 
 use crate::results::TrialRow;
+use crate::verify::RerunRecord;
 
-/// Version of the leaderboard files (`leaderboard.json`, `leaderboard.parquet`).
-pub const LEADERBOARD_FORMAT: &str = "1";
+/// Version of the leaderboard files (`leaderboard.json`, `leaderboard.parquet`). 2 (issue
+/// #24): rows carry the weights digest and their re-run mark ([`RerunMark`]).
+pub const LEADERBOARD_FORMAT: &str = "2";
+/// The versions [`Leaderboard::read`] accepts (format 1 reads with neither).
+pub const LEADERBOARD_READ_FORMATS: [&str; 2] = ["1", LEADERBOARD_FORMAT];
 /// Default number of bootstrap resamples.
 pub const DEFAULT_RESAMPLES: usize = 2000;
 
@@ -150,6 +155,9 @@ pub struct EmbedderId {
     pub kind: String,
     /// SHA-256 of the checkpoint, for trained embedders.
     pub checkpoint_sha256: Option<String>,
+    /// The weights digest the rows recorded (result format 2, offline format 3).
+    #[serde(default)]
+    pub weights_sha256: Option<String>,
     /// The training variant (the negative sampler or objective), when the run is readable.
     pub variant: Option<String>,
     /// The training data, when the run is readable.
@@ -169,6 +177,49 @@ pub struct Row {
     pub values: Vec<Estimate>,
     /// The files the row was built from, sorted.
     pub sources: Vec<String>,
+    /// What spot re-runs of those files found (closed loop; `None`: none re-run).
+    #[serde(default)]
+    pub rerun: Option<RerunMark>,
+}
+
+/// The re-run records ([`crate::verify::RerunRecord`]) of a row's files, summed.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RerunMark {
+    /// Of the row's files, how many have a record.
+    pub files: usize,
+    /// Trials re-run.
+    pub trials: usize,
+    /// Of them, how many gave the file's outcome with the file's weights.
+    pub agreed: usize,
+    /// Who re-ran them: `commit date` per record, sorted.
+    pub by: Vec<String>,
+}
+
+impl RerunMark {
+    /// The mark of the records among `sources` (`None` when none has one).
+    fn of(sources: &[String], records: &BTreeMap<String, RerunRecord>) -> Option<Self> {
+        let found: Vec<&RerunRecord> = sources.iter().filter_map(|s| records.get(s)).collect();
+        if found.is_empty() {
+            return None;
+        }
+        let mut by: Vec<String> = found
+            .iter()
+            .map(|r| format!("{} {}", r.provenance.git_commit, r.provenance.date))
+            .collect();
+        by.sort();
+        by.dedup();
+        Some(Self {
+            files: found.len(),
+            trials: found.iter().map(|r| r.trials.len()).sum(),
+            agreed: found.iter().map(|r| r.agreed()).sum(),
+            by,
+        })
+    }
+
+    /// `16/16 agreed` (or `14/16 agreed`).
+    pub fn summary(&self) -> String {
+        format!("{}/{} agreed", self.agreed, self.trials)
+    }
 }
 
 /// One table.
@@ -239,6 +290,9 @@ pub struct ResultSet {
     pub trials: Vec<TrialRow>,
     /// Offline reports, by path.
     pub offline: Vec<(PathBuf, OfflineReport)>,
+    /// Re-run records, by the result file (as `TrialRow::source` names it) whose bytes they
+    /// are about.
+    pub reruns: BTreeMap<String, RerunRecord>,
     /// The trials' aggregates (`aggregate`).
     aggregates: aggregate::Aggregates,
 }
@@ -250,12 +304,14 @@ impl ResultSet {
     }
 }
 
-/// Reads every `results*.parquet` and `offline*.json` under `dirs` (files are taken as they
-/// are).
+/// Reads every `results*.parquet`, `offline*.json` and re-run record (`rerun-<sha256>.json`)
+/// under `dirs` (files are taken as they are). A record joins the result file whose bytes it
+/// names; records of files not read are left out.
 pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
     let is_input = |n: &str| {
         (n.starts_with("results") && n.ends_with(".parquet"))
             || (n.starts_with("offline") && n.ends_with(".json"))
+            || crate::verify::is_record_name(n)
     };
     let mut results = Vec::new();
     for dir in dirs {
@@ -265,12 +321,18 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
         find(dir, &is_input, &mut results)?;
     }
     // One walk; then the result files apart from the offline reports.
-    let (mut results, mut offline): (Vec<PathBuf>, Vec<PathBuf>) = results
+    let (mut results, offline): (Vec<PathBuf>, Vec<PathBuf>) = results
         .into_iter()
         .partition(|p| p.extension().is_some_and(|e| e == "parquet"));
-    offline.retain(|p| p.extension().is_some_and(|e| e == "json"));
+    let (mut records, mut offline): (Vec<PathBuf>, Vec<PathBuf>) =
+        offline.into_iter().partition(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(crate::verify::is_record_name)
+        });
     results.dedup();
     offline.dedup();
+    records.dedup();
     if results.is_empty() && offline.is_empty() {
         let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
         return Err(LeaderboardError::Empty(names.join(", ")));
@@ -287,6 +349,21 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
                 .unwrap_or_default(),
             message: format!("aggregating the trials: {e}"),
         })?;
+    if !records.is_empty() {
+        let mut by_digest = BTreeMap::new();
+        for path in &results {
+            by_digest.insert(
+                crate::verify::file_sha256(path)?,
+                path.display().to_string(),
+            );
+        }
+        for path in &records {
+            let record = RerunRecord::read(path)?;
+            if let Some(source) = by_digest.get(&record.results_sha256) {
+                loaded.reruns.entry(source.clone()).or_insert(record);
+            }
+        }
+    }
     for path in offline {
         let text = std::fs::read_to_string(&path).map_err(|e| file_err(&path, e))?;
         let report = OfflineReport::from_json(&text)
@@ -303,7 +380,7 @@ pub fn build(dirs: &[PathBuf], options: Options) -> Result<Leaderboard, Leaderbo
 
 /// Builds the leaderboard of what [`load`] read.
 pub fn build_from(loaded: &ResultSet, options: Options) -> Result<Leaderboard, LeaderboardError> {
-    let mut tables = closed_loop::closed_loop_tables(&loaded.trials, &loaded.aggregates, options)?;
+    let mut tables = closed_loop::closed_loop_tables(loaded, options)?;
     tables.extend(offline::offline_tables(&loaded.offline, options)?);
     tables.sort_by(|a, b| a.id.cmp(&b.id));
     Ok(Leaderboard {

@@ -113,12 +113,14 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
             spec: name.clone(),
             kind: r.embedder.kind(),
             checkpoint_sha256: r.embedder.checkpoint_sha256.clone(),
+            weights_sha256: r.embedder.weights_sha256.clone(),
             variant: info.variant,
             training_data: info.training_data,
         },
         trials: r.reference_sequence.pairs,
         values: vec![accuracy, tau, voc],
         sources: vec![path.display().to_string()],
+        rerun: None,
     }
 }
 

@@ -9,7 +9,10 @@ use std::sync::Arc;
 use arrow::array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
 use arrow::datatypes::{DataType, Field, Schema};
 
-use super::{Estimate, LEADERBOARD_FORMAT, Leaderboard, LeaderboardError, Table, file_err};
+use super::{
+    Estimate, LEADERBOARD_FORMAT, LEADERBOARD_READ_FORMATS, Leaderboard, LeaderboardError, Row,
+    Table, file_err,
+};
 
 /// Decimals a value is shown with: 1 from 10 up, else 3.
 fn digits(v: f64) -> usize {
@@ -40,6 +43,14 @@ fn fmt_estimate(e: &Estimate) -> String {
     s
 }
 
+/// The trials, and what re-runs found: `800 (re-run 16/16 agreed)`.
+pub fn trials_cell(r: &Row) -> String {
+    match &r.rerun {
+        Some(m) => format!("{} (re-run {})", r.trials, m.summary()),
+        None => r.trials.to_string(),
+    }
+}
+
 impl Leaderboard {
     /// Markdown: one table per suite, with the intervals in brackets.
     pub fn to_markdown(&self) -> String {
@@ -66,7 +77,7 @@ impl Leaderboard {
                     r.embedder.spec,
                     r.embedder.kind,
                     r.embedder.variant.as_deref().unwrap_or("-"),
-                    r.trials
+                    trials_cell(r)
                 );
                 for v in &r.values {
                     out += &format!(" {} |", fmt_estimate(v));
@@ -79,10 +90,11 @@ impl Leaderboard {
 
     /// Long format for Parquet: one row per (table, embedder, metric). Columns: the text
     /// columns (`at`, `checkpoint_sha256`, `dataset`, `embedder`, `embedder_kind`, `kind`,
-    /// `metric`, `suite_sha256`, `table`, `task`, `training_data`, `variant`; nullable utf8),
-    /// then `ci_high`, `ci_low`, `value` (nullable f64), then `rank`, `resamples`, `seed`,
-    /// `suite_version`, `tasks_per_goal`, `trials` (u64; 0 where a table has none); the schema
-    /// carries `phasebench.leaderboard_format`.
+    /// `metric`, `suite_sha256`, `table`, `task`, `training_data`, `variant`,
+    /// `weights_sha256`; nullable utf8), then `ci_high`, `ci_low`, `value` (nullable f64), then
+    /// `rank`, `rerun_agreed`, `rerun_trials`, `resamples`, `seed`, `suite_version`,
+    /// `tasks_per_goal`, `trials` (u64; 0 where a table or row has none); the schema carries
+    /// `phasebench.leaderboard_format`.
     fn to_batch(&self) -> Result<RecordBatch, arrow::error::ArrowError> {
         let mut text: BTreeMap<&str, Vec<Option<String>>> = BTreeMap::new();
         let mut num: BTreeMap<&str, Vec<Option<f64>>> = BTreeMap::new();
@@ -100,6 +112,7 @@ impl Leaderboard {
                     push("embedder", Some(r.embedder.spec.clone()));
                     push("embedder_kind", Some(r.embedder.kind.clone()));
                     push("checkpoint_sha256", r.embedder.checkpoint_sha256.clone());
+                    push("weights_sha256", r.embedder.weights_sha256.clone());
                     push("variant", r.embedder.variant.clone());
                     push("training_data", r.embedder.training_data.clone());
                     push("metric", Some(m.name.clone()));
@@ -111,6 +124,9 @@ impl Leaderboard {
                     let mut i = |k: &'static str, v: u64| ints.entry(k).or_default().push(v);
                     i("rank", r.rank as u64);
                     i("trials", r.trials as u64);
+                    let (ran, agreed) = r.rerun.as_ref().map_or((0, 0), |m| (m.trials, m.agreed));
+                    i("rerun_trials", ran as u64);
+                    i("rerun_agreed", agreed as u64);
                     i("suite_version", u64::from(t.suite_version.unwrap_or(0)));
                     i("tasks_per_goal", u64::from(t.tasks_per_goal.unwrap_or(0)));
                     i("resamples", self.options.resamples as u64);
@@ -163,12 +179,13 @@ impl Leaderboard {
     pub fn read(path: &Path) -> Result<Self, LeaderboardError> {
         let text = std::fs::read_to_string(path).map_err(|e| file_err(path, e))?;
         let lb: Self = serde_json::from_str(&text).map_err(|e| file_err(path, e))?;
-        if lb.format != LEADERBOARD_FORMAT {
+        if !LEADERBOARD_READ_FORMATS.contains(&lb.format.as_str()) {
             return Err(file_err(
                 path,
                 format!(
-                    "leaderboard format {} (this phasebench reads {LEADERBOARD_FORMAT})",
-                    lb.format
+                    "leaderboard format {} (this phasebench reads {})",
+                    lb.format,
+                    LEADERBOARD_READ_FORMATS.join(" and ")
                 ),
             ));
         }

@@ -450,3 +450,95 @@ fn a_result_file_short_of_a_column_is_refused_naming_it() {
         "{e}"
     );
 }
+
+/// A re-run record of `path`'s bytes: `trials` re-run, `differing` of them differed.
+fn record_of(path: &Path, trials: Vec<u64>, differing: Vec<u64>) -> RerunRecord {
+    RerunRecord {
+        format: crate::verify::RERUN_FORMAT.into(),
+        version: crate::verify::RERUN_VERSION,
+        results_file: path.display().to_string(),
+        results_sha256: crate::verify::file_sha256(path).unwrap(),
+        embedder: "pixels".into(),
+        weights_sha256: None,
+        problems: differing
+            .iter()
+            .map(|t| format!("trial {t}: differs"))
+            .collect(),
+        trials,
+        differing,
+        provenance: crate::results::Provenance {
+            phasebench_version: "0.1.0".into(),
+            git_commit: "abc123".into(),
+            date: "2026-12-17T10:00:00Z".into(),
+            hardware: "test".into(),
+        },
+    }
+}
+
+#[test]
+fn a_rerun_record_marks_the_rows_of_exactly_the_bytes_it_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = pixels_run(dir.path(), 2);
+    let unmarked = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    assert_eq!(unmarked.tables[0].rows[0].rerun, None);
+    assert!(
+        unmarked.to_markdown().contains("| 32 |"),
+        "32 trials, no mark"
+    );
+
+    let records = dir.path().join("reruns");
+    record_of(&path, vec![0, 16, 31], vec![16])
+        .write(&records, false)
+        .unwrap();
+    let board = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    let mark = board.tables[0].rows[0].rerun.clone().unwrap();
+    assert_eq!(
+        mark,
+        RerunMark {
+            files: 1,
+            trials: 3,
+            agreed: 2,
+            by: vec!["abc123 2026-12-17T10:00:00Z".into()],
+        }
+    );
+    assert!(
+        board.to_markdown().contains("| 32 (re-run 2/3 agreed) |"),
+        "{}",
+        board.to_markdown()
+    );
+    // The same record again is refused without --force.
+    let again = record_of(&path, vec![0], vec![]).write(&records, false);
+    assert!(again.unwrap_err().to_string().contains("--force"));
+
+    // The file changed after its re-run: its record stands for other bytes, so no mark.
+    rewrite(&path, &set_text("hardware", "another machine"));
+    let board = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    assert_eq!(board.tables[0].rows[0].rerun, None);
+
+    // A record renamed to stand beside other bytes is refused, naming it.
+    let forged = record_of(&path, vec![0], vec![]);
+    let real = records.join(record_of(&path, vec![], vec![]).file_name());
+    std::fs::remove_dir_all(&records).unwrap();
+    let written = RerunRecord {
+        results_sha256: "0".repeat(64),
+        ..forged
+    }
+    .write(&records, false)
+    .unwrap();
+    std::fs::rename(&written, &real).unwrap();
+    let e = build_error(dir.path());
+    assert!(
+        e.contains(&real.display().to_string()) && e.contains("is called"),
+        "{e}"
+    );
+    // And one that lists a differing trial it did not re-run.
+    std::fs::remove_dir_all(&records).unwrap();
+    let bad = record_of(&path, vec![0], vec![5])
+        .write(&records, false)
+        .unwrap();
+    let e = build_error(dir.path());
+    assert!(
+        e.contains(&bad.display().to_string()) && e.contains("did not re-run"),
+        "{e}"
+    );
+}

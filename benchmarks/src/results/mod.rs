@@ -22,7 +22,7 @@
 //! | `actions`, `nearest`, `distance_to_goal`, `step_counts` | list | per step: what the robot did, nearest reference frame, embedding distance to the goal frame, ground-truth count when the image was taken |
 //! | `path_length_m`, `planner_retries` | f32, u32 | counting: metres driven, viewpoints/objects/drop points tried again |
 //! | `stop_reason`, `failure?` | utf8, utf8 | `goal`, `cap` or `planner_failure`, and what could not be reached |
-//! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, bool | the spec as given, its kind (`supervised` for a network trained on the phase labels, the ceiling of issue #12), width, checkpoint hash, whether it read the ground truth (`oracle`) |
+//! | `embedder`, `embedder_kind`, `embedder_dim`, `checkpoint_sha256?`, `weights_sha256?`, `uses_ground_truth` | utf8, utf8, u32, utf8, utf8, bool | the spec as given, its kind (`supervised` for a network trained on the phase labels, the ceiling of issue #12), width, checkpoint file hash, weights digest (format 2: the same for byte-identical retrainings, `phasebench_train::inference::weights_sha256`), whether it read the ground truth (`oracle`) |
 //! | `image_size`, `step_cap` | u32, u32 | as the suite set them |
 //! | `phasebench_version`, `git_commit`, `date`, `hardware` | utf8 | who ran it, when, on what |
 //! | `trial_time_s`, `setup_s`, `act_s`, `plan_s`, `render_s`, `embed_s` | f64 | the trial's time: total and per stage (world setup; physics and driving; motion planning; render and embed: its share of each batch) |
@@ -60,8 +60,10 @@ pub use consistency::{NUM_PHASES, RowProblem, error_percent_of, row_problems, su
 /// last phase (the simulator's `FULL`).
 pub const FULL_PARTICLES: usize = phasebench_datagen::sim::pouring::FULL;
 
-/// Version of the result file format.
-pub const RESULTS_FORMAT: &str = "1";
+/// Version of the result file format this build writes. 2 (issue #24): adds `weights_sha256`.
+pub const RESULTS_FORMAT: &str = "2";
+/// The formats this build reads: a format-1 file reads as format 2 with `weights_sha256` null.
+pub const READ_FORMATS: [&str; 2] = ["1", RESULTS_FORMAT];
 /// Parquet metadata key holding [`RESULTS_FORMAT`].
 pub const FORMAT_KEY: &str = "phasebench.results_format";
 
@@ -78,7 +80,7 @@ pub enum ResultsError {
     },
 }
 
-fn file_err(path: &Path, e: impl std::fmt::Display) -> ResultsError {
+pub(crate) fn file_err(path: &Path, e: impl std::fmt::Display) -> ResultsError {
     ResultsError::File {
         path: path.display().to_string(),
         message: e.to_string(),
@@ -134,6 +136,9 @@ pub struct RunContext<'a> {
     pub provenance: &'a Provenance,
 }
 
+/// The column format 2 added: the weights digest of a trained embedder.
+const WEIGHTS_COLUMN: &str = "weights_sha256";
+
 /// The schema of a result file.
 pub fn schema() -> SchemaRef {
     let u32f = |n: &str| Field::new(n, DataType::UInt32, false);
@@ -185,6 +190,7 @@ pub fn schema() -> SchemaRef {
             utf8("embedder_kind"),
             u32f("embedder_dim"),
             Field::new("checkpoint_sha256", DataType::Utf8, true),
+            Field::new(WEIGHTS_COLUMN, DataType::Utf8, true),
             Field::new("uses_ground_truth", DataType::Boolean, false),
             u32f("image_size"),
             u32f("step_cap"),
@@ -318,6 +324,12 @@ pub fn to_batch(
                 .as_deref();
             n
         ])),
+        Arc::new(StringArray::from(vec![
+            ctx.embedder
+                .weights_sha256
+                .as_deref();
+            n
+        ])),
         Arc::new(BooleanArray::from(vec![
             ctx.embedder
                 .spec
@@ -368,17 +380,19 @@ pub fn open(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>, Result
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| file_err(path, e))?;
     // The format key travels in the Arrow schema's metadata (parquet's `ARROW:schema`).
     match builder.schema().metadata().get(FORMAT_KEY) {
-        Some(v) if v == RESULTS_FORMAT => Ok(builder),
+        Some(v) if READ_FORMATS.contains(&v.as_str()) => Ok(builder),
         other => Err(file_err(
             path,
             format!(
-                "not a phasebench result file of format {RESULTS_FORMAT} ({FORMAT_KEY} is {other:?})"
+                "not a phasebench result file of format {} ({FORMAT_KEY} is {other:?})",
+                READ_FORMATS.join(" or ")
             ),
         )),
     }
 }
 
-/// Reads a result file back as one batch, checking its format version ([`open`]).
+/// Reads a result file back as one batch, checking its format version ([`open`]); a format-1
+/// file comes back as format 2, with a null `weights_sha256` after `checkpoint_sha256`.
 pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
     let builder = open(path)?;
     let schema = builder.schema().clone();
@@ -386,7 +400,38 @@ pub fn read(path: &Path) -> Result<RecordBatch, ResultsError> {
     let batches: Vec<RecordBatch> = reader
         .collect::<Result<_, _>>()
         .map_err(|e| file_err(path, e))?;
-    arrow::compute::concat_batches(&schema, &batches).map_err(|e| file_err(path, e))
+    let batch = arrow::compute::concat_batches(&schema, &batches).map_err(|e| file_err(path, e))?;
+    upgrade(batch).map_err(|e| file_err(path, e))
+}
+
+/// A format-1 batch as format 2 (the weights column inserted, null); others unchanged.
+fn upgrade(batch: RecordBatch) -> Result<RecordBatch, arrow::error::ArrowError> {
+    let schema = batch.schema();
+    if schema.metadata().get(FORMAT_KEY).map(String::as_str) != Some("1")
+        || schema.index_of(WEIGHTS_COLUMN).is_ok()
+    {
+        return Ok(batch);
+    }
+    // Where format 2 has it; a file without `checkpoint_sha256` is reported by the schema check.
+    let at = schema
+        .index_of("checkpoint_sha256")
+        .map_or(schema.fields().len(), |i| i + 1);
+    let mut fields: Vec<arrow::datatypes::FieldRef> = schema.fields().iter().cloned().collect();
+    fields.insert(
+        at,
+        Arc::new(Field::new(WEIGHTS_COLUMN, DataType::Utf8, true)),
+    );
+    let mut columns = batch.columns().to_vec();
+    columns.insert(
+        at,
+        Arc::new(StringArray::new_null(batch.num_rows())) as ArrayRef,
+    );
+    let mut metadata = schema.metadata().clone();
+    metadata.insert(FORMAT_KEY.to_string(), RESULTS_FORMAT.to_string());
+    RecordBatch::try_new(
+        Arc::new(Schema::new_with_metadata(fields, metadata)),
+        columns,
+    )
 }
 
 /// What is wrong with a batch's columns against [`schema`]: a column missing or of another
@@ -470,6 +515,8 @@ pub struct TrialRow {
     pub embedder_kind: String,
     /// Checkpoint SHA-256 of a trained embedder.
     pub checkpoint_sha256: Option<String>,
+    /// Weights digest of a trained embedder (format 2; `None` in format-1 files).
+    pub weights_sha256: Option<String>,
     /// Per policy step: the embedding distance to the goal frame.
     pub distance_to_goal: Vec<f32>,
     /// The file it came from.
@@ -527,6 +574,7 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
         text("embedder_kind"),
         text("checkpoint_sha256"),
     );
+    let weights = text(WEIGHTS_COLUMN);
     let u32s = |name: &str| col(name).as_primitive::<UInt32Type>().clone();
     let (version, tasks_per_goal, goal_phase, goal_count) = (
         u32s("suite_version"),
@@ -560,6 +608,7 @@ pub fn read_trials(path: &Path) -> Result<Vec<TrialRow>, ResultsError> {
             embedder: embedder.value(i).to_string(),
             embedder_kind: kind.value(i).to_string(),
             checkpoint_sha256: ckpt.is_valid(i).then(|| ckpt.value(i).to_string()),
+            weights_sha256: weights.is_valid(i).then(|| weights.value(i).to_string()),
             distance_to_goal: distance
                 .value(i)
                 .as_primitive::<Float32Type>()
@@ -655,5 +704,52 @@ mod tests {
             fields[j].data_type(),
             schema().field(j).data_type()
         ));
+    }
+
+    #[test]
+    fn a_format_1_file_reads_as_format_2_and_a_future_one_is_refused() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+        assert_eq!(
+            open(&path).unwrap().schema().metadata()[FORMAT_KEY],
+            "1",
+            "committed before format 2"
+        );
+        let batch = read(&path).unwrap();
+        assert_eq!(batch.schema().metadata()[FORMAT_KEY], RESULTS_FORMAT);
+        assert_eq!(schema_problems(&batch), Vec::<String>::new());
+        let w = batch.schema().index_of(WEIGHTS_COLUMN).unwrap();
+        assert_eq!(batch.schema().field(w - 1).name(), "checkpoint_sha256");
+        assert_eq!(batch.column(w).null_count(), batch.num_rows());
+        assert!(
+            read_trials(&path)
+                .unwrap()
+                .iter()
+                .all(|r| r.weights_sha256.is_none())
+        );
+        // Written again it is a format-2 file with the same rows.
+        let dir = tempfile::tempdir().unwrap();
+        let again = dir.path().join("again.parquet");
+        write(&again, &batch).unwrap();
+        assert_eq!(
+            open(&again).unwrap().schema().metadata()[FORMAT_KEY],
+            RESULTS_FORMAT
+        );
+        assert_eq!(read(&again).unwrap(), batch);
+        // A format from the future is refused by its number.
+        let mut metadata = batch.schema().metadata().clone();
+        metadata.insert(FORMAT_KEY.into(), "9".into());
+        let future = RecordBatch::try_new(
+            Arc::new(Schema::new_with_metadata(
+                batch.schema().fields().clone(),
+                metadata,
+            )),
+            batch.columns().to_vec(),
+        )
+        .unwrap();
+        let path9 = dir.path().join("future.parquet");
+        write(&path9, &future).unwrap();
+        let e = read(&path9).unwrap_err().to_string();
+        assert!(e.contains("future.parquet") && e.contains("\"9\""), "{e}");
     }
 }
