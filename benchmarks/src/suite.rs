@@ -118,6 +118,40 @@ pub enum SuiteError {
     Selection(String),
 }
 
+/// How a result file's suite differs from the built-in suite of its id ([`Suite::shipped_as`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ShippedMismatch {
+    /// Another spec version.
+    Version {
+        /// The file's.
+        file: u32,
+        /// This build's.
+        shipped: u32,
+    },
+    /// Another spec file (SHA-256).
+    Spec {
+        /// The file's.
+        file: String,
+        /// This build's.
+        shipped: String,
+    },
+}
+
+impl std::fmt::Display for ShippedMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Version { file, shipped } => write!(
+                f,
+                "the rows say version {file}, this phasebench's spec is version {shipped}"
+            ),
+            Self::Spec { file, shipped } => write!(
+                f,
+                "the rows' spec sha256 {file} is not this phasebench's {shipped}"
+            ),
+        }
+    }
+}
+
 fn built_in_ids() -> String {
     BUILT_IN.map(|(id, _)| id).join(", ")
 }
@@ -216,6 +250,31 @@ impl Suite {
             Some((id, text)) => Self::parse(text, id),
             None => Err(SuiteError::NotBuiltIn(id.to_string())),
         }
+    }
+
+    /// The built-in suite a result file names (by `id`), with what the file's `version` and
+    /// spec `sha256` say that this build's spec does not (empty: the same suite). The one
+    /// rule behind `leaderboard verify` and the leaderboard's refusal of a foreign spec.
+    pub fn shipped_as(
+        id: &str,
+        version: u32,
+        sha256: &str,
+    ) -> Result<(Self, Vec<ShippedMismatch>), SuiteError> {
+        let suite = Self::built_in(id)?;
+        let mut differences = Vec::new();
+        if suite.spec.version != version {
+            differences.push(ShippedMismatch::Version {
+                file: version,
+                shipped: suite.spec.version,
+            });
+        }
+        if suite.sha256 != sha256 {
+            differences.push(ShippedMismatch::Spec {
+                file: sha256.to_string(),
+                shipped: suite.sha256.clone(),
+            });
+        }
+        Ok((suite, differences))
     }
 
     /// Parses and checks a spec; `source` names it in errors.
@@ -400,6 +459,36 @@ impl Suite {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_result_files_suite_is_the_shipped_one_or_each_difference_is_named() {
+        let shipped = Suite::built_in("counting-v3").unwrap();
+        let (suite, none) =
+            Suite::shipped_as("counting-v3", shipped.spec.version, &shipped.sha256).unwrap();
+        assert_eq!(
+            (suite.sha256.as_str(), none),
+            (shipped.sha256.as_str(), vec![])
+        );
+        let (_, both) = Suite::shipped_as("counting-v3", 9, "ab").unwrap();
+        assert_eq!(
+            both,
+            vec![
+                ShippedMismatch::Version {
+                    file: 9,
+                    shipped: shipped.spec.version
+                },
+                ShippedMismatch::Spec {
+                    file: "ab".into(),
+                    shipped: shipped.sha256.clone()
+                },
+            ]
+        );
+        assert!(both[0].to_string().contains("version 9"));
+        assert!(matches!(
+            Suite::shipped_as("counting-v9", 1, "ab"),
+            Err(SuiteError::NotBuiltIn(_))
+        ));
+    }
 
     #[test]
     fn built_in_suites_parse_and_say_what_they_hold() {

@@ -134,21 +134,11 @@ pub fn check(path: &Path) -> Result<Report, ResultsError> {
             .clone()
             .unwrap_or_else(|| "-".into())
     ));
-    match Suite::built_in(&id) {
+    match Suite::shipped_as(&id, version, &sha) {
         Err(e) => r.problems.push(format!("suite {id}: {e}")),
-        Ok(suite) => {
-            if suite.spec.version != version {
-                r.problems.push(format!(
-                    "suite {id}: the rows say version {version}, this phasebench's spec is version {}",
-                    suite.spec.version
-                ));
-            }
-            if suite.sha256 != sha {
-                r.problems.push(format!(
-                    "suite {id}: the rows' spec sha256 {sha} is not this phasebench's {}",
-                    suite.sha256
-                ));
-            }
+        Ok((suite, differences)) => {
+            r.problems
+                .extend(differences.iter().map(|d| format!("suite {id}: {d}")));
             match suite.trials(selection) {
                 Err(e) => r.problems.push(format!("selection: {e}")),
                 Ok(trials) => check_trials(&batch, &suite, &trials, &mut r),

@@ -168,7 +168,7 @@ fn the_oracle_is_perfect_offline() {
 }
 
 /// The reference models under `models/` (issue #12) load as `tcn:` embedders with the checkpoint
-/// their card names, give unit vectors, and their configs parse.
+/// and weights digest their card names, give unit vectors, and their configs parse.
 #[test]
 fn reference_models_load_and_embed() {
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
@@ -185,6 +185,13 @@ fn reference_models_load_and_embed() {
         assert!(
             card.contains(&sha),
             "{}: the card names another checkpoint",
+            dir.display()
+        );
+        // And the weights digest (issue #24), which a retraining reproduces.
+        let weights = info.weights_sha256.clone().unwrap();
+        assert!(
+            card.contains("Weights digest (SHA-256 of the tensors") && card.contains(&weights),
+            "{}: the card names other weights than {weights}",
             dir.display()
         );
         phasebench_train::training::TrainConfig::from_toml_file(&dir.join("config.toml")).unwrap();

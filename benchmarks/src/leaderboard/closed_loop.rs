@@ -63,13 +63,14 @@ fn check_mixing(rows: &[&TrialRow]) -> Result<(), LeaderboardError> {
 /// suite this build does not ship, or a spec that is not the shipped one, cannot be checked
 /// and is refused.
 fn expected_trials(r: &TrialRow) -> Result<usize, LeaderboardError> {
-    let suite = Suite::built_in(&r.suite_id).map_err(|e| {
-        LeaderboardError::Incomplete(format!(
-            "{}: suite {}: {e}; its trials cannot be checked against the suite",
-            r.source, r.suite_id
-        ))
-    })?;
-    if suite.sha256 != r.suite_sha256 || suite.spec.version != r.suite_version {
+    let (suite, differences) = Suite::shipped_as(&r.suite_id, r.suite_version, &r.suite_sha256)
+        .map_err(|e| {
+            LeaderboardError::Incomplete(format!(
+                "{}: suite {}: {e}; its trials cannot be checked against the suite",
+                r.source, r.suite_id
+            ))
+        })?;
+    if !differences.is_empty() {
         return Err(LeaderboardError::Mixed {
             what: "results of another spec than the built-in suite's".into(),
             a: describe(r),
