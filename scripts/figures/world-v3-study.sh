@@ -22,6 +22,7 @@ draw docs/experiments/world-v3/counting count-v2-sup-softmax count-v3-sup count-
   count-v3-3k-sup-long count-v2-random-s1 count-v3-random count-v3-random-long count-v3-3k-random-long
 # Session 4: the objectives on the 3040 episodes: the TCN from scratch, the ceiling at 6000 and
 # 10000 steps, temporal cycle consistency from scratch (flat at chance), and the two runs
-# warm-started from the shipped TCN (their step 0 is its checkpoint): TCC and the triplet control.
+# warm-started from the shipped TCN (their step 0 is its checkpoint): TCC and the triplet control;
+# session 6: the triplet loss plus TCC from scratch (flat at chance).
 draw docs/experiments/world-v3/counting-objectives count-v3-3k-random-long count-v3-3k-sup-long \
-  count-v3-3k-sup-10k count-v3-3k-tcc count-v3-3k-tcc-warm-t005 count-v3-3k-random-warm
+  count-v3-3k-sup-10k count-v3-3k-tcc count-v3-3k-tcc-warm-t005 count-v3-3k-random-warm count-v3-3k-tcn-tcc
