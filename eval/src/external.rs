@@ -174,8 +174,17 @@ impl External {
             None => return Err(self.fail("was stopped")),
         };
         if let Err(e) = sent {
+            // The child stopped reading; what its stdout held instead (not Arrow IPC, or
+            // closed) says more than the broken pipe, and arrives as soon as the reader sees
+            // it, whichever of the two the scheduler let happen first.
+            let said = match s.replies.recv_timeout(Duration::from_secs(2)) {
+                Ok(Err(problem)) => format!(": {problem}"),
+                _ => String::new(),
+            };
             let status = s.child.try_wait().ok().flatten();
-            return Err(self.fail(format!("cannot send a batch ({e}); exit status {status:?}")));
+            return Err(self.fail(format!(
+                "cannot send a batch ({e}){said}; exit status {status:?}"
+            )));
         }
         let reply = match s.replies.recv_timeout(self.timeout) {
             Ok(Ok(batch)) => batch,
@@ -376,6 +385,19 @@ mod tests {
         );
         let m = message(start("printf 'not arrow'"));
         assert!(m.contains("Arrow IPC"), "{m}");
+        // The same child when the first batch cannot be sent at all (a probe larger than a
+        // pipe's buffer: the write still blocks when the child exits without reading, so the
+        // pipe breaks every time; with a small probe that happens only when the child exits
+        // first): the message still says what the child wrote instead.
+        let m = message(External::start(
+            "printf 'not arrow'",
+            [256, 256],
+            Duration::from_secs(60),
+        ));
+        assert!(
+            m.contains("cannot send a batch") && m.contains("no Arrow IPC stream"),
+            "{m}"
+        );
     }
 
     fn reply(width: i32, values: Vec<f32>) -> RecordBatch {
