@@ -4,15 +4,19 @@
 # the same dataset seeds as the world-version-2 datasets of docs/experiments (the same worlds
 # seen through version 3's cameras), then the supervised ceiling and the TCN on each task.
 # Usage: scripts/experiments_v3.sh [PHASEBENCH]   (default target/debug/phasebench)
+#        ONLY="data/pouring-64-v3 pour-v3-tcc-warm-t005" scripts/experiments_v3.sh   (only those)
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 log() { echo "== $(date -u +%H:%M:%S) $*"; }
+wanted() { [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" $1 "* ]]; }
 data() { # task episodes ood seed out [resolution [datagen options...]]
   local task="$1" episodes="$2" ood="$3" seed="$4" out="$5" resolution="${6:-64}"
   shift $(($# < 6 ? $# : 6))
+  wanted "$out" || return 0
   [ -f "$out/manifest.json" ] || { log "datagen $out"; "$pb" datagen --task "$task" --episodes "$episodes" --ood-episodes "$ood" --resolution "$resolution" --seed "$seed" --world-version 3 --out "$out" "$@"; }
 }
 train() { # name
+  wanted "$1" || return 0
   if [ -f "runs/$1/metrics.csv" ] && [ -f "runs/$1/done" ]; then return; fi
   log "train $1"
   if [ -d "runs/$1" ]; then "$pb" train --config "configs/experiments/$1.toml" --out "runs/$1" --resume
@@ -59,4 +63,10 @@ train count-v3-3k-random-warm
 # Session 5: the triplet loss and TCC in one step from scratch (the recipe of
 # count-v3-3k-random-long, a 4000-step cosine schedule, plus the cycle term at temperature 0.005).
 train count-v3-3k-tcn-tcc
+# Session 7: TCC warm-started on pouring (from models/tcn-pouring-64-v3, the recipe of
+# count-v3-3k-tcc-warm-t005) with its control (the same warm start with the triplet loss), and
+# the counting TCC warm start over a 6000-step schedule instead of 3000.
+train pour-v3-tcc-warm-t005
+train pour-v3-random-warm
+train count-v3-3k-tcc-warm-long
 log "all done"

@@ -33,6 +33,36 @@ pub enum DatasetCommand {
     Publish(crate::remote_cmd::PublishArgs),
     /// Download URL (or URL@REVISION) into a directory: parallel, verified, resumable.
     Download(crate::remote_cmd::DownloadArgs),
+    /// Write a dataset in another format: `--format lerobot`, a LeRobot v3.0 dataset (one
+    /// episode per episode, one frame per phase, every view a camera
+    /// observation.images.NAME, the phase and count per frame) that LeRobotDataset loads.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The phasebench dataset directory.
+    dir: PathBuf,
+    /// The output directory.
+    out: PathBuf,
+    /// The format to write.
+    #[arg(long, value_enum)]
+    format: ExportFormat,
+    /// Export only these splits (repeatable; default every split: train, val, test, test_ood).
+    #[arg(long)]
+    split: Vec<String>,
+    /// Frames per second in info.json (1: a frame's timestamp is its phase).
+    #[arg(long, default_value_t = 1)]
+    fps: u32,
+    /// Replace an existing LeRobot dataset at OUT.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// LeRobot dataset format v3.0.
+    Lerobot,
 }
 
 #[derive(Debug, Args)]
@@ -129,7 +159,43 @@ pub fn run(cmd: DatasetCommand) -> Result<ExitCode> {
         DatasetCommand::Fixture(args) => fixture(&args),
         DatasetCommand::Publish(args) => crate::remote_cmd::publish(&args),
         DatasetCommand::Download(args) => crate::remote_cmd::download(&args),
+        DatasetCommand::Export(args) => export(&args),
     }
+}
+
+fn export(args: &ExportArgs) -> Result<ExitCode> {
+    use phasebench_dataset::lerobot::export::{ExportOptions, export};
+    let ExportFormat::Lerobot = args.format;
+    let ds = Dataset::open(&args.dir)?;
+    let episodes: usize = if args.split.is_empty() {
+        ds.info().splits.values().map(|s| s.episodes.len()).sum()
+    } else {
+        args.split
+            .iter()
+            .filter_map(|s| ds.info().splits.get(s))
+            .map(|s| s.episodes.len())
+            .sum()
+    };
+    let bar = indicatif::ProgressBar::new(episodes as u64);
+    let options = ExportOptions {
+        splits: args.split.clone(),
+        fps: args.fps,
+        force: args.force,
+    };
+    let summary = export(&ds, &args.out, &options, &mut || bar.inc(1))?;
+    bar.finish_and_clear();
+    println!(
+        "wrote {}: LeRobot v3.0, {} episodes, {} frames, {} data file(s), cameras {}",
+        args.out.display(),
+        summary.episodes,
+        summary.frames,
+        summary.data_files,
+        summary.cameras.join(", ")
+    );
+    for (split, range) in &summary.splits {
+        println!("  split {split}: episodes {range}");
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn merge(args: &MergeArgs) -> Result<ExitCode> {

@@ -1,6 +1,6 @@
 //! `phasebench eval ...`
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
@@ -66,12 +66,23 @@ pub struct RunArgs {
 
 #[derive(Debug, Args)]
 pub struct OfflineArgs {
-    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache.
+    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache, or
+    /// lerobot:DIR, a LeRobot v3.0 dataset (scored without labels: Kendall's tau and the
+    /// value-order correlation of the frame order).
     #[arg(long)]
     data: String,
-    /// Split to evaluate on (held-out: test or test_ood).
-    #[arg(long, default_value = "test")]
-    split: String,
+    /// Split to evaluate on (held-out: test or test_ood; default test). For lerobot:DIR a split
+    /// of its info.json (default: every episode).
+    #[arg(long)]
+    split: Option<String>,
+    /// lerobot:DIR only: the camera feature to score (observation.images.NAME or NAME; default
+    /// the only camera, or a phasebench export's robot view).
+    #[arg(long)]
+    camera: Option<String>,
+    /// lerobot:DIR only: center-crop each frame to a square and resize it to this side (the
+    /// resolution the embedder was trained at).
+    #[arg(long)]
+    resize: Option<u32>,
     /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
     /// tcn:RUN@latest),
     /// pixels (pixels:N), random-init (random-init:SEED),
@@ -206,15 +217,71 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
             path.display()
         );
     }
+    if let Some(dir) = args.data.strip_prefix("lerobot:") {
+        return offline_lerobot(args, Path::new(dir), &path);
+    }
+    if args.camera.is_some() || args.resize.is_some() {
+        anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
+    }
     let data = crate::remote_cmd::resolve_data(&args.data)?;
     let image = phasebench_dataset::Dataset::open(&data)?.info().image;
     let (spec, name) = resolve_embedder(&args.embedder)?;
     let (embedder, mut info) = phasebench_eval::embedder::load(&spec, [image.height, image.width])?;
     info.name = name;
-    let report = evaluate(&data, &args.split, embedder.as_ref(), info)?;
+    let split = args.split.as_deref().unwrap_or("test");
+    let report = evaluate(&data, split, embedder.as_ref(), info)?;
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
     phasebench_dataset::fsutil::write_json_atomic(&path, &report)?;
     print!("{}", summary(&report));
+    eprintln!("wrote {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `eval offline --data lerobot:DIR`: the label-free report of one camera.
+fn offline_lerobot(args: &OfflineArgs, dir: &Path, path: &Path) -> Result<ExitCode> {
+    use phasebench_dataset::lerobot::read::{ImportOptions, load};
+    let imported = load(
+        dir,
+        &ImportOptions {
+            camera: args.camera.clone(),
+            split: args.split.clone(),
+            resize: args.resize,
+        },
+    )?;
+    let size = [imported.frames.height, imported.frames.width];
+    let (spec, name) = resolve_embedder(&args.embedder)?;
+    let (embedder, mut info) = phasebench_eval::embedder::load(&spec, size)?;
+    info.name = name;
+    let report = phasebench_eval::offline::evaluate_sequences(
+        &imported,
+        &dir.display().to_string(),
+        args.split.as_deref(),
+        embedder.as_ref(),
+        info,
+    )?;
+    phasebench_dataset::fsutil::create_dir_all(&args.out)?;
+    phasebench_dataset::fsutil::write_json_atomic(path, &report)?;
+    let (a, v) = (&report.alignment, &report.value_order);
+    println!(
+        "embedder {} on {} ({}, camera {}, {} episodes, {} frames, {}x{} px, {} task(s))",
+        report.embedder.name,
+        report.dataset,
+        report.source,
+        report.camera,
+        report.episodes,
+        report.frames,
+        report.image[1],
+        report.image[0],
+        report.tasks.len()
+    );
+    println!(
+        "alignment: Kendall tau {:.3}, error {:.3} ({} of {} pairs undefined)",
+        a.kendall_tau, a.alignment_error, a.tau_undefined, a.pairs
+    );
+    println!(
+        "value-order correlation: {:.3} ({} of {} pairs undefined)",
+        v.voc, v.voc_undefined, v.pairs
+    );
     eprintln!("wrote {}", path.display());
     Ok(ExitCode::SUCCESS)
 }

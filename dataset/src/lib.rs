@@ -29,6 +29,7 @@ pub mod fsutil;
 pub mod image;
 pub mod info;
 pub mod layout;
+pub mod lerobot;
 pub mod manifest;
 pub mod merge;
 pub mod preview;

@@ -66,21 +66,35 @@ pub struct Alignment {
 }
 
 /// [`Alignment`] of the sequences of `view`.
+pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignment, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    Ok(alignment_of(emb, &of_view(&seqs, view)?, view, &|_, _| {
+        true
+    }))
+}
+
+/// [`Alignment`] of `sequences` (any lengths: one frame's time is its position over the
+/// sequence's length, so the error of equal lengths is |σ(i) − i| / (n − 1)), every ordered
+/// pair of different episodes for which `paired(query, other)` holds (a LeRobot dataset pairs
+/// episodes of one task).
 #[expect(
     clippy::cast_precision_loss,
     reason = "frame and pair counts far below 2^52"
 )]
-pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignment, MetricsError> {
-    let seqs = emb.sequences(num_phases)?;
-    let views = of_view(&seqs, view)?;
-    let span = f64::from(num_phases.saturating_sub(1).max(1));
-    let index: Vec<f64> = (0..num_phases).map(f64::from).collect();
+pub fn alignment_of(
+    emb: &Embeddings,
+    sequences: &[(u64, &Vec<usize>)],
+    view: u16,
+    paired: &dyn Fn(u64, u64) -> bool,
+) -> Alignment {
+    let span = |len: usize| (len.saturating_sub(1)).max(1) as f64;
     let (mut pairs, mut error, mut taus, mut undefined) = (0usize, 0.0f64, Vec::new(), 0usize);
-    let mut tau_per_episode = Vec::with_capacity(views.len());
-    for &(ue, u) in &views {
+    let mut tau_per_episode = Vec::with_capacity(sequences.len());
+    for &(ue, u) in sequences {
         let first = taus.len();
-        for &(ve, v) in &views {
-            if ue == ve {
+        let index: Vec<f64> = (0..u.len()).map(|i| i as f64).collect();
+        for &(ve, v) in sequences {
+            if ue == ve || !paired(ue, ve) {
                 continue;
             }
             pairs += 1;
@@ -88,9 +102,15 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
             error += index
                 .iter()
                 .zip(&sigma)
-                .map(|(i, s)| (i - s).abs() / span)
+                .map(|(i, s)| {
+                    if u.len() == v.len() {
+                        (i - s).abs() / span(u.len())
+                    } else {
+                        (i / span(u.len()) - s / span(v.len())).abs()
+                    }
+                })
                 .sum::<f64>()
-                / index.len() as f64;
+                / index.len().max(1) as f64;
             taus.push(kendall_tau_b(&index, &sigma).unwrap_or_else(|| {
                 undefined += 1;
                 0.0
@@ -98,14 +118,14 @@ pub fn alignment(emb: &Embeddings, num_phases: u16, view: u16) -> Result<Alignme
         }
         tau_per_episode.push(mean(&taus[first..]));
     }
-    Ok(Alignment {
+    Alignment {
         view,
         pairs,
         alignment_error: error / pairs.max(1) as f64,
         kendall_tau: mean(&taus),
         tau_undefined: undefined,
         tau_per_episode,
-    })
+    }
 }
 
 /// Distance to the goal along sequences, and how well it orders the phases.
@@ -136,7 +156,6 @@ pub struct ValueOrder {
 }
 
 /// [`ValueOrder`] of the query sequences of `view` against goals from `goal_view`.
-#[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
 pub fn value_order(
     emb: &Embeddings,
     num_phases: u16,
@@ -144,25 +163,44 @@ pub fn value_order(
     goal_view: u16,
 ) -> Result<ValueOrder, MetricsError> {
     let seqs = emb.sequences(num_phases)?;
-    let queries = of_view(&seqs, view)?;
-    let goals = of_view(&seqs, goal_view)?;
-    let phases: Vec<f64> = (0..num_phases).map(f64::from).collect();
+    Ok(value_order_of(
+        emb,
+        &of_view(&seqs, view)?,
+        &of_view(&seqs, goal_view)?,
+        [view, goal_view],
+        &|_, _| true,
+    ))
+}
+
+/// [`ValueOrder`] of `queries` (any lengths: ρ of frame index and −distance) against the last
+/// frames of `goals`, every pair of different episodes for which `paired(query, goal)` holds;
+/// the distance curves are per frame index, over the pairs whose query has that frame.
+#[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
+pub fn value_order_of(
+    emb: &Embeddings,
+    queries: &[(u64, &Vec<usize>)],
+    goals: &[(u64, &Vec<usize>)],
+    [view, goal_view]: [u16; 2],
+    paired: &dyn Fn(u64, u64) -> bool,
+) -> ValueOrder {
     let mut curves: Vec<Vec<f64>> = Vec::new();
     let (mut vocs, mut undefined) = (Vec::new(), 0usize);
     let mut voc_per_episode = Vec::with_capacity(queries.len());
-    for &(qe, q) in &queries {
+    for &(qe, q) in queries {
         let first = vocs.len();
-        for &(ge, g) in &goals {
-            if qe == ge {
+        let frames: Vec<f64> = (0..q.len()).map(|i| i as f64).collect();
+        for &(ge, g) in goals {
+            if qe == ge || !paired(qe, ge) {
                 continue;
             }
-            let goal = emb.row(*g.last().expect("num_phases >= 1"));
+            let Some(&last) = g.last() else { continue };
+            let goal = emb.row(last);
             let d: Vec<f64> = q
                 .iter()
                 .map(|&row| f64::from(sq_dist(emb.row(row), goal)).sqrt())
                 .collect();
             let neg: Vec<f64> = d.iter().map(|v| -v).collect();
-            vocs.push(spearman_rho(&phases, &neg).unwrap_or_else(|| {
+            vocs.push(spearman_rho(&frames, &neg).unwrap_or_else(|| {
                 undefined += 1;
                 0.0
             }));
@@ -170,17 +208,20 @@ pub fn value_order(
         }
         voc_per_episode.push(mean(&vocs[first..]));
     }
-    let n = curves.len().max(1) as f64;
-    let distance_mean: Vec<f64> = (0..phases.len())
-        .map(|p| curves.iter().map(|c| c[p]).sum::<f64>() / n)
+    let longest = curves.iter().map(Vec::len).max().unwrap_or(0);
+    let at = |p: usize| curves.iter().filter_map(move |c| c.get(p).copied());
+    let distance_mean: Vec<f64> = (0..longest)
+        .map(|p| mean(&at(p).collect::<Vec<_>>()))
         .collect();
-    let distance_std = (0..phases.len())
+    let distance_std = (0..longest)
         .map(|p| {
             let m = distance_mean[p];
-            (curves.iter().map(|c| (c[p] - m).powi(2)).sum::<f64>() / n).sqrt()
+            let values: Vec<f64> = at(p).collect();
+            (values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / values.len().max(1) as f64)
+                .sqrt()
         })
         .collect();
-    Ok(ValueOrder {
+    ValueOrder {
         view,
         goal_view,
         pairs: curves.len(),
@@ -189,7 +230,7 @@ pub fn value_order(
         voc_per_episode,
         distance_mean,
         distance_std,
-    })
+    }
 }
 
 #[expect(clippy::cast_precision_loss, reason = "short lists")]

@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::embedder::{EmbedError, Embedder, EmbedderInfo, Observation};
 use crate::metrics::{
-    Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, reference_sequence_nn,
-    value_order,
+    Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, alignment_of,
+    reference_sequence_nn, value_order, value_order_of,
 };
 
 /// Errors of an offline evaluation.
@@ -214,6 +214,89 @@ pub fn evaluate(
             .collect::<Result<_, _>>()
             .map_err(err)?,
         value_order: value_order(&emb, n, robot_view, robot_view).map_err(err)?,
+    })
+}
+
+/// The label-free report of one embedder on one camera of a LeRobot dataset
+/// (`eval offline --data lerobot:DIR`): with no phase labels the frame order is the progress.
+///
+/// Conventions (OpenGVL's for the VOC): an episode's frames in `frame_index` order; the
+/// *value-order correlation* of a (query, goal) pair of different episodes of one task is
+/// Spearman's ρ of (frame index, −distance to the goal's last frame), and Kendall's τ-b of
+/// (frame index, the index of its nearest frame in the other episode) measures the alignment;
+/// an undefined correlation (constant distances, every frame aligned to one frame) counts as
+/// 0. Every ordered pair of different episodes that share a task is scored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceReport {
+    /// [`SEQUENCE_REPORT_FORMAT`].
+    pub report_format: u32,
+    /// The dataset directory as given.
+    pub dataset: String,
+    /// `lerobot v3.0`.
+    pub source: String,
+    /// The digest of every file of the dataset.
+    pub dataset_sha256: String,
+    /// The camera feature scored.
+    pub camera: String,
+    /// The split of `info.json` scored, `None` for every episode.
+    pub split: Option<String>,
+    /// Episodes scored.
+    pub episodes: usize,
+    /// Frames embedded.
+    pub frames: usize,
+    /// Task -> episodes with it.
+    pub tasks: std::collections::BTreeMap<String, usize>,
+    /// The images as embedded, `[height, width]` (after `--resize`).
+    pub image: [u32; 2],
+    /// The embedder.
+    pub embedder: EmbedderInfo,
+    /// Nearest-neighbour alignment between episodes of one task.
+    pub alignment: Alignment,
+    /// Distance to another episode's last frame, and its value-order correlation.
+    pub value_order: ValueOrder,
+}
+
+/// The sequence report's format.
+pub const SEQUENCE_REPORT_FORMAT: u32 = 1;
+
+/// Every label-free metric of `embedder` on `imported` (see [`SequenceReport`]).
+pub fn evaluate_sequences(
+    imported: &phasebench_dataset::lerobot::read::Imported,
+    dataset: &str,
+    split: Option<&str>,
+    embedder: &dyn Embedder,
+    info: EmbedderInfo,
+) -> Result<SequenceReport, OfflineError> {
+    let frames = &imported.frames;
+    let emb = embed_split(embedder, frames)?;
+    let err = |source| OfflineError::Metrics {
+        split: split.unwrap_or("all episodes").to_string(),
+        source,
+    };
+    let seqs = emb.ordered_sequences().map_err(err)?;
+    let view = phasebench_train::metrics::of_view(&seqs, 0).map_err(err)?;
+    let task = |e: u64| imported.tasks.get(&e);
+    let same_task = |a: u64, b: u64| task(a) == task(b);
+    let mut tasks = std::collections::BTreeMap::new();
+    for &(e, _) in &view {
+        *tasks
+            .entry(task(e).cloned().unwrap_or_default())
+            .or_insert(0) += 1;
+    }
+    Ok(SequenceReport {
+        report_format: SEQUENCE_REPORT_FORMAT,
+        dataset: dataset.to_string(),
+        source: format!("lerobot {}", imported.info.codebase_version),
+        dataset_sha256: imported.dataset_sha256.clone(),
+        camera: imported.camera.clone(),
+        split: split.map(str::to_string),
+        episodes: view.len(),
+        frames: frames.len(),
+        tasks,
+        image: [frames.height, frames.width],
+        embedder: info,
+        alignment: alignment_of(&emb, &view, 0, &same_task),
+        value_order: value_order_of(&emb, &view, &view, [0, 0], &same_task),
     })
 }
 

@@ -209,6 +209,47 @@ impl Embeddings {
             .collect()
     }
 
+    /// Sequences of any length (the episodes of a LeRobot dataset): by (episode, view), rows
+    /// in frame order; each sequence's frames must be `0..len`, each once.
+    pub fn ordered_sequences(&self) -> Result<Sequences, MetricsError> {
+        if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
+            return Err(MetricsError::Shape {
+                values: self.values.len(),
+                keys: self.keys.len(),
+                dim: self.dim,
+            });
+        }
+        let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
+        for (i, k) in self.keys.iter().enumerate() {
+            let seq = seqs.entry((k.episode, k.view)).or_default();
+            let p = usize::from(k.phase);
+            if seq.len() <= p {
+                seq.resize(p + 1, None);
+            }
+            if seq[p].replace(i).is_some() {
+                return Err(MetricsError::Sequence {
+                    episode: k.episode,
+                    view: k.view,
+                    problem: format!("frame {p} appears twice"),
+                });
+            }
+        }
+        seqs.into_iter()
+            .map(|((episode, view), seq)| {
+                let complete: Option<Vec<usize>> = seq.iter().copied().collect();
+                complete.map(|s| ((episode, view), s)).ok_or_else(|| {
+                    let missing: Vec<usize> =
+                        (0..seq.len()).filter(|&p| seq[p].is_none()).collect();
+                    MetricsError::Sequence {
+                        episode,
+                        view,
+                        problem: format!("missing frames {missing:?}"),
+                    }
+                })
+            })
+            .collect()
+    }
+
     /// The phase (position in `reference`, a sequence's rows) of the nearest neighbour of row
     /// `query` ([`nearest`]).
     pub fn nearest(&self, query: usize, reference: &[usize]) -> usize {
