@@ -5,6 +5,7 @@ mod cli;
 mod corrupt;
 mod datagen;
 mod eval;
+mod lerobot;
 mod pipeline;
 mod publish;
 mod site;
