@@ -206,3 +206,60 @@ fn reference_models_load_and_embed() {
     }
     assert!(n >= 2, "{n} models in {}", models.display());
 }
+
+/// The Python client package (issue #25) installs with pip and serves an embedder function:
+/// its pixels example, installed into a fresh target, scores exactly as the built-in pixels,
+/// and an embedder that breaks the protocol is named by what `serve` said.
+#[test]
+fn the_python_client_package_installs_and_serves() {
+    let dir = tempfile::tempdir().unwrap();
+    let site = dir.path().join("site");
+    let package = Path::new(env!("CARGO_MANIFEST_DIR")).join("python");
+    let build = dir.path().join("build");
+    std::fs::create_dir_all(&build).unwrap();
+    // Build from a copy: pip's in-tree build would leave build/ and *.egg-info in the checkout.
+    crate::copy_dir(&package, &build.join("python"));
+    let pip = std::process::Command::new("python3")
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+        ])
+        .arg(&site)
+        .arg(build.join("python"))
+        .output()
+        .expect("python3 -m pip");
+    assert!(pip.status.success(), "{}", text(&pip));
+    let env = format!("PYTHONPATH={}", site.display());
+    let spec = format!("external:{env} python3 -m phasebench_client.examples.pixels");
+    let (ours, theirs) = (dir.path().join("pixels"), dir.path().join("client"));
+    assert!(offline("pixels", "train", &ours).status.success());
+    let run = offline(&spec, "train", &theirs);
+    assert!(run.status.success(), "{}", text(&run));
+    let (a, b) = (report(&ours), report(&theirs));
+    for metric in ["reference_sequence", "alignment", "value_order"] {
+        assert_eq!(a[metric], b[metric], "{metric}");
+    }
+    let nan = format!(
+        "external:{env} python3 -c 'import numpy as np; from phasebench_client import serve; \
+         serve(lambda x: np.full((len(x), 4), np.nan, np.float32))'"
+    );
+    let bad = offline(&nan, "train", &dir.path().join("nan"));
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad).contains("embed returned NaN or infinite values"),
+        "{}",
+        text(&bad)
+    );
+    let shape = format!(
+        "external:{env} python3 -c 'import numpy as np; from phasebench_client import serve; \
+         serve(lambda x: np.zeros((1, 4), np.float32))'"
+    );
+    let bad = offline(&shape, "train", &dir.path().join("shape"));
+    assert!(!bad.status.success());
+    assert!(text(&bad).contains("expected [N, D]"), "{}", text(&bad));
+}
