@@ -6,6 +6,7 @@ mod dataset_cmd;
 mod eval_cmd;
 mod leaderboard_cmd;
 mod pipeline;
+mod progress_cmd;
 mod remote_cmd;
 mod site_cmd;
 mod train_cmd;
@@ -47,6 +48,9 @@ enum Command {
     /// Build the static results site.
     #[command(subcommand)]
     Site(site_cmd::SiteCommand),
+    /// Per-frame progress of an embedder on a dataset's episodes (phasebench or lerobot:DIR),
+    /// written as LeRobot's lerobot.frame_signals v1 Parquet.
+    Progress(progress_cmd::ProgressArgs),
     /// Run an experiment pipeline from a TOML config (configs/quickstart.toml): datasets,
     /// training, benchmarks, leaderboard, figures and site; skips finished stages, resumes.
     Run(pipeline::RunArgs),
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
         Command::Leaderboard(args) => leaderboard_cmd::run(&args),
         Command::Figure(args) => site_cmd::figure(&args),
         Command::Site(cmd) => site_cmd::run(&cmd),
+        Command::Progress(args) => progress_cmd::run(&args),
         Command::Run(args) => pipeline::run(&args),
     };
     match result {

@@ -22,6 +22,11 @@ pub struct VizArgs {
     /// Stream to a running viewer instead, e.g. rerun+http://127.0.0.1:9876/proxy.
     #[arg(long)]
     connect: Option<String>,
+    /// A per-frame signals file (`phasebench progress --out`, LeRobot's lerobot.frame_signals)
+    /// whose episode_index is the dataset's episode id: its signals are plotted beside the
+    /// cameras of the dataset episodes shown.
+    #[arg(long)]
+    signals: Option<PathBuf>,
     /// Replace --out if it exists.
     #[arg(long)]
     force: bool,
@@ -41,6 +46,11 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
         (None, Some(url)) => Sink::Viewer(url.clone()),
         (None, None) => unreachable!("clap requires --out or --connect"),
     };
+    let signals = args
+        .signals
+        .as_deref()
+        .map(phasebench_dataset::lerobot::signals::FrameSignals::read)
+        .transpose()?;
     let mut views = Vec::new();
     let mut rollouts = Vec::new();
     for source in &args.sources {
@@ -60,7 +70,17 @@ pub fn run(args: &VizArgs) -> Result<ExitCode> {
                 args.episode.clone()
             };
             for id in ids {
-                views.push(EpisodeView::from_dataset(source, id)?);
+                let mut view = EpisodeView::from_dataset(source, id)?;
+                if let Some(file) = &signals {
+                    let n = view.attach_signals(file, i64::try_from(id)?);
+                    if n == 0 {
+                        anyhow::bail!(
+                            "{}: no signals for episode {id}",
+                            args.signals.as_ref().expect("read").display()
+                        );
+                    }
+                }
+                views.push(view);
             }
         } else if phasebench_dataset::rollout_log::is_rollout_log(source)? {
             rollouts.push(RolloutView::from_mcap(source)?);

@@ -18,4 +18,5 @@ pub mod metrics;
 pub mod offline;
 pub mod planner;
 pub mod policy;
+pub mod progress;
 pub mod robot;

@@ -367,3 +367,98 @@ pq.write_table(eps, eps_path)
         text(&o)
     );
 }
+
+#[test]
+fn progress_signals_follow_lerobots_frame_signals_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("signals.parquet");
+    let data = fixture();
+    let args = |data: &str, out: &Path| {
+        phasebench(&[
+            "progress",
+            "--embedder",
+            "pixels",
+            "--data",
+            data,
+            "--split",
+            "train",
+            "--reference-episode",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = args(data.to_str().unwrap(), &out);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("32 frames of 2 episodes"), "{}", text(&o));
+    let o = args(data.to_str().unwrap(), &out);
+    assert!(
+        !o.status.success() && text(&o).contains("already exists"),
+        "{}",
+        text(&o)
+    );
+    // The same frames through a LeRobot export give the same signals.
+    let lr = tmp.path().join("lr");
+    assert!(export(&data, &lr, &[]).status.success());
+    let from_lr = tmp.path().join("from-lr.parquet");
+    let o = args(&format!("lerobot:{}", lr.display()), &from_lr);
+    assert!(o.status.success(), "{}", text(&o));
+    // The documented layout (LeRobot's schema.py, lerobot.frame_signals v1); LeRobot 0.4.4
+    // does not ship that module, so the check is against the layout itself.
+    let script = format!(
+        r#"
+import json
+import pyarrow as pa, pyarrow.parquet as pq
+t = pq.read_table({out:?})
+assert t.schema.field("index").type == pa.int64()
+assert t.schema.field("episode_index").type == pa.int64()
+assert t.schema.field("frame_index").type == pa.int64()
+meta = {{k.decode(): json.loads(v) for k, v in t.schema.metadata.items()}}
+p = "lerobot.reward_scoring."
+assert meta[p + "format"] == "lerobot.frame_signals" and meta[p + "schema_version"] == "1", meta
+assert meta[p + "episode_indices"] == [0, 1], meta[p + "episode_indices"]
+names = [d["name"] for d in meta[p + "descriptors"]]
+assert names == ["phasebench.progress", "phasebench.reference_phase"], names
+for d in meta[p + "descriptors"]:
+    assert d["direction"] == "higher_is_better" and d["bounds"] == [0.0, 1.0], d
+    assert t.schema.field(d["name"]).type == pa.float64()
+prov = meta[p + "provenance"]
+assert prov["embedder"]["name"] == "pixels" and prov["reference_episode"] == 0, prov
+assert len(prov["data"]["dataset_sha256"]) == 64, prov
+rows = t.to_pylist()
+assert [r["index"] for r in rows] == list(range(32))
+for r in rows:
+    assert 0.0 <= r["phasebench.progress"] <= 1.0 and 0.0 <= r["phasebench.reference_phase"] <= 1.0
+    if r["frame_index"] == 15:
+        assert r["phasebench.progress"] == 1.0, r
+    if r["episode_index"] == 0:
+        # The reference itself: every frame is its own nearest neighbour.
+        assert r["phasebench.reference_phase"] == r["frame_index"] / 15, r
+other = pq.read_table({from_lr:?})
+for c in ["index", "episode_index", "frame_index", "phasebench.progress", "phasebench.reference_phase"]:
+    assert other.column(c).to_pylist() == t.column(c).to_pylist(), c
+"#,
+        out = out.display().to_string(),
+        from_lr = from_lr.display().to_string(),
+    );
+    python_pyarrow(&script);
+    // A reference that is not among the frames is named.
+    let o = phasebench(&[
+        "progress",
+        "--embedder",
+        "pixels",
+        "--data",
+        data.to_str().unwrap(),
+        "--split",
+        "train",
+        "--reference-episode",
+        "9",
+        "--out",
+        tmp.path().join("x.parquet").to_str().unwrap(),
+    ]);
+    assert!(
+        text(&o).contains("--reference-episode 9: no such episode"),
+        "{}",
+        text(&o)
+    );
+}

@@ -246,3 +246,57 @@ fn viz_draws_the_fixture_objects() {
     );
     has(&e, "episodes/episode_000002/world/area", "LineStrips3D");
 }
+
+#[test]
+fn viz_plots_progress_signals_beside_the_cameras() {
+    let dir = tempfile::tempdir().unwrap();
+    let signals = dir.path().join("signals.parquet");
+    let fixture = crate::fixture();
+    let run = phasebench(&[
+        "progress",
+        "--embedder",
+        "pixels",
+        "--data",
+        fixture.to_str().unwrap(),
+        "--split",
+        "val",
+        "--out",
+        signals.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let rrd = dir.path().join("signals.rrd");
+    let args = |episode: &str| {
+        phasebench(&[
+            "viz",
+            fixture.to_str().unwrap(),
+            "--episode",
+            episode,
+            "--signals",
+            signals.to_str().unwrap(),
+            "--out",
+            rrd.to_str().unwrap(),
+            "--force",
+        ])
+    };
+    let run = args("2");
+    assert!(run.status.success(), "{}", text(&run));
+    let e = entities(&rrd);
+    has(
+        &e,
+        "episodes/episode_000002/signals/phasebench.progress",
+        "Scalars",
+    );
+    has(
+        &e,
+        "episodes/episode_000002/world/cameras/view_3",
+        "Pinhole",
+    );
+    // An episode the file has no signals for is refused, not shown without them.
+    let run = args("0");
+    assert!(!run.status.success());
+    assert!(
+        text(&run).contains("no signals for episode 0"),
+        "{}",
+        text(&run)
+    );
+}

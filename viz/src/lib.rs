@@ -84,6 +84,8 @@ pub struct PhaseView {
     pub scene: Option<SceneState>,
     /// The pictures of this phase, by view.
     pub shots: Vec<CameraShot>,
+    /// Per-frame signals to plot beside the cameras (`phasebench progress` files), by name.
+    pub signals: BTreeMap<String, f64>,
 }
 
 /// An episode, ready to log.
@@ -126,6 +128,33 @@ fn quaternion_to_rows(q: [f64; 4]) -> [[f32; 3]; 3] {
 }
 
 impl EpisodeView {
+    /// Attaches the signals of `file` whose `episode_index` is `episode`, frame by phase:
+    /// plotted under `episodes/<name>/signals/<signal>` on the phase timeline. Returns how many
+    /// frames had any.
+    pub fn attach_signals(
+        &mut self,
+        file: &phasebench_dataset::lerobot::signals::FrameSignals,
+        episode: i64,
+    ) -> usize {
+        let mut attached = 0;
+        for (row, (&e, &f)) in file.episode_index.iter().zip(&file.frame_index).enumerate() {
+            let Some(phase) = self
+                .phases
+                .iter_mut()
+                .find(|p| e == episode && i64::from(p.phase) == f)
+            else {
+                continue;
+            };
+            attached += 1;
+            for (d, values) in &file.signals {
+                if let Some(v) = values[row] {
+                    phase.signals.insert(d.name.clone(), v);
+                }
+            }
+        }
+        attached
+    }
+
     /// Episode `episode` of the dataset at `root` (any split): images and cameras from the
     /// Parquet shards, scene states from its MCAP log.
     pub fn from_dataset(root: &Path, episode: u64) -> Result<Self> {
@@ -148,6 +177,7 @@ impl EpisodeView {
                 count: Some(r.count),
                 scene: log.scene.get(&r.phase).cloned(),
                 shots: Vec::new(),
+                signals: BTreeMap::new(),
             });
             phase.shots.push(CameraShot {
                 view: r.view,
@@ -180,6 +210,7 @@ impl EpisodeView {
                 count: log.ground_truth.get(&phase).copied(),
                 scene: log.scene.get(&phase).cloned(),
                 shots: Vec::new(),
+                signals: BTreeMap::new(),
             });
             let (t, q) = log
                 .poses
@@ -379,6 +410,12 @@ impl Recorder {
                 self.log(
                     &format!("{root}/ground_truth/count"),
                     &rerun::Scalars::single(f64::from(count)),
+                )?;
+            }
+            for (name, value) in &phase.signals {
+                self.log(
+                    &format!("{root}/signals/{name}"),
+                    &rerun::Scalars::single(*value),
                 )?;
             }
             if let Some(scene) = &phase.scene {

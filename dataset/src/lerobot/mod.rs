@@ -1,5 +1,6 @@
 //! LeRobot datasets (codebase version 3.0), in and out: [`export`] writes a phasebench dataset
-//! as one, [`read`] loads one camera of any of them for `eval offline --data lerobot:DIR`.
+//! as one, [`read`] loads one camera of any of them for `eval offline --data lerobot:DIR`, and
+//! [`signals`] writes per-frame progress as LeRobot's `lerobot.frame_signals` v1.
 //!
 //! The layout, as LeRobot's `lerobot.datasets` writes and reads it (`utils.py`,
 //! `dataset_metadata.py`, `io_utils.py`):
@@ -22,6 +23,7 @@
 
 pub mod export;
 pub mod read;
+pub mod signals;
 
 use std::collections::BTreeMap;
 use std::path::Path;

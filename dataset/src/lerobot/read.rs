@@ -48,6 +48,8 @@ pub struct Imported {
     /// Every frame: keys `(episode_index, 0, frame_index)`, sorted; counts from the `count`
     /// feature where the dataset has one (a phasebench export), else 0.
     pub frames: DecodedSplit,
+    /// `[N]` each frame's global `index` column, in the order of `frames.keys`.
+    pub index: Vec<i64>,
     /// Episode index -> its (first) task.
     pub tasks: BTreeMap<u64, String>,
     /// The digest of every file of the dataset (as a phasebench manifest computes it).
@@ -333,10 +335,17 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
     // Frames: (episode, frame) -> encoded image or decoded pixels.
     let mut keys: Vec<FrameKey> = Vec::new();
     let mut counts: Vec<u32> = Vec::new();
+    let mut global: Vec<i64> = Vec::new();
     let mut encoded: Vec<Vec<u8>> = Vec::new();
     let mut tasks = BTreeMap::new();
     for path in parquet_files(root, "data")? {
-        let mut cols = vec!["episode_index", "frame_index", "task_index", COUNT_FEATURE];
+        let mut cols = vec![
+            "episode_index",
+            "frame_index",
+            "task_index",
+            "index",
+            COUNT_FEATURE,
+        ];
         if feature.dtype == "image" {
             cols.push(camera.as_str());
         }
@@ -344,6 +353,7 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
             let ep = ints(&b, "episode_index", &path)?;
             let frame = ints(&b, "frame_index", &path)?;
             let task = ints(&b, "task_index", &path)?;
+            let index = ints(&b, "index", &path)?;
             let count = if b.column_by_name(COUNT_FEATURE).is_some() {
                 ints(&b, COUNT_FEATURE, &path)?
             } else {
@@ -388,6 +398,7 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
                     phase: f,
                 });
                 counts.push(u32::try_from(count[i].max(0)).unwrap_or(u32::MAX));
+                global.push(index[i]);
                 if let Some(images) = &images {
                     if images.is_null(i) {
                         return Err(DatasetError::parquet(
@@ -488,6 +499,7 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
     }
     let sorted_keys: Vec<FrameKey> = order.iter().map(|&i| keys[i]).collect();
     let sorted_counts: Vec<u32> = order.iter().map(|&i| counts[i]).collect();
+    let index: Vec<i64> = order.iter().map(|&i| global[i]).collect();
     let dataset_sha256 = Manifest::build(root)?.content_sha256();
     Ok(Imported {
         info,
@@ -500,6 +512,7 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
             counts: sorted_counts,
             images,
         },
+        index,
         tasks,
         dataset_sha256,
     })

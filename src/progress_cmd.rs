@@ -1,0 +1,182 @@
+//! `phasebench progress`: per-frame progress of an embedder on a dataset, written as LeRobot's
+//! `lerobot.frame_signals` v1 (`phasebench_dataset::lerobot::signals`).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use phasebench_dataset::DecodedSplit;
+use phasebench_dataset::lerobot::signals::FrameSignals;
+use phasebench_eval::progress::{descriptors, signals};
+
+#[derive(Debug, Args)]
+pub struct ProgressArgs {
+    /// Embedder: tcn:RUN, pixels, random-init, external:CMD (as eval offline).
+    #[arg(long)]
+    embedder: String,
+    /// A phasebench dataset directory (its robot view), or lerobot:DIR (a LeRobot v3.0 dataset).
+    #[arg(long)]
+    data: String,
+    /// The split (phasebench: default test; lerobot:DIR: a split of its info.json, default
+    /// every episode).
+    #[arg(long)]
+    split: Option<String>,
+    /// lerobot:DIR only: the camera (as eval offline).
+    #[arg(long)]
+    camera: Option<String>,
+    /// lerobot:DIR only: center-crop and resize frames to this side.
+    #[arg(long)]
+    resize: Option<u32>,
+    /// An episode of the same data as the reference sequence: adds
+    /// phasebench.reference_phase, each frame's nearest reference frame over its length.
+    #[arg(long)]
+    reference_episode: Option<u64>,
+    /// The signals file (Parquet).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+/// The frames to score: one camera, keys `(episode, view, frame)`, the frames' global index,
+/// the view, a description of the data for the provenance.
+struct Frames {
+    frames: DecodedSplit,
+    index: Vec<i64>,
+    view: u16,
+    provenance: serde_json::Value,
+}
+
+fn native(dir: &Path, split: &str) -> Result<Frames> {
+    let ds = phasebench_dataset::Dataset::open(dir)?;
+    let view = ds
+        .info()
+        .views
+        .iter()
+        .find(|v| v.is_robot_view)
+        .map(|v| v.index)
+        .with_context(|| format!("{}: no robot view", dir.display()))?;
+    let all = ds.load_split(split)?;
+    let keep: Vec<usize> = (0..all.len())
+        .filter(|&i| all.keys[i].view == view)
+        .collect();
+    let frames = DecodedSplit {
+        width: all.width,
+        height: all.height,
+        images: keep
+            .iter()
+            .flat_map(|&i| all.image(i).iter().copied())
+            .collect(),
+        keys: keep.iter().map(|&i| all.keys[i]).collect(),
+        counts: keep.iter().map(|&i| all.counts[i]).collect(),
+        is_robot_view: vec![true; keep.len()],
+    };
+    let index = (0..frames.len() as i64).collect();
+    let provenance = serde_json::json!({
+        "dataset": dir.display().to_string(),
+        "dataset_sha256": ds.manifest().content_sha256(),
+        "format": "phasebench",
+        "split": split,
+        "view": view,
+    });
+    Ok(Frames {
+        frames,
+        index,
+        view,
+        provenance,
+    })
+}
+
+pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
+    if args.out.exists() && !args.force {
+        anyhow::bail!(
+            "{}: already exists; pass --force to overwrite it",
+            args.out.display()
+        );
+    }
+    let f = if let Some(dir) = args.data.strip_prefix("lerobot:") {
+        use phasebench_dataset::lerobot::read::{ImportOptions, load};
+        let imported = load(
+            Path::new(dir),
+            &ImportOptions {
+                camera: args.camera.clone(),
+                split: args.split.clone(),
+                resize: args.resize,
+            },
+        )?;
+        let provenance = serde_json::json!({
+            "dataset": dir,
+            "dataset_sha256": imported.dataset_sha256,
+            "format": format!("lerobot {}", imported.info.codebase_version),
+            "split": args.split,
+            "camera": imported.camera,
+        });
+        Frames {
+            frames: imported.frames,
+            index: imported.index,
+            view: 0,
+            provenance,
+        }
+    } else {
+        if args.camera.is_some() || args.resize.is_some() {
+            anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
+        }
+        native(
+            &crate::remote_cmd::resolve_data(&args.data)?,
+            args.split.as_deref().unwrap_or("test"),
+        )?
+    };
+    let (embedder, info) =
+        phasebench_eval::embedder::load(&args.embedder, [f.frames.height, f.frames.width])?;
+    let emb = phasebench_eval::offline::embed_split(embedder.as_ref(), &f.frames)?;
+    let seqs = emb.ordered_sequences()?;
+    let reference = match args.reference_episode {
+        None => None,
+        Some(e) => Some(seqs.get(&(e, f.view)).with_context(|| {
+            format!("--reference-episode {e}: no such episode in the frames scored")
+        })?),
+    };
+    let per_sequence = signals(&emb, &seqs, f.view, reference.map(Vec::as_slice));
+    let mut out = FrameSignals {
+        index: Vec::new(),
+        episode_index: Vec::new(),
+        frame_index: Vec::new(),
+        signals: descriptors(reference.is_some())
+            .into_iter()
+            .map(|d| (d, Vec::new()))
+            .collect(),
+        provenance: serde_json::json!({
+            "producer": format!("phasebench {}", env!("CARGO_PKG_VERSION")),
+            "git_commit": env!("PHASEBENCH_GIT_COMMIT"),
+            "embedder": info,
+            "data": f.provenance,
+            "reference_episode": args.reference_episode,
+        }),
+    };
+    for s in &per_sequence {
+        for (t, &row) in s.rows.iter().enumerate() {
+            out.index.push(f.index[row]);
+            out.episode_index.push(i64::try_from(s.episode)?);
+            out.frame_index.push(i64::try_from(t)?);
+            out.signals[0].1.push(s.progress[t]);
+            if let Some(r) = &s.reference_phase {
+                out.signals[1].1.push(Some(r[t]));
+            }
+        }
+    }
+    out.write(&args.out, args.force)?;
+    println!(
+        "wrote {}: {} frames of {} episodes, signals {}",
+        args.out.display(),
+        out.index.len(),
+        per_sequence.len(),
+        out.signals
+            .iter()
+            .map(|(d, _)| d.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}
