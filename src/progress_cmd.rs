@@ -73,7 +73,7 @@ fn native(dir: &Path, split: &str) -> Result<Frames> {
         counts: keep.iter().map(|&i| all.counts[i]).collect(),
         is_robot_view: vec![true; keep.len()],
     };
-    let index = (0..frames.len() as i64).collect();
+    let index = (0..i64::try_from(frames.len())?).collect();
     let provenance = serde_json::json!({
         "dataset": dir.display().to_string(),
         "dataset_sha256": ds.manifest().content_sha256(),

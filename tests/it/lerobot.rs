@@ -94,6 +94,10 @@ assert hf["info"]["features"][cams[0]] == {{"_type": "Image"}}, hf
 }
 
 #[test]
+#[expect(
+    clippy::too_many_lines,
+    reason = "one round trip per embedder, then the options"
+)]
 fn an_imported_export_scores_as_the_native_dataset_without_labels() {
     let tmp = tempfile::tempdir().unwrap();
     let lr = tmp.path().join("lr");

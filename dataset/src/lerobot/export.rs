@@ -460,7 +460,10 @@ fn write_all(
                     ("timestamp", f64::from(r.phase) / f64::from(options.fps)),
                     ("frame_index", f64::from(r.phase)),
                     ("episode_index", index as f64),
-                    ("index", (total_frames + phase as i64) as f64),
+                    (
+                        "index",
+                        (total_frames + i64::try_from(phase).expect("phases fit i64")) as f64,
+                    ),
                     ("task_index", 0.0),
                 ];
                 for (name, v) in scalars {

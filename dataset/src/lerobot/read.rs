@@ -306,6 +306,176 @@ fn split_range(root: &Path, info: &Info, split: &str) -> Result<std::ops::Range<
     }
 }
 
+/// The data files' rows of `episodes`: keys, counts, global index, encoded images (dtype
+/// `image`) and each episode's task.
+#[derive(Default)]
+struct Rows {
+    keys: Vec<FrameKey>,
+    counts: Vec<u32>,
+    global: Vec<i64>,
+    encoded: Vec<Vec<u8>>,
+    tasks: BTreeMap<u64, String>,
+}
+
+/// The camera column of a data file's batch as its `bytes` field (dtype `image`).
+fn image_bytes(b: &RecordBatch, camera: &str, path: &Path) -> Result<arrow::array::BinaryArray> {
+    let col = b
+        .column_by_name(camera)
+        .ok_or_else(|| DatasetError::parquet(path, format!("no column {camera:?}")))?;
+    let st = col.as_struct_opt().ok_or_else(|| {
+        DatasetError::parquet(
+            path,
+            format!("{camera}: not an Image struct {{bytes, path}}"),
+        )
+    })?;
+    st.column_by_name("bytes")
+        .and_then(|c| c.as_binary_opt::<i32>())
+        .cloned()
+        .ok_or_else(|| DatasetError::parquet(path, format!("{camera}: no binary bytes field")))
+}
+
+fn read_rows(
+    root: &Path,
+    camera: &str,
+    image: bool,
+    episodes: &BTreeMap<u64, EpisodeMeta>,
+    task_names: &BTreeMap<i64, String>,
+) -> Result<Rows> {
+    let mut r = Rows::default();
+    for path in parquet_files(root, "data")? {
+        let mut cols = vec![
+            "episode_index",
+            "frame_index",
+            "task_index",
+            "index",
+            COUNT_FEATURE,
+        ];
+        if image {
+            cols.push(camera);
+        }
+        for b in read_columns(&path, &cols)? {
+            let ep = ints(&b, "episode_index", &path)?;
+            let frame = ints(&b, "frame_index", &path)?;
+            let task = ints(&b, "task_index", &path)?;
+            let index = ints(&b, "index", &path)?;
+            let count = if b.column_by_name(COUNT_FEATURE).is_some() {
+                ints(&b, COUNT_FEATURE, &path)?
+            } else {
+                vec![0; b.num_rows()]
+            };
+            let images = image.then(|| image_bytes(&b, camera, &path)).transpose()?;
+            for i in 0..b.num_rows() {
+                let (Ok(e), Ok(f)) = (u64::try_from(ep[i]), u16::try_from(frame[i])) else {
+                    return Err(DatasetError::parquet(
+                        &path,
+                        format!(
+                            "row {i}: episode_index {} / frame_index {} out of range",
+                            ep[i], frame[i]
+                        ),
+                    ));
+                };
+                if !episodes.contains_key(&e) {
+                    continue;
+                }
+                r.keys.push(FrameKey {
+                    episode: e,
+                    view: 0,
+                    phase: f,
+                });
+                r.counts
+                    .push(u32::try_from(count[i].max(0)).unwrap_or(u32::MAX));
+                r.global.push(index[i]);
+                if let Some(images) = &images {
+                    if images.is_null(i) {
+                        return Err(DatasetError::parquet(
+                            &path,
+                            format!(
+                                "{camera}: episode {e} frame {f} has no bytes (images stored as separate files are not read)"
+                            ),
+                        ));
+                    }
+                    r.encoded.push(images.value(i).to_vec());
+                }
+                r.tasks
+                    .entry(e)
+                    .or_insert_with(|| task_names.get(&task[i]).cloned().unwrap_or_default());
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// The rows in (episode, frame) order, every episode complete: frames `0..length`, each once.
+fn complete_order(
+    root: &Path,
+    rows: &mut Rows,
+    episodes: &BTreeMap<u64, EpisodeMeta>,
+) -> Result<Vec<usize>> {
+    let keys = &rows.keys;
+    let mut order: Vec<usize> = (0..keys.len()).collect();
+    order.sort_by_key(|&i| keys[i]);
+    let mut pos = 0;
+    for (&e, meta) in episodes {
+        for f in 0..meta.length {
+            let ok = order
+                .get(pos)
+                .is_some_and(|&i| keys[i].episode == e && u64::from(keys[i].phase) == f);
+            if !ok {
+                return Err(invalid(
+                    root,
+                    "data",
+                    format!(
+                        "episode {e}: frame {f} of {} is missing or duplicated",
+                        meta.length
+                    ),
+                ));
+            }
+            pos += 1;
+        }
+        rows.tasks.entry(e).or_insert_with(|| meta.task.clone());
+    }
+    if pos != order.len() {
+        return Err(invalid(
+            root,
+            "data",
+            "frames beyond their episode's length",
+        ));
+    }
+    Ok(order)
+}
+
+/// The decoded frames (in `order`) as one `[N, H, W, 3]` buffer, each checked to be `[H, W]`.
+fn assemble(
+    root: &Path,
+    camera: &str,
+    decoded: &[Vec<u8>],
+    order: &[usize],
+    keys: &[FrameKey],
+    [height, width]: [u32; 2],
+) -> Result<Vec<u8>> {
+    let n = rgb_len(width, height);
+    let mut images = Vec::with_capacity(decoded.len() * n);
+    for (d, &i) in decoded.iter().zip(order) {
+        if d.len() != n {
+            let k = keys[i];
+            return Err(DatasetError::Image {
+                location: format!(
+                    "{} {camera} episode {} frame {}",
+                    root.display(),
+                    k.episode,
+                    k.phase
+                ),
+                message: format!(
+                    "{} bytes of RGB, expected {width}x{height}x3 as info.json declares",
+                    d.len()
+                ),
+            });
+        }
+        images.extend_from_slice(d);
+    }
+    Ok(images)
+}
+
 /// Loads one camera of the LeRobot dataset at `root`.
 pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
     let info = Info::read(root)?;
@@ -332,122 +502,18 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
             ));
         }
     };
-    // Frames: (episode, frame) -> encoded image or decoded pixels.
-    let mut keys: Vec<FrameKey> = Vec::new();
-    let mut counts: Vec<u32> = Vec::new();
-    let mut global: Vec<i64> = Vec::new();
-    let mut encoded: Vec<Vec<u8>> = Vec::new();
-    let mut tasks = BTreeMap::new();
-    for path in parquet_files(root, "data")? {
-        let mut cols = vec![
-            "episode_index",
-            "frame_index",
-            "task_index",
-            "index",
-            COUNT_FEATURE,
-        ];
-        if feature.dtype == "image" {
-            cols.push(camera.as_str());
-        }
-        for b in read_columns(&path, &cols)? {
-            let ep = ints(&b, "episode_index", &path)?;
-            let frame = ints(&b, "frame_index", &path)?;
-            let task = ints(&b, "task_index", &path)?;
-            let index = ints(&b, "index", &path)?;
-            let count = if b.column_by_name(COUNT_FEATURE).is_some() {
-                ints(&b, COUNT_FEATURE, &path)?
-            } else {
-                vec![0; b.num_rows()]
-            };
-            let images = if feature.dtype == "image" {
-                let col = b
-                    .column_by_name(&camera)
-                    .ok_or_else(|| DatasetError::parquet(&path, format!("no column {camera:?}")))?;
-                let st = col.as_struct_opt().ok_or_else(|| {
-                    DatasetError::parquet(
-                        &path,
-                        format!("{camera}: not an Image struct {{bytes, path}}"),
-                    )
-                })?;
-                let bytes = st
-                    .column_by_name("bytes")
-                    .and_then(|c| c.as_binary_opt::<i32>())
-                    .ok_or_else(|| {
-                        DatasetError::parquet(&path, format!("{camera}: no binary bytes field"))
-                    })?;
-                Some(bytes.clone())
-            } else {
-                None
-            };
-            for i in 0..b.num_rows() {
-                let (Ok(e), Ok(f)) = (u64::try_from(ep[i]), u16::try_from(frame[i])) else {
-                    return Err(DatasetError::parquet(
-                        &path,
-                        format!(
-                            "row {i}: episode_index {} / frame_index {} out of range",
-                            ep[i], frame[i]
-                        ),
-                    ));
-                };
-                if !episodes.contains_key(&e) {
-                    continue;
-                }
-                keys.push(FrameKey {
-                    episode: e,
-                    view: 0,
-                    phase: f,
-                });
-                counts.push(u32::try_from(count[i].max(0)).unwrap_or(u32::MAX));
-                global.push(index[i]);
-                if let Some(images) = &images {
-                    if images.is_null(i) {
-                        return Err(DatasetError::parquet(
-                            &path,
-                            format!(
-                                "{camera}: episode {e} frame {f} has no bytes (images stored as separate files are not read)"
-                            ),
-                        ));
-                    }
-                    encoded.push(images.value(i).to_vec());
-                }
-                tasks
-                    .entry(e)
-                    .or_insert_with(|| task_names.get(&task[i]).cloned().unwrap_or_default());
-            }
-        }
-    }
-    // Every episode complete: frames 0..length, each once.
-    let mut order: Vec<usize> = (0..keys.len()).collect();
-    order.sort_by_key(|&i| keys[i]);
-    let mut pos = 0;
-    for (&e, meta) in &episodes {
-        for f in 0..meta.length {
-            let ok = order
-                .get(pos)
-                .is_some_and(|&i| keys[i].episode == e && u64::from(keys[i].phase) == f);
-            if !ok {
-                return Err(invalid(
-                    root,
-                    "data",
-                    format!(
-                        "episode {e}: frame {f} of {} is missing or duplicated",
-                        meta.length
-                    ),
-                ));
-            }
-            pos += 1;
-        }
-        tasks.entry(e).or_insert_with(|| meta.task.clone());
-    }
-    if pos != order.len() {
-        return Err(invalid(
-            root,
-            "data",
-            "frames beyond their episode's length",
-        ));
-    }
+    let image = feature.dtype == "image";
+    let mut rows = read_rows(root, &camera, image, &episodes, &task_names)?;
+    let order = complete_order(root, &mut rows, &episodes)?;
+    let Rows {
+        keys,
+        counts,
+        global,
+        encoded,
+        tasks,
+    } = rows;
     let side = options.resize;
-    let decoded: Vec<Vec<u8>> = if feature.dtype == "image" {
+    let decoded: Vec<Vec<u8>> = if image {
         order
             .par_iter()
             .map(|&i| {
@@ -477,26 +543,7 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
         (h, w) = (u64::from(s), u64::from(s));
     }
     let (height, width) = (u32::try_from(h).unwrap_or(0), u32::try_from(w).unwrap_or(0));
-    let n = rgb_len(width, height);
-    let mut images = Vec::with_capacity(decoded.len() * n);
-    for (d, &i) in decoded.iter().zip(&order) {
-        if d.len() != n {
-            let k = keys[i];
-            return Err(DatasetError::Image {
-                location: format!(
-                    "{} {camera} episode {} frame {}",
-                    root.display(),
-                    k.episode,
-                    k.phase
-                ),
-                message: format!(
-                    "{} bytes of RGB, expected {width}x{height}x3 as info.json declares",
-                    d.len()
-                ),
-            });
-        }
-        images.extend_from_slice(d);
-    }
+    let images = assemble(root, &camera, &decoded, &order, &keys, [height, width])?;
     let sorted_keys: Vec<FrameKey> = order.iter().map(|&i| keys[i]).collect();
     let sorted_counts: Vec<u32> = order.iter().map(|&i| counts[i]).collect();
     let index: Vec<i64> = order.iter().map(|&i| global[i]).collect();
