@@ -54,6 +54,10 @@ pub struct ExportArgs {
     /// Frames per second in info.json (1: a frame's timestamp is its phase).
     #[arg(long, default_value_t = 1)]
     fps: u32,
+    /// Store the cameras as video (one MP4 per camera, encoded by the system's ffmpeg: av1 as
+    /// LeRobot records, or h264) instead of lossless PNG images in the data files.
+    #[arg(long, value_enum)]
+    video: Option<phasebench_dataset::lerobot::video::VideoCodec>,
     /// Replace an existing LeRobot dataset at OUT.
     #[arg(long)]
     force: bool,
@@ -181,6 +185,7 @@ fn export(args: &ExportArgs) -> Result<ExitCode> {
         splits: args.split.clone(),
         fps: args.fps,
         force: args.force,
+        video: args.video,
     };
     let summary = export(&ds, &args.out, &options, &mut || bar.inc(1))?;
     bar.finish_and_clear();

@@ -32,7 +32,10 @@ for split in set(episodes["phasebench/split"]):
         for r in t.to_pylist():
             native[(r["episode_id"], r["view"], r["phase"])] = r
 
+video = {k for k in views if ds.meta.features[k]["dtype"] == "video"}
 checked = worst = 0
+total = 0.0
+pairs = closer = 0
 for i in range(len(ds)):
     item = ds[i]
     e = int(item["episode_index"])
@@ -45,9 +48,28 @@ for i in range(len(ds)):
         want = np.asarray(Image.open(io.BytesIO(r["image"]["bytes"])).convert("RGB"))
         got = (item[key].permute(1, 2, 0).numpy() * 255.0).round().astype(np.int64)
         assert got.shape == want.shape, (key, got.shape, want.shape)
-        diff = int(np.abs(got - want.astype(np.int64)).max())
+        err = np.abs(got - want.astype(np.int64))
+        diff = int(err.max())
         worst = max(worst, diff)
-        assert diff == 0, (e, f, key, diff)
+        total += float(err.mean())
         checked += 1
+        if key not in video:
+            assert diff == 0, (e, f, key, diff)  # images come back exactly
+            continue
+        # Video is lossy: a decoded frame should be closer to its own phase's image than to the
+        # neighbouring phases' (the right frame came back); counted, then judged below.
+        for g in (f - 1, f + 1):
+            other = native.get((pid, view, g))
+            if other is None:
+                continue
+            near = np.asarray(Image.open(io.BytesIO(other["image"]["bytes"])).convert("RGB"))
+            pairs += 1
+            closer += int(err.mean() < np.abs(got - near.astype(np.int64)).mean())
+if video:
+    assert total / checked < 6.0, total / checked
+    assert closer >= 0.95 * pairs, (closer, pairs)
+how = "identical" if not video else (
+    f"within {total / checked:.2f} grey levels on average (video; closer to their own phase's "
+    f"image than to a neighbouring phase's in {closer} of {pairs} comparisons)")
 print(f"checked {len(ds)} frames x {len(views)} cameras = {checked} images against {src}: "
-      f"phase, count and pixels identical (max |pixel difference| {worst})")
+      f"phase, count and pixels {how} (max |pixel difference| {worst})")

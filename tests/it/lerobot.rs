@@ -466,3 +466,63 @@ for c in ["index", "episode_index", "frame_index", "phasebench.progress", "phase
         text(&o)
     );
 }
+
+#[test]
+fn an_export_with_video_cameras_reads_back_close_to_its_images() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (video, images) = (tmp.path().join("video"), tmp.path().join("images"));
+    let o = export(&fixture(), &video, &["--video", "h264"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(export(&fixture(), &images, &[]).status.success());
+    let script = format!(
+        r#"
+import glob, json
+import pyarrow.parquet as pq
+root = {root:?}
+info = json.load(open(f"{{root}}/meta/info.json"))
+key = "observation.images.camera_3"
+assert info["features"][key]["dtype"] == "video", info["features"][key]
+assert info["features"][key]["info"]["video.codec"] == "h264", info["features"][key]
+assert info["video_path"] == "videos/{{video_key}}/chunk-{{chunk_index:03d}}/file-{{file_index:03d}}.mp4"
+assert len(glob.glob(f"{{root}}/videos/*/chunk-000/file-000.mp4")) == 4
+assert key not in pq.read_schema(f"{{root}}/data/chunk-000/file-000.parquet").names
+eps = pq.read_table(f"{{root}}/meta/episodes/chunk-000/file-000.parquet").to_pylist()
+assert [(e[f"videos/{{key}}/from_timestamp"], e[f"videos/{{key}}/to_timestamp"]) for e in eps] == [(0.0, 16.0), (16.0, 32.0), (32.0, 48.0)]
+assert not glob.glob(f"{{root}}/ffmpeg-*.log")
+"#,
+        root = video.display().to_string()
+    );
+    python_pyarrow(&script);
+    let score = |dir: &Path, out: &str| -> serde_json::Value {
+        let out = tmp.path().join(out);
+        let o = phasebench(&[
+            "eval",
+            "offline",
+            "--data",
+            &format!("lerobot:{}", dir.display()),
+            "--embedder",
+            "pixels",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap()
+    };
+    let (v, i) = (score(&video, "v"), score(&images, "i"));
+    assert_eq!(v["camera"], "observation.images.camera_3");
+    for (metric, k) in [("alignment", "kendall_tau"), ("value_order", "voc")] {
+        let (a, b) = (
+            v[metric][k].as_f64().unwrap(),
+            i[metric][k].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() < 0.15,
+            "{metric}.{k}: video {a} vs images {b}"
+        );
+    }
+    // AV1 (SVT-AV1) cannot encode frames this small: refused before anything is written.
+    let o = export(&fixture(), &tmp.path().join("av1"), &["--video", "av1"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("at least 64x64"), "{}", text(&o));
+    assert!(!tmp.path().join("av1").exists());
+}

@@ -19,8 +19,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{
-    ArrayRef, BinaryBuilder, Float32Array, Int64Array, ListBuilder, RecordBatch, StringArray,
-    StringBuilder, StructArray,
+    ArrayRef, BinaryBuilder, Float32Array, Float64Array, Int64Array, ListBuilder, RecordBatch,
+    StringArray, StringBuilder, StructArray,
 };
 use arrow::datatypes::{DataType, Field, Fields, Schema};
 use parquet::arrow::ArrowWriter;
@@ -31,7 +31,7 @@ use serde_json::json;
 use super::{
     CAMERA_PREFIX, CHUNKS_SIZE, CODEBASE_VERSION, COUNT_FEATURE, DATA_FILE_SIZE_MB, DATA_PATH,
     EPISODES_DIR, ExportSource, Feature, INFO_PATH, Info, PHASE_FEATURE, SOURCE_PATH, STATS_PATH,
-    TASKS_PATH, fill_template,
+    TASKS_PATH, VIDEO_PATH, fill_template,
 };
 use crate::error::{DatasetError, Result};
 use crate::frame::FrameRow;
@@ -39,6 +39,8 @@ use crate::fsutil;
 use crate::image::{decode_png, rgb_len};
 use crate::info::Task;
 use crate::reader::Dataset;
+
+use super::video::{VideoCodec, VideoWriter};
 
 /// How to export.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -50,6 +52,9 @@ pub struct ExportOptions {
     pub fps: u32,
     /// Replace an existing LeRobot dataset at the output.
     pub force: bool,
+    /// Store the cameras as video (dtype `video`, one MP4 per camera, encoded by the system's
+    /// `ffmpeg`) instead of PNG images in the data files (`None`, lossless).
+    pub video: Option<VideoCodec>,
 }
 
 impl Default for ExportOptions {
@@ -58,6 +63,7 @@ impl Default for ExportOptions {
             splits: Vec::new(),
             fps: 1,
             force: false,
+            video: None,
         }
     }
 }
@@ -296,6 +302,16 @@ pub fn export(
     if options.fps == 0 {
         return Err(DatasetError::invalid("--fps", "must be at least 1"));
     }
+    let image = ds.info().image;
+    if options.video == Some(VideoCodec::Av1) && (image.width < 64 || image.height < 64) {
+        return Err(DatasetError::invalid(
+            "--video av1",
+            format!(
+                "SVT-AV1 encodes frames of at least 64x64, these are {}x{}: use --video h264",
+                image.width, image.height
+            ),
+        ));
+    }
     check_output(out, options.force)?;
     let stage = fsutil::partial_path(out);
     if stage.exists() {
@@ -372,7 +388,31 @@ fn write_all(
             format!("view names {cameras:?} do not make distinct LeRobot camera keys"),
         ));
     }
-    let schema = data_schema(&cameras);
+    let image_columns: &[String] = if options.video.is_some() {
+        &[]
+    } else {
+        &cameras
+    };
+    let schema = data_schema(image_columns);
+    let mut videos: Vec<VideoWriter> = match options.video {
+        None => Vec::new(),
+        Some(codec) => cameras
+            .iter()
+            .map(|k| {
+                let rel = fill_template(VIDEO_PATH, 0, 0, k)?;
+                let path = stage.join(&rel);
+                fsutil::create_dir_all(path.parent().expect("in a chunk directory"))?;
+                let log = stage.join(format!("ffmpeg-{k}.log"));
+                VideoWriter::start(
+                    &path,
+                    &log,
+                    codec,
+                    [meta.image.height, meta.image.width],
+                    options.fps,
+                )
+            })
+            .collect::<Result<_>>()?,
+    };
     let (width, height) = (meta.image.width, meta.image.height);
     let num_phases = usize::from(meta.num_phases);
     let mut stats: BTreeMap<String, Moments> = BTreeMap::new();
@@ -438,11 +478,15 @@ fn write_all(
                     .entry(cameras[usize::from(r.view)].clone())
                     .or_default()
                     .add_image(&rgb);
+                if let Some(v) = videos.get_mut(usize::from(r.view)) {
+                    v.push(&rgb)?;
+                }
             }
             let batch = episode_batch(
                 &schema,
                 &rows,
                 cameras.len(),
+                image_columns.len(),
                 index,
                 total_frames,
                 options.fps,
@@ -493,6 +537,9 @@ fn write_all(
     if let Some(f) = current.take() {
         close(f)?;
     }
+    for v in videos {
+        v.finish()?;
+    }
     if episodes.is_empty() {
         return Err(DatasetError::invalid(
             ds.root().display().to_string(),
@@ -500,17 +547,34 @@ fn write_all(
         ));
     }
     let task = task_instruction(meta.task);
-    write_episodes(stage, &episodes, task)?;
+    let video_keys: &[String] = if options.video.is_some() {
+        &cameras
+    } else {
+        &[]
+    };
+    write_episodes(stage, &episodes, task, video_keys, options.fps)?;
     write_tasks(stage, task)?;
     let mut features: BTreeMap<String, Feature> = BTreeMap::new();
     for k in &cameras {
         features.insert(
             k.clone(),
             Feature {
-                dtype: "image".to_string(),
+                dtype: if options.video.is_some() {
+                    "video"
+                } else {
+                    "image"
+                }
+                .to_string(),
                 shape: vec![u64::from(height), u64::from(width), 3],
                 names: json!(["height", "width", "channels"]),
-                info: None,
+                info: options.video.map(|codec| {
+                    json!({
+                        "video.height": height, "video.width": width,
+                        "video.codec": codec.name(), "video.pix_fmt": "yuv420p",
+                        "video.is_depth_map": false, "video.fps": options.fps,
+                        "video.channels": 3, "has_audio": false
+                    })
+                }),
             },
         );
     }
@@ -537,7 +601,7 @@ fn write_all(
         data_files_size_in_mb: DATA_FILE_SIZE_MB,
         video_files_size_in_mb: 200,
         data_path: DATA_PATH.to_string(),
-        video_path: None,
+        video_path: options.video.map(|_| VIDEO_PATH.to_string()),
         robot_type: Some(format!("phasebench-{}", meta.task)),
         splits: splits.clone(),
         extra: BTreeMap::new(),
@@ -589,13 +653,14 @@ fn episode_batch(
     schema: &Arc<Schema>,
     rows: &[FrameRow],
     views: usize,
+    image_views: usize,
     episode_index: i64,
     first_index: i64,
     fps: u32,
 ) -> std::result::Result<RecordBatch, arrow::error::ArrowError> {
     let phases: Vec<&FrameRow> = rows.iter().step_by(views).collect();
     let mut columns: Vec<ArrayRef> = Vec::new();
-    for view in 0..views {
+    for view in 0..image_views {
         let mut bytes = BinaryBuilder::new();
         for phase in 0..phases.len() {
             bytes.append_value(&rows[phase * views + view].png);
@@ -626,8 +691,15 @@ fn episode_batch(
     RecordBatch::try_new(schema.clone(), columns)
 }
 
-/// `meta/episodes/chunk-000/file-000.parquet`.
-fn write_episodes(stage: &Path, episodes: &[EpisodeRow], task: &str) -> Result<()> {
+/// `meta/episodes/chunk-000/file-000.parquet`; with video cameras each episode's time range in
+/// their one file.
+fn write_episodes(
+    stage: &Path,
+    episodes: &[EpisodeRow],
+    task: &str,
+    video_keys: &[String],
+    fps: u32,
+) -> Result<()> {
     let path = stage.join(format!("{EPISODES_DIR}/chunk-000/file-000.parquet"));
     fsutil::create_dir_all(path.parent().expect("in a chunk directory"))?;
     let int = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
@@ -639,7 +711,7 @@ fn write_episodes(stage: &Path, episodes: &[EpisodeRow], task: &str) -> Result<(
         tasks.append(true);
     }
     let to_i64 = |v: u64| i64::try_from(v).expect("ids and indices fit i64");
-    let columns: Vec<(&str, ArrayRef)> = vec![
+    let mut columns: Vec<(&str, ArrayRef)> = vec![
         ("episode_index", int(&|e| e.index)),
         ("tasks", Arc::new(tasks.finish())),
         ("length", int(&|e| e.length)),
@@ -657,6 +729,36 @@ fn write_episodes(stage: &Path, episodes: &[EpisodeRow], task: &str) -> Result<(
             )),
         ),
     ];
+    let names: Vec<[String; 4]> = video_keys
+        .iter()
+        .map(|k| {
+            [
+                "chunk_index",
+                "file_index",
+                "from_timestamp",
+                "to_timestamp",
+            ]
+            .map(|f| format!("videos/{k}/{f}"))
+        })
+        .collect();
+    #[expect(clippy::cast_precision_loss, reason = "frame indices far below 2^52")]
+    let seconds = |frame: i64| frame as f64 / f64::from(fps);
+    for [chunk, file, from, to] in &names {
+        columns.push((chunk, int(&|_| 0)));
+        columns.push((file, int(&|_| 0)));
+        columns.push((
+            from,
+            Arc::new(Float64Array::from_iter_values(
+                episodes.iter().map(|e| seconds(e.from)),
+            )),
+        ));
+        columns.push((
+            to,
+            Arc::new(Float64Array::from_iter_values(
+                episodes.iter().map(|e| seconds(e.from + e.length)),
+            )),
+        ));
+    }
     write_table(&path, columns, None)
 }
 

@@ -24,6 +24,7 @@
 pub mod export;
 pub mod read;
 pub mod signals;
+pub mod video;
 
 use std::collections::BTreeMap;
 use std::path::Path;
