@@ -24,5 +24,10 @@ draw docs/experiments/world-v3/counting count-v2-sup-softmax count-v3-sup count-
 # 10000 steps, temporal cycle consistency from scratch (flat at chance), and the two runs
 # warm-started from the shipped TCN (their step 0 is its checkpoint): TCC and the triplet control;
 # session 6: the triplet loss plus TCC from scratch (flat at chance).
+# Session 7: TCC warm-started on pouring (from models/tcn-pouring-64-v3 = pour-v3-random's best
+# checkpoint) against the same warm start with the triplet loss, and the counting TCC warm start
+# over a 6000-step schedule.
+draw docs/experiments/world-v3/pouring-objectives pour-v3-random pour-v3-sup pour-v3-tcc-warm-t005 pour-v3-random-warm
 draw docs/experiments/world-v3/counting-objectives count-v3-3k-random-long count-v3-3k-sup-long \
-  count-v3-3k-sup-10k count-v3-3k-tcc count-v3-3k-tcc-warm-t005 count-v3-3k-random-warm count-v3-3k-tcn-tcc
+  count-v3-3k-sup-10k count-v3-3k-tcc count-v3-3k-tcc-warm-t005 count-v3-3k-random-warm count-v3-3k-tcn-tcc \
+  count-v3-3k-tcc-warm-long
