@@ -64,25 +64,61 @@ pub struct RunArgs {
     resume: bool,
 }
 
+/// The frames an embedder scores (`eval offline`, `progress`): a phasebench dataset or a LeRobot
+/// one.
 #[derive(Debug, Args)]
-pub struct OfflineArgs {
+pub struct DataArgs {
     /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache, or
     /// lerobot:DIR, a LeRobot v3.0 dataset (scored without labels: Kendall's tau and the
     /// value-order correlation of the frame order).
     #[arg(long)]
-    data: String,
-    /// Split to evaluate on (held-out: test or test_ood; default test). For lerobot:DIR a split
-    /// of its info.json (default: every episode).
+    pub data: String,
+    /// Split (phasebench: default test; for lerobot:DIR a split of its info.json, default every
+    /// episode).
     #[arg(long)]
-    split: Option<String>,
-    /// lerobot:DIR only: the camera feature to score (observation.images.NAME or NAME; default
-    /// the only camera, or a phasebench export's robot view).
+    pub split: Option<String>,
+    /// lerobot:DIR only: the camera feature (observation.images.NAME or NAME; default the only
+    /// camera, or a phasebench export's robot view).
     #[arg(long)]
-    camera: Option<String>,
+    pub camera: Option<String>,
     /// lerobot:DIR only: center-crop each frame to a square and resize it to this side (the
     /// resolution the embedder was trained at).
     #[arg(long)]
-    resize: Option<u32>,
+    pub resize: Option<u32>,
+}
+
+impl DataArgs {
+    /// The LeRobot dataset directory of `lerobot:DIR`, else `None` (after refusing the options
+    /// that apply to LeRobot data only).
+    pub fn lerobot(&self) -> Result<Option<&Path>> {
+        if let Some(dir) = self.data.strip_prefix("lerobot:") {
+            return Ok(Some(Path::new(dir)));
+        }
+        if self.camera.is_some() || self.resize.is_some() {
+            anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
+        }
+        Ok(None)
+    }
+
+    /// Loads the camera of a LeRobot dataset as these options ask.
+    pub fn load_lerobot(&self, dir: &Path) -> Result<phasebench_dataset::lerobot::read::Imported> {
+        use phasebench_dataset::lerobot::read::{ImportOptions, load};
+        Ok(load(
+            dir,
+            &ImportOptions {
+                camera: self.camera.clone(),
+                split: self.split.clone(),
+                resize: self.resize,
+            },
+        )?)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct OfflineArgs {
+    /// The data scored.
+    #[command(flatten)]
+    source: DataArgs,
     /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
     /// tcn:RUN@latest),
     /// pixels (pixels:N), random-init (random-init:SEED),
@@ -217,18 +253,15 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
             path.display()
         );
     }
-    if let Some(dir) = args.data.strip_prefix("lerobot:") {
-        return offline_lerobot(args, Path::new(dir), &path);
+    if let Some(dir) = args.source.lerobot()? {
+        return offline_lerobot(args, dir, &path);
     }
-    if args.camera.is_some() || args.resize.is_some() {
-        anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
-    }
-    let data = crate::remote_cmd::resolve_data(&args.data)?;
+    let data = crate::remote_cmd::resolve_data(&args.source.data)?;
     let image = phasebench_dataset::Dataset::open(&data)?.info().image;
     let (spec, name) = resolve_embedder(&args.embedder)?;
     let (embedder, mut info) = phasebench_eval::embedder::load(&spec, [image.height, image.width])?;
     info.name = name;
-    let split = args.split.as_deref().unwrap_or("test");
+    let split = args.source.split.as_deref().unwrap_or("test");
     let report = evaluate(&data, split, embedder.as_ref(), info)?;
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
     phasebench_dataset::fsutil::write_json_atomic(&path, &report)?;
@@ -239,15 +272,7 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
 
 /// `eval offline --data lerobot:DIR`: the label-free report of one camera.
 fn offline_lerobot(args: &OfflineArgs, dir: &Path, path: &Path) -> Result<ExitCode> {
-    use phasebench_dataset::lerobot::read::{ImportOptions, load};
-    let imported = load(
-        dir,
-        &ImportOptions {
-            camera: args.camera.clone(),
-            split: args.split.clone(),
-            resize: args.resize,
-        },
-    )?;
+    let imported = args.source.load_lerobot(dir)?;
     let size = [imported.frames.height, imported.frames.width];
     let (spec, name) = resolve_embedder(&args.embedder)?;
     let (embedder, mut info) = phasebench_eval::embedder::load(&spec, size)?;
@@ -255,7 +280,7 @@ fn offline_lerobot(args: &OfflineArgs, dir: &Path, path: &Path) -> Result<ExitCo
     let report = phasebench_eval::offline::evaluate_sequences(
         &imported,
         &dir.display().to_string(),
-        args.split.as_deref(),
+        args.source.split.as_deref(),
         embedder.as_ref(),
         info,
     )?;

@@ -15,19 +15,9 @@ pub struct ProgressArgs {
     /// Embedder: tcn:RUN, pixels, random-init, external:CMD (as eval offline).
     #[arg(long)]
     embedder: String,
-    /// A phasebench dataset directory (its robot view), or lerobot:DIR (a LeRobot v3.0 dataset).
-    #[arg(long)]
-    data: String,
-    /// The split (phasebench: default test; lerobot:DIR: a split of its info.json, default
-    /// every episode).
-    #[arg(long)]
-    split: Option<String>,
-    /// lerobot:DIR only: the camera (as eval offline).
-    #[arg(long)]
-    camera: Option<String>,
-    /// lerobot:DIR only: center-crop and resize frames to this side.
-    #[arg(long)]
-    resize: Option<u32>,
+    /// The data (a phasebench dataset's robot view, or a LeRobot dataset's camera).
+    #[command(flatten)]
+    source: crate::eval_cmd::DataArgs,
     /// An episode of the same data as the reference sequence: adds
     /// phasebench.reference_phase, each frame's nearest reference frame over its length.
     #[arg(long)]
@@ -96,21 +86,14 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             args.out.display()
         );
     }
-    let f = if let Some(dir) = args.data.strip_prefix("lerobot:") {
-        use phasebench_dataset::lerobot::read::{ImportOptions, load};
-        let imported = load(
-            Path::new(dir),
-            &ImportOptions {
-                camera: args.camera.clone(),
-                split: args.split.clone(),
-                resize: args.resize,
-            },
-        )?;
+    let src = &args.source;
+    let f = if let Some(dir) = src.lerobot()? {
+        let imported = src.load_lerobot(dir)?;
         let provenance = serde_json::json!({
-            "dataset": dir,
+            "dataset": dir.display().to_string(),
             "dataset_sha256": imported.dataset_sha256,
             "format": format!("lerobot {}", imported.info.codebase_version),
-            "split": args.split,
+            "split": src.split,
             "camera": imported.camera,
         });
         Frames {
@@ -120,12 +103,9 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             provenance,
         }
     } else {
-        if args.camera.is_some() || args.resize.is_some() {
-            anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
-        }
         native(
-            &crate::remote_cmd::resolve_data(&args.data)?,
-            args.split.as_deref().unwrap_or("test"),
+            &crate::remote_cmd::resolve_data(&src.data)?,
+            src.split.as_deref().unwrap_or("test"),
         )?
     };
     let (embedder, info) =

@@ -346,6 +346,47 @@ mod tests {
     }
 
     #[test]
+    fn sequences_of_different_lengths_align_on_normalized_time() {
+        // Episode 0: 3 frames, episode 1: 5 frames, both the line value = i / (len - 1).
+        let mut keys = Vec::new();
+        let mut values = Vec::new();
+        for (e, len) in [(0u64, 3u16), (1, 5)] {
+            for p in 0..len {
+                keys.push(key(e, 0, p));
+                values.push(f32::from(p) / f32::from(len - 1));
+            }
+        }
+        let emb = Embeddings {
+            dim: 1,
+            values,
+            keys,
+        };
+        let seqs = emb.ordered_sequences().unwrap();
+        let view = of_view(&seqs, 0).unwrap();
+        let a = alignment_of(&emb, &view, 0, &|_, _| true);
+        assert_eq!(a.pairs, 2);
+        // 0 -> 1: frames 0, 1, 2 land on 0, 2, 4 (error 0, tau 1); 1 -> 0: frames 0..5 land on
+        // 0, 0, 1, 1, 2 (ties to the lower frame): |0-0|, |.25-0|, 0, |.75-.5|, 0 over 5 = 0.1.
+        assert!(
+            (a.alignment_error - 0.05).abs() < 1e-12,
+            "{}",
+            a.alignment_error
+        );
+        assert_eq!(a.tau_per_episode[0], 1.0);
+        assert!(a.tau_per_episode[1] > 0.8 && a.tau_per_episode[1] < 1.0);
+        let v = value_order_of(&emb, &view, &view, [0, 0], &|_, _| true);
+        assert_eq!((v.pairs, v.voc), (2, 1.0));
+        assert_eq!(
+            v.distance_mean.len(),
+            5,
+            "curves per frame index, up to the longest"
+        );
+        // Episodes that share no task are not compared.
+        let none = alignment_of(&emb, &view, 0, &|a, b| a == b);
+        assert_eq!(none.pairs, 0);
+    }
+
+    #[test]
     fn ranks_average_over_ties() {
         assert_eq!(
             average_ranks(&[10.0, 20.0, 10.0, 5.0]),

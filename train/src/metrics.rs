@@ -169,49 +169,18 @@ impl Embeddings {
 
     /// The sequences, checked complete: phases `0..num_phases`, each once.
     pub fn sequences(&self, num_phases: u16) -> Result<Sequences, MetricsError> {
-        if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
-            return Err(MetricsError::Shape {
-                values: self.values.len(),
-                keys: self.keys.len(),
-                dim: self.dim,
-            });
-        }
-        let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
-        for (i, k) in self.keys.iter().enumerate() {
-            let seq = seqs
-                .entry((k.episode, k.view))
-                .or_insert_with(|| vec![None; usize::from(num_phases)]);
-            let bad = |problem: String| MetricsError::Sequence {
-                episode: k.episode,
-                view: k.view,
-                problem,
-            };
-            let slot = seq
-                .get_mut(usize::from(k.phase))
-                .ok_or_else(|| bad(format!("phase {} >= num_phases {num_phases}", k.phase)))?;
-            if slot.replace(i).is_some() {
-                return Err(bad(format!("phase {} appears twice", k.phase)));
-            }
-        }
-        seqs.into_iter()
-            .map(|((episode, view), seq)| {
-                let complete: Option<Vec<usize>> = seq.iter().copied().collect();
-                complete.map(|s| ((episode, view), s)).ok_or_else(|| {
-                    let missing: Vec<usize> =
-                        (0..seq.len()).filter(|&p| seq[p].is_none()).collect();
-                    MetricsError::Sequence {
-                        episode,
-                        view,
-                        problem: format!("missing phases {missing:?}"),
-                    }
-                })
-            })
-            .collect()
+        self.gather(Some(num_phases))
     }
 
     /// Sequences of any length (the episodes of a LeRobot dataset): by (episode, view), rows
     /// in frame order; each sequence's frames must be `0..len`, each once.
     pub fn ordered_sequences(&self) -> Result<Sequences, MetricsError> {
+        self.gather(None)
+    }
+
+    /// The sequences, of `num_phases` frames each where given, else each as long as its last
+    /// frame; every position filled once.
+    fn gather(&self, num_phases: Option<u16>) -> Result<Sequences, MetricsError> {
         if self.values.len() != self.keys.len() * self.dim || self.dim == 0 {
             return Err(MetricsError::Shape {
                 values: self.values.len(),
@@ -219,19 +188,32 @@ impl Embeddings {
                 dim: self.dim,
             });
         }
+        let word = if num_phases.is_some() {
+            "phase"
+        } else {
+            "frame"
+        };
+        let fixed = num_phases.map_or(0, usize::from);
         let mut seqs: BTreeMap<(u64, u16), Vec<Option<usize>>> = BTreeMap::new();
         for (i, k) in self.keys.iter().enumerate() {
-            let seq = seqs.entry((k.episode, k.view)).or_default();
+            let seq = seqs
+                .entry((k.episode, k.view))
+                .or_insert_with(|| vec![None; fixed]);
+            let bad = |problem: String| MetricsError::Sequence {
+                episode: k.episode,
+                view: k.view,
+                problem,
+            };
             let p = usize::from(k.phase);
-            if seq.len() <= p {
-                seq.resize(p + 1, None);
+            match num_phases {
+                Some(n) if p >= fixed => {
+                    return Err(bad(format!("phase {p} >= num_phases {n}")));
+                }
+                None if seq.len() <= p => seq.resize(p + 1, None),
+                _ => {}
             }
             if seq[p].replace(i).is_some() {
-                return Err(MetricsError::Sequence {
-                    episode: k.episode,
-                    view: k.view,
-                    problem: format!("frame {p} appears twice"),
-                });
+                return Err(bad(format!("{word} {p} appears twice")));
             }
         }
         seqs.into_iter()
@@ -243,7 +225,7 @@ impl Embeddings {
                     MetricsError::Sequence {
                         episode,
                         view,
-                        problem: format!("missing frames {missing:?}"),
+                        problem: format!("missing {word}s {missing:?}"),
                     }
                 })
             })
@@ -367,6 +349,46 @@ pub fn spread(embeddings: &[f32], dim: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ordered_sequences_take_any_length_and_name_a_gap_or_a_repeat() {
+        let key = |episode, phase| FrameKey {
+            episode,
+            view: 0,
+            phase,
+        };
+        let emb = |keys: Vec<FrameKey>| Embeddings {
+            dim: 1,
+            values: vec![0.0; keys.len()],
+            keys,
+        };
+        let s = emb(vec![key(0, 0), key(0, 1), key(0, 2), key(1, 1), key(1, 0)])
+            .ordered_sequences()
+            .unwrap();
+        assert_eq!(s[&(0, 0)], vec![0, 1, 2]);
+        assert_eq!(s[&(1, 0)], vec![4, 3]);
+        let gap = emb(vec![key(0, 0), key(0, 2)])
+            .ordered_sequences()
+            .unwrap_err();
+        assert!(
+            gap.to_string()
+                .contains("episode 0, view 0: missing frames [1]"),
+            "{gap}"
+        );
+        let twice = emb(vec![key(0, 0), key(0, 0)])
+            .ordered_sequences()
+            .unwrap_err();
+        assert!(
+            twice.to_string().contains("frame 0 appears twice"),
+            "{twice}"
+        );
+        // The fixed-length rule still names phases.
+        let long = emb(vec![key(0, 0), key(0, 3)]).sequences(2).unwrap_err();
+        assert!(
+            long.to_string().contains("phase 3 >= num_phases 2"),
+            "{long}"
+        );
+    }
 
     #[test]
     fn nn_accuracy_of_known_embeddings() {
