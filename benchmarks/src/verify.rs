@@ -460,11 +460,14 @@ pub fn is_record_name(name: &str) -> bool {
         .is_some_and(|h| h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()))
 }
 
-/// SHA-256 of a file's bytes, hex.
+/// SHA-256 of a file's bytes, hex (streamed: the one file hash, `manifest::hash_file`).
 pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
-    use sha2::{Digest, Sha256};
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
-    Ok(hex::encode(Sha256::digest(&bytes)))
+    phasebench_dataset::manifest::hash_file(path)
+        .map(|(_, sha)| sha)
+        .map_err(|e| match e {
+            phasebench_dataset::DatasetError::Io { source, .. } => file_err(path, source),
+            other => file_err(path, other),
+        })
 }
 
 /// Re-runs about `n` trials of the file's selection with the embedder its rows name (which

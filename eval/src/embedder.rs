@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use phasebench_train::inference::Which;
 use phasebench_train::model::ModelConfig;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 /// Errors of embedders, naming the spec or file at fault.
 #[derive(Debug, thiserror::Error)]
@@ -287,12 +286,22 @@ impl Embedder for Tcn {
     }
 }
 
+/// What went wrong reading a file, without the path [`EmbedError::Io`] adds.
+fn io_message(e: phasebench_dataset::DatasetError) -> String {
+    match e {
+        phasebench_dataset::DatasetError::Io { source, .. } => source.to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// SHA-256 of a checkpoint file, hex (streamed: the one file hash, `manifest::hash_file`).
 fn sha256_of(path: &Path) -> Result<String, EmbedError> {
-    let bytes = std::fs::read(path).map_err(|e| EmbedError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    Ok(hex::encode(Sha256::digest(&bytes)))
+    phasebench_dataset::manifest::hash_file(path)
+        .map(|(_, sha)| sha)
+        .map_err(|e| EmbedError::Io {
+            path: path.to_path_buf(),
+            message: io_message(e),
+        })
 }
 
 /// Builds the embedder `name` names, and what a result file records of it. `size` (`[H, W]`)
