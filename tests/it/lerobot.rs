@@ -20,6 +20,31 @@ fn export(data: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     phasebench(&args)
 }
 
+/// The `offline.json` an `eval offline --out OUT` wrote.
+fn report(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap()
+}
+
+/// Scores the LeRobot dataset at `dir` with `pixels` (and `extra` options) into `out`, asserting
+/// that it succeeds, and returns the report.
+fn score_pixels(dir: &Path, extra: &[&str], out: &Path) -> serde_json::Value {
+    let data = format!("lerobot:{}", dir.display());
+    let mut args = vec![
+        "eval",
+        "offline",
+        "--data",
+        &data,
+        "--embedder",
+        "pixels",
+        "--out",
+    ];
+    args.push(out.to_str().unwrap());
+    args.extend_from_slice(extra);
+    let o = phasebench(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    report(out)
+}
+
 #[test]
 fn an_export_has_lerobots_v3_layout_and_every_frame_phase_and_pixel_comes_back() {
     let tmp = tempfile::tempdir().unwrap();
@@ -137,10 +162,7 @@ fn an_imported_export_scores_as_the_native_dataset_without_labels() {
             t.contains("camera observation.images.camera_3, 2 episodes, 32 frames"),
             "{t}"
         );
-        let read = |p: &Path| -> serde_json::Value {
-            serde_json::from_str(&std::fs::read_to_string(p.join("offline.json")).unwrap()).unwrap()
-        };
-        let (native, imported) = (read(&native_out), read(&lr_out));
+        let (native, imported) = (report(&native_out), report(&lr_out));
         let robot = native["alignment"]
             .as_array()
             .unwrap()
@@ -316,29 +338,13 @@ pq.write_table(eps, eps_path)
         root = lr.display().to_string()
     );
     python_pyarrow(&script);
-    let score = |data: &str, out: &str| -> serde_json::Value {
-        let out = tmp.path().join(out);
-        let o = phasebench(&[
-            "eval",
-            "offline",
-            "--data",
-            data,
-            "--camera",
-            "camera_3",
-            "--embedder",
-            "pixels",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{}", text(&o));
-        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap()
-    };
-    let video = score(&format!("lerobot:{}", lr.display()), "video");
+    let camera = ["--camera", "camera_3"];
+    let video = score_pixels(&lr, &camera, &tmp.path().join("video"));
     assert_eq!(video["frames"], 48);
     // The native numbers of the same frames, through the image export.
     let clean = tmp.path().join("clean");
     assert!(export(&fixture(), &clean, &[]).status.success());
-    let images = score(&format!("lerobot:{}", clean.display()), "images");
+    let images = score_pixels(&clean, &camera, &tmp.path().join("images"));
     for (metric, k) in [("alignment", "kendall_tau"), ("value_order", "voc")] {
         let (v, i) = (
             video[metric][k].as_f64().unwrap(),
@@ -493,22 +499,10 @@ assert not glob.glob(f"{{root}}/ffmpeg-*.log")
         root = video.display().to_string()
     );
     python_pyarrow(&script);
-    let score = |dir: &Path, out: &str| -> serde_json::Value {
-        let out = tmp.path().join(out);
-        let o = phasebench(&[
-            "eval",
-            "offline",
-            "--data",
-            &format!("lerobot:{}", dir.display()),
-            "--embedder",
-            "pixels",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{}", text(&o));
-        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap()
-    };
-    let (v, i) = (score(&video, "v"), score(&images, "i"));
+    let (v, i) = (
+        score_pixels(&video, &[], &tmp.path().join("v")),
+        score_pixels(&images, &[], &tmp.path().join("i")),
+    );
     assert_eq!(v["camera"], "observation.images.camera_3");
     for (metric, k) in [("alignment", "kendall_tau"), ("value_order", "voc")] {
         let (a, b) = (
