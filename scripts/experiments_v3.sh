@@ -5,6 +5,7 @@
 # seen through version 3's cameras), then the supervised ceiling and the TCN on each task.
 # Usage: scripts/experiments_v3.sh [PHASEBENCH]   (default target/debug/phasebench)
 #        ONLY="data/pouring-64-v3 pour-v3-tcc-warm-t005" scripts/experiments_v3.sh   (only those)
+# (the name says version 3: it began there; the session-8 runs at its end are on version 4)
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 log() { echo "== $(date -u +%H:%M:%S) $*"; }
@@ -13,7 +14,7 @@ data() { # task episodes ood seed out [resolution [datagen options...]]
   local task="$1" episodes="$2" ood="$3" seed="$4" out="$5" resolution="${6:-64}"
   shift $(($# < 6 ? $# : 6))
   wanted "$out" || return 0
-  [ -f "$out/manifest.json" ] || { log "datagen $out"; "$pb" datagen --task "$task" --episodes "$episodes" --ood-episodes "$ood" --resolution "$resolution" --seed "$seed" --world-version 3 --out "$out" "$@"; }
+  [ -f "$out/manifest.json" ] || { log "datagen $out"; "$pb" datagen --task "$task" --episodes "$episodes" --ood-episodes "$ood" --resolution "$resolution" --seed "$seed" --world-version "${WORLD:-3}" --out "$out" "$@"; }
 }
 train() { # name
   wanted "$1" || return 0
@@ -69,4 +70,10 @@ train count-v3-3k-tcn-tcc
 train pour-v3-tcc-warm-t005
 train pour-v3-random-warm
 train count-v3-3k-tcc-warm-long
+# Session 8: world version 4 (pouring physics whose pile does not compress; the same seeds, so
+# the same cups, colours and cameras as data/pouring-64-v3), with the recipes of pour-v3-sup
+# and pour-v3-random unchanged but for the data.
+WORLD=4 data pouring 400 40 1202 data/pouring-64-v4
+train pour-v4-sup
+train pour-v4-random
 log "all done"

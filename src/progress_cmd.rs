@@ -9,6 +9,7 @@ use clap::Args;
 use phasebench_dataset::DecodedSplit;
 use phasebench_dataset::lerobot::signals::FrameSignals;
 use phasebench_eval::progress::{descriptors, signals};
+use serde::Serialize;
 
 #[derive(Debug, Args)]
 pub struct ProgressArgs {
@@ -36,7 +37,33 @@ struct Frames {
     frames: DecodedSplit,
     index: Vec<i64>,
     view: u16,
-    provenance: serde_json::Value,
+    provenance: DataProvenance,
+}
+
+/// The signals file's `provenance`: what made it, from which embedder and data.
+#[derive(Debug, Serialize)]
+struct Provenance<'a> {
+    producer: String,
+    git_commit: &'static str,
+    embedder: &'a phasebench_eval::embedder::EmbedderInfo,
+    data: &'a DataProvenance,
+    reference_episode: Option<u64>,
+}
+
+/// The scored data: its directory and content digest, its format, split and camera.
+#[derive(Debug, Serialize)]
+struct DataProvenance {
+    dataset: String,
+    dataset_sha256: String,
+    /// `phasebench`, or `lerobot v3.0` (its codebase version).
+    format: String,
+    split: Option<String>,
+    /// The phasebench view index scored (native data).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    view: Option<u16>,
+    /// The LeRobot camera key scored (imported data).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    camera: Option<String>,
 }
 
 fn native(dir: &Path, split: &str) -> Result<Frames> {
@@ -48,29 +75,16 @@ fn native(dir: &Path, split: &str) -> Result<Frames> {
         .find(|v| v.is_robot_view)
         .map(|v| v.index)
         .with_context(|| format!("{}: no robot view", dir.display()))?;
-    let all = ds.load_split(split)?;
-    let keep: Vec<usize> = (0..all.len())
-        .filter(|&i| all.keys[i].view == view)
-        .collect();
-    let frames = DecodedSplit {
-        width: all.width,
-        height: all.height,
-        images: keep
-            .iter()
-            .flat_map(|&i| all.image(i).iter().copied())
-            .collect(),
-        keys: keep.iter().map(|&i| all.keys[i]).collect(),
-        counts: keep.iter().map(|&i| all.counts[i]).collect(),
-        is_robot_view: vec![true; keep.len()],
-    };
+    let frames = ds.load_split_where(split, |k| k.view == view)?;
     let index = (0..i64::try_from(frames.len())?).collect();
-    let provenance = serde_json::json!({
-        "dataset": dir.display().to_string(),
-        "dataset_sha256": ds.manifest().content_sha256(),
-        "format": "phasebench",
-        "split": split,
-        "view": view,
-    });
+    let provenance = DataProvenance {
+        dataset: dir.display().to_string(),
+        dataset_sha256: ds.manifest().content_sha256(),
+        format: "phasebench".to_string(),
+        split: Some(split.to_string()),
+        view: Some(view),
+        camera: None,
+    };
     Ok(Frames {
         frames,
         index,
@@ -89,13 +103,14 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     let src = &args.source;
     let f = if let Some(dir) = src.lerobot()? {
         let imported = src.load_lerobot(dir)?;
-        let provenance = serde_json::json!({
-            "dataset": dir.display().to_string(),
-            "dataset_sha256": imported.dataset_sha256,
-            "format": format!("lerobot {}", imported.info.codebase_version),
-            "split": src.split,
-            "camera": imported.camera,
-        });
+        let provenance = DataProvenance {
+            dataset: dir.display().to_string(),
+            dataset_sha256: imported.dataset_sha256,
+            format: format!("lerobot {}", imported.info.codebase_version),
+            split: src.split.clone(),
+            view: None,
+            camera: Some(imported.camera),
+        };
         Frames {
             frames: imported.frames,
             index: imported.index,
@@ -127,13 +142,13 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             .into_iter()
             .map(|d| (d, Vec::new()))
             .collect(),
-        provenance: serde_json::json!({
-            "producer": format!("phasebench {}", env!("CARGO_PKG_VERSION")),
-            "git_commit": env!("PHASEBENCH_GIT_COMMIT"),
-            "embedder": info,
-            "data": f.provenance,
-            "reference_episode": args.reference_episode,
-        }),
+        provenance: serde_json::to_value(Provenance {
+            producer: format!("phasebench {}", env!("CARGO_PKG_VERSION")),
+            git_commit: env!("PHASEBENCH_GIT_COMMIT"),
+            embedder: &info,
+            data: &f.provenance,
+            reference_episode: args.reference_episode,
+        })?,
     };
     for s in &per_sequence {
         for (t, &row) in s.rows.iter().enumerate() {

@@ -349,8 +349,9 @@ pub fn compare(original: &RecordBatch, rerun: &RecordBatch) -> (Vec<String>, Vec
 
 /// The `format` of a [`RerunRecord`].
 pub const RERUN_FORMAT: &str = "phasebench.rerun";
-/// The record's version.
-pub const RERUN_VERSION: u32 = 1;
+/// The record's version: 2 adds `file_weights_sha256` (version 1 records still read, the
+/// field recovered from their first problem line).
+pub const RERUN_VERSION: u32 = 2;
 
 /// What a spot re-run of a result file found (`phasebench leaderboard verify FILE --rerun N
 /// --record DIR` writes it to `DIR/rerun-<results_sha256>.json`). The leaderboard and the site
@@ -370,6 +371,10 @@ pub struct RerunRecord {
     pub embedder: String,
     /// The weights digest of the embedder that re-ran (`None` for untrained kinds).
     pub weights_sha256: Option<String>,
+    /// The weights digest the result file names (`None` for untrained kinds and format-1
+    /// result files).
+    #[serde(default)]
+    pub file_weights_sha256: Option<String>,
     /// The trials re-run, ascending.
     pub trials: Vec<u64>,
     /// The re-run trials whose outcome (final count, steps, stop reason) differed.
@@ -392,9 +397,10 @@ impl RerunRecord {
 
     /// Whether the re-run's weights are not the file's.
     pub fn weights_mismatch(&self) -> bool {
-        self.problems
-            .first()
-            .is_some_and(|p| p.starts_with("weights_sha256:"))
+        matches!(
+            (&self.file_weights_sha256, &self.weights_sha256),
+            (Some(file), Some(here)) if file != here
+        )
     }
 
     /// The record's file name: `rerun-<results_sha256>.json`.
@@ -423,8 +429,20 @@ impl RerunRecord {
     pub fn read(path: &Path) -> Result<Self, ResultsError> {
         let err = |message: String| file_err(path, message);
         let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-        let r: Self =
+        let mut r: Self =
             serde_json::from_str(&text).map_err(|e| err(format!("not a re-run record: {e}")))?;
+        if r.format == RERUN_FORMAT && r.version == 1 {
+            // Version 1 named the file's weights only in its first problem line, and only when
+            // they differed from the re-run's.
+            r.file_weights_sha256 = r
+                .problems
+                .first()
+                .and_then(|p| p.strip_prefix(WEIGHTS_PROBLEM))
+                .and_then(|rest| rest.split(',').next())
+                .map(str::to_string)
+                .or_else(|| r.weights_sha256.clone());
+            r.version = RERUN_VERSION;
+        }
         if r.format != RERUN_FORMAT || r.version != RERUN_VERSION {
             return Err(err(format!(
                 "format {:?} version {} (this build reads {RERUN_FORMAT:?} version {RERUN_VERSION})",
@@ -447,6 +465,9 @@ impl RerunRecord {
         Ok(r)
     }
 }
+
+/// How a record's problem line about other weights begins.
+const WEIGHTS_PROBLEM: &str = "weights_sha256: the file's weights are ";
 
 /// `rerun-<results_sha256>.json`.
 pub fn record_name(results_sha256: &str) -> String {
@@ -520,9 +541,7 @@ pub fn rerun_sample(
     {
         problems.insert(
             0,
-            format!(
-                "weights_sha256: the file's weights are {file}, the embedder re-run here has {here}"
-            ),
+            format!("{WEIGHTS_PROBLEM}{file}, the embedder re-run here has {here}"),
         );
     }
     let first = |name: &str| {
@@ -539,6 +558,7 @@ pub fn rerun_sample(
         results_sha256,
         embedder: spec,
         weights_sha256: weights(&rerun),
+        file_weights_sha256: weights(&original),
         trials: outcomes(&rerun).into_keys().collect(),
         differing,
         problems,
@@ -687,5 +707,67 @@ mod tests {
             r.problems
         );
         assert_ne!(r.results_sha256, record.results_sha256);
+    }
+
+    #[test]
+    fn other_weights_agree_on_nothing_and_a_version_1_record_still_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let record = RerunRecord {
+            format: RERUN_FORMAT.into(),
+            version: RERUN_VERSION,
+            results_file: "r.parquet".into(),
+            results_sha256: "a".repeat(64),
+            embedder: "tcn:models/x".into(),
+            weights_sha256: Some("1".repeat(64)),
+            file_weights_sha256: Some("1".repeat(64)),
+            trials: vec![0, 1, 2],
+            differing: vec![2],
+            problems: vec!["trial 2: differs".into()],
+            provenance: results::Provenance {
+                phasebench_version: "0.1.0".into(),
+                git_commit: "abc".into(),
+                date: "2026-12-18T00:00:00Z".into(),
+                hardware: "test".into(),
+            },
+        };
+        assert!(!record.weights_mismatch());
+        assert_eq!(record.agreed(), 2);
+        let other = RerunRecord {
+            file_weights_sha256: Some("2".repeat(64)),
+            ..record.clone()
+        };
+        assert!(other.weights_mismatch());
+        assert_eq!(
+            other.agreed(),
+            0,
+            "other weights prove nothing about the file's"
+        );
+
+        // Version 1 had no file_weights_sha256: the first problem line named other weights.
+        let v1 = |problems: Vec<String>| {
+            let mut value = serde_json::to_value(RerunRecord {
+                problems,
+                ..record.clone()
+            })
+            .unwrap();
+            let object = value.as_object_mut().unwrap();
+            object.remove("file_weights_sha256");
+            object.insert("version".into(), 1.into());
+            let path = dir.path().join(record.file_name());
+            std::fs::write(&path, value.to_string()).unwrap();
+            RerunRecord::read(&path).unwrap()
+        };
+        let agreed = v1(record.problems.clone());
+        assert_eq!((agreed.version, agreed.agreed()), (RERUN_VERSION, 2));
+        let mismatch = v1(vec![
+            format!(
+                "{WEIGHTS_PROBLEM}{}, the embedder re-run here has {}",
+                "2".repeat(64),
+                "1".repeat(64)
+            ),
+            "trial 2: differs".into(),
+        ]);
+        assert_eq!(mismatch.file_weights_sha256, Some("2".repeat(64)));
+        assert_eq!(mismatch.agreed(), 0);
     }
 }

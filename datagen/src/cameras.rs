@@ -52,7 +52,7 @@ impl Framing {
                 hand_fov_deg: 50.0,
                 side_fov_deg: 45.0,
             },
-            WorldVersion::V3 => Self {
+            WorldVersion::V3 | WorldVersion::V4 => Self {
                 head_height: [1.8, 1.9],
                 head_standoff: 0.16,
                 head_fov_deg: 78.0,

@@ -11,7 +11,7 @@ use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color
 use crate::cameras::{Nominal, counting_views, pouring_views};
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
 use crate::sim::counting::{CountingWorld, UnitMeshes};
-use crate::sim::pouring::{Cup, PER_PHASE, PouringWorld, random_cup};
+use crate::sim::pouring::{Cup, PER_PHASE, PouringPhysics, PouringWorld, random_cup};
 
 /// Phases per sequence for both tasks.
 pub const NUM_PHASES: u16 = 16;
@@ -189,12 +189,14 @@ pub struct PouringSetup {
 }
 
 impl PouringSetup {
-    /// The pouring world of this cup and particle colour, meshed for images of `resolution`.
-    pub fn world(&self, resolution: u32) -> PouringWorld {
-        PouringWorld::new(
+    /// The pouring world of this cup and particle colour under world `version`'s physics,
+    /// meshed for images of `resolution`.
+    pub fn world(&self, resolution: u32, version: WorldVersion) -> PouringWorld {
+        PouringWorld::with_physics(
             self.cup,
             self.particle_color,
             UnitMeshes::new(mesh_detail(resolution).1),
+            PouringPhysics::of(version),
         )
     }
 }
@@ -261,7 +263,7 @@ fn simulate_pouring(
 ) -> SimulatedEpisode {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let setup = pouring_setup(&mut rng, preset);
-    let mut world = setup.world(resolution);
+    let mut world = setup.world(resolution, version);
     let PouringSetup {
         appearance,
         cup,

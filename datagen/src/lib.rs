@@ -16,6 +16,9 @@ use serde::{Deserialize, Serialize};
 ///   are sized to their cup (345 fill ~90 % of it) and cups are glass-like (opacity 0.15-0.5).
 /// - 3 (issue #21): the robot's cameras frame their task ([`cameras::Framing`]): the counting
 ///   head camera sees all of C, the pouring cameras fill their frame with the cup.
+/// - 4 (issue #21): pouring only: a pile that does not compress under its own weight
+///   ([`sim::pouring::PouringPhysics::of`]), so that the fill level says the phase; counting
+///   worlds are version 3's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(try_from = "u32", into = "u32")]
 pub enum WorldVersion {
@@ -23,6 +26,8 @@ pub enum WorldVersion {
     V2,
     /// World version 3.
     V3,
+    /// World version 4.
+    V4,
 }
 
 /// The newest world version: what `phasebench datagen` makes unless told otherwise.
@@ -30,13 +35,14 @@ pub const WORLD_VERSION: WorldVersion = WorldVersion::V3;
 
 impl WorldVersion {
     /// Every version this build simulates, oldest first.
-    pub const SUPPORTED: [Self; 2] = [Self::V2, Self::V3];
+    pub const SUPPORTED: [Self; 3] = [Self::V2, Self::V3, Self::V4];
 
     /// The version's number.
     pub fn number(self) -> u32 {
         match self {
             Self::V2 => 2,
             Self::V3 => 3,
+            Self::V4 => 4,
         }
     }
 }

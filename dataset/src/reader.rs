@@ -161,12 +161,22 @@ impl Dataset {
     /// Loads `split` into one contiguous decoded array, decoding in parallel. Rows are sorted by
     /// (episode, view, phase).
     pub fn load_split(&self, split: &str) -> Result<DecodedSplit> {
+        self.load_split_where(split, |_| true)
+    }
+
+    /// [`Dataset::load_split`] for the rows whose key `keep` accepts (one view, some
+    /// episodes); the others are never decoded.
+    pub fn load_split_where(
+        &self,
+        split: &str,
+        keep: impl Fn(FrameKey) -> bool,
+    ) -> Result<DecodedSplit> {
         // (row, index of the shard it came from), so that a bad image is reported by file.
         let shards = self.shard_paths(split)?;
         let mut rows: Vec<(FrameRow, usize)> = Vec::new();
         for (s, path) in shards.iter().enumerate() {
             for group in ShardReader::open(path)? {
-                rows.extend(group?.into_iter().map(|r| (r, s)));
+                rows.extend(group?.into_iter().filter(|r| keep(r.key())).map(|r| (r, s)));
             }
         }
         rows.sort_unstable_by_key(|(r, _)| r.key());

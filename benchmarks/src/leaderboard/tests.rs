@@ -460,6 +460,7 @@ fn record_of(path: &Path, trials: Vec<u64>, differing: Vec<u64>) -> RerunRecord 
         results_sha256: crate::verify::file_sha256(path).unwrap(),
         embedder: "pixels".into(),
         weights_sha256: None,
+        file_weights_sha256: None,
         problems: differing
             .iter()
             .map(|t| format!("trial {t}: differs"))

@@ -55,12 +55,11 @@ pub fn inner_volume(cup: &Cup) -> f32 {
     std::f32::consts::PI * (cup.rx - WALL) * (cup.ry - WALL) * cup.height
 }
 
-/// The particle radius for `cup`: [`FULL`] particles packed at the measured packing fraction
-/// fill [`FULL_FILL`] of its inner volume: 5.7-7.4 mm over the cups [`random_cup`] draws.
-#[expect(clippy::cast_precision_loss, reason = "FULL = 345 is exact as a float")]
+/// The particle radius for `cup` in world versions 2 and 3: [`FULL`] particles packed at the
+/// measured packing fraction fill [`FULL_FILL`] of its inner volume: 5.7-7.4 mm over the cups
+/// [`random_cup`] draws.
 pub fn particle_radius(cup: &Cup) -> f32 {
-    let sphere = FULL_FILL * PACKING * inner_volume(cup) / FULL as f32;
-    (sphere * 3.0 / (4.0 * std::f32::consts::PI)).cbrt()
+    PouringPhysics::V2.particle_radius(cup)
 }
 
 /// Whether a world point (a particle's centre, of `radius`) is inside the cup (inner walls,
@@ -71,6 +70,65 @@ pub fn cup_contains(cup: &Cup, radius: f32, p: Vec3) -> bool {
     (local.x / ix).powi(2) + (local.y / iy).powi(2) <= 1.0
         && local.z > 0.0
         && local.z < cup.height + radius
+}
+
+/// The physics of a pouring world: what a world version fixes beyond the cup and the colours.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PouringPhysics {
+    /// rapier's solver iterations per step: at 2 the pile's particles interpenetrate under its
+    /// weight and the top phases' levels compress.
+    pub solver_iterations: usize,
+    /// Sphere volume over the cup volume below the pile's top, the packing
+    /// [`particle_radius`] sizes particles by.
+    pub packing: f32,
+    /// Settled fill height of a full cup, as a fraction of its height.
+    pub full_fill: f32,
+    /// Physics steps of settling after each pour: at least, at most.
+    pub settle_steps: (usize, usize),
+    /// The contacts' natural frequency, Hz (stiffer contacts interpenetrate less under the
+    /// pile's weight); `None`: rapier's default (30 Hz).
+    pub contact_hz: Option<f32>,
+}
+
+impl PouringPhysics {
+    /// World versions 2 and 3.
+    pub const V2: Self = Self {
+        solver_iterations: 2,
+        packing: PACKING,
+        full_fill: FULL_FILL,
+        settle_steps: (20, 60),
+        contact_hz: None,
+    };
+
+    /// World version 4 (issue #21): contacts 8x stiffer than rapier's default and rapier's
+    /// default 4 solver iterations, so that the pile no longer compresses under its own weight
+    /// (its packing is then a real random packing's, ~0.58), and a full cup at 95 % of its
+    /// height. Chosen with `examples/pouring_levels.rs` (60 worlds, two seeds): the fill level
+    /// alone gives the phase in 0.916 / 0.909 of reference-sequence lookups (mean |delta phase|
+    /// 0.08 / 0.09) against 0.642 / 0.670 for versions 2-3, the level rising 0.05-0.06 a phase
+    /// from phase 3 to the last (versions 2-3: 0.01-0.02 over the last three), no particle lost.
+    pub const V4: Self = Self {
+        solver_iterations: 4,
+        packing: 0.58,
+        full_fill: 0.95,
+        settle_steps: (20, 60),
+        contact_hz: Some(240.0),
+    };
+
+    /// The physics of world `version`.
+    pub fn of(version: crate::WorldVersion) -> Self {
+        match version {
+            crate::WorldVersion::V2 | crate::WorldVersion::V3 => Self::V2,
+            crate::WorldVersion::V4 => Self::V4,
+        }
+    }
+
+    /// The particle radius for `cup` under this physics ([`particle_radius`]).
+    #[expect(clippy::cast_precision_loss, reason = "FULL = 345 is exact as a float")]
+    pub fn particle_radius(&self, cup: &Cup) -> f32 {
+        let sphere = self.full_fill * self.packing * inner_volume(cup) / FULL as f32;
+        (sphere * 3.0 / (4.0 * std::f32::consts::PI)).cbrt()
+    }
 }
 
 /// The pouring world.
@@ -86,19 +144,33 @@ pub struct PouringWorld {
     unit: UnitMeshes,
     /// Physics steps taken so far.
     pub steps: usize,
+    settle_steps: (usize, usize),
 }
 
 impl PouringWorld {
-    /// A table with the cup on it.
+    /// A table with the cup on it, under world version 2 and 3 physics.
+    pub fn new(cup: Cup, particle_color: [f32; 4], unit: UnitMeshes) -> Self {
+        Self::with_physics(cup, particle_color, unit, PouringPhysics::V2)
+    }
+
+    /// A table with the cup on it, under `setup`'s physics.
     #[expect(
         clippy::cast_precision_loss,
         reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
     )]
-    pub fn new(cup: Cup, particle_color: [f32; 4], unit: UnitMeshes) -> Self {
+    pub fn with_physics(
+        cup: Cup,
+        particle_color: [f32; 4],
+        unit: UnitMeshes,
+        setup: PouringPhysics,
+    ) -> Self {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vec3::new(0.0, 0.0, -9.81);
         physics.integration_parameters.length_unit = 0.01;
-        physics.integration_parameters.num_solver_iterations = 2;
+        physics.integration_parameters.num_solver_iterations = setup.solver_iterations;
+        if let Some(hz) = setup.contact_hz {
+            physics.integration_parameters.contact_softness = SpringCoefficients::new(hz, 10.0);
+        }
         let table = physics.insert_body(RigidBodyBuilder::fixed());
         physics.insert_collider(
             ColliderBuilder::cuboid(2.0, 2.0, 0.05)
@@ -137,12 +209,13 @@ impl PouringWorld {
         Self {
             physics,
             cup,
-            radius: particle_radius(&cup),
+            radius: setup.particle_radius(&cup),
             cup_mesh: Arc::new(Mesh::cup(cup.rx, cup.ry, cup.height, WALL, 40)),
             particles: Vec::new(),
             particle_color,
             unit,
             steps: 0,
+            settle_steps: setup.settle_steps,
         }
     }
 
@@ -236,7 +309,25 @@ impl PouringWorld {
     pub fn settle(&mut self) {
         // Granular piles keep jiggling: one second of simulated time is enough for the poured
         // particles to land, and counting only asks that they are inside the cup.
-        self.steps += super::settle(&mut self.physics, 20, 60);
+        let (min, max) = self.settle_steps;
+        self.steps += super::settle(&mut self.physics, min, max);
+    }
+
+    /// The fill level: the height below which 95 % of the in-cup particles' tops lie, as a
+    /// fraction of the cup's height (0 for an empty cup). What `scripts/pouring_level_ceiling.py`
+    /// reads off a dataset's scene records.
+    pub fn fill_level(&self) -> f32 {
+        let mut tops: Vec<f32> = self
+            .particle_positions()
+            .iter()
+            .filter(|p| cup_contains(&self.cup, self.radius, Vec3::from_array(**p)))
+            .map(|p| p[2] + self.radius)
+            .collect();
+        if tops.is_empty() {
+            return 0.0;
+        }
+        tops.sort_by(f32::total_cmp);
+        tops[tops.len() * 95 / 100] / self.cup.height
     }
 
     /// Particle positions.
@@ -321,18 +412,6 @@ mod tests {
         assert_eq!(world.count_in_cup(), 59);
     }
 
-    /// The fill level of a full cup: the height below which 95 % of the particles' tops lie,
-    /// as a fraction of the cup's height.
-    fn fill_level(world: &PouringWorld) -> f32 {
-        let mut tops: Vec<f32> = world
-            .particle_positions()
-            .iter()
-            .map(|p| p[2] + world.radius)
-            .collect();
-        tops.sort_by(f32::total_cmp);
-        tops[tops.len() * 95 / 100] / world.cup.height
-    }
-
     #[test]
     fn a_full_cup_fills_to_its_rim() {
         // Random cups, and the extremes of the cup distribution: the smallest must not overflow,
@@ -354,7 +433,7 @@ mod tests {
             for _ in 0..FULL / PER_PHASE {
                 world.pour_in(PER_PHASE, &mut rng);
             }
-            let level = fill_level(&world);
+            let level = world.fill_level();
             eprintln!(
                 "cup {:.3}x{:.3}x{:.3} r {:.4}: level {level:.3}, in cup {}",
                 cup.rx,
@@ -372,5 +451,46 @@ mod tests {
             (0.85..=1.0).contains(&median) && levels[0] > 0.75,
             "fill levels {levels:?}"
         );
+    }
+
+    /// World version 4: the extremes of the cup distribution hold every particle, and from
+    /// the fourth pour on every pour raises the level by at least 3 % of the cup's height (in
+    /// versions 2-3 the last pours raised it by 1-2 %: the pile compressed; the first three
+    /// build the first layers, whose 95th-percentile top rises unevenly in any version).
+    #[test]
+    fn v4_every_pour_raises_the_level() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let base = random_cup(&mut rng, [0.5; 3]);
+        for (ex, eh) in [(1.0, 1.0), (1.45, 1.45), (1.0, 1.45), (1.45, 1.0)] {
+            let cup = Cup {
+                rx: BASE_RADIUS * ex,
+                ry: BASE_RADIUS,
+                height: BASE_HEIGHT * eh,
+                ..base
+            };
+            let mut world = PouringWorld::with_physics(
+                cup,
+                [0.9, 0.3, 0.1, 1.0],
+                UnitMeshes::new(6),
+                PouringPhysics::V4,
+            );
+            let mut levels = vec![world.fill_level()];
+            for _ in 0..FULL / PER_PHASE {
+                world.pour_in(PER_PHASE, &mut rng);
+                levels.push(world.fill_level());
+            }
+            assert_eq!(world.count_in_cup() as usize, FULL, "{cup:?} overflowed");
+            let full = levels[levels.len() - 1];
+            assert!((0.85..=1.0).contains(&full), "{cup:?}: full at {full}");
+            for (k, pair) in levels.windows(2).enumerate().skip(3) {
+                assert!(
+                    pair[1] - pair[0] >= 0.03,
+                    "{cup:?}: pour {} raised the level {} -> {}: {levels:?}",
+                    k + 1,
+                    pair[0],
+                    pair[1]
+                );
+            }
+        }
     }
 }

@@ -26,7 +26,7 @@ use arrow::datatypes::{DataType, Field, Fields, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
-use serde_json::json;
+use serde::Serialize;
 
 use super::{
     CAMERA_PREFIX, CHUNKS_SIZE, CODEBASE_VERSION, COUNT_FEATURE, DATA_FILE_SIZE_MB, DATA_PATH,
@@ -194,7 +194,7 @@ impl Moments {
     /// `{min, max, mean, std, count}`; an image's per-channel values nested `[3][1][1]` as
     /// LeRobot stores them, its count the number of images.
     #[expect(clippy::cast_precision_loss, reason = "counts far below 2^52")]
-    fn to_json(&self, image: bool, images: u64) -> serde_json::Value {
+    fn to_stats(&self, image: bool, images: u64) -> FeatureStats {
         let n = self.count.max(1) as f64;
         let mean: Vec<f64> = self.sum.iter().map(|s| s / n).collect();
         let std: Vec<f64> = self
@@ -205,19 +205,77 @@ impl Moments {
             .collect();
         let shape = |v: &[f64]| {
             if image {
-                json!(v.iter().map(|x| json!([[x]])).collect::<Vec<_>>())
+                Channels::Image(v.iter().map(|&x| [[x]]).collect())
             } else {
-                json!(v)
+                Channels::Scalar(v.to_vec())
             }
         };
-        json!({
-            "min": shape(&self.min),
-            "max": shape(&self.max),
-            "mean": shape(&mean),
-            "std": shape(&std),
-            "count": [if image { images } else { self.count }],
-        })
+        FeatureStats {
+            min: shape(&self.min),
+            max: shape(&self.max),
+            mean: shape(&mean),
+            std: shape(&std),
+            count: [if image { images } else { self.count }],
+        }
     }
+}
+
+/// One feature's entry in `meta/stats.json`.
+#[derive(Debug, Serialize)]
+struct FeatureStats {
+    min: Channels,
+    max: Channels,
+    mean: Channels,
+    std: Channels,
+    count: [u64; 1],
+}
+
+/// Per-channel values: a camera's nested `[3][1][1]` (LeRobot broadcasts them over the
+/// image), a scalar feature's flat.
+#[derive(Debug, Serialize)]
+#[serde(untagged)]
+enum Channels {
+    Image(Vec<[[f64; 1]; 1]>),
+    Scalar(Vec<f64>),
+}
+
+/// The `huggingface` schema metadata of a data file: which columns Hugging Face `datasets`
+/// decodes as images, and the others' value types.
+#[derive(Debug, Serialize)]
+struct HfMetadata {
+    info: HfInfo,
+}
+
+#[derive(Debug, Serialize)]
+struct HfInfo {
+    features: BTreeMap<String, HfFeature>,
+}
+
+#[derive(Debug, Serialize)]
+#[serde(tag = "_type")]
+enum HfFeature {
+    Image,
+    Value { dtype: &'static str },
+}
+
+/// A `video` camera's `info` in `info.json`, as LeRobot writes it.
+#[derive(Debug, Serialize)]
+struct VideoInfo {
+    #[serde(rename = "video.height")]
+    height: u32,
+    #[serde(rename = "video.width")]
+    width: u32,
+    #[serde(rename = "video.codec")]
+    codec: &'static str,
+    #[serde(rename = "video.pix_fmt")]
+    pix_fmt: &'static str,
+    #[serde(rename = "video.is_depth_map")]
+    is_depth_map: bool,
+    #[serde(rename = "video.fps")]
+    fps: u32,
+    #[serde(rename = "video.channels")]
+    channels: u32,
+    has_audio: bool,
 }
 
 /// The data files' Arrow schema: the cameras, then phase, count and LeRobot's own columns;
@@ -227,9 +285,9 @@ fn data_schema(cameras: &[String]) -> Arc<Schema> {
         .iter()
         .map(|k| Field::new(k, DataType::Struct(image_fields()), true))
         .collect();
-    let mut hf = serde_json::Map::new();
+    let mut hf = BTreeMap::new();
     for k in cameras {
-        hf.insert(k.clone(), json!({"_type": "Image"}));
+        hf.insert(k.clone(), HfFeature::Image);
     }
     for (name, dtype) in [
         (PHASE_FEATURE, DataType::Int64),
@@ -245,10 +303,13 @@ fn data_schema(cameras: &[String]) -> Arc<Schema> {
         } else {
             "int64"
         };
-        hf.insert(name.to_string(), json!({"dtype": value, "_type": "Value"}));
+        hf.insert(name.to_string(), HfFeature::Value { dtype: value });
         fields.push(Field::new(name, dtype, false));
     }
-    let meta = json!({"info": {"features": hf}}).to_string();
+    let meta = serde_json::to_string(&HfMetadata {
+        info: HfInfo { features: hf },
+    })
+    .expect("plain data serializes");
     Arc::new(Schema::new(fields).with_metadata([("huggingface".to_string(), meta)].into()))
 }
 
@@ -566,14 +627,19 @@ fn write_all(
                 }
                 .to_string(),
                 shape: vec![u64::from(height), u64::from(width), 3],
-                names: json!(["height", "width", "channels"]),
+                names: serde_json::Value::from(vec!["height", "width", "channels"]),
                 info: options.video.map(|codec| {
-                    json!({
-                        "video.height": height, "video.width": width,
-                        "video.codec": codec.name(), "video.pix_fmt": "yuv420p",
-                        "video.is_depth_map": false, "video.fps": options.fps,
-                        "video.channels": 3, "has_audio": false
+                    serde_json::to_value(VideoInfo {
+                        height,
+                        width,
+                        codec: codec.name(),
+                        pix_fmt: "yuv420p",
+                        is_depth_map: false,
+                        fps: options.fps,
+                        channels: 3,
+                        has_audio: false,
                     })
+                    .expect("plain data serializes")
                 }),
             },
         );
@@ -606,13 +672,13 @@ fn write_all(
         splits: splits.clone(),
         extra: BTreeMap::new(),
     };
-    let stats_json: serde_json::Map<String, serde_json::Value> = stats
+    let stats_json: BTreeMap<&String, FeatureStats> = stats
         .iter()
         .map(|(k, m)| {
             let image = cameras.contains(k);
             (
-                k.clone(),
-                m.to_json(image, episodes_total * meta.num_phases as u64),
+                k,
+                m.to_stats(image, episodes_total * meta.num_phases as u64),
             )
         })
         .collect();
@@ -765,19 +831,8 @@ fn write_episodes(
 /// `meta/tasks.parquet`: one task, with pandas metadata that makes `task` the index as LeRobot
 /// reads it (`pd.read_parquet(...).loc[task]`).
 fn write_tasks(stage: &Path, task: &str) -> Result<()> {
-    let pandas = json!({
-        "index_columns": ["task"],
-        "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode",
-                            "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
-        "columns": [
-            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
-             "numpy_type": "int64", "metadata": null},
-            {"name": "task", "field_name": "task", "pandas_type": "unicode",
-             "numpy_type": "object", "metadata": null}
-        ],
-        "creator": {"library": "phasebench", "version": env!("CARGO_PKG_VERSION")},
-        "pandas_version": "2.2.3"
-    });
+    let pandas = serde_json::to_string(&PandasMetadata::task_index(env!("CARGO_PKG_VERSION")))
+        .expect("plain data serializes");
     write_table(
         &stage.join(TASKS_PATH),
         vec![
@@ -787,8 +842,65 @@ fn write_tasks(stage: &Path, task: &str) -> Result<()> {
             ),
             ("task", Arc::new(StringArray::from(vec![task]))),
         ],
-        Some(("pandas", pandas.to_string())),
+        Some(("pandas", pandas)),
     )
+}
+
+/// The `pandas` schema metadata pyarrow writes for a frame indexed by its `task` column.
+#[derive(Debug, Serialize)]
+struct PandasMetadata {
+    index_columns: [&'static str; 1],
+    column_indexes: [PandasColumn; 1],
+    columns: [PandasColumn; 2],
+    creator: PandasCreator,
+    pandas_version: &'static str,
+}
+
+#[derive(Debug, Serialize)]
+struct PandasColumn {
+    name: Option<&'static str>,
+    field_name: Option<&'static str>,
+    pandas_type: &'static str,
+    numpy_type: &'static str,
+    metadata: Option<BTreeMap<&'static str, &'static str>>,
+}
+
+#[derive(Debug, Serialize)]
+struct PandasCreator {
+    library: &'static str,
+    version: &'static str,
+}
+
+impl PandasMetadata {
+    /// `task_index` (int64) and `task` (string, the index).
+    fn task_index(version: &'static str) -> Self {
+        let column = |name, pandas_type, numpy_type| PandasColumn {
+            name: Some(name),
+            field_name: Some(name),
+            pandas_type,
+            numpy_type,
+            metadata: None,
+        };
+        Self {
+            index_columns: ["task"],
+            column_indexes: [PandasColumn {
+                name: None,
+                field_name: None,
+                pandas_type: "unicode",
+                numpy_type: "object",
+                metadata: Some([("encoding", "UTF-8")].into()),
+            }],
+            columns: [
+                column("task_index", "int64", "int64"),
+                column("task", "unicode", "object"),
+            ],
+            creator: PandasCreator {
+                library: "phasebench",
+                version,
+            },
+            pandas_version: "2.2.3",
+        }
+    }
 }
 
 fn write_table(

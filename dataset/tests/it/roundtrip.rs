@@ -140,6 +140,13 @@ fn every_column_reads_back() {
     assert_eq!(train.image(i), frame.rgb.as_slice());
     assert_eq!(train.counts[i], 6);
     assert!(!train.is_robot_view[i]);
+    // One view only: the same rows and pixels as the whole split's, the others not decoded.
+    let view_1 = ds.load_split_where("train", |k| k.view == 1).unwrap();
+    assert_eq!(view_1.len(), 3 * 16);
+    assert!(view_1.keys.iter().all(|k| k.view == 1));
+    let j = view_1.position(key).unwrap();
+    assert_eq!(view_1.image(j), train.image(i));
+    assert_eq!(view_1.counts[j], 6);
 
     // The episode log: images, calibrations, transforms, ground truth and scene per phase.
     let log = ds.episode_log(3).unwrap();

@@ -65,7 +65,7 @@ impl PouringTrial {
     ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let setup = pouring_setup(&mut rng, preset);
-        let mut world = setup.world(resolution);
+        let mut world = setup.world(resolution, world_version);
         let PouringSetup {
             appearance, cup, ..
         } = setup;
