@@ -65,12 +65,8 @@ fn main() {
             let mut rng =
                 ChaCha8Rng::seed_from_u64(phasebench_dataset::seed::episode_seed(seed, id));
             let setup = pouring_setup(&mut rng, Preset::Train);
-            let mut world = PouringWorld::with_physics(
-                setup.cup,
-                setup.particle_color,
-                UnitMeshes::new(6),
-                physics,
-            );
+            let mut world =
+                PouringWorld::new(setup.cup, setup.particle_color, UnitMeshes::new(6), physics);
             let mut levels = vec![world.fill_level()];
             for _ in 1..PHASES {
                 world.pour_in(PER_PHASE, &mut rng);

@@ -192,7 +192,7 @@ impl PouringSetup {
     /// The pouring world of this cup and particle colour under world `version`'s physics,
     /// meshed for images of `resolution`.
     pub fn world(&self, resolution: u32, version: WorldVersion) -> PouringWorld {
-        PouringWorld::with_physics(
+        PouringWorld::new(
             self.cup,
             self.particle_color,
             UnitMeshes::new(mesh_detail(resolution).1),

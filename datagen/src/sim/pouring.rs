@@ -3,7 +3,7 @@
 //! and spherical particles poured in from above that settle under physics. Full = 345
 //! particles; phase k holds 23·k.
 //!
-//! The particles are sized to their cup ([`particle_radius`]): 345 of them settle to about
+//! The particles are sized to their cup ([`PouringPhysics::particle_radius`]): 345 of them settle to about
 //! 90 % of its height whatever its shape, so the fill level says the phase (with one size for
 //! every cup, as before scene version 2, a full cup was filled only a third to a half and the
 //! smallest cups would overflow at any size that fills the median one).
@@ -23,7 +23,7 @@ use crate::render::{Instance, Material, Mesh};
 pub const FULL: usize = 345;
 /// Particles added per phase.
 pub const PER_PHASE: usize = 23;
-/// Settled fill height of a full cup, as a fraction of its height ([`particle_radius`]).
+/// Settled fill height of a full cup, as a fraction of its height ([`PouringPhysics::particle_radius`]).
 pub const FULL_FILL: f32 = 0.9;
 /// Sphere volume over the cup volume below the pile's top, calibrated so that full cups settle
 /// at ~`FULL_FILL` (test `a_full_cup_fills_to_its_rim`: median 0.87, 0.78-0.95 over random and
@@ -55,13 +55,6 @@ pub fn inner_volume(cup: &Cup) -> f32 {
     std::f32::consts::PI * (cup.rx - WALL) * (cup.ry - WALL) * cup.height
 }
 
-/// The particle radius for `cup` in world versions 2 and 3: [`FULL`] particles packed at the
-/// measured packing fraction fill [`FULL_FILL`] of its inner volume: 5.7-7.4 mm over the cups
-/// [`random_cup`] draws.
-pub fn particle_radius(cup: &Cup) -> f32 {
-    PouringPhysics::V2.particle_radius(cup)
-}
-
 /// Whether a world point (a particle's centre, of `radius`) is inside the cup (inner walls,
 /// bottom to rim).
 pub fn cup_contains(cup: &Cup, radius: f32, p: Vec3) -> bool {
@@ -79,7 +72,7 @@ pub struct PouringPhysics {
     /// weight and the top phases' levels compress.
     pub solver_iterations: usize,
     /// Sphere volume over the cup volume below the pile's top, the packing
-    /// [`particle_radius`] sizes particles by.
+    /// [`PouringPhysics::particle_radius`] sizes particles by.
     pub packing: f32,
     /// Settled fill height of a full cup, as a fraction of its height.
     pub full_fill: f32,
@@ -123,7 +116,8 @@ impl PouringPhysics {
         }
     }
 
-    /// The particle radius for `cup` under this physics ([`particle_radius`]).
+    /// The particle radius for `cup`: [`FULL`] particles packed at `packing` fill `full_fill`
+    /// of its inner volume (versions 2-3: 5.7-7.4 mm over the cups [`random_cup`] draws).
     #[expect(clippy::cast_precision_loss, reason = "FULL = 345 is exact as a float")]
     pub fn particle_radius(&self, cup: &Cup) -> f32 {
         let sphere = self.full_fill * self.packing * inner_volume(cup) / FULL as f32;
@@ -136,7 +130,7 @@ pub struct PouringWorld {
     physics: PhysicsWorld,
     /// The cup.
     pub cup: Cup,
-    /// Particle radius, metres ([`particle_radius`] of the cup).
+    /// Particle radius, metres ([`PouringPhysics::particle_radius`] of the cup).
     pub radius: f32,
     cup_mesh: Arc<Mesh>,
     particles: Vec<RigidBodyHandle>,
@@ -148,17 +142,12 @@ pub struct PouringWorld {
 }
 
 impl PouringWorld {
-    /// A table with the cup on it, under world version 2 and 3 physics.
-    pub fn new(cup: Cup, particle_color: [f32; 4], unit: UnitMeshes) -> Self {
-        Self::with_physics(cup, particle_color, unit, PouringPhysics::V2)
-    }
-
     /// A table with the cup on it, under `setup`'s physics.
     #[expect(
         clippy::cast_precision_loss,
         reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
     )]
-    pub fn with_physics(
+    pub fn new(
         cup: Cup,
         particle_color: [f32; 4],
         unit: UnitMeshes,
@@ -403,7 +392,12 @@ mod tests {
     fn particles_fill_the_cup_and_pour_out() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let cup = random_cup(&mut rng, [0.5, 0.5, 0.9]);
-        let mut world = PouringWorld::new(cup, [0.9, 0.3, 0.1, 1.0], UnitMeshes::new(6));
+        let mut world = PouringWorld::new(
+            cup,
+            [0.9, 0.3, 0.1, 1.0],
+            UnitMeshes::new(6),
+            PouringPhysics::V2,
+        );
         for k in 1..=3u32 {
             world.pour_in(PER_PHASE, &mut rng);
             assert_eq!(world.count_in_cup(), 23 * k, "phase {k}");
@@ -429,7 +423,12 @@ mod tests {
         }
         let mut levels = Vec::new();
         for cup in cups {
-            let mut world = PouringWorld::new(cup, [0.9, 0.3, 0.1, 1.0], UnitMeshes::new(6));
+            let mut world = PouringWorld::new(
+                cup,
+                [0.9, 0.3, 0.1, 1.0],
+                UnitMeshes::new(6),
+                PouringPhysics::V2,
+            );
             for _ in 0..FULL / PER_PHASE {
                 world.pour_in(PER_PHASE, &mut rng);
             }
@@ -468,7 +467,7 @@ mod tests {
                 height: BASE_HEIGHT * eh,
                 ..base
             };
-            let mut world = PouringWorld::with_physics(
+            let mut world = PouringWorld::new(
                 cup,
                 [0.9, 0.3, 0.1, 1.0],
                 UnitMeshes::new(6),
