@@ -76,4 +76,11 @@ train count-v3-3k-tcc-warm-long
 WORLD=4 data pouring 400 40 1202 data/pouring-64-v4
 train pour-v4-sup
 train pour-v4-random
+
+# Session 9: resolution on version 4 (96 px gave +0.05 on version 3), rendered through GL (the
+# renderer's choice is pinned from this session on: datagen and the closed loop had switched to
+# lavapipe (Vulkan) once ffmpeg's install pulled in mesa-vulkan-drivers; data/pouring-64-v4 of
+# session 8 was drawn that way, reproduce it with WGPU_BACKEND=vulkan).
+WORLD=4 data pouring 400 40 1202 data/pouring-96-v4 96
+train pour-v4-96-sup
 log "all done"

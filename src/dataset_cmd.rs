@@ -150,6 +150,7 @@ pub fn provenance() -> Provenance {
     Provenance {
         phasebench_version: env!("CARGO_PKG_VERSION").to_string(),
         git_commit: env!("PHASEBENCH_GIT_COMMIT").to_string(),
+        renderer: None,
     }
 }
 

@@ -491,6 +491,30 @@ pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
         })
 }
 
+/// Why differing trials may be the renderer's, from the `hardware` provenance of the file and
+/// of the re-run (`...; renderer NAME[ via BACKEND]`): `None` when both name the same one.
+/// Files written before the backend was recorded name only the adapter, and llvmpipe is one
+/// name on GL and on Vulkan (lavapipe), which rasterize edges differently.
+pub fn renderer_note(file_hardware: &str, rerun_hardware: &str) -> Option<String> {
+    let renderer = |h: &str| h.split_once("renderer ").map(|(_, r)| r.to_string());
+    let (file, here) = (renderer(file_hardware)?, renderer(rerun_hardware)?);
+    if file == here {
+        return None;
+    }
+    let advice = "set WGPU_BACKEND (gl, vulkan) or WGPU_ADAPTER_NAME to re-run on the file's";
+    Some(if here.starts_with(&format!("{file} via ")) {
+        format!(
+            "the file names its renderer {file:?} without a backend, this re-run drew with \
+             {here:?}: a rasterizer's edges differ between backends, so {advice}"
+        )
+    } else {
+        format!(
+            "the file was rendered by {file:?}, this re-run by {here:?}: images differ \
+             between renderers, so {advice}"
+        )
+    })
+}
+
 /// Re-runs about `n` trials of the file's selection with the embedder its rows name (which
 /// must load here), writing into `scratch`, and compares outcomes with the file's.
 pub fn rerun_sample(
@@ -551,6 +575,14 @@ pub fn rerun_sample(
             .flatten()
             .unwrap_or_default()
     };
+    if !differing.is_empty() {
+        let file_hardware = strings(&original, "hardware")
+            .first()
+            .cloned()
+            .flatten()
+            .unwrap_or_default();
+        problems.extend(renderer_note(&file_hardware, &first("hardware")));
+    }
     Ok(RerunRecord {
         format: RERUN_FORMAT.into(),
         version: RERUN_VERSION,
@@ -573,6 +605,23 @@ pub fn rerun_sample(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_renderer_change_is_named_only_when_the_renderers_differ() {
+        let hw = |r: &str| format!("AMD EPYC; 2 cores; renderer {r}");
+        let gl = hw("llvmpipe (LLVM 15.0.6, 256 bits) via Gl");
+        let vk = hw("llvmpipe (LLVM 15.0.6, 256 bits) via Vulkan");
+        let old = hw("llvmpipe (LLVM 15.0.6, 256 bits)");
+        assert_eq!(renderer_note(&gl, &gl), None);
+        let note = renderer_note(&gl, &vk).unwrap();
+        assert!(
+            note.contains("via Gl") && note.contains("via Vulkan"),
+            "{note}"
+        );
+        let note = renderer_note(&old, &vk).unwrap();
+        assert!(note.contains("without a backend"), "{note}");
+        assert_eq!(renderer_note("test", &gl), None);
+    }
+
     use super::*;
 
     fn committed() -> std::path::PathBuf {

@@ -295,7 +295,10 @@ pub fn generate(
     let mut renderer = open_renderer(config)?;
     let writer_options = WriterOptions {
         force: options.mode == RunMode::Replace,
-        provenance: options.provenance.clone(),
+        provenance: Provenance {
+            renderer: Some(renderer.adapter().label()),
+            ..options.provenance.clone()
+        },
         ..WriterOptions::default()
     };
     let mut writer = if options.mode == RunMode::Resume {

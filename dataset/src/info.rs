@@ -12,10 +12,11 @@ use crate::error::{DatasetError, Result};
 pub const FORMAT_MAJOR: u32 = 1;
 /// Minor version of the on-disk format this build writes. 1.1: the episode logs' scene states
 /// are typed records ([`crate::scene`]) with a real JSON Schema on their channel; a 1.0 log's
-/// untyped scene is reported by file, with the version that wrote it.
-pub const FORMAT_MINOR: u32 = 1;
+/// untyped scene is reported by file, with the version that wrote it. 1.2: the provenance names
+/// the renderer that drew the images ([`Provenance::renderer`]); older datasets read as `None`.
+pub const FORMAT_MINOR: u32 = 2;
 /// The full format version string written into `info.json` and the Parquet schema metadata.
-pub const FORMAT_VERSION: &str = "1.1";
+pub const FORMAT_VERSION: &str = "1.2";
 
 /// The task a dataset's sequences show.
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
@@ -104,6 +105,10 @@ pub struct Provenance {
     pub phasebench_version: String,
     /// Git commit of phasebench that wrote the dataset, or `unknown`.
     pub git_commit: String,
+    /// The adapter that rendered the images, `name via Backend` (the same seeds render other
+    /// pixels on another rasterizer); `None` before format 1.2 and for data no renderer drew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renderer: Option<String>,
 }
 
 impl Default for Provenance {
@@ -111,6 +116,7 @@ impl Default for Provenance {
         Self {
             phasebench_version: env!("CARGO_PKG_VERSION").to_string(),
             git_commit: "unknown".to_string(),
+            renderer: None,
         }
     }
 }
@@ -251,7 +257,7 @@ mod tests {
     #[test]
     fn format_versions() {
         let p = Path::new("meta/info.json");
-        assert_eq!(check_format_version(p, FORMAT_VERSION).unwrap(), (1, 1));
+        assert_eq!(check_format_version(p, FORMAT_VERSION).unwrap(), (1, 2));
         assert_eq!(check_format_version(p, "1.7").unwrap(), (1, 7));
         let err = check_format_version(p, "2.0").unwrap_err().to_string();
         assert!(err.contains("2.0") && err.contains("1.x"), "{err}");

@@ -371,7 +371,7 @@ pub fn run_suite(
     let (embedder, mut info) = embedder::load(&options.embedder, [size, size])?;
     info.name.clone_from(&options.embedder_name);
     let mut renderer = Renderer::new(size, size, options.msaa)?;
-    let provenance = Provenance::here(&options.git_commit, &renderer.adapter().name);
+    let provenance = Provenance::here(&options.git_commit, &renderer.adapter().label());
     let header = staging::Header::new(suite, options.selection, &info, options.msaa, &provenance);
     let indices: Vec<u64> = trials.iter().map(|t| t.index).collect();
     let staging::Opened {

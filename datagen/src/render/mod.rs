@@ -176,9 +176,79 @@ pub struct AdapterDescription {
     pub samples: u32,
 }
 
+/// The order in which [`Renderer::new`] prefers adapters, lowest first: hardware GPUs
+/// (discrete, integrated) before virtual and CPU ones, then by backend. Among CPU adapters GL
+/// comes first: Mesa's llvmpipe through GL rendered every committed dataset and result file,
+/// and lavapipe (the same rasterizer behind Vulkan, which installing ffmpeg pulls in through
+/// `mesa-vulkan-drivers`) draws edges differently: 3 % of a 64 px pouring frame's pixels on
+/// average, enough to change 3 of 17 re-run closed-loop trials of a TCN. wgpu's own choice
+/// takes Vulkan whenever it exists, so the pixels a machine renders would depend on what else
+/// is installed on it. For GPUs the native APIs come before GL.
+pub fn adapter_rank(device_type: wgpu::DeviceType, backend: wgpu::Backend) -> (u8, u8) {
+    use wgpu::{Backend, DeviceType};
+    let device = match device_type {
+        DeviceType::DiscreteGpu => 0,
+        DeviceType::IntegratedGpu => 1,
+        DeviceType::Other => 2,
+        DeviceType::VirtualGpu => 3,
+        DeviceType::Cpu => 4,
+    };
+    let api = match (device_type, backend) {
+        (DeviceType::Cpu, Backend::Gl) => 0,
+        (_, Backend::Vulkan | Backend::Metal | Backend::Dx12) => 1,
+        (_, Backend::Gl) => 2,
+        _ => 3,
+    };
+    (device, api)
+}
+
+/// The adapter of `instance` that [`adapter_rank`] prefers, among those whose name contains
+/// `WGPU_ADAPTER_NAME` (case-insensitive) where that is set; ties keep wgpu's order.
+fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, RenderError> {
+    let wanted = std::env::var("WGPU_ADAPTER_NAME")
+        .ok()
+        .map(|n| n.to_lowercase());
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let found: Vec<String> = adapters
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
+            format!("{} ({:?})", i.name, i.backend)
+        })
+        .collect();
+    adapters
+        .into_iter()
+        .filter(|a| {
+            wanted
+                .as_ref()
+                .is_none_or(|n| a.get_info().name.to_lowercase().contains(n))
+        })
+        .min_by_key(|a| {
+            let i = a.get_info();
+            adapter_rank(i.device_type, i.backend)
+        })
+        .ok_or_else(|| {
+            RenderError::NoAdapter(match wanted {
+                Some(n) => format!(
+                    "none named like WGPU_ADAPTER_NAME={n:?} among [{}]",
+                    found.join(", ")
+                ),
+                None => "no adapter on any enabled backend".into(),
+            })
+        })
+}
+
+impl AdapterDescription {
+    /// `name via Backend`, as provenance records a renderer: llvmpipe is one name on two
+    /// backends that rasterize differently.
+    pub fn label(&self) -> String {
+        format!("{} via {}", self.name, self.backend)
+    }
+}
+
 impl Renderer {
-    /// Opens the best adapter (honouring `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`) for
-    /// `width`x`height` images with `samples`-times multisampling (1 or 4).
+    /// Opens the adapter [`adapter_rank`] prefers (honouring `WGPU_BACKEND` /
+    /// `WGPU_ADAPTER_NAME`) for `width`x`height` images with `samples`-times multisampling (1 or 4).
     pub fn new(width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
         if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
             return Err(RenderError::Invalid(format!("image size {width}x{height}")));
@@ -190,13 +260,7 @@ impl Renderer {
         }
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            ..wgpu::RequestAdapterOptions::default()
-        }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let adapter = choose_adapter(&instance)?;
         let info = adapter.get_info();
         let limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits());
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -910,4 +974,28 @@ fn shot_draws(
         }
     }
     draws
+}
+
+#[cfg(test)]
+mod tests {
+    use wgpu::{Backend, DeviceType};
+
+    use super::adapter_rank;
+
+    #[test]
+    fn gpus_come_first_and_a_cpu_renders_through_gl() {
+        let rank = adapter_rank;
+        // Both of Mesa's CPU rasterizers installed: GL's, the one the committed data used.
+        assert!(rank(DeviceType::Cpu, Backend::Gl) < rank(DeviceType::Cpu, Backend::Vulkan));
+        // Any hardware GPU beats a CPU adapter, and takes its native API over GL.
+        assert!(rank(DeviceType::IntegratedGpu, Backend::Gl) < rank(DeviceType::Cpu, Backend::Gl));
+        assert!(
+            rank(DeviceType::DiscreteGpu, Backend::Vulkan)
+                < rank(DeviceType::DiscreteGpu, Backend::Gl)
+        );
+        assert!(
+            rank(DeviceType::DiscreteGpu, Backend::Metal)
+                < rank(DeviceType::IntegratedGpu, Backend::Vulkan)
+        );
+    }
 }
