@@ -73,7 +73,7 @@ train count-v3-3k-tcc-warm-long
 # Session 8: world version 4 (pouring physics whose pile does not compress; the same seeds, so
 # the same cups, colours and cameras as data/pouring-64-v3), with the recipes of pour-v3-sup
 # and pour-v3-random unchanged but for the data.
-WORLD=4 data pouring 400 40 1202 data/pouring-64-v4
+WGPU_BACKEND=vulkan WORLD=4 data pouring 400 40 1202 data/pouring-64-v4  # as session 8 drew it (lavapipe)
 train pour-v4-sup
 train pour-v4-random
 

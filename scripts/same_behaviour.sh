@@ -11,7 +11,10 @@ fail=0
 log() { echo "== $*"; }
 
 # Datagen: everything but the metadata that names the build (info.json's provenance, and the
-# manifest and card that hash or print it).
+# manifest and card that hash or print it). Where the two binaries write different format
+# versions, scripts/same_data.py compares the shards' rows and the logs' messages instead.
+# Both binaries must render alike: WGPU_BACKEND=gl for binaries older than render::adapter_rank
+# on a machine with lavapipe installed.
 for spec in "counting 2" "counting 3" "pouring 2" "pouring 3"; do
   set -- $spec
   for bin in old new; do
@@ -21,7 +24,11 @@ for spec in "counting 2" "counting 3" "pouring 2" "pouring 3"; do
   a=$(cd "$work/$1-v$2-old" && find . -type f \( -name '*.parquet' -o -name '*.mcap' -o -name stats.json \) -print0 | sort -z | xargs -0 sha256sum)
   b=$(cd "$work/$1-v$2-new" && find . -type f \( -name '*.parquet' -o -name '*.mcap' -o -name stats.json \) -print0 | sort -z | xargs -0 sha256sum)
   files=$(wc -l <<<"$a")
-  if [ "$a" == "$b" ]; then log "datagen $1 v$2: $files files byte-identical"; else log "datagen $1 v$2: DIFFERENT"; diff <(echo "$a") <(echo "$b") | head; fail=1; fi
+  if [ "$a" == "$b" ]; then log "datagen $1 v$2: $files files byte-identical"
+  elif same=$(python3 scripts/same_data.py "$work/$1-v$2-old" "$work/$1-v$2-new"); then
+    # Writers of two format versions: the bytes differ where the version is written.
+    log "datagen $1 v$2: $same"
+  else log "datagen $1 v$2: DIFFERENT ($same)"; diff <(echo "$a") <(echo "$b") | head; fail=1; fi
 done
 
 # Training: a 64 px counting set, each objective family for 2 epochs of 5 steps.
