@@ -36,6 +36,16 @@ pub fn merge_slices(
         }
         let record: SliceRecord = read_json(&record_path)?;
         let slice_info: DatasetInfo = read_json(&slice.join(STAGING_INFO_PATH))?;
+        if let Some(message) = crate::writer::renderer_mismatch(
+            &info.provenance,
+            &slice_info.provenance,
+            &format!("slice {}", first.display()),
+        ) {
+            return Err(DatasetError::invalid(
+                format!("slice {}", slice.display()),
+                message.replace("this one", "this slice"),
+            ));
+        }
         let mut same = slice_info.clone();
         same.provenance = info.provenance.clone();
         if same != info {
@@ -76,6 +86,12 @@ pub fn merge_slices(
             format!("slice indices {missing:?} of 0..{count} are missing"),
         ));
     }
+    // The merged dataset was drawn by its slices' renderer, not by the merging process.
+    let mut options = options;
+    options
+        .provenance
+        .renderer
+        .clone_from(&info.provenance.renderer);
     let mut writer = DatasetWriter::create(out, info, options)?;
     for (slice, record) in &records {
         // Read-only: a published (and downloaded) slice also carries a manifest.

@@ -159,6 +159,23 @@ fn normalized(mut info: DatasetInfo, options: &WriterOptions) -> DatasetInfo {
     info
 }
 
+/// Why episodes drawn under `earlier` cannot join those drawn under `now`: another renderer
+/// (the same seeds give other pixels on another rasterizer). `None` when they agree or when
+/// `earlier` predates the record (format 1.1 and older).
+pub(crate) fn renderer_mismatch(
+    earlier: &Provenance,
+    now: &Provenance,
+    what: &str,
+) -> Option<String> {
+    match (&earlier.renderer, &now.renderer) {
+        (Some(a), Some(b)) if a != b => Some(format!(
+            "{what} was rendered by {a:?}, this one by {b:?}: their pixels would differ \
+             (choose the first with WGPU_BACKEND or WGPU_ADAPTER_NAME)"
+        )),
+        _ => None,
+    }
+}
+
 /// Whether two infos describe the same generation (provenance aside).
 fn same_generation(a: &DatasetInfo, b: &DatasetInfo) -> bool {
     let strip = |i: &DatasetInfo| {
@@ -248,6 +265,16 @@ impl DatasetWriter {
             ));
         }
         let staged_info = read_staged_info(root)?;
+        if let Some(message) = renderer_mismatch(
+            &staged_info.provenance,
+            &info.provenance,
+            "the interrupted write",
+        ) {
+            return Err(DatasetError::invalid(
+                format!("--resume {}", root.display()),
+                format!("{message}; pass --force to start over"),
+            ));
+        }
         if !same_generation(&staged_info, &info) {
             return Err(DatasetError::invalid(
                 format!("--resume {}", root.display()),

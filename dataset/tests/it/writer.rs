@@ -138,3 +138,65 @@ fn an_unfinished_write_never_looks_complete() {
     let report = phasebench_dataset::validate::validate(dir.path());
     assert!(!report.is_ok());
 }
+
+/// Episodes drawn by one renderer never join those of another: a resumed write and a merge of
+/// slices name both renderers; an unrecorded (pre-1.2) renderer does not block a resume, and a
+/// merge records its slices' renderer, not its own.
+#[test]
+fn another_renderer_cannot_resume_a_write_or_join_a_merge() {
+    use phasebench_dataset::info::Provenance;
+    let drawn_by = |renderer: Option<&str>| WriterOptions {
+        provenance: Provenance {
+            renderer: renderer.map(str::to_string),
+            ..Provenance::default()
+        },
+        ..WriterOptions::default()
+    };
+    let gl = "llvmpipe (LLVM 15.0.6, 256 bits) via Gl";
+    let vk = "llvmpipe (LLVM 15.0.6, 256 bits) via Vulkan";
+    let dir = tempfile::tempdir().unwrap();
+    let config = small_config();
+    let root = dir.path().join("ds");
+    let mut writer =
+        DatasetWriter::create(&root, fixture_info(&config), drawn_by(Some(gl))).unwrap();
+    writer
+        .add_episode(fixture_episode(&config, 0, "train"))
+        .unwrap();
+    drop(writer); // interrupted
+    let err = DatasetWriter::resume(&root, fixture_info(&config), drawn_by(Some(vk)))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("via Gl") && err.contains("via Vulkan"),
+        "{err}"
+    );
+    assert!(DatasetWriter::resume(&root, fixture_info(&config), drawn_by(Some(gl))).is_ok());
+
+    // Two slices of one job, drawn by different renderers.
+    let slice = |name: &str, index: u32, renderer: &str| {
+        let path = dir.path().join(name);
+        let mut w =
+            DatasetWriter::create(&path, fixture_info(&config), drawn_by(Some(renderer))).unwrap();
+        for id in (0..u64::from(config.train_episodes)).filter(|id| id % 2 == u64::from(index)) {
+            w.add_episode(fixture_episode(&config, id, "train"))
+                .unwrap();
+        }
+        w.finish_slice(index, 2).unwrap();
+        path
+    };
+    let (a, b) = (slice("s0", 0, gl), slice("s1", 1, vk));
+    let err = phasebench_dataset::merge::merge_slices(
+        &dir.path().join("merged"),
+        &[a.clone(), b],
+        drawn_by(None),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("s1") && err.contains("via Vulkan"), "{err}");
+    let b = slice("s1-gl", 1, gl);
+    let merged = dir.path().join("merged-gl");
+    phasebench_dataset::merge::merge_slices(&merged, &[a, b], drawn_by(None)).unwrap();
+    let info = phasebench_dataset::Dataset::open(&merged).unwrap();
+    assert_eq!(info.info().provenance.renderer.as_deref(), Some(gl));
+}
