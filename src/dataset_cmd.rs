@@ -325,6 +325,9 @@ fn info(args: &DirArgs) -> Result<ExitCode> {
         "generator    {} (seed {}, world version {world})",
         info.generator.name, info.generator.seed
     )?;
+    if let Some(renderer) = &info.provenance.renderer {
+        writeln!(s, "rendered by  {renderer}")?;
+    }
     write!(
         s,
         "written by   phasebench {} (commit {})",

@@ -28,7 +28,7 @@ fn info_and_stats_describe_the_fixture() {
     assert!(out.status.success(), "{}", text(&out));
     let t = text(&out);
     for expected in [
-        "format       1.1",
+        "format       1.2",
         "task         counting",
         "phases       16",
         "image        32x32 RGB",
