@@ -30,11 +30,9 @@ def mcap_view(path):
         library = r.get_header().library
         messages = [(c.topic, s.name if s else None, s.data if s else None, m.log_time, m.publish_time, m.data)
                     for s, c, m in r.iter_messages(log_time_order=False)]
-    with open(path, "rb") as f:
-        meta = [(m.name, {k: v for k, v in m.metadata.items() if k not in VERSION_KEYS})
-                for m in make_reader(f).iter_metadata()]
-    with open(path, "rb") as f:
-        versions = {m.metadata.get("format_version") for m in make_reader(f).iter_metadata()} - {None}
+        records = list(r.iter_metadata())
+    meta = [(m.name, {k: v for k, v in m.metadata.items() if k not in VERSION_KEYS}) for m in records]
+    versions = {m.metadata.get("format_version") for m in records} - {None}
     return messages, meta, versions | {library.rsplit(" ", 1)[-1]}
 
 

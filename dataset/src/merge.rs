@@ -37,13 +37,12 @@ pub fn merge_slices(
         let record: SliceRecord = read_json(&record_path)?;
         let slice_info: DatasetInfo = read_json(&slice.join(STAGING_INFO_PATH))?;
         if let Some(message) = crate::writer::renderer_mismatch(
-            &info.provenance,
-            &slice_info.provenance,
-            &format!("slice {}", first.display()),
+            (&info.provenance, &format!("slice {}", first.display())),
+            (&slice_info.provenance, "this slice"),
         ) {
             return Err(DatasetError::invalid(
                 format!("slice {}", slice.display()),
-                message.replace("this one", "this slice"),
+                message,
             ));
         }
         let mut same = slice_info.clone();

@@ -159,18 +159,18 @@ fn normalized(mut info: DatasetInfo, options: &WriterOptions) -> DatasetInfo {
     info
 }
 
-/// Why episodes drawn under `earlier` cannot join those drawn under `now`: another renderer
-/// (the same seeds give other pixels on another rasterizer). `None` when they agree or when
-/// `earlier` predates the record (format 1.1 and older).
+/// Why episodes drawn under `earlier` (called `earlier_name`) cannot join those drawn under
+/// `now` (`now_name`): another renderer (the same seeds give other pixels on another
+/// rasterizer). `None` when they agree or when either predates the record (format 1.1 and
+/// older).
 pub(crate) fn renderer_mismatch(
-    earlier: &Provenance,
-    now: &Provenance,
-    what: &str,
+    (earlier, earlier_name): (&Provenance, &str),
+    (now, now_name): (&Provenance, &str),
 ) -> Option<String> {
     match (&earlier.renderer, &now.renderer) {
         (Some(a), Some(b)) if a != b => Some(format!(
-            "{what} was rendered by {a:?}, this one by {b:?}: their pixels would differ \
-             (choose the first with WGPU_BACKEND or WGPU_ADAPTER_NAME)"
+            "{earlier_name} was rendered by {a:?}, {now_name} by {b:?}: their pixels would \
+             differ (choose the first with WGPU_BACKEND or WGPU_ADAPTER_NAME)"
         )),
         _ => None,
     }
@@ -266,9 +266,8 @@ impl DatasetWriter {
         }
         let staged_info = read_staged_info(root)?;
         if let Some(message) = renderer_mismatch(
-            &staged_info.provenance,
-            &info.provenance,
-            "the interrupted write",
+            (&staged_info.provenance, "the interrupted write"),
+            (&info.provenance, "this one"),
         ) {
             return Err(DatasetError::invalid(
                 format!("--resume {}", root.display()),

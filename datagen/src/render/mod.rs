@@ -208,25 +208,24 @@ fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, RenderErro
     let wanted = std::env::var("WGPU_ADAPTER_NAME")
         .ok()
         .map(|n| n.to_lowercase());
-    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let adapters: Vec<(wgpu::AdapterInfo, wgpu::Adapter)> =
+        pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+            .into_iter()
+            .map(|a| (a.get_info(), a))
+            .collect();
     let found: Vec<String> = adapters
         .iter()
-        .map(|a| {
-            let i = a.get_info();
-            format!("{} ({:?})", i.name, i.backend)
-        })
+        .map(|(i, _)| format!("{} ({:?})", i.name, i.backend))
         .collect();
     adapters
         .into_iter()
-        .filter(|a| {
+        .filter(|(i, _)| {
             wanted
                 .as_ref()
-                .is_none_or(|n| a.get_info().name.to_lowercase().contains(n))
+                .is_none_or(|n| i.name.to_lowercase().contains(n))
         })
-        .min_by_key(|a| {
-            let i = a.get_info();
-            adapter_rank(i.device_type, i.backend)
-        })
+        .min_by_key(|(i, _)| adapter_rank(i.device_type, i.backend))
+        .map(|(_, a)| a)
         .ok_or_else(|| {
             RenderError::NoAdapter(match wanted {
                 Some(n) => format!(
