@@ -13,14 +13,15 @@ pub enum EvalCommand {
     /// (and the view x view table), cross-episode 1-NN, alignment error and Kendall's tau,
     /// value-order correlation and distance-to-go curves, the confusion matrix.
     Offline(OfflineArgs),
-    /// Run a closed-loop benchmark suite (counting-v2, counting-ood-v2, pouring-v2,
-    /// pouring-tilted-v2, or a spec file) with an embedder; writes one Parquet row per trial.
+    /// Run a closed-loop benchmark suite (a built-in one such as counting-v3 or pouring-v4, or a
+    /// spec file) with an embedder; writes one Parquet row per trial.
     Run(RunArgs),
 }
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Suite: a built-in id (counting-v2, counting-ood-v2, pouring-v2, pouring-tilted-v2) or a
+    /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, pouring-v4,
+    /// pouring-tilted-v4, pouring-96-v1; an unknown id is refused with the list of all) or a
     /// spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,

@@ -27,7 +27,18 @@ use sha2::{Digest, Sha256};
 /// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
 /// older world versions stay: this build still simulates their worlds, so their results can be
 /// checked and re-run.
-pub const BUILT_IN: [(&str, &str); 16] = [
+pub const BUILT_IN: [(&str, &str); 19] = [
+    // World version 4 (issue #21): the pouring physics changed; counting is version 3's.
+    ("pouring-v4", include_str!("../suites/pouring-v4.toml")),
+    (
+        "pouring-tilted-v4",
+        include_str!("../suites/pouring-tilted-v4.toml"),
+    ),
+    // pouring-v4 at 96 px.
+    (
+        "pouring-96-v1",
+        include_str!("../suites/pouring-96-v1.toml"),
+    ),
     // World version 3 (issue #21).
     ("counting-v3", include_str!("../suites/counting-v3.toml")),
     (
@@ -552,6 +563,26 @@ mod tests {
             let roll = b.roll.unwrap().to_degrees().abs();
             assert!((15.0..=25.0).contains(&roll), "{roll}");
         }
+        // pouring-v4: pouring-v3's trials (seeds, initial fills, goals) on world version 4.
+        let (v3, v4) = (
+            Suite::load("pouring-v3").unwrap(),
+            Suite::load("pouring-v4").unwrap(),
+        );
+        assert_eq!(v4.world_version(), WorldVersion::V4);
+        assert_eq!(v3.world_version(), WorldVersion::V3);
+        assert_eq!(v3.len(), v4.len());
+        for t in 0..v3.len() {
+            let (a, b) = (v3.trial(t), v4.trial(t));
+            assert_eq!(
+                (a.seed, a.initial_count, a.goal_count),
+                (b.seed, b.initial_count, b.goal_count)
+            );
+        }
+        assert_eq!(v3.reference_seeds(), v4.reference_seeds());
+        let at96 = Suite::load("pouring-96-v1").unwrap();
+        assert_eq!(at96.world_version(), WorldVersion::V4);
+        assert_eq!((at96.spec.image_size, v4.spec.image_size), (96, 64));
+        assert_eq!(at96.trial(100).seed, v4.trial(100).seed);
         // Trial seeds are not episode seeds, and references are not trials.
         let refs = c.reference_seeds();
         assert!(all.iter().all(|t| !refs.contains(&t.seed)));
@@ -559,7 +590,10 @@ mod tests {
 
     #[test]
     fn bad_specs_and_selections_name_the_key() {
-        let text = BUILT_IN[0].1;
+        let (_, text) = BUILT_IN
+            .iter()
+            .find(|(id, _)| *id == "counting-v3")
+            .expect("counting-v3 ships");
         let e = Suite::parse(&text.replace("step_cap = 40", "step_cap = 0"), "x.toml")
             .unwrap_err()
             .to_string();

@@ -31,7 +31,8 @@ draw docs/experiments/world-v3/pouring-objectives pour-v3-random pour-v3-sup pou
 draw docs/experiments/world-v3/counting-objectives count-v3-3k-random-long count-v3-3k-sup-long \
   count-v3-3k-sup-10k count-v3-3k-tcc count-v3-3k-tcc-warm-t005 count-v3-3k-random-warm count-v3-3k-tcn-tcc \
   count-v3-3k-tcc-warm-long
-# Sessions 8-9: world version 4 (pouring physics whose level says the phase): the ceiling at 64
-# and 96 px and the TCN, against the same recipes on version 3.
+# Sessions 8-10: world version 4 (pouring physics whose level says the phase): the ceiling at 64
+# and 96 px (600 steps, and 1200 at 96 px) and the TCN at 64 and 96 px, against the same
+# recipes on version 3.
 draw docs/experiments/world-v3/pouring-v4 pour-v3-sup pour-v3-96-sup pour-v3-random pour-v4-sup \
-  pour-v4-96-sup pour-v4-random
+  pour-v4-96-sup pour-v4-96-sup-long pour-v4-random pour-v4-96-random

@@ -8,15 +8,7 @@ set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"; shift || true
 here=benchmarks/results/2026-12-16-world-v3
 tasks=("${@:-pouring counting}")
-run() { # suite name embedder
-  local out="$here/suites/$1-$2"
-  [ -f "$out/results.parquet" ] && return
-  # An interrupted row continues from its staging file (refused if the build or machine differs:
-  # then delete it).
-  local resume=(); [ -f "$out/results.partial.jsonl" ] && resume=(--resume)
-  echo "== $(date -u +%H:%M:%S) $1 $3"
-  /usr/bin/time -f "wall %E" "$pb" eval run --suite "$1" --embedder "$3" --out "$out" "${resume[@]}" 2>&1 | tail -2
-}
+source benchmarks/scripts/result_rows.sh
 for task in ${tasks[*]}; do
   case $task in
     pouring)

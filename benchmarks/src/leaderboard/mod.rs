@@ -13,8 +13,8 @@
 //!   counting columns are the exact-success rate, mean |n_final - n_goal| and the worst goal
 //!   (largest mean |error|); pouring columns are the share within one pour, mean |error| in
 //!   particles and in % of full, and the worst level;
-//! - one per (task, split) of offline reports (`offline`): reference-sequence 1-NN accuracy,
-//!   Kendall's tau (mean over views), value-order correlation.
+//! - one per (task, split, dataset) of offline reports (`offline`): reference-sequence 1-NN
+//!   accuracy, Kendall's tau (mean over views), value-order correlation.
 //!
 //! Confidence intervals are percentile intervals of a stratified bootstrap (`bootstrap`, as
 //! rliable does): each resample draws, within every stratum (goal of a suite; true phase of
@@ -26,8 +26,8 @@
 //!
 //! Refused (an error naming both files): results of different versions or spec hashes of one
 //! suite, or of a suite (or spec) this build does not ship; full and reduced runs (or
-//! reductions of different sizes) of one suite; offline reports on different datasets for one
-//! task and split; a trial twice for one embedder; an embedder's trials short of the selection
+//! reductions of different sizes) of one suite; offline reports that name one dataset but
+//! scored different contents (their digests differ); a trial twice for one embedder; an embedder's trials short of the selection
 //! they claim.
 
 mod aggregate;

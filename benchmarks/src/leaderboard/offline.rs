@@ -1,4 +1,4 @@
-//! Offline tables: one per (task, split) of offline reports (`phasebench eval offline`), a row
+//! Offline tables: one per (task, split, dataset) of offline reports (`phasebench eval offline`), a row
 //! per embedder; the reference-sequence 1-NN accuracy with a bootstrap interval over its
 //! query/reference pairs stratified by true phase, Kendall's tau and the value-order
 //! correlation with bootstrap intervals over query episodes (their pairs share episodes, so
@@ -124,17 +124,26 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
     }
 }
 
-/// One table per (task, split) of `reports`, refusing reports on different datasets in one.
+/// One table per (task, split, dataset) of `reports`: reports on differently named datasets (or
+/// another number of episodes) go to tables of their own, whose ids name the dataset when a
+/// (task, split) has several; reports that name one dataset but scored different files
+/// (differing content digests) are refused.
 pub fn offline_tables(
     reports: &[(PathBuf, OfflineReport)],
     options: Options,
 ) -> Result<Vec<Table>, LeaderboardError> {
-    let mut groups: BTreeMap<(Task, &str), Vec<&(PathBuf, OfflineReport)>> = BTreeMap::new();
+    type Key<'a> = (Task, &'a str, &'a str, usize);
+    let mut groups: BTreeMap<Key<'_>, Vec<&(PathBuf, OfflineReport)>> = BTreeMap::new();
     for entry in reports {
+        let r = &entry.1;
         groups
-            .entry((entry.1.task, entry.1.split.as_str()))
+            .entry((r.task, r.split.as_str(), r.dataset.as_str(), r.episodes))
             .or_default()
             .push(entry);
+    }
+    let mut datasets_per_split: BTreeMap<(Task, &str), usize> = BTreeMap::new();
+    for &(task, split, _, _) in groups.keys() {
+        *datasets_per_split.entry((task, split)).or_default() += 1;
     }
     let metrics = vec![
         metric("ref_nn_accuracy", "reference-sequence 1-NN accuracy", true),
@@ -142,51 +151,66 @@ pub fn offline_tables(
         metric("voc", "value-order correlation", true),
     ];
     let mut tables = Vec::new();
-    for ((task, split), reports) in groups {
+    for ((task, split, dataset, episodes), reports) in groups {
         let (p0, r0) = &reports[0];
         let mut rows = Vec::new();
         for (path, r) in reports.iter().map(|e| (&e.0, &e.1)) {
-            let digests_differ = matches!(
-                (&r.dataset_sha256, &r0.dataset_sha256),
-                (Some(a), Some(b)) if a != b
-            );
-            if r.dataset != r0.dataset || r.episodes != r0.episodes || digests_differ {
-                let side = |p: &Path, r: &OfflineReport| {
-                    let digest: String = r
-                        .dataset_sha256
-                        .as_deref()
-                        .map_or_else(String::new, |d| d.chars().take(12).collect());
+            if let (Some(a), Some(b)) = (&r.dataset_sha256, &r0.dataset_sha256)
+                && a != b
+            {
+                let side = |p: &Path, r: &OfflineReport, digest: &str| {
                     format!(
-                        "{} ({}, {} episodes{}{digest})",
+                        "{} ({}, {} episodes, content {})",
                         p.display(),
                         r.dataset,
                         r.episodes,
-                        if digest.is_empty() { "" } else { ", content " }
+                        digest.chars().take(12).collect::<String>()
                     )
                 };
                 return Err(LeaderboardError::Mixed {
-                    what: format!("offline reports on different datasets ({task}, split {split})"),
-                    a: side(p0, r0),
-                    b: side(path, r),
+                    what: format!(
+                        "offline reports on one dataset name with different contents ({task}, split {split})"
+                    ),
+                    a: side(p0, r0, b),
+                    b: side(path, r, a),
                 });
             }
             rows.push(offline_row(path, r, options));
         }
         rank(&mut rows, true);
+        let id = if datasets_per_split[&(task, split)] > 1 {
+            format!("offline-{task}-{split}-{}-{episodes}", id_part(dataset))
+        } else {
+            format!("offline-{task}-{split}")
+        };
         tables.push(Table {
-            id: format!("offline-{task}-{split}"),
+            id,
             kind: "offline".into(),
             task: task.as_str().into(),
             suite_version: None,
             suite_sha256: None,
             tasks_per_goal: None,
-            dataset: Some(r0.dataset.clone()),
+            dataset: Some(dataset.to_string()),
             split: Some(split.to_string()),
             metrics: metrics.clone(),
             rows,
         });
     }
     Ok(tables)
+}
+
+/// A dataset name as part of a table id: lowercase ASCII letters, digits, `.` and `-` (a
+/// report's dataset name is the submitter's text).
+fn id_part(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -278,5 +302,32 @@ mod tests {
         )
         .unwrap();
         assert_eq!(tables[0].rows.len(), 2);
+        assert_eq!(tables[0].id, "offline-counting-test");
+        // Another dataset (another name, or another number of episodes): a table of its own,
+        // each id naming its dataset.
+        let mut c = r.clone();
+        c.dataset = "phasebench-counting-96px 0.1.0".into();
+        c.dataset_sha256 = Some("c".repeat(64));
+        let tables = offline_tables(
+            &[
+                (PathBuf::from("r.json"), r.clone()),
+                (PathBuf::from("c.json"), c),
+            ],
+            options,
+        )
+        .unwrap();
+        let ids: Vec<&str> = tables.iter().map(|t| t.id.as_str()).collect();
+        assert_eq!(tables.len(), 2, "{ids:?}");
+        assert!(
+            ids.contains(
+                &format!(
+                    "offline-counting-test-phasebench-counting-96px-0.1.0-{}",
+                    r.episodes
+                )
+                .as_str()
+            ),
+            "{ids:?}"
+        );
+        assert!(tables.iter().all(|t| t.rows.len() == 1));
     }
 }

@@ -1,18 +1,24 @@
 #!/usr/bin/env python3
-"""The tables of this directory's README, from its result files (never typed in): one line per
-suites/<suite>-<name>/ (summary.json and results.parquet as `phasebench eval run` wrote them).
+"""The tables of a results directory's README, from its result files (never typed in): one
+line per DIR/suites/<suite>-<name>/ (summary.json and results.parquet as `phasebench eval run`
+wrote them).
 
-    python3 benchmarks/results/2026-12-16-world-v3/table.py
+    python3 benchmarks/scripts/results_table.py benchmarks/results/2026-12-16-world-v3
 """
-import json, pathlib
+import json, pathlib, sys
 
 import pyarrow.parquet as pq
 
-here = pathlib.Path(__file__).resolve().parent
+if len(sys.argv) != 2:
+    sys.exit(__doc__)
+here = pathlib.Path(sys.argv[1])
 FULL = 345  # particles of a full cup (datagen's sim::pouring::FULL)
 
 rows, pouring = [], []
 for d in sorted((here / "suites").iterdir()):
+    if not (d / "summary.json").exists():
+        print(f"{d}: no summary.json (a row still running or interrupted), left out", file=sys.stderr)
+        continue
     s = json.loads((d / "summary.json").read_text())
     worst = max(g["mean_abs_error"] for g in s["per_goal"])
     wall = s["wall_s"]
