@@ -217,10 +217,42 @@ fn draw_lines<DB: DrawingBackend>(
         .label_font(("sans-serif", 12))
         .background_style(WHITE.mix(0.85))
         .border_style(RGBColor(180, 180, 180))
-        .position(SeriesLabelPosition::UpperRight)
+        .position(legend_corner(series, (x0, x1), (y0, y1)))
         .draw()
         .map_err(err)?;
     Ok(())
+}
+
+/// The corner of a line chart where the legend hides the fewest data points (upper right on a
+/// tie): rising curves (accuracies) leave the lower right free, falling ones (losses) the
+/// upper right. The legend is taken as a third of the width and about 0.06 of the height per
+/// series (12 px labels on a ~330 px plot); points, not the segments between them, are counted.
+#[expect(clippy::cast_precision_loss, reason = "a handful of series")]
+fn legend_corner(series: &[Series], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+    let (w, h) = (0.34, (0.06 * series.len() as f64 + 0.03).min(0.95));
+    let hidden = |right: bool, upper: bool| {
+        series
+            .iter()
+            .flat_map(|s| &s.points)
+            .filter(|q| {
+                let fx = (q.0 - x.0) / (x.1 - x.0).max(1e-12);
+                let fy = (q.1 - y.0) / (y.1 - y.0).max(1e-12);
+                (if right { fx >= 1.0 - w } else { fx <= w })
+                    && (if upper { fy >= 1.0 - h } else { fy <= h })
+            })
+            .count()
+    };
+    let corners = [(true, true), (true, false), (false, true), (false, false)];
+    let (right, upper) = corners
+        .into_iter()
+        .min_by_key(|&(r, u)| hidden(r, u))
+        .expect("four corners");
+    match (right, upper) {
+        (true, true) => SeriesLabelPosition::UpperRight,
+        (true, false) => SeriesLabelPosition::LowerRight,
+        (false, true) => SeriesLabelPosition::UpperLeft,
+        (false, false) => SeriesLabelPosition::LowerLeft,
+    }
 }
 
 #[expect(clippy::cast_precision_loss, reason = "a handful of bars")]
@@ -366,5 +398,55 @@ impl Figure {
         crate::write_atomic(&svg_path, svg.as_bytes())?;
         crate::write_atomic(&png_path, &png)?;
         Ok([png_path, svg_path])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(label: &str, ys: &[f64]) -> Series {
+        Series {
+            label: label.into(),
+            points: ys
+                .iter()
+                .enumerate()
+                .map(|(i, &y)| (f64::from(u8::try_from(i).unwrap()), y, 0.0))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn the_legend_goes_where_the_curves_are_not() {
+        let x = (0.0, 9.0);
+        let y = (0.0, 1.0);
+        // Rising curves end high on the right: the legend moves to the lower right.
+        let rising = [curve(
+            "a",
+            &[0.1, 0.3, 0.5, 0.7, 0.8, 0.85, 0.9, 0.92, 0.95, 0.96],
+        )];
+        assert!(matches!(
+            legend_corner(&rising, x, y),
+            SeriesLabelPosition::LowerRight
+        ));
+        // Falling curves end low: the upper right is free, and it is the default.
+        let falling = [curve(
+            "b",
+            &[0.95, 0.6, 0.4, 0.3, 0.2, 0.15, 0.1, 0.08, 0.06, 0.05],
+        )];
+        assert!(matches!(
+            legend_corner(&falling, x, y),
+            SeriesLabelPosition::UpperRight
+        ));
+        // One curve rising to the upper right, one flat along the bottom: only the upper left
+        // is free.
+        let both = [
+            curve("c", &[0.1, 0.3, 0.5, 0.7, 0.8, 0.85, 0.9, 0.92, 0.95, 0.96]),
+            curve("d", &[0.05; 10]),
+        ];
+        assert!(matches!(
+            legend_corner(&both, x, y),
+            SeriesLabelPosition::UpperLeft
+        ));
     }
 }

@@ -19,3 +19,5 @@ run pouring-v4 tcn-pouring-64-v3 tcn:models/tcn-pouring-64-v3
 # pouring-v4 at 96 px: the 96 px reference TCN and supervised ceiling (runs/pour-v4-96-sup).
 run pouring-96-v1 tcn-pouring-96-v4 tcn:models/tcn-pouring-96-v4
 run pouring-96-v1 supervised "tcn:$here/runs/pour-v4-96-sup"
+# Session 10: the 96 px ceiling over 1200 steps instead of 600 (runs/pour-v4-96-sup-long).
+run pouring-96-v1 supervised-long "tcn:$here/runs/pour-v4-96-sup-long"
