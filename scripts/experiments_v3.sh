@@ -83,4 +83,12 @@ train pour-v4-random
 # session 8 was drawn that way, reproduce it with WGPU_BACKEND=vulkan).
 WORLD=4 data pouring 400 40 1202 data/pouring-96-v4 96
 train pour-v4-96-sup
+train pour-v4-96-random   # = models/tcn-pouring-96-v4 (sessions 9-10)
+# Session 10: the 96 px ceiling over longer cosine schedules (1200 and 2400 steps).
+train pour-v4-96-sup-long
+train pour-v4-96-sup-2400
+# Session 11: training episodes 320 -> 1600 for the 96 px ceiling, nothing else changed (the same
+# generator seed, so the 1600 include the 320; val and test are 40 other episodes each).
+WORLD=4 data pouring 1680 40 1202 data/pouring-96-v4-2k 96 --val-fraction 0.0238 --test-fraction 0.0238
+train pour-v4-96-2k-sup-2400
 log "all done"

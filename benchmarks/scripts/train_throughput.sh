@@ -9,6 +9,7 @@
 #   PROFILE=release benchmarks/scripts/train_throughput.sh     # the release binary
 #   PROFILE=both benchmarks/scripts/train_throughput.sh        # dev and release, interleaved
 #   COMPARE_GEMM=1 PROFILE=release benchmarks/scripts/...      # also with the direct kernels off
+#   ARMS="before:/tmp/train_bench-old" benchmarks/scripts/...  # also another build, interleaved
 #
 # PROFILE=dev (the default) measures what `cargo run -- train` and the tests get. Needs python3
 # with torch (CPU is enough: `pip install torch`). Same arithmetic on both sides: PyTorch's
@@ -33,6 +34,8 @@ case "$PROFILE" in
   *) echo "PROFILE must be dev, release or both, got $PROFILE" >&2; exit 2 ;;
 esac
 arms=("${bins[@]}")
+# ARMS="before:/path/to/train_bench ..." adds other builds (e.g. of another commit) to the rounds.
+for entry in ${ARMS:-}; do arms+=("$entry"); done
 if [ "${COMPARE_GEMM:-0}" = 1 ]; then
   for entry in "${bins[@]}"; do arms+=("${entry%%:*}+gemm:${entry#*:}"); done
 fi

@@ -132,12 +132,33 @@ pub fn enabled() -> bool {
 }
 
 /// Whether the direct kernels should run on `isa` where a layer suits them: always when
-/// `PHASEBENCH_KERNELS` names an instruction set, else only on AVX-512. Measured with
-/// `examples/conv_kernels.rs` on this project's AVX-512 machines, the AVX2 kernels reached
-/// 75-83 GFLOP/s against the GEMM's 84-100 and the portable ones 20-26 (matrixmultiply has its
-/// own SIMD kernels for every CPU), so on CPUs without AVX-512 the GEMM stays the default.
+/// `PHASEBENCH_KERNELS` names an instruction set, else on AVX-512, and on AVX2 where the CPU
+/// has no AVX-512. The GEMM they compete with is matrixmultiply's, which has its own kernels
+/// for the best instruction set the CPU has, so the question is per CPU
+/// (`examples/conv_kernels.rs`, batch 48):
+/// - On this project's Intel AVX-512 machines the AVX2 kernels reached 75-83 GFLOP/s against
+///   the GEMM's AVX-512 84-100: there AVX2 is not preferred.
+/// - On an AMD EPYC with AVX2 and no AVX-512 (2026-12-18, 64x64 input, two threads) the AVX2
+///   kernels beat the GEMM's AVX2 kernel on every forward and input-gradient pass they can
+///   take, 121-141 GFLOP/s against 98-124 (`docs/performance.md`): there they are.
+/// - The portable kernels (20-26 GFLOP/s) never are: matrixmultiply has SIMD kernels for every
+///   CPU.
 pub fn preferred(isa: Isa) -> bool {
-    enabled() && (choice().is_some() || isa == Isa::Avx512)
+    enabled()
+        && (choice().is_some()
+            || isa == Isa::Avx512
+            || (isa == Isa::Avx2 && !Isa::Avx512.supported()))
+}
+
+/// Whether the direct kernels take output rows `width` pixels wide on `isa`: at least one
+/// register block's pixels (32 on AVX-512, where 16-pixel rows ran at 0.6-0.9x the GEMM with
+/// half the lanes idle), and on AVX2 a whole number of its 16-pixel blocks (16, 32, 48 and 64
+/// ran at 1.0-1.3x the GEMM; 24, half its second block idle, at 0.7-0.9x).
+pub fn takes_width(isa: Isa, width: usize) -> bool {
+    match isa {
+        Isa::Avx512 => width >= 2 * LANES,
+        Isa::Avx2 | Isa::Portable => width >= LANES && width.is_multiple_of(LANES),
+    }
 }
 
 /// What the convolutions run on, for reports: the direct kernels' instruction set, or `gemm`.

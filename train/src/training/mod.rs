@@ -60,6 +60,18 @@ pub enum TrainError {
         /// What went wrong.
         message: String,
     },
+    /// `--resume` on other convolution kernels than the run's checkpoint was trained on.
+    #[error(
+        "{checkpoint}: trained on the {was} convolution kernels, this process would continue on {now}, whose float rounding differs; resume with PHASEBENCH_KERNELS={was} (if this CPU runs them) or start a new run"
+    )]
+    KernelsChanged {
+        /// The checkpoint's state file.
+        checkpoint: PathBuf,
+        /// The kernels it recorded.
+        was: String,
+        /// The kernels this process runs.
+        now: String,
+    },
     /// The loss became NaN or infinite; the last good checkpoint is kept.
     #[error(
         "the loss became {value} at epoch {epoch}, step {step}; stopped. The last good checkpoint ({checkpoint}) is kept: lower --lr or check the data"
@@ -157,8 +169,9 @@ pub fn train(
     }
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
     let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());
+    let kernels = run_dir::kernels_name(config.device);
     if mode == RunMode::Resume
-        && let Some(state) = dir.latest_state()?
+        && let Some(state) = dir.resumable_state(&kernels)?
     {
         (model, optim, metrics) = dir.load_latest(model, optim, &state)?;
         (start_epoch, steps) = (state.epoch, state.steps);
@@ -225,6 +238,7 @@ pub fn train(
             epoch,
             steps,
             metrics: m.clone(),
+            kernels: Some(kernels.clone()),
         };
         save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
         if m.score() > best_accuracy {

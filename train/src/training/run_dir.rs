@@ -9,7 +9,7 @@ use burn::store::ModuleRecord;
 use serde::{Deserialize, Serialize};
 
 use super::curves::{EpochMetrics, read_metrics};
-use super::{TrainConfig, TrainError, ckpt_err};
+use super::{DeviceKind, TrainConfig, TrainError, ckpt_err};
 use crate::inference::Which;
 use crate::model::Tcn;
 use crate::run_layout;
@@ -23,6 +23,11 @@ pub struct CheckpointState {
     pub steps: usize,
     /// The epoch's metrics.
     pub metrics: EpochMetrics,
+    /// What the convolutions ran on ([`crate::kernels::direct::describe`] on the flex device,
+    /// else the device's name): the paths round floats differently, so a resumed run continues
+    /// byte-identically only on the same ones. `None` in checkpoints written before the field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernels: Option<String>,
 }
 
 pub(super) fn save_checkpoint(
@@ -67,6 +72,16 @@ pub fn load_model(dir: &Path, model: Tcn) -> Result<Tcn, TrainError> {
     let path = dir.join(run_layout::MODEL_FILE);
     let record = ModuleRecord::load(&path).map_err(|e| ckpt_err(&path, e))?;
     Ok(model.load_record(record))
+}
+
+/// What the convolutions on `device` run on, as checkpoints record it: the flex device's
+/// kernels ([`crate::kernels::direct::describe`]: `avx512`, `avx2`, `portable` or `gemm`), else
+/// the device's name.
+pub(super) fn kernels_name(device: DeviceKind) -> String {
+    match device {
+        DeviceKind::Flex => crate::kernels::direct::describe().to_string(),
+        other => format!("{other:?}").to_lowercase(),
+    }
 }
 
 /// How [`super::train`] treats the run directory: [`RunMode::New`] refuses a non-empty one,
@@ -129,13 +144,25 @@ impl RunDir {
         Ok(dir)
     }
 
-    /// The state of `checkpoints/latest`, if there is one.
-    pub(super) fn latest_state(&self) -> Result<Option<CheckpointState>, TrainError> {
+    /// The state of `checkpoints/latest`, if there is one, for `--resume` in a process whose
+    /// convolutions run on `kernels` ([`kernels_name`]): refused if the checkpoint records
+    /// other ones (checkpoints from before the record are taken as they are).
+    pub(super) fn resumable_state(
+        &self,
+        kernels: &str,
+    ) -> Result<Option<CheckpointState>, TrainError> {
         let path = self.latest.join(run_layout::STATE_FILE);
-        if path.exists() {
-            read_json(&path).map(Some)
-        } else {
-            Ok(None)
+        if !path.exists() {
+            return Ok(None);
+        }
+        let state: CheckpointState = read_json(&path)?;
+        match &state.kernels {
+            Some(was) if was != kernels => Err(TrainError::KernelsChanged {
+                checkpoint: path,
+                was: was.clone(),
+                now: kernels.to_string(),
+            }),
+            _ => Ok(Some(state)),
         }
     }
 

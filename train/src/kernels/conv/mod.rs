@@ -52,14 +52,15 @@ pub enum Algorithm {
 
 impl Algorithm {
     /// The path the forward pass (and the input gradient, itself a forward pass) takes for `g`
-    /// with the kernels `isa`: direct where an output row is at least 32 pixels wide (two
-    /// vectors) and the direct kernels are preferred on `isa` ([`direct::preferred`]: AVX-512,
-    /// or any instruction set `PHASEBENCH_KERNELS` names), else the GEMM. Measured per layer by
-    /// `examples/conv_kernels.rs` (64x64 input, AVX-512, four runs): at 64 pixels direct was
+    /// with the kernels `isa`: direct where the direct kernels take its output rows' width
+    /// ([`direct::takes_width`]) and are preferred on `isa`
+    /// ([`direct::preferred`]: AVX-512, AVX2 on a CPU without AVX-512, or any instruction set
+    /// `PHASEBENCH_KERNELS` names), else the GEMM. Measured per layer by
+    /// `examples/conv_kernels.rs` (64x64 input, four runs): on AVX-512, at 64 pixels direct was
     /// 1.05-1.8x the GEMM; at 32, 1.25-1.9x for the input gradient and 0.8-1.2x for the forward
-    /// pass; at 16, 0.6-0.9x (idle lanes).
+    /// pass; at 16, 0.6-0.9x (idle lanes). On AVX2 without AVX-512, 1.0-1.3x at 64, 32 and 16.
     pub fn forward(g: &ConvGeometry, isa: Isa) -> Self {
-        if g.output[1] >= 2 * direct::LANES && direct::preferred(isa) {
+        if direct::takes_width(isa, g.output[1]) && direct::preferred(isa) {
             Self::Direct(isa)
         } else {
             Self::Gemm
@@ -111,29 +112,128 @@ fn forward_direct(
 }
 
 fn forward_gemm(g: &ConvGeometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
-    let (kk, p) = (g.patch(), g.pixels());
-    let mut out = vec![0.0f32; g.batch * g.output_len()];
-    // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the one
-    // matrixmultiply runs fastest (m = pixels is the long side; see examples/conv_kernels.rs).
+    forward_gemm_split(
+        g,
+        x,
+        weight,
+        bias,
+        row_parts(g.batch, rayon::current_num_threads()),
+    )
+}
+
+/// Parts each image's output rows are split into on the GEMM forward: one when there are at
+/// least as many images as threads (images go across the threads), else enough that every
+/// thread gets a share of each image, so that a batch of one (a closed-loop step, a single
+/// robot's query) runs on every core. Split by rows, each part packs only its own patches; a
+/// split by output channels, tried first, made every thread pack the whole im2col and cut the
+/// batch-1 latency by 7 % at 64 px where the rows' split cuts it by about 40 % (AVX2, two
+/// threads; `docs/performance.md`). The split changes no
+/// value: each output element is the same dot product in the same order whichever part
+/// computes it (test `the_gemm_forward_does_not_depend_on_the_row_split`).
+fn row_parts(batch: usize, threads: usize) -> usize {
+    if batch >= threads {
+        1
+    } else {
+        threads.div_ceil(batch.max(1))
+    }
+}
+
+/// The GEMM forward with each image's output rows in `parts` parts (see [`row_parts`]).
+fn forward_gemm_split(
+    g: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    parts: usize,
+) -> Vec<f32> {
+    let (kk, p, [ho, wo]) = (g.patch(), g.pixels(), g.output);
     let w = View::rows(weight, g.c_out, kk).t();
-    let (tile, wo) = (tile_rows(g), g.output[1]);
-    per_image(&mut out, g.output_len(), kk * tile * wo, |col, (b, y)| {
-        let xb = &x[b * g.input_len()..(b + 1) * g.input_len()];
-        if let Some(bias) = bias {
-            for (row, &v) in y.chunks_mut(p).zip(bias) {
-                row.fill(v);
-            }
+    let tile = tile_rows(g);
+    let mut out = vec![0.0f32; g.batch * g.output_len()];
+    let image = |b: usize| &x[b * g.input_len()..(b + 1) * g.input_len()];
+    let parts = parts.clamp(1, ho.max(1));
+    if parts == 1 {
+        per_image(&mut out, g.output_len(), kk * tile * wo, |col, (b, y)| {
+            fill_bias(y, p, bias);
+            gemm_rows(g, image(b), w, bias.is_some(), 0..ho, col, y);
+        });
+        return out;
+    }
+    // Each (image, part) computes its rows into a buffer of its own, `[c_out, rows * wo]`,
+    // copied into place after (the parts' pixels interleave within each channel's row).
+    let per_part = ho.div_ceil(parts);
+    let jobs: Vec<(usize, std::ops::Range<usize>)> = (0..g.batch)
+        .flat_map(|b| {
+            (0..ho)
+                .step_by(per_part)
+                .map(move |r| (b, r..(r + per_part).min(ho)))
+        })
+        .collect();
+    let computed: Vec<Vec<f32>> = jobs
+        .par_iter()
+        .map(|(b, rows)| {
+            let mut y = vec![0.0f32; g.c_out * rows.len() * wo];
+            fill_bias(&mut y, rows.len() * wo, bias);
+            let mut col = vec![0.0f32; kk * tile.min(rows.len()) * wo];
+            gemm_rows(
+                g,
+                image(*b),
+                w,
+                bias.is_some(),
+                rows.clone(),
+                &mut col,
+                &mut y,
+            );
+            y
+        })
+        .collect();
+    for ((b, rows), y) in jobs.iter().zip(&computed) {
+        let n = rows.len() * wo;
+        for (co, src) in y.chunks(n).enumerate() {
+            out[b * g.output_len() + co * p + rows.start * wo..][..n].copy_from_slice(src);
         }
-        for oy in (0..g.output[0]).step_by(tile) {
-            let rows = oy..(oy + tile).min(g.output[0]);
-            let tp = rows.len() * wo;
-            im2col(g, xb, rows, col);
-            // This tile's pixels of y[b]ᵀ: rows oy*wo.., row stride 1, column stride p.
-            let lhs = View::rows(&col[..kk * tp], kk, tp).t();
-            matmul(&mut y[oy * wo..], (1, p), bias.is_some(), lhs, w);
-        }
-    });
+    }
     out
+}
+
+/// Each channel's row of `y` (`[c_out, row]`) set to its bias.
+fn fill_bias(y: &mut [f32], row: usize, bias: Option<&[f32]>) {
+    if let Some(bias) = bias {
+        for (r, &v) in y.chunks_mut(row).zip(bias) {
+            r.fill(v);
+        }
+    }
+}
+
+/// Output rows `rows` of one image `xb` into `y` `[c_out, rows.len() * wo]` (added to what is
+/// there when `accumulate`), in im2col tiles of [`tile_rows`] rows through `col`.
+fn gemm_rows(
+    g: &ConvGeometry,
+    xb: &[f32],
+    w: View<'_>,
+    accumulate: bool,
+    rows: std::ops::Range<usize>,
+    col: &mut [f32],
+    y: &mut [f32],
+) {
+    let (kk, wo) = (g.patch(), g.output[1]);
+    let stride = rows.len() * wo;
+    for oy in rows.clone().step_by(tile_rows(g)) {
+        let tile = oy..(oy + tile_rows(g)).min(rows.end);
+        let tp = tile.len() * wo;
+        im2col(g, xb, tile, col);
+        // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the
+        // one matrixmultiply runs fastest (m = pixels is the long side; see
+        // examples/conv_kernels.rs). This tile's pixels: row stride 1, column stride `stride`.
+        let lhs = View::rows(&col[..kk * tp], kk, tp).t();
+        matmul(
+            &mut y[(oy - rows.start) * wo..],
+            (1, stride),
+            accumulate,
+            lhs,
+            w,
+        );
+    }
 }
 
 /// Images per partial weight gradient. One partial per group of GROUP images, summed in order
@@ -453,6 +553,8 @@ mod tests {
             (2, 8, 8, 5, [9, 33], (0, 3), (2, 1)),
             // Valid padding, a kernel taller than wide.
             (2, 9, 10, 3, [8, 34], (0, 0), (0, 0)),
+            // 16 pixels wide: one AVX2 register block, the narrowest row it takes.
+            (3, 16, 12, 3, [8, 16], (1, 1), (1, 1)),
         ];
         let paths = Isa::all_supported();
         assert!(
@@ -488,13 +590,67 @@ mod tests {
     }
 
     #[test]
-    fn the_direct_kernels_are_the_default_on_avx512_only() {
+    fn the_gemm_forward_does_not_depend_on_the_row_split() {
+        // One image of the paper's first layer (the batch-1 query; 24 rows in im2col tiles of
+        // 12, so parts end inside tiles), 13 output channels on 9 rows, two images of a 3x3
+        // layer.
+        let cases = [
+            (1, 3, 32, 10, [24, 24], (4, 5)),
+            (1, 5, 13, 3, [9, 17], (1, 1)),
+            (2, 8, 24, 3, [8, 8], (1, 1)),
+        ];
+        for (batch, c_in, c_out, k, input, pad) in cases {
+            let options = ConvOptions::new_with_padding([1, 1], [pad, pad], [1, 1], 1);
+            let g = fast_geometry(
+                &options,
+                [batch, c_in, input[0], input[1]],
+                [c_out, c_in, k, k],
+            )
+            .expect("stride-1 geometry");
+            let x = values(batch * g.input_len(), 11);
+            let w = values(c_out * g.patch(), 12);
+            let bias = values(c_out, 13);
+            let whole = forward_gemm_split(&g, &x, &w, Some(&bias), 1);
+            let e = rel_err_raw(
+                &whole,
+                &forward_on(Algorithm::Direct(Isa::Portable), &g, &x, &w, Some(&bias)),
+            );
+            assert!(e < 1e-5, "{g:?}: against the portable kernels {e}");
+            for parts in [2, 3, 5, 100] {
+                let split = forward_gemm_split(&g, &x, &w, Some(&bias), parts);
+                assert!(split == whole, "{g:?}: {parts} parts");
+            }
+            let no_bias = forward_gemm_split(&g, &x, &w, None, 1);
+            assert!(
+                forward_gemm_split(&g, &x, &w, None, 2) == no_bias,
+                "{g:?} no bias"
+            );
+            // What the thread count chooses: one, two and three threads.
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool");
+                let y = pool.install(|| forward_gemm(&g, &x, &w, Some(&bias)));
+                assert!(y == whole, "{g:?}: {threads} threads");
+            }
+        }
+        assert_eq!(row_parts(1, 2), 2);
+        assert_eq!(row_parts(1, 1), 1);
+        assert_eq!(row_parts(2, 3), 2);
+        assert_eq!(row_parts(48, 2), 1);
+    }
+
+    #[test]
+    fn the_direct_kernels_are_the_default_on_avx512_and_on_avx2_without_it() {
         if std::env::var_os("PHASEBENCH_KERNELS").is_some() {
             return; // an explicit choice overrides the defaults tested here
         }
         let options = ConvOptions::new_with_padding([1, 1], [(1, 1), (1, 1)], [1, 1], 1);
         let wide = fast_geometry(&options, [2, 8, 16, 32], [12, 8, 3, 3]).expect("geometry");
         let narrow = fast_geometry(&options, [2, 8, 16, 16], [12, 8, 3, 3]).expect("geometry");
+        let thin = fast_geometry(&options, [2, 8, 16, 8], [12, 8, 3, 3]).expect("geometry");
+        let odd = fast_geometry(&options, [2, 8, 16, 24], [12, 8, 3, 3]).expect("geometry");
         assert_eq!(
             Algorithm::forward(&wide, Isa::Avx512),
             Algorithm::Direct(Isa::Avx512)
@@ -503,11 +659,28 @@ mod tests {
             input_grad_algorithm(&wide, Isa::Avx512),
             Algorithm::Direct(Isa::Avx512)
         );
-        // Slower than matrixmultiply's own SIMD kernels where measured: the GEMM stays.
-        assert_eq!(Algorithm::forward(&wide, Isa::Avx2), Algorithm::Gemm);
+        // AVX2 competes with matrixmultiply's best kernel: AVX-512's where the CPU has it
+        // (the GEMM won there), AVX2's where it does not (the direct kernels won), 16 pixels
+        // wide included (one AVX2 register block).
+        let avx2 = if Isa::Avx512.supported() {
+            Algorithm::Gemm
+        } else {
+            Algorithm::Direct(Isa::Avx2)
+        };
+        assert_eq!(Algorithm::forward(&wide, Isa::Avx2), avx2);
+        assert_eq!(Algorithm::forward(&narrow, Isa::Avx2), avx2);
+        assert_eq!(input_grad_algorithm(&narrow, Isa::Avx2), avx2);
+        // The portable kernels never beat matrixmultiply's SIMD ones.
         assert_eq!(Algorithm::forward(&wide, Isa::Portable), Algorithm::Gemm);
-        // 16 pixels wide: idle lanes, the GEMM.
+        // 16 pixels wide: idle lanes on AVX-512, the GEMM; 8 wide: the GEMM everywhere.
         assert_eq!(Algorithm::forward(&narrow, Isa::Avx512), Algorithm::Gemm);
+        assert_eq!(Algorithm::forward(&thin, Isa::Avx2), Algorithm::Gemm);
+        // 24 wide on AVX2: half of its second block idle, the GEMM; on AVX-512 no block idles
+        // at 32 and beyond.
+        assert_eq!(Algorithm::forward(&odd, Isa::Avx2), Algorithm::Gemm);
+        // The first layer's input gradient (3 channels) scatters with col2im everywhere.
+        let first = fast_geometry(&options, [2, 3, 16, 32], [12, 3, 3, 3]).expect("geometry");
+        assert_eq!(input_grad_algorithm(&first, Isa::Avx2), Algorithm::Gemm);
     }
 
     #[test]
