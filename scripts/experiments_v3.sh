@@ -91,4 +91,19 @@ train pour-v4-96-sup-2400
 # generator seed, so the 1600 include the 320; val and test are 40 other episodes each).
 WORLD=4 data pouring 1680 40 1202 data/pouring-96-v4-2k 96 --val-fraction 0.0238 --test-fraction 0.0238
 train pour-v4-96-2k-sup-2400
+# The 320-episode ceiling's best checkpoint on the 1600-episode dataset's splits (its val and
+# test are other episodes): the baseline the new run is read against, in docs/experiments/data-lever/.
+if wanted data-lever-pouring; then
+  for s in val test test_ood; do
+    "$pb" eval offline --embedder tcn:runs/pour-v4-96-sup-2400 --data data/pouring-96-v4-2k --split "$s" \
+      --out "runs/pour-v4-96-sup-2400-on-2k-$s"
+  done
+fi
+# Session 11: the paper's open question on a network that already orders a sequence: `random`
+# (the control) and `adjacent` negatives, warm-started from the shipped version-4 pouring TCN
+# (lr 1e-4 cosine over 1000 steps), and `adjacent` against count-v3-3k-random-warm on counting.
+# These three ran on the AVX2 direct kernels (issue #23; the rows above on the GEMM).
+train pour-v4-random-warm
+train pour-v4-adjacent-warm
+train count-v3-3k-adjacent-warm
 log "all done"

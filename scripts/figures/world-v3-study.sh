@@ -34,5 +34,12 @@ draw docs/experiments/world-v3/counting-objectives count-v3-3k-random-long count
 # Sessions 8-10: world version 4 (pouring physics whose level says the phase): the ceiling at 64
 # and 96 px (600 steps, and 1200 at 96 px) and the TCN at 64 and 96 px, against the same
 # recipes on version 3.
-draw docs/experiments/world-v3/pouring-v4 pour-v3-sup pour-v3-96-sup pour-v3-random pour-v4-sup \
-  pour-v4-96-sup pour-v4-96-sup-long pour-v4-random pour-v4-96-random
+# Session 11: the 96 px ceiling over 2400 steps, on 320 and on 1600 training episodes (`-2k-`;
+# its val split is 40 other episodes of the same generator).
+draw docs/experiments/world-v3/pouring-v4 pour-v3-sup pour-v3-random pour-v4-sup \
+  pour-v4-96-sup pour-v4-96-sup-long pour-v4-96-sup-2400 pour-v4-96-2k-sup-2400 pour-v4-random pour-v4-96-random
+# Session 11: the paper's open question on networks that already order a sequence: `random`
+# and `adjacent` negatives warm-started from the shipped version-4 pouring TCN (step 0
+# is its checkpoint), and `adjacent` against the `random` control from the shipped counting TCN.
+draw docs/experiments/world-v3/negatives-warm pour-v4-random-warm pour-v4-adjacent-warm \
+  count-v3-3k-random-warm count-v3-3k-adjacent-warm

@@ -21,3 +21,7 @@ run pouring-96-v1 tcn-pouring-96-v4 tcn:models/tcn-pouring-96-v4
 run pouring-96-v1 supervised "tcn:$here/runs/pour-v4-96-sup"
 # Session 10: the 96 px ceiling over 1200 steps instead of 600 (runs/pour-v4-96-sup-long).
 run pouring-96-v1 supervised-long "tcn:$here/runs/pour-v4-96-sup-long"
+# Session 11: the same over 2400 steps (runs/pour-v4-96-sup-2400), and over 2400 steps on 1600
+# training episodes instead of 320 (runs/pour-v4-96-2k-sup-2400, data/pouring-96-v4-2k).
+run pouring-96-v1 supervised-2400 "tcn:$here/runs/pour-v4-96-sup-2400"
+run pouring-96-v1 supervised-2k-2400 "tcn:$here/runs/pour-v4-96-2k-sup-2400"
