@@ -216,10 +216,10 @@ fn gemm_rows(
     col: &mut [f32],
     y: &mut [f32],
 ) {
-    let (kk, wo) = (g.patch(), g.output[1]);
+    let (kk, wo, tile_len) = (g.patch(), g.output[1], tile_rows(g));
     let stride = rows.len() * wo;
-    for oy in rows.clone().step_by(tile_rows(g)) {
-        let tile = oy..(oy + tile_rows(g)).min(rows.end);
+    for oy in rows.clone().step_by(tile_len) {
+        let tile = oy..(oy + tile_len).min(rows.end);
         let tp = tile.len() * wo;
         im2col(g, xb, tile, col);
         // y[b]ᵀ [p, c_out] = col[b]ᵀ [p, K] · Wᵀ [K, c_out]: of the layouts tried this is the
