@@ -1,7 +1,7 @@
 //! The hand-written convolution's passes alone, on raw buffers (no burn graph), for the paper
 //! network's six layers at one resolution, batch 48: forward, weight gradient and input
 //! gradient, on the GEMM path (im2col + matrixmultiply) and on the direct kernels of this CPU's
-//! instruction set (forward and input gradient only), in GFLOP/s (2 * c_out * c_in * kh * kw * pixels * batch per pass) beside
+//! instruction set (the weight gradient on its packed panels), in GFLOP/s (2 * c_out * c_in * kh * kw * pixels * batch per pass) beside
 //! the FMA peak the same threads reach with no memory traffic at all.
 //!
 //!     cargo run --release -p phasebench-train --example conv_kernels -- 64
@@ -81,8 +81,8 @@ fn main() {
             ),
             (
                 "weight_grad",
-                Algorithm::Gemm,
-                Box::new(|_| drop(conv::weight_grad(&g, &x, &dy))),
+                Algorithm::weight_grad(isa),
+                Box::new(|p| drop(conv::weight_grad_on(p, &g, &x, &dy))),
             ),
             (
                 "input_grad",
@@ -95,8 +95,9 @@ fn main() {
                 continue; // the network's input needs no gradient
             }
             let gemm = time(|| run(Algorithm::Gemm));
-            // The direct kernels need a vector of output pixels; the weight gradient has none.
-            let direct_applies = side >= direct::LANES && name != "weight_grad";
+            // The direct kernels need a vector of output pixels; the weight gradient's panels
+            // (taps along the lanes) take any width.
+            let direct_applies = side >= direct::LANES || name == "weight_grad";
             let ours = if direct_applies {
                 time(|| run(Algorithm::Direct(isa)))
             } else {

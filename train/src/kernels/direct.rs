@@ -15,9 +15,12 @@
 //!     acc[r][v] += w[t][r] * x[v]             NR broadcasts, NR * V fused multiply-adds
 //! ```
 //!
-//! The weight gradient stays on im2col + GEMM: a direct kernel of the same design (pixels as
-//! the reduction, 16 lanes summed at the end) reached only 15-28 GFLOP/s here against the
-//! GEMM's 60-90, bounded by its per-vector index arithmetic and accumulator traffic.
+//! The weight gradient is a GEMM microkernel of our own instead (`dW = Σ_p dy[:, p] ⊗
+//! patch[p]`, 16 taps along the lanes, the output gradient broadcast): the patches are packed
+//! once into the panels it reads (`conv::Panels`), where im2col + matrixmultiply write them
+//! and then repack them. A direct kernel of the forward's design (pixels as the reduction, 16
+//! lanes summed at the end) reached only 15-28 GFLOP/s against the GEMM's 60-90, and one with
+//! output channels along the lanes 0.5-0.9x the GEMM (`docs/performance.md`).
 //!
 //! The loops are written once, generic over a 16-lane vector type (`Simd`: one zmm register,
 //! two ymm ones, or a plain array) and compiled inside a `#[target_feature]` function per
@@ -148,6 +151,15 @@ pub fn preferred(isa: Isa) -> bool {
         && (choice().is_some()
             || isa == Isa::Avx512
             || (isa == Isa::Avx2 && !Isa::Avx512.supported()))
+}
+
+/// Whether the weight gradient should run on `isa`'s microkernel over packed panels
+/// (`conv::Algorithm::weight_grad`): when `PHASEBENCH_KERNELS` names an instruction set, and on
+/// AVX2 where the CPU has no AVX-512 (measured there: 1.03-1.29x matrixmultiply's AVX2 GEMM
+/// over the six layers). On AVX-512 it is not measured yet and matrixmultiply's AVX-512 GEMM
+/// stays; the portable loops (no SIMD) never beat matrixmultiply's SIMD kernels.
+pub fn weight_grad_preferred(isa: Isa) -> bool {
+    enabled() && (choice().is_some() || (isa == Isa::Avx2 && !Isa::Avx512.supported()))
 }
 
 /// Whether the direct kernels take output rows `width` pixels wide on `isa`: at least one
@@ -353,6 +365,45 @@ impl Simd for Avx2 {
     }
 }
 
+/// Runs a kernel on `isa`: `$avx512(args)` / `$avx2(args)` (the `#[target_feature]`
+/// functions, called after checking that the CPU has the feature) or the portable expression.
+macro_rules! on_isa {
+    ($isa:expr, $args:ident, $avx512:ident, $avx2:ident, $portable:expr) => {
+        match $isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                assert!($isa.supported(), "AVX-512 kernels on a CPU without AVX-512");
+                // SAFETY: the CPU supports AVX-512F and FMA (checked just above).
+                #[expect(
+                    unsafe_code,
+                    reason = "calling a target-feature function after detection"
+                )]
+                unsafe {
+                    $avx512($args);
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => {
+                assert!(
+                    $isa.supported(),
+                    "AVX2 kernels on a CPU without AVX2 and FMA"
+                );
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                #[expect(
+                    unsafe_code,
+                    reason = "calling a target-feature function after detection"
+                )]
+                unsafe {
+                    $avx2($args);
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx512 | Isa::Avx2 => unreachable!("x86 kernels on another architecture"),
+            Isa::Portable => $portable,
+        }
+    };
+}
+
 /// Weights `[c_out, c_in, kh, kw]` -> `[c_out / nr blocks, taps, nr]`, zero past `c_out`.
 pub(crate) fn pack_weights(s: &Shape, weight: &[f32], nr: usize) -> Vec<f32> {
     let taps = s.patch();
@@ -398,38 +449,13 @@ pub(crate) fn forward_image(
         first_block,
         y,
     };
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => {
-            assert!(isa.supported(), "AVX-512 kernels on a CPU without AVX-512");
-            // SAFETY: the CPU supports AVX-512F and FMA (checked just above).
-            #[expect(
-                unsafe_code,
-                reason = "calling a target-feature function after detection"
-            )]
-            unsafe {
-                forward_avx512(args);
-            }
-        }
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => {
-            assert!(
-                isa.supported(),
-                "AVX2 kernels on a CPU without AVX2 and FMA"
-            );
-            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-            #[expect(
-                unsafe_code,
-                reason = "calling a target-feature function after detection"
-            )]
-            unsafe {
-                forward_avx2(args);
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        Isa::Avx512 | Isa::Avx2 => unreachable!("x86 kernels on another architecture"),
-        Isa::Portable => forward_rows::<_, 4, 1>(Scalar, args),
-    }
+    on_isa!(
+        isa,
+        args,
+        forward_avx512,
+        forward_avx2,
+        forward_rows::<_, 4, 1>(Scalar, args)
+    );
 }
 
 struct ForwardArgs<'a> {
@@ -524,6 +550,123 @@ fn forward_rows<S: Simd, const NR: usize, const V: usize>(simd: S, a: ForwardArg
                 }
             }
         }
+    }
+}
+
+/// Taps per panel of the weight gradient's packed patches: one vector value.
+pub const PANEL: usize = LANES;
+
+/// One block of pixels of one image, the weight gradient's share of it:
+/// `dw[n, co, l] += Σ_q dy[co * dy_stride + q] · panels[n, q, l]` for every panel `n`, output
+/// channel `co < c_out` and pixel `q < pixels`, summed in pixel order (deterministic for an
+/// instruction set).
+pub(crate) struct WeightGradArgs<'a> {
+    /// Output channels.
+    pub c_out: usize,
+    /// Pixels in the block.
+    pub pixels: usize,
+    /// The output gradient from the block's first pixel on: channel `co`'s `pixels` values at
+    /// `co * dy_stride`.
+    pub dy: &'a [f32],
+    /// Floats between two channels' rows of `dy` (the image's pixel count).
+    pub dy_stride: usize,
+    /// The block's patches as `conv::Panels::pack` writes them: `[panels, pixels, PANEL]`.
+    pub panels: &'a [f32],
+    /// The gradient being accumulated: `[panels, c_out, PANEL]`.
+    pub dw: &'a mut [f32],
+}
+
+/// [`WeightGradArgs`] on `isa`: one GEMM microkernel, a register block of `MR` output
+/// channels x one panel of 16 taps (6 x 2 ymm accumulators on AVX2, with two more for the
+/// panel's 16 floats and one broadcast: 15 of 16 registers; 8 zmm ones on AVX-512); per pixel
+/// one vector load of the panel, `MR` broadcasts of the output gradient and `MR`
+/// multiply-adds, reading the patches in the layout they were written in (nothing is packed
+/// twice).
+pub(crate) fn weight_grad_image(isa: Isa, args: WeightGradArgs<'_>) {
+    let count = args.panels.len() / (args.pixels * PANEL).max(1);
+    assert_eq!(count * args.pixels * PANEL, args.panels.len(), "panels");
+    assert!(args.dw.len() >= count * args.c_out * PANEL, "dw");
+    assert!(
+        args.c_out == 0 || args.dy.len() >= (args.c_out - 1) * args.dy_stride + args.pixels,
+        "dy"
+    );
+    on_isa!(
+        isa,
+        args,
+        weight_grad_avx512,
+        weight_grad_avx2,
+        weight_grad_panels::<_, 4>(Scalar, args)
+    );
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn weight_grad_avx512(args: WeightGradArgs<'_>) {
+    weight_grad_panels::<_, 8>(Avx512(()), args);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn weight_grad_avx2(args: WeightGradArgs<'_>) {
+    weight_grad_panels::<_, 6>(Avx2(()), args);
+}
+
+/// Every panel, every block of `MR` output channels, then the channels left over in one
+/// smaller block.
+#[inline(always)]
+fn weight_grad_panels<S: Simd, const MR: usize>(simd: S, mut a: WeightGradArgs<'_>) {
+    let c_out = a.c_out;
+    let full = c_out / MR * MR;
+    // The gradient apart from the inputs the register blocks read (`a.dw` left empty).
+    let all = std::mem::take(&mut a.dw);
+    let pixels = a.pixels;
+    for (n, panel) in a.panels.chunks_exact(pixels * PANEL).enumerate() {
+        let dw = &mut all[n * c_out * PANEL..][..c_out * PANEL];
+        for co in (0..full).step_by(MR) {
+            weight_grad_register_block::<S, MR>(simd, &a, panel, co, dw);
+        }
+        debug_assert!(c_out - full < 8, "MR <= 8");
+        match c_out - full {
+            0 => {}
+            1 => weight_grad_register_block::<S, 1>(simd, &a, panel, full, dw),
+            2 => weight_grad_register_block::<S, 2>(simd, &a, panel, full, dw),
+            3 => weight_grad_register_block::<S, 3>(simd, &a, panel, full, dw),
+            4 => weight_grad_register_block::<S, 4>(simd, &a, panel, full, dw),
+            5 => weight_grad_register_block::<S, 5>(simd, &a, panel, full, dw),
+            6 => weight_grad_register_block::<S, 6>(simd, &a, panel, full, dw),
+            _ => weight_grad_register_block::<S, 7>(simd, &a, panel, full, dw),
+        }
+    }
+}
+
+/// `dw[co + r, l] += Σ_q dy[co + r, q] · panel[q, l]` for `r < MR`, the accumulators in
+/// registers across the block's pixels (constant-bound index loops over them, as in the
+/// forward kernel).
+#[inline(always)]
+fn weight_grad_register_block<S: Simd, const MR: usize>(
+    simd: S,
+    a: &WeightGradArgs<'_>,
+    panel: &[f32],
+    co: usize,
+    dw: &mut [f32],
+) {
+    let rows: [&[f32]; MR] = std::array::from_fn(|r| &a.dy[(co + r) * a.dy_stride..][..a.pixels]);
+    let out = &mut dw[co * PANEL..][..MR * PANEL];
+    let mut acc = [simd.splat(0.0); MR];
+    for r in 0..MR {
+        acc[r] = simd.load(out[r * PANEL..][..PANEL].try_into().expect("PANEL"));
+    }
+    for (q, taps) in panel.chunks_exact(PANEL).enumerate() {
+        let b = simd.load(taps.try_into().expect("PANEL"));
+        for r in 0..MR {
+            acc[r] = simd.mul_add(simd.splat(rows[r][q]), b, acc[r]);
+        }
+    }
+    for r in 0..MR {
+        simd.store(
+            acc[r],
+            (&mut out[r * PANEL..][..PANEL]).try_into().expect("PANEL"),
+        );
     }
 }
 

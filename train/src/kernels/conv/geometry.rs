@@ -14,6 +14,8 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+use super::super::direct::PANEL;
+
 /// The geometry of one convolution (stride 1, dilation 1, one group).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ConvGeometry {
@@ -157,6 +159,101 @@ pub(crate) fn im2col_pixel_major(
                 dst[j_hi * c..].fill(0.0);
                 let start = ((iy as usize * w) as isize + x0 + j_lo as isize) as usize * c;
                 dst[j_lo * c..j_hi * c].copy_from_slice(&xt[start..start + (j_hi - j_lo) * c]);
+            }
+        }
+    }
+}
+
+/// The weight gradient's patch layout ([`super::super::direct::WeightGradArgs`]): taps in
+/// (kernel row, column, channel) order, each kernel row's `kw * c_in` taps padded to whole
+/// panels of [`PANEL`] (the first layer's 30 to 32, the 3x3 layers' 96, 192 and 384 exactly),
+/// so that a panel never spans two kernel rows and packing is whole-panel copies.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Panels {
+    /// Taps per kernel row, padded: `kw * c_in` rounded up to a multiple of [`PANEL`].
+    pub row_taps: usize,
+    /// Panels per patch: `kh * row_taps / PANEL`.
+    pub count: usize,
+    /// Columns of the padded image: `wo + kw - 1`.
+    width: usize,
+    /// Rows of the padded image: `ho + kh - 1`.
+    height: usize,
+}
+
+impl Panels {
+    pub(crate) fn new(g: &ConvGeometry) -> Self {
+        let [kh, kw] = g.kernel;
+        let row_taps = (kw * g.c_in).next_multiple_of(PANEL);
+        Self {
+            row_taps,
+            count: kh * row_taps / PANEL,
+            width: g.output[1] + kw - 1,
+            height: g.output[0] + kh - 1,
+        }
+    }
+
+    /// Floats of the padded channels-last image [`Self::pad`] writes: `[height, width, c_in]`
+    /// and one panel of slack (a kernel row's padded taps read past its last column).
+    pub(crate) fn padded_len(&self, g: &ConvGeometry) -> usize {
+        self.height * self.width * g.c_in + PANEL
+    }
+
+    /// Where tap `(i, j, c)` of a patch sits: panel `index / PANEL`, lane `index % PANEL`.
+    pub(crate) fn tap(&self, g: &ConvGeometry, i: usize, j: usize, c: usize) -> usize {
+        i * self.row_taps + j * g.c_in + c
+    }
+
+    /// `x` `[c_in, h, w]` (one image) -> `xp` `[height, width, c_in]` (channels last),
+    /// `xp[r, s, c] = x[c, r - pad_top, s - pad_left]`, zero outside the image.
+    pub(crate) fn pad(&self, g: &ConvGeometry, x: &[f32], xp: &mut [f32]) {
+        let [h, w] = g.input;
+        let [top, left] = g.pad_begin;
+        let c_in = g.c_in;
+        xp.fill(0.0);
+        let (rows, cols) = (
+            h.min(self.height.saturating_sub(top)),
+            w.min(self.width.saturating_sub(left)),
+        );
+        for c in 0..c_in {
+            for r in 0..rows {
+                let src = &x[(c * h + r) * w..][..cols];
+                let dst = &mut xp[((r + top) * self.width + left) * c_in + c..];
+                for (s, &v) in src.iter().enumerate() {
+                    dst[s * c_in] = v;
+                }
+            }
+        }
+    }
+
+    /// `xp` (from [`Self::pad`]) -> `panels` `[count, pixels.len(), PANEL]`: the patches of
+    /// output pixels `pixels` (indices into the image's `ho * wo` output pixels, row-major),
+    /// tap [`Self::tap`] of pixel `q` at `panels[tap / PANEL, q, tap % PANEL]`. A kernel row
+    /// of a pixel's patch is `kw * c_in` consecutive floats of `xp`, so packing is one 16-float
+    /// copy per panel; the padded taps hold whatever follows the row (their gradient is never
+    /// read). Reading the patches in place instead (no packing; the microkernel striding
+    /// through `xp` by `c_in` floats per pixel) measured 0.55-1.2x this on the six layers.
+    pub(crate) fn pack(
+        &self,
+        g: &ConvGeometry,
+        xp: &[f32],
+        pixels: Range<usize>,
+        panels: &mut [f32],
+    ) {
+        let (wo, c_in, n) = (g.output[1], g.c_in, pixels.len());
+        let chunks = self.row_taps / PANEL;
+        assert_eq!(
+            panels.len(),
+            self.count * n * PANEL,
+            "Panels::pack: buffer size"
+        );
+        for (q, pixel) in pixels.enumerate() {
+            let (oy, ox) = (pixel / wo, pixel % wo);
+            for i in 0..g.kernel[0] {
+                let row = &xp[((oy + i) * self.width + ox) * c_in..][..self.row_taps];
+                for (u, src) in row.chunks_exact(PANEL).enumerate() {
+                    let panel = i * chunks + u;
+                    panels[(panel * n + q) * PANEL..][..PANEL].copy_from_slice(src);
+                }
             }
         }
     }

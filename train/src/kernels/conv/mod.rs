@@ -27,6 +27,8 @@
 //! burn integration (`autodiff`: the fast forward on flex, its backward node, [`apply`] and
 //! friends); the fused ReLU is `kernels::relu`.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use super::direct::{self, Isa};
@@ -37,7 +39,7 @@ mod geometry;
 
 pub use autodiff::{apply, apply_relu, try_fast, try_fast_fused};
 pub use geometry::{ConvGeometry, im2col};
-pub(crate) use geometry::{col2im, im2col_pixel_major};
+pub(crate) use geometry::{Panels, col2im, im2col_pixel_major};
 use geometry::{per_image, tile_rows, transpose};
 
 /// How a convolution pass runs: im2col + matrixmultiply's GEMM, or the direct kernels on one
@@ -61,6 +63,23 @@ impl Algorithm {
     /// pass; at 16, 0.6-0.9x (idle lanes). On AVX2 without AVX-512, 1.0-1.3x at 64, 32 and 16.
     pub fn forward(g: &ConvGeometry, isa: Isa) -> Self {
         if direct::takes_width(isa, g.output[1]) && direct::preferred(isa) {
+            Self::Direct(isa)
+        } else {
+            Self::Gemm
+        }
+    }
+
+    /// The path the weight gradient takes with the kernels `isa`: the panels and our
+    /// microkernel ([`direct::weight_grad_preferred`]: AVX2 on a CPU without AVX-512, or any
+    /// instruction set `PHASEBENCH_KERNELS` names), else im2col + matrixmultiply. Measured by
+    /// `examples/conv_kernels.rs` (AMD EPYC, AVX2, two threads, batch 48, five rounds at
+    /// 64 px and two at 96 px): the panels' share of the six layers' weight gradients was
+    /// 1.17-1.29x the GEMM's at 64 px and 1.03-1.12x at 96 px; per layer 1.2-1.5x on the
+    /// first (10x10, 3 channels) and the 32- and 16-pixel ones, 0.7-1.5x on the 64- and
+    /// 96-pixel 32-channel one and on the 12-, 8-, 6- and 4-pixel ones (within this machine's
+    /// round-to-round spread, so one rule for every layer).
+    pub fn weight_grad(isa: Isa) -> Self {
+        if direct::weight_grad_preferred(isa) {
             Self::Direct(isa)
         } else {
             Self::Gemm
@@ -162,7 +181,7 @@ fn forward_gemm_split(
     // Each (image, part) computes its rows into a buffer of its own, `[c_out, rows * wo]`,
     // copied into place after (the parts' pixels interleave within each channel's row).
     let per_part = ho.div_ceil(parts);
-    let jobs: Vec<(usize, std::ops::Range<usize>)> = (0..g.batch)
+    let jobs: Vec<(usize, Range<usize>)> = (0..g.batch)
         .flat_map(|b| {
             (0..ho)
                 .step_by(per_part)
@@ -212,7 +231,7 @@ fn gemm_rows(
     xb: &[f32],
     w: View<'_>,
     accumulate: bool,
-    rows: std::ops::Range<usize>,
+    rows: Range<usize>,
     col: &mut [f32],
     y: &mut [f32],
 ) {
@@ -242,53 +261,127 @@ fn gemm_rows(
 const GROUP: usize = 4;
 
 /// Weight gradient `[c_out, c_in, kh, kw]` from `x` `[b, c_in, h, w]` and the output gradient
-/// `dy` `[b, c_out, ho, wo]` (im2col + GEMM; see [`direct`] for why not direct).
+/// `dy` `[b, c_out, ho, wo]`, on the path [`Algorithm::weight_grad`] picks for this CPU.
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let (kk, p) = (g.patch(), g.pixels());
+    weight_grad_on(Algorithm::weight_grad(Isa::current()), g, x, dy)
+}
+
+/// [`weight_grad`] on a given path: im2col + matrixmultiply, or the patches written once in
+/// the packed panels our own microkernel reads (`direct::weight_grad_image`). Either way
+/// groups of 4 images (`GROUP`) sum into one partial each and the partials are summed in group
+/// order, so the result does not depend on the thread count.
+pub fn weight_grad_on(algorithm: Algorithm, g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let partials: Vec<Vec<f32>> = (0..g.batch.div_ceil(GROUP))
         .into_par_iter()
         .map(|group| {
-            let mut dw = vec![0.0f32; g.c_out * kk];
-            let (tile, wo) = (tile_rows(g), g.output[1]);
-            let mut col = vec![0.0f32; tile * wo * kk];
-            let mut dyt = vec![0.0f32; p * g.c_out];
-            let mut xt = vec![0.0f32; g.input_len()];
-            let hw = g.input[0] * g.input[1];
-            for b in group * GROUP..((group + 1) * GROUP).min(g.batch) {
-                // dW' [c_out, K'] += dy[b] [c_out, p] · col[b]ᵀ [p, K'], both operands laid
-                // out pixel-major (the layout matrixmultiply runs ~3x faster than the
-                // channel-major one here); K' is (row, column, channel), permuted back below.
-                let xb = &x[b * g.input_len()..(b + 1) * g.input_len()];
-                transpose(xb, g.c_in, hw, &mut xt);
-                let dyb = &dy[b * g.output_len()..(b + 1) * g.output_len()];
-                transpose(dyb, g.c_out, p, &mut dyt);
-                for oy in (0..g.output[0]).step_by(tile) {
-                    let rows = oy..(oy + tile).min(g.output[0]);
-                    let (p0, tp) = (oy * wo, rows.len() * wo);
-                    im2col_pixel_major(g, &xt, rows, &mut col);
-                    matmul(
-                        &mut dw,
-                        (kk, 1),
-                        true,
-                        View::rows(&dyt[p0 * g.c_out..(p0 + tp) * g.c_out], tp, g.c_out).t(),
-                        View::rows(&col[..tp * kk], tp, kk),
-                    );
-                }
+            let images = group * GROUP..((group + 1) * GROUP).min(g.batch);
+            match algorithm {
+                Algorithm::Gemm => weight_grad_gemm(g, x, dy, images),
+                Algorithm::Direct(isa) => weight_grad_panels(isa, g, x, dy, images),
             }
-            dw
         })
         .collect();
-    // Sum the partials and permute [c_out, kh, kw, c_in] -> [c_out, c_in, kh, kw].
+    // Sum the partials and permute the taps' (row, column, channel) order back to the
+    // weights' [c_out, c_in, kh, kw]; the GEMM's partials are [c_out, kh*kw*c_in], the panels'
+    // [panels, c_out, PANEL].
     let [kh, kw] = g.kernel;
+    let (kk, layout) = (g.patch(), Panels::new(g));
     let mut dw = vec![0.0f32; g.c_out * kk];
     for co in 0..g.c_out {
         for i in 0..kh {
             for j in 0..kw {
                 for c in 0..g.c_in {
-                    let src = co * kk + (i * kw + j) * g.c_in + c;
+                    let t = (i * kw + j) * g.c_in + c;
+                    let src = match algorithm {
+                        Algorithm::Gemm => co * kk + t,
+                        Algorithm::Direct(_) => {
+                            let t = layout.tap(g, i, j, c);
+                            ((t / direct::PANEL) * g.c_out + co) * direct::PANEL + t % direct::PANEL
+                        }
+                    };
                     dw[co * kk + (c * kh + i) * kw + j] = partials.iter().map(|d| d[src]).sum();
                 }
             }
+        }
+    }
+    dw
+}
+
+/// One group's partial on the GEMM: `[c_out, kh*kw*c_in]`.
+fn weight_grad_gemm(g: &ConvGeometry, x: &[f32], dy: &[f32], images: Range<usize>) -> Vec<f32> {
+    let (kk, p) = (g.patch(), g.pixels());
+    let mut dw = vec![0.0f32; g.c_out * kk];
+    let (tile, wo) = (tile_rows(g), g.output[1]);
+    let mut col = vec![0.0f32; tile * wo * kk];
+    let mut dyt = vec![0.0f32; p * g.c_out];
+    let mut xt = vec![0.0f32; g.input_len()];
+    let hw = g.input[0] * g.input[1];
+    for b in images {
+        // dW' [c_out, K'] += dy[b] [c_out, p] · col[b]ᵀ [p, K'], both operands laid out
+        // pixel-major (the layout matrixmultiply runs ~3x faster than the channel-major one
+        // here); K' is (row, column, channel), permuted back by the caller.
+        let xb = &x[b * g.input_len()..(b + 1) * g.input_len()];
+        transpose(xb, g.c_in, hw, &mut xt);
+        let dyb = &dy[b * g.output_len()..(b + 1) * g.output_len()];
+        transpose(dyb, g.c_out, p, &mut dyt);
+        for oy in (0..g.output[0]).step_by(tile) {
+            let rows = oy..(oy + tile).min(g.output[0]);
+            let (p0, tp) = (oy * wo, rows.len() * wo);
+            im2col_pixel_major(g, &xt, rows, &mut col);
+            matmul(
+                &mut dw,
+                (kk, 1),
+                true,
+                View::rows(&dyt[p0 * g.c_out..(p0 + tp) * g.c_out], tp, g.c_out).t(),
+                View::rows(&col[..tp * kk], tp, kk),
+            );
+        }
+    }
+    dw
+}
+
+/// Floats of packed patches per block of pixels on the panel path: 256 KiB, so that a block
+/// stays in L2 while every output channel's register blocks read it (and one panel of it in
+/// L1 across the channel blocks).
+const PANEL_BLOCK_FLOATS: usize = 1 << 16;
+
+/// One group's partial on the panels: `[panels, c_out, PANEL]` ([`Panels`]). Per image the
+/// input is padded channels-last once, then per block of pixels the patches are written
+/// straight into the microkernel's layout ([`Panels::pack`], one pass where im2col + GEMM make
+/// two) and multiplied by the output gradient as it is stored (channel-major: the microkernel
+/// broadcasts from each channel's row, so `dy` is not transposed either).
+fn weight_grad_panels(
+    isa: Isa,
+    g: &ConvGeometry,
+    x: &[f32],
+    dy: &[f32],
+    images: Range<usize>,
+) -> Vec<f32> {
+    let p = g.pixels();
+    let layout = Panels::new(g);
+    let count = layout.count;
+    let block = (PANEL_BLOCK_FLOATS / (count * direct::PANEL)).clamp(1, p.max(1));
+    let mut dw = vec![0.0f32; count * g.c_out * direct::PANEL];
+    let mut panels = vec![0.0f32; count * block * direct::PANEL];
+    let mut xp = vec![0.0f32; layout.padded_len(g)];
+    for b in images {
+        layout.pad(g, &x[b * g.input_len()..][..g.input_len()], &mut xp);
+        let dyb = &dy[b * g.output_len()..][..g.output_len()];
+        for q0 in (0..p).step_by(block) {
+            let n = block.min(p - q0);
+            let panels = &mut panels[..count * n * direct::PANEL];
+            layout.pack(g, &xp, q0..q0 + n, panels);
+            direct::weight_grad_image(
+                isa,
+                direct::WeightGradArgs {
+                    c_out: g.c_out,
+                    pixels: n,
+                    dy: &dyb[q0..],
+                    dy_stride: p,
+                    panels,
+                    dw: &mut dw,
+                },
+            );
         }
     }
     dw
@@ -555,6 +648,10 @@ mod tests {
             (2, 9, 10, 3, [8, 34], (0, 0), (0, 0)),
             // 16 pixels wide: one AVX2 register block, the narrowest row it takes.
             (3, 16, 12, 3, [8, 16], (1, 1), (1, 1)),
+            // The paper's last layers at 32 px input (4x4 and 2x2, 64 and 128 channels): fewer
+            // pixels than a weight-gradient block, every channel block full, none partial.
+            (5, 64, 128, 3, [4, 4], (1, 1), (1, 1)),
+            (9, 128, 128, 3, [2, 2], (1, 1), (1, 1)),
         ];
         let paths = Isa::all_supported();
         assert!(
@@ -576,7 +673,11 @@ mod tests {
             let dy = values(batch * g.output_len(), 4);
             let y_ref = forward_on(Algorithm::Gemm, &g, &x, &w, Some(&bias));
             let dx_ref = input_grad_col2im(&g, &w, &dy);
+            let dw_ref = weight_grad_on(Algorithm::Gemm, &g, &x, &dy);
             for &isa in &paths {
+                let dw = weight_grad_on(Algorithm::Direct(isa), &g, &x, &dy);
+                let e = rel_err_raw(&dw, &dw_ref);
+                assert!(e < 1e-5, "weight grad {isa} {g:?}: {e}");
                 let y = forward_on(Algorithm::Direct(isa), &g, &x, &w, Some(&bias));
                 let e = rel_err_raw(&y, &y_ref);
                 assert!(e < 1e-5, "forward {isa} {g:?}: {e}");
@@ -670,6 +771,11 @@ mod tests {
         assert_eq!(Algorithm::forward(&wide, Isa::Avx2), avx2);
         assert_eq!(Algorithm::forward(&narrow, Isa::Avx2), avx2);
         assert_eq!(input_grad_algorithm(&narrow, Isa::Avx2), avx2);
+        // The weight gradient's panels: on AVX2 without AVX-512 (measured), not on AVX-512
+        // (not yet measured against its GEMM) nor portable.
+        assert_eq!(Algorithm::weight_grad(Isa::Avx2), avx2);
+        assert_eq!(Algorithm::weight_grad(Isa::Avx512), Algorithm::Gemm);
+        assert_eq!(Algorithm::weight_grad(Isa::Portable), Algorithm::Gemm);
         // The portable kernels never beat matrixmultiply's SIMD ones.
         assert_eq!(Algorithm::forward(&wide, Isa::Portable), Algorithm::Gemm);
         // 16 pixels wide: idle lanes on AVX-512, the GEMM; 8 wide: the GEMM everywhere.
@@ -700,6 +806,7 @@ mod tests {
                     (
                         forward_on(Algorithm::Direct(isa), &g, &x, &w, None),
                         input_grad_on(Algorithm::Direct(isa), &g, &w, &dy),
+                        weight_grad_on(Algorithm::Direct(isa), &g, &x, &dy),
                     )
                 })
             };
