@@ -106,4 +106,10 @@ fi
 train pour-v4-random-warm
 train pour-v4-adjacent-warm
 train count-v3-3k-adjacent-warm
+# Session 12: resolution on the counting ceiling with the data lever in place: the 3200 + 80
+# episodes of data/counting-64-v3-3k (the same seed and fractions, so the same worlds and
+# splits) drawn at 96 px, and count-v3-3k-sup-long's recipe on them over 5000 steps (50
+# epochs; 6000 at 64 px). Trained on the weight gradient's panels (issue #23).
+data counting 3200 80 1201 data/counting-96-v3-3k 96 --val-fraction 0.025 --test-fraction 0.025
+train count-v3-96-3k-sup
 log "all done"

@@ -20,8 +20,8 @@ pub enum EvalCommand {
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, pouring-v4,
-    /// pouring-tilted-v4, pouring-96-v1; an unknown id is refused with the list of all) or a
+    /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, counting-96-v1,
+    /// pouring-v4, pouring-tilted-v4, pouring-96-v1; an unknown id is refused with the list of all) or a
     /// spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,

@@ -57,6 +57,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Training steps and closed-loop batches reuse their large buffers instead of mapping
+    // fresh pages every step (phasebench_train::kernels::alloc).
+    phasebench_train::kernels::alloc::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(cmd) => dataset_cmd::run(cmd),

@@ -27,7 +27,7 @@ use sha2::{Digest, Sha256};
 /// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
 /// older world versions stay: this build still simulates their worlds, so their results can be
 /// checked and re-run.
-pub const BUILT_IN: [(&str, &str); 19] = [
+pub const BUILT_IN: [(&str, &str); 20] = [
     // World version 4 (issue #21): the pouring physics changed; counting is version 3's.
     ("pouring-v4", include_str!("../suites/pouring-v4.toml")),
     (
@@ -41,6 +41,11 @@ pub const BUILT_IN: [(&str, &str); 19] = [
     ),
     // World version 3 (issue #21).
     ("counting-v3", include_str!("../suites/counting-v3.toml")),
+    // counting-v3 at 96 px.
+    (
+        "counting-96-v1",
+        include_str!("../suites/counting-96-v1.toml"),
+    ),
     (
         "counting-ood-v3",
         include_str!("../suites/counting-ood-v3.toml"),
@@ -583,6 +588,21 @@ mod tests {
         assert_eq!(at96.world_version(), WorldVersion::V4);
         assert_eq!((at96.spec.image_size, v4.spec.image_size), (96, 64));
         assert_eq!(at96.trial(100).seed, v4.trial(100).seed);
+        let (c96, c64) = (
+            Suite::load("counting-96-v1").unwrap(),
+            Suite::load("counting-v3").unwrap(),
+        );
+        assert_eq!(c96.world_version(), WorldVersion::V3);
+        assert_eq!((c96.spec.image_size, c64.spec.image_size), (96, 64));
+        assert_eq!(c96.len(), c64.len());
+        for t in [0, 399, c64.len() - 1] {
+            let (a, b) = (c96.trial(t), c64.trial(t));
+            assert_eq!(
+                (a.seed, a.initial_count, a.goal_count),
+                (b.seed, b.initial_count, b.goal_count)
+            );
+        }
+        assert_eq!(c96.reference_seeds(), c64.reference_seeds());
         // Trial seeds are not episode seeds, and references are not trials.
         let refs = c.reference_seeds();
         assert!(all.iter().all(|t| !refs.contains(&t.seed)));

@@ -11,6 +11,8 @@ use phasebench_train::model::ModelConfig;
 use phasebench_train::throughput::{inference_report, training_report};
 
 fn main() {
+    // As `phasebench` does: large buffers stay in the heap between steps.
+    phasebench_train::kernels::alloc::keep_freed_memory();
     let (mut inference, mut steps, mut resolutions) = (false, 10, Vec::new());
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {

@@ -155,8 +155,8 @@ pub fn preferred(isa: Isa) -> bool {
 
 /// Whether the weight gradient should run on `isa`'s microkernel over packed panels
 /// (`conv::Algorithm::weight_grad`): when `PHASEBENCH_KERNELS` names an instruction set, and on
-/// AVX2 where the CPU has no AVX-512 (measured there: 1.03-1.29x matrixmultiply's AVX2 GEMM
-/// over the six layers). On AVX-512 it is not measured yet and matrixmultiply's AVX-512 GEMM
+/// AVX2 where the CPU has no AVX-512 (measured there: 1.13-1.34x matrixmultiply's AVX2 GEMM
+/// over the six layers' weight gradients at 64 px, `conv::Algorithm::weight_grad`). On AVX-512 it is not measured yet and matrixmultiply's AVX-512 GEMM
 /// stays; the portable loops (no SIMD) never beat matrixmultiply's SIMD kernels.
 pub fn weight_grad_preferred(isa: Isa) -> bool {
     enabled() && (choice().is_some() || (isa == Isa::Avx2 && !Isa::Avx512.supported()))

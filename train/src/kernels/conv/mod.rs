@@ -72,12 +72,14 @@ impl Algorithm {
     /// The path the weight gradient takes with the kernels `isa`: the panels and our
     /// microkernel ([`direct::weight_grad_preferred`]: AVX2 on a CPU without AVX-512, or any
     /// instruction set `PHASEBENCH_KERNELS` names), else im2col + matrixmultiply. Measured by
-    /// `examples/conv_kernels.rs` (AMD EPYC, AVX2, two threads, batch 48, five rounds at
-    /// 64 px and two at 96 px): the panels' share of the six layers' weight gradients was
-    /// 1.17-1.29x the GEMM's at 64 px and 1.03-1.12x at 96 px; per layer 1.2-1.5x on the
-    /// first (10x10, 3 channels) and the 32- and 16-pixel ones, 0.7-1.5x on the 64- and
-    /// 96-pixel 32-channel one and on the 12-, 8-, 6- and 4-pixel ones (within this machine's
-    /// round-to-round spread, so one rule for every layer).
+    /// `examples/conv_kernels.rs` (AMD EPYC, AVX2, two threads, batch 48; GEMM time over the
+    /// panels' time): the six layers' weight gradients together 1.13-1.34x at 64 px (median
+    /// 1.28 of five rounds) and 1.01 / 1.26x at 96 px (two rounds); per layer at 64 px
+    /// (medians) 1.36x on the first (10x10, 3 channels), 1.24 / 1.22 / 1.23x on the 64-, 32- and
+    /// 16-pixel ones, 0.95x on the 8-pixel and 1.14x on the 4-pixel one (rounds 0.66-1.45x: this
+    /// machine's noise); at 96 px the 12- and 6-pixel ones 0.95-1.16x. One rule for every
+    /// layer: the narrow layers are ~10 % of the weight gradient's time, where no path wins
+    /// beyond the noise.
     pub fn weight_grad(isa: Isa) -> Self {
         if direct::weight_grad_preferred(isa) {
             Self::Direct(isa)
