@@ -43,3 +43,8 @@ draw docs/experiments/world-v3/pouring-v4 pour-v3-sup pour-v3-random pour-v4-sup
 # is its checkpoint), and `adjacent` against the `random` control from the shipped counting TCN.
 draw docs/experiments/world-v3/negatives-warm pour-v4-random-warm pour-v4-adjacent-warm \
   count-v3-3k-random-warm count-v3-3k-adjacent-warm
+# Session 12: resolution on the counting ceiling with the data lever in place: the 96 px ceiling
+# on the 3040 training episodes (5000 steps) against the same recipe at 64 px (6000 and 10000
+# steps) and the 96 px and 64 px ceilings on 640 episodes.
+draw docs/experiments/world-v3/counting-96 count-v3-sup-long count-v3-96-sup count-v3-3k-sup-long \
+  count-v3-3k-sup-10k count-v3-96-3k-sup

@@ -17,7 +17,11 @@
 //!
 //! im2col runs in tiles of output rows (~1 MiB, still in L2 when the GEMM reads them), images
 //! are split across rayon's threads with one scratch buffer per thread, and the weight gradient
-//! sums per-group partials in a fixed order, so results do not depend on the thread count. Only
+//! sums per-group partials in a fixed order, so results do not depend on the thread count. On
+//! the direct kernels' instruction sets the forward pass and the input gradient run the direct
+//! kernels where a row suits them ([`Algorithm::forward`]), and the weight gradient runs our
+//! own GEMM microkernel over patches packed once into its panels ([`Algorithm::weight_grad`],
+//! `Panels`), where im2col + matrixmultiply write them and repack them. Only
 //! stride 1, dilation 1, one group and f32 go this way (every layer of the paper's network);
 //! anything else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
 //! never depend on which path ran beyond float rounding (tests compare the two).
