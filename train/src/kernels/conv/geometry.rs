@@ -203,6 +203,20 @@ impl Panels {
         i * self.row_taps + j * g.c_in + c
     }
 
+    /// Where output channel `co`'s gradient for tap `(i, j, c)` sits in a weight-gradient
+    /// partial laid out `[count, c_out, PANEL]`.
+    pub(crate) fn partial_index(
+        &self,
+        g: &ConvGeometry,
+        co: usize,
+        i: usize,
+        j: usize,
+        c: usize,
+    ) -> usize {
+        let t = self.tap(g, i, j, c);
+        ((t / PANEL) * g.c_out + co) * PANEL + t % PANEL
+    }
+
     /// `x` `[c_in, h, w]` (one image) -> `xp` `[height, width, c_in]` (channels last),
     /// `xp[r, s, c] = x[c, r - pad_top, s - pad_left]`, zero outside the image.
     pub(crate) fn pad(&self, g: &ConvGeometry, x: &[f32], xp: &mut [f32]) {

@@ -297,13 +297,9 @@ pub fn weight_grad_on(algorithm: Algorithm, g: &ConvGeometry, x: &[f32], dy: &[f
         for i in 0..kh {
             for j in 0..kw {
                 for c in 0..g.c_in {
-                    let t = (i * kw + j) * g.c_in + c;
                     let src = match algorithm {
-                        Algorithm::Gemm => co * kk + t,
-                        Algorithm::Direct(_) => {
-                            let t = layout.tap(g, i, j, c);
-                            ((t / direct::PANEL) * g.c_out + co) * direct::PANEL + t % direct::PANEL
-                        }
+                        Algorithm::Gemm => co * kk + (i * kw + j) * g.c_in + c,
+                        Algorithm::Direct(_) => layout.partial_index(g, co, i, j, c),
                     };
                     dw[co * kk + (c * kh + i) * kw + j] = partials.iter().map(|d| d[src]).sum();
                 }
