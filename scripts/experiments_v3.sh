@@ -112,4 +112,15 @@ train count-v3-3k-adjacent-warm
 # epochs; 6000 at 64 px). Trained on the weight gradient's panels (issue #23).
 data counting 3200 80 1201 data/counting-96-v3-3k 96 --val-fraction 0.025 --test-fraction 0.025
 train count-v3-96-3k-sup
+# Session 13: two levers on the 96 px ceiling, each count-v3-96-3k-sup's recipe with one change,
+# read against its curve at equal steps (the same 5000-step cosine schedule, so the same
+# learning rate at every step; its first 100 steps were re-run here and matched to the digit):
+# global average pooling instead of the spatial softmax (with He initialization, without which
+# it collapses: finding 3), and half the regression's images from the robot's view. Both were
+# stopped early (the table says where). Then the fitting test: the same recipe on 112 of those
+# training episodes (episodes 0-111, byte-identical) over 2000 steps, 13 passes over them.
+train count-v3-96-3k-sup-average
+train count-v3-96-3k-sup-robot
+data counting 128 8 1201 data/counting-96-v3-small 96 --val-fraction 0.0625 --test-fraction 0.0625
+train count-v3-96-small-sup
 log "all done"

@@ -515,6 +515,26 @@ pub fn renderer_note(file_hardware: &str, rerun_hardware: &str) -> Option<String
     })
 }
 
+/// Why differing trials may be the convolution kernels', from the `hardware` provenance of
+/// the file and of the re-run (`...; kernels K; ...`): `None` when both name the same kernels
+/// or the file does not say (written before they were recorded). Two kernels sum in different
+/// orders, and an embedding a rounding apart can pick another neighbour, so another reference
+/// frame, near a decision boundary.
+pub fn kernels_note(file_hardware: &str, rerun_hardware: &str) -> Option<String> {
+    let kernels = |h: &str| {
+        h.split("; ")
+            .find_map(|part| part.strip_prefix("kernels "))
+            .map(str::to_string)
+    };
+    let (file, here) = (kernels(file_hardware)?, kernels(rerun_hardware)?);
+    (file != here).then(|| {
+        format!(
+            "the file's convolutions ran on the {file:?} kernels, this re-run's on {here:?}: \
+             they round differently, so set PHASEBENCH_KERNELS={file} to re-run on the file's"
+        )
+    })
+}
+
 /// Re-runs about `n` trials of the file's selection with the embedder its rows name (which
 /// must load here), writing into `scratch`, and compares outcomes with the file's.
 pub fn rerun_sample(
@@ -582,6 +602,7 @@ pub fn rerun_sample(
             .flatten()
             .unwrap_or_default();
         problems.extend(renderer_note(&file_hardware, &first("hardware")));
+        problems.extend(kernels_note(&file_hardware, &first("hardware")));
     }
     Ok(RerunRecord {
         format: RERUN_FORMAT.into(),
@@ -620,6 +641,21 @@ mod tests {
         let note = renderer_note(&old, &vk).unwrap();
         assert!(note.contains("without a backend"), "{note}");
         assert_eq!(renderer_note("test", &gl), None);
+    }
+
+    #[test]
+    fn a_kernels_change_is_named_only_when_both_files_record_different_kernels() {
+        let hw = |k: &str| format!("AMD EPYC; 2 cores; kernels {k}; renderer llvmpipe via Gl");
+        let old = "AMD EPYC; 2 cores; renderer llvmpipe via Gl";
+        assert_eq!(kernels_note(&hw("avx2"), &hw("avx2")), None);
+        assert_eq!(kernels_note(old, &hw("avx2")), None);
+        let note = kernels_note(&hw("gemm"), &hw("avx2")).unwrap();
+        assert!(
+            note.contains("\"gemm\"") && note.contains("PHASEBENCH_KERNELS=gemm"),
+            "{note}"
+        );
+        // The renderer is still found after the kernels.
+        assert_eq!(renderer_note(&hw("gemm"), &hw("avx2")), None);
     }
 
     use super::*;

@@ -48,3 +48,8 @@ draw docs/experiments/world-v3/negatives-warm pour-v4-random-warm pour-v4-adjace
 # steps) and the 96 px and 64 px ceilings on 640 episodes.
 draw docs/experiments/world-v3/counting-96 count-v3-sup-long count-v3-96-sup count-v3-3k-sup-long \
   count-v3-3k-sup-10k count-v3-96-3k-sup
+# Session 13: two levers on the 96 px counting ceiling, each read against count-v3-96-3k-sup at
+# equal steps of the same schedule: global average pooling (He initialization) and half the
+# regression's images from the robot's view (both stopped early).
+draw docs/experiments/world-v3/counting-96-readout count-v3-96-3k-sup count-v3-96-3k-sup-average \
+  count-v3-96-3k-sup-robot

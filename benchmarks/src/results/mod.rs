@@ -96,12 +96,17 @@ pub struct Provenance {
     pub git_commit: String,
     /// When the run started, RFC 3339 UTC.
     pub date: String,
-    /// CPU, cores and the renderer's adapter.
+    /// CPU, cores, the convolution kernels and the renderer's adapter:
+    /// `CPU; N cores; kernels K; renderer ADAPTER` (files written before the kernels were
+    /// recorded lack `kernels K; `).
     pub hardware: String,
 }
 
 impl Provenance {
-    /// Provenance now, on this machine, for a build at `git_commit` rendering on `adapter`.
+    /// Provenance now, on this machine, for a build at `git_commit` rendering on `adapter`; the
+    /// kernels are what this process's convolutions run on
+    /// (`phasebench_train::kernels::direct::describe`: an instruction set, or `gemm`), since
+    /// two kernels round differently and a trial near a decision boundary can change with them.
     pub fn here(git_commit: &str, adapter: &str) -> Self {
         let cpu = std::fs::read_to_string("/proc/cpuinfo")
             .ok()
@@ -117,7 +122,10 @@ impl Provenance {
             phasebench_version: env!("CARGO_PKG_VERSION").to_string(),
             git_commit: git_commit.to_string(),
             date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
-            hardware: format!("{cpu}; {cores} cores; renderer {adapter}"),
+            hardware: format!(
+                "{cpu}; {cores} cores; kernels {}; renderer {adapter}",
+                phasebench_train::kernels::direct::describe()
+            ),
         }
     }
 }
@@ -627,6 +635,18 @@ mod tests {
     use arrow::datatypes::{DataType, Field, Schema};
 
     use super::*;
+
+    #[test]
+    fn provenance_names_the_kernels_before_the_renderer() {
+        let p = Provenance::here("abc", "llvmpipe via Gl");
+        let kernels = phasebench_train::kernels::direct::describe();
+        assert!(
+            p.hardware
+                .ends_with(&format!("; kernels {kernels}; renderer llvmpipe via Gl")),
+            "{}",
+            p.hardware
+        );
+    }
 
     /// The committed counting-v3 pixels file as pyarrow writes it by default: every column
     /// nullable, lists' children named `element`.
