@@ -123,4 +123,6 @@ train count-v3-96-3k-sup-average
 train count-v3-96-3k-sup-robot
 data counting 128 8 1201 data/counting-96-v3-small 96 --val-fraction 0.0625 --test-fraction 0.0625
 train count-v3-96-small-sup
+# The same fitting test at lr 3e-4 instead of 1e-3.
+train count-v3-96-small-sup-lr3e-4
 log "all done"
