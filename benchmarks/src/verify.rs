@@ -496,8 +496,10 @@ pub fn file_sha256(path: &Path) -> Result<String, ResultsError> {
 /// Files written before the backend was recorded name only the adapter, and llvmpipe is one
 /// name on GL and on Vulkan (lavapipe), which rasterize edges differently.
 pub fn renderer_note(file_hardware: &str, rerun_hardware: &str) -> Option<String> {
-    let renderer = |h: &str| h.split_once("renderer ").map(|(_, r)| r.to_string());
-    let (file, here) = (renderer(file_hardware)?, renderer(rerun_hardware)?);
+    let (file, here) = (
+        results::hardware_renderer(file_hardware)?,
+        results::hardware_renderer(rerun_hardware)?,
+    );
     if file == here {
         return None;
     }
@@ -521,12 +523,10 @@ pub fn renderer_note(file_hardware: &str, rerun_hardware: &str) -> Option<String
 /// orders, and an embedding a rounding apart can pick another neighbour, so another reference
 /// frame, near a decision boundary.
 pub fn kernels_note(file_hardware: &str, rerun_hardware: &str) -> Option<String> {
-    let kernels = |h: &str| {
-        h.split("; ")
-            .find_map(|part| part.strip_prefix("kernels "))
-            .map(str::to_string)
-    };
-    let (file, here) = (kernels(file_hardware)?, kernels(rerun_hardware)?);
+    let (file, here) = (
+        results::hardware_kernels(file_hardware)?,
+        results::hardware_kernels(rerun_hardware)?,
+    );
     (file != here).then(|| {
         format!(
             "the file's convolutions ran on the {file:?} kernels, this re-run's on {here:?}: \

@@ -130,6 +130,20 @@ impl Provenance {
     }
 }
 
+/// The renderer a `hardware` provenance names (everything after `renderer `, its last field),
+/// or `None` (a file whose hardware is not in [`Provenance::here`]'s form).
+pub fn hardware_renderer(hardware: &str) -> Option<&str> {
+    hardware.split_once("renderer ").map(|(_, r)| r)
+}
+
+/// The convolution kernels a `hardware` provenance names (its `kernels K` field), or `None`
+/// (files written before the kernels were recorded).
+pub fn hardware_kernels(hardware: &str) -> Option<&str> {
+    hardware
+        .split("; ")
+        .find_map(|part| part.strip_prefix("kernels "))
+}
+
 /// What every row of a run shares.
 pub struct RunContext<'a> {
     /// The suite.
