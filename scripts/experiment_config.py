@@ -5,7 +5,8 @@ configs/experiments/: python3 scripts/experiment_config.py NAME key=value ... > 
 Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoch, batch,
 positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
 curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda,
-cycle_weight, conv_init, embedding, init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+cycle_weight, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
+(channel groups of a group normalization after each convolution), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
 unknown keys too)."""
 import sys
 
@@ -27,6 +28,16 @@ def main():
         k, v = kv.split("=", 1)
         if k == "init_from":
             c["init_from"] = v
+            continue
+        if k == "model":
+            if v not in ("paper", "paper-gn"):
+                sys.exit(f"model={v!r}: paper or paper-gn")
+            model["name"] = v
+            if v == "paper-gn":
+                model.setdefault("group_norm", 8)
+            continue
+        if k == "group_norm":
+            model["group_norm"] = int(v)
             continue
         target = model if k in ("pooling", "conv_init", "embedding") else c
         if k not in c and k not in model:

@@ -125,4 +125,8 @@ data counting 128 8 1201 data/counting-96-v3-small 96 --val-fraction 0.0625 --te
 train count-v3-96-small-sup
 # The same fitting test at lr 3e-4 instead of 1e-3.
 train count-v3-96-small-sup-lr3e-4
+# Session 14: the normalization lever on the fitting test: the paper's network with a group
+# normalization (8 groups) between each convolution and its ReLU (the `paper-gn` variant),
+# count-v3-96-small-sup's recipe otherwise.
+train count-v3-96-small-sup-gn
 log "all done"

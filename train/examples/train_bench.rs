@@ -5,30 +5,39 @@
 //!     cargo run --release -p phasebench-train --example train_bench -- 64 96
 //!     cargo run --release -p phasebench-train --example train_bench -- --inference 64
 //!
-//! Prints the same lines as `phasebench train-bench` (`--steps N` measured steps, default 10).
+//! Prints the same lines as `phasebench train-bench` (`--steps N` measured steps, default 10;
+//! `--model paper-gn` for the group-normalized variant).
 use phasebench_train::Device;
-use phasebench_train::model::ModelConfig;
+use phasebench_train::model::{ModelConfig, ModelPreset};
 use phasebench_train::throughput::{inference_report, training_report};
 
 fn main() {
     // As `phasebench` does: large buffers stay in the heap between steps.
     phasebench_train::kernels::alloc::keep_freed_memory();
     let (mut inference, mut steps, mut resolutions) = (false, 10, Vec::new());
+    let mut model = ModelConfig::paper();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--inference" => inference = true,
             "--steps" => steps = args.next().and_then(|s| s.parse().ok()).expect("--steps N"),
+            "--model" => {
+                model = match args.next().as_deref() {
+                    Some("paper") => ModelPreset::Paper,
+                    Some("paper-gn") => ModelPreset::PaperGn,
+                    other => panic!("--model paper or paper-gn, got {other:?}"),
+                }
+                .config();
+            }
             r => resolutions.push(
                 r.parse::<usize>()
-                    .expect("a resolution, --steps N or --inference"),
+                    .expect("a resolution, --steps N, --model M or --inference"),
             ),
         }
     }
     if resolutions.is_empty() {
         resolutions = vec![64, 96];
     }
-    let model = ModelConfig::paper();
     for r in resolutions {
         let line = if inference {
             inference_report(&model, &Device::flex(), r, 64, steps)

@@ -58,6 +58,13 @@ impl Embedder {
                 path: config_path.clone(),
                 message: e.to_string(),
             })?;
+        config
+            .model
+            .validate()
+            .map_err(|message| TrainError::Checkpoint {
+                path: config_path.clone(),
+                message,
+            })?;
         let device = config.device.device()?;
         let dir = crate::run_layout::checkpoint(run, which);
         let model = load_model(&dir, config.model.init(&device))?;

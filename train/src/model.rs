@@ -4,12 +4,17 @@
 //! kernel on the first and 3x3 on the rest, ReLU after each, 2x2 max-pool after layers 2-5, a
 //! spatial softmax turning each channel into its expected (x, y) feature point, a 32-wide fully
 //! connected layer, and an L2-normalized 32-d output.
+//!
+//! Variant "paper-gn" ([`ModelConfig::paper_group_norm`]): the same network with a group
+//! normalization (Wu & He 2018) between each convolution and its ReLU. It is batch-independent
+//! (each image is normalized over its own channel groups), so it trains and embeds alike and
+//! keeps training deterministic; it is not the paper's network and never replaces it.
 
 use burn::module::{Module, Param};
 use burn::nn::Initializer;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
-use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
+use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -51,6 +56,11 @@ pub struct ModelConfig {
     /// What turns the last feature maps into the fully connected layer's input.
     #[serde(default)]
     pub pooling: Pooling,
+    /// Group normalization between each convolution and its ReLU, with this many channel
+    /// groups per layer (each layer's channels must be a multiple of it); absent: none, the
+    /// paper's network. Normalized per image, so the same in training and inference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group_norm: Option<usize>,
 }
 
 /// The layer between the last convolution and the fully connected layer.
@@ -94,6 +104,9 @@ pub enum ModelPreset {
     Small,
     /// The paper's network with a stride-2 first layer ([`ModelConfig::fast`]).
     Fast,
+    /// The paper's network with group normalization after each convolution
+    /// ([`ModelConfig::paper_group_norm`]).
+    PaperGn,
 }
 
 impl ModelPreset {
@@ -103,6 +116,7 @@ impl ModelPreset {
             Self::Paper => ModelConfig::paper(),
             Self::Small => ModelConfig::small(),
             Self::Fast => ModelConfig::fast(),
+            Self::PaperGn => ModelConfig::paper_group_norm(),
         }
     }
 }
@@ -131,7 +145,60 @@ impl ModelConfig {
             fc_bias: true,
             conv_init: ConvInit::Torch,
             pooling: Pooling::SpatialSoftmax,
+            group_norm: None,
         }
+    }
+
+    /// Channel groups of [`ModelConfig::paper_group_norm`]: 4, 8 and 16 channels per group on
+    /// the 32-, 64- and 128-channel layers (Wu & He's default of 32 groups would normalize the
+    /// first layers channel by channel, i.e. instance normalization).
+    pub const PAPER_GN_GROUPS: usize = 8;
+
+    /// The paper's network with a group normalization ([`Self::PAPER_GN_GROUPS`] groups)
+    /// between each convolution and its ReLU: "paper-gn".
+    pub fn paper_group_norm() -> Self {
+        let mut c = Self::paper();
+        c.name = "paper-gn".into();
+        c.group_norm = Some(Self::PAPER_GN_GROUPS);
+        c
+    }
+
+    /// Checks what the architecture alone decides: layers with channels, kernels and strides,
+    /// and a group normalization whose groups divide every layer's channels.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.convs.is_empty() {
+            return Err("model.convs: the network needs at least one convolution".into());
+        }
+        if let Some((i, _)) = self
+            .convs
+            .iter()
+            .enumerate()
+            .find(|(_, l)| l.channels == 0 || l.kernel == 0 || l.stride == 0)
+        {
+            return Err(format!(
+                "model.convs[{i}]: channels, kernel and stride must be positive"
+            ));
+        }
+        if self.embedding == 0 {
+            return Err("model.embedding must be positive".into());
+        }
+        if let Some(groups) = self.group_norm {
+            if groups == 0 {
+                return Err("model.group_norm = 0: needs at least one group".into());
+            }
+            if let Some((i, l)) = self
+                .convs
+                .iter()
+                .enumerate()
+                .find(|(_, l)| l.channels % groups != 0)
+            {
+                return Err(format!(
+                    "model.group_norm = {groups}: does not divide the {} channels of model.convs[{i}]",
+                    l.channels
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// A quarter-width variant that pools only after layers 2 and 4, for small images
@@ -180,6 +247,7 @@ impl ModelConfig {
     /// Builds the network on `device`.
     pub fn init(&self, device: &Device) -> Tcn {
         let mut convs = Vec::new();
+        let mut norms = Vec::new();
         let mut c_in = 3;
         for layer in &self.convs {
             let mut config =
@@ -197,10 +265,14 @@ impl ModelConfig {
                 conv.bias = Some(Param::from_tensor(Tensor::zeros([layer.channels], device)));
             }
             convs.push(conv);
+            if let Some(groups) = self.group_norm {
+                norms.push(GroupNormConfig::new(groups, layer.channels).init(device));
+            }
             c_in = layer.channels;
         }
         Tcn {
             convs,
+            norms,
             pool: MaxPool2dConfig::new([2, 2]).init(),
             fc: LinearConfig::new(
                 match self.pooling {
@@ -222,6 +294,9 @@ impl ModelConfig {
 #[derive(Module, Debug)]
 pub struct Tcn {
     convs: Vec<Conv2d>,
+    /// One per convolution with a group normalization, else empty (no parameters: the records
+    /// of networks without one are unchanged).
+    norms: Vec<GroupNorm>,
     pool: MaxPool2d,
     fc: Linear,
     #[module(skip)]
@@ -282,7 +357,19 @@ impl Tcn {
     /// `[batch, 3, height, width]` images in [0, 1] -> `[batch, embedding]` unit vectors.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
         let mut x = images;
-        for (conv, &pool) in self.convs.iter().zip(&self.pool_after) {
+        for (i, (conv, &pool)) in self.convs.iter().zip(&self.pool_after).enumerate() {
+            if let Some(norm) = self.norms.get(i) {
+                // convolution -> group norm -> (max-pool) -> ReLU; the ReLU fused into the
+                // pool where there is one, else into the norm.
+                let y = crate::kernels::conv::apply(conv, x);
+                x = if pool {
+                    let y = crate::kernels::norm::apply(norm, y, false);
+                    crate::kernels::pool::apply_fused(&self.pool, y, true)
+                } else {
+                    crate::kernels::norm::apply(norm, y, true)
+                };
+                continue;
+            }
             // burn's convolution where ours does not apply (see `conv`).
             // max-pool and ReLU commute (both monotone): pooling first gives ReLU a quarter
             // of the elements, and the pool kernel applies it in the same pass; without a pool
@@ -357,6 +444,74 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{norms:?}");
+    }
+
+    #[test]
+    fn the_group_normalized_variant_is_the_paper_network_plus_one_norm_per_layer() {
+        let device = Device::flex();
+        let gn = ModelPreset::PaperGn.config();
+        assert_eq!(gn.name, "paper-gn");
+        assert_eq!(gn.convs, ModelConfig::paper().convs);
+        assert_eq!(gn.group_norm, Some(ModelConfig::PAPER_GN_GROUPS));
+        assert_eq!(gn.validate(), Ok(()));
+        // Parameters: the paper's plus a scale and a shift per channel.
+        let extra: usize = gn.convs.iter().map(|l| 2 * l.channels).sum();
+        assert_eq!(
+            gn.init(&device).num_params(),
+            ModelConfig::paper().init(&device).num_params() + extra
+        );
+        // The paper's network serializes as before (no `group_norm` key), so its configs and
+        // checkpoints are unchanged; the variant's round-trips.
+        let paper = serde_json::to_string(&ModelConfig::paper()).unwrap();
+        assert!(!paper.contains("group_norm"), "{paper}");
+        let back: ModelConfig = serde_json::from_str(&serde_json::to_string(&gn).unwrap()).unwrap();
+        assert_eq!(back, gn);
+    }
+
+    #[test]
+    fn a_group_norm_that_does_not_divide_a_layer_is_refused_by_name() {
+        let mut c = ModelConfig::paper();
+        c.group_norm = Some(3);
+        let e = c.validate().unwrap_err();
+        assert!(
+            e.contains("model.group_norm = 3") && e.contains("model.convs[0]"),
+            "{e}"
+        );
+        c.group_norm = Some(0);
+        assert!(c.validate().unwrap_err().contains("at least one group"));
+        let mut c = ModelConfig::paper();
+        c.convs[2].stride = 0;
+        assert!(c.validate().unwrap_err().contains("model.convs[2]"));
+    }
+
+    /// Group normalization is per image: an image embeds the same alone and in a batch (what
+    /// batch normalization would not do), so training, validation and inference agree.
+    #[test]
+    fn the_group_normalized_network_embeds_each_image_independently_of_its_batch() {
+        let device = Device::flex();
+        let mut c = ModelConfig::small();
+        c.group_norm = Some(2);
+        let model = c.init(&device);
+        let shape = [3, 3, 24, 24];
+        let v: Vec<f32> = gradcheck::lcg(shape.iter().product(), 7)
+            .into_iter()
+            .map(|x| x + 0.5)
+            .collect();
+        let batch = Tensor::<4>::from_data(TensorData::new(v.clone(), shape), &device);
+        let all = model
+            .forward(batch)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let n = 3 * 24 * 24;
+        let one = Tensor::<4>::from_data(
+            TensorData::new(v[n..2 * n].to_vec(), [1, 3, 24, 24]),
+            &device,
+        );
+        let alone = model.forward(one).into_data().try_to_vec::<f32>().unwrap();
+        for (a, b) in alone.iter().zip(&all[32..64]) {
+            assert!((a - b).abs() < 1e-5, "{alone:?} vs {:?}", &all[32..64]);
+        }
     }
 }
 
@@ -457,6 +612,56 @@ mod gradcheck {
         check("l2", [2, 1, 2, 4], |x| l2_normalize(x.reshape([2, 8])));
         let model = ModelConfig::small().init(&ad);
         check("tcn", [2, 3, 16, 16], |x| model.forward(x));
+    }
+
+    /// The group-normalized network through our kernels against the same network through
+    /// burn's own operations (convolution, group norm, ReLU, max-pool): outputs and input
+    /// gradients. (Central differences are no instrument here: normalizing the small deep
+    /// layers' few activations amplifies a finite step's nonlinearity.)
+    #[test]
+    fn the_group_normalized_network_matches_burns_own_operations() {
+        let ad = Device::flex().autodiff();
+        let mut c = ModelConfig::small();
+        c.group_norm = Some(2);
+        let model = c.init(&ad);
+        let reference = |x: Tensor<4>| {
+            let mut x = x;
+            for ((conv, norm), &pool) in model.convs.iter().zip(&model.norms).zip(&model.pool_after)
+            {
+                x = burn::tensor::activation::relu(norm.forward(conv.forward(x)));
+                if pool {
+                    x = model.pool.forward(x);
+                }
+            }
+            let pooled = spatial_softmax(x);
+            l2_normalize(model.fc.forward(pooled))
+        };
+        let shape = [2, 3, 16, 16];
+        let xv = lcg(shape.iter().product(), 3);
+        let r = Tensor::<2>::from_data(TensorData::new(lcg(64, 4), [2, 32]), &ad);
+        let run = |f: &dyn Fn(Tensor<4>) -> Tensor<2>| {
+            let x = Tensor::<4>::from_data(TensorData::new(xv.clone(), shape), &ad).require_grad();
+            let out = f(x.clone());
+            let grads = (out.clone() * r.clone()).sum().backward();
+            let values = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+            (
+                out.into_data().try_to_vec::<f32>().unwrap(),
+                values(x.grad(&grads).unwrap()),
+            )
+        };
+        let (out, grad) = run(&|x| model.forward(x));
+        let (out_ref, grad_ref) = run(&reference);
+        let close = |a: &[f32], b: &[f32], what: &str| {
+            let scale = b.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x - y).abs() <= 1e-4 * scale.max(1e-3),
+                    "{what}: {x} vs {y} (scale {scale})"
+                );
+            }
+        };
+        close(&out, &out_ref, "embedding");
+        close(&grad, &grad_ref, "input gradient");
     }
 }
 

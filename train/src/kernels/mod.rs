@@ -12,5 +12,6 @@ pub mod conv;
 pub mod direct;
 mod flex;
 mod gemm;
+pub mod norm;
 pub mod pool;
 mod relu;

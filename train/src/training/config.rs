@@ -287,6 +287,7 @@ pub(super) fn resolved_config(
             config.cycle_weight
         )));
     }
+    config.model.validate().map_err(TrainError::Config)?;
     let image = &dataset.info().image;
     config
         .model

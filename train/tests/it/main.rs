@@ -395,41 +395,45 @@ fn two_identical_trainings_have_one_weights_digest() {
 fn a_training_run_does_not_depend_on_the_thread_count() {
     // Issue #23: every kernel splits work across threads (images, output rows, channel
     // blocks) in ways that change no value, so one, two and three threads train the same
-    // weights and write the same curve (all but its timing columns).
+    // weights and write the same curve (all but its timing columns); the group-normalized
+    // variant too (its norm splits by (image, group) and by plane).
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     dataset(&data);
-    let mut c = config(&data, SamplerKind::Random, 2);
-    c.steps_per_epoch = 3;
-    let run = |threads: usize| {
-        let out = dir.path().join(format!("threads-{threads}"));
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| train(&c, &out, RunMode::New, |_| {}).unwrap());
-        let curve: Vec<_> = read_metrics(&out)
-            .unwrap()
-            .into_iter()
-            .map(|m| {
-                [
-                    m.train_loss,
-                    m.val_loss,
-                    m.val_violation_rate,
-                    m.val_nn_accuracy,
-                    m.val_ref_accuracy,
-                    m.val_spread,
-                ]
-                .map(f64::to_bits)
-            })
-            .collect();
-        (
-            Embedder::load(&out, Which::Best).unwrap().weights_sha256(),
-            curve,
-        )
-    };
-    let one = run(1);
-    assert_eq!(one.1.len(), 3, "epochs 0, 1 and 2");
-    assert!(run(2) == one, "two threads");
-    assert!(run(3) == one, "three threads");
+    for group_norm in [None, Some(2)] {
+        let mut c = config(&data, SamplerKind::Random, 2);
+        c.steps_per_epoch = 3;
+        c.model.group_norm = group_norm;
+        let run = |threads: usize| {
+            let out = dir.path().join(format!("threads-{threads}-{group_norm:?}"));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| train(&c, &out, RunMode::New, |_| {}).unwrap());
+            let curve: Vec<_> = read_metrics(&out)
+                .unwrap()
+                .into_iter()
+                .map(|m| {
+                    [
+                        m.train_loss,
+                        m.val_loss,
+                        m.val_violation_rate,
+                        m.val_nn_accuracy,
+                        m.val_ref_accuracy,
+                        m.val_spread,
+                    ]
+                    .map(f64::to_bits)
+                })
+                .collect();
+            (
+                Embedder::load(&out, Which::Best).unwrap().weights_sha256(),
+                curve,
+            )
+        };
+        let one = run(1);
+        assert_eq!(one.1.len(), 3, "epochs 0, 1 and 2");
+        assert!(run(2) == one, "two threads, group norm {group_norm:?}");
+        assert!(run(3) == one, "three threads, group norm {group_norm:?}");
+    }
 }
