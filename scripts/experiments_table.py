@@ -17,7 +17,7 @@ out.mkdir(parents=True, exist_ok=True)
 def f(v, d=3):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
 
-print("| experiment | data | objective / sampler | pooling | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
+print("| experiment | data | objective / sampler | pooling, norm | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     name = cfg.stem
@@ -60,6 +60,9 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
         what += f", robot anchors {c['robot_anchor_fraction']:g}"
     if c["objective"] == "triplet" and c["positive_other_episode"] > 0:
         what += f", other-episode positives {c['positive_other_episode']}"
-    print(f"| {name} | {c['data']} | {what} | {c['model']['pooling']} | {c['lr']:g} {c['lr_schedule']} "
+    network = c["model"]["pooling"]
+    if c["model"].get("group_norm"):
+        network += f", group norm {c['model']['group_norm']}"
+    print(f"| {name} | {c['data']} | {what} | {network} | {c['lr']:g} {c['lr_schedule']} "
           f"| {rows[-1]['steps']}{stopped} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
           f"| {f(float(best['val_nn_accuracy']))} | {held[0]} | {held[1]} |")

@@ -129,4 +129,10 @@ train count-v3-96-small-sup-lr3e-4
 # normalization (8 groups) between each convolution and its ReLU (the `paper-gn` variant),
 # count-v3-96-small-sup's recipe otherwise.
 train count-v3-96-small-sup-gn
+# Session 15: the same variant on count-v3-96-3k-sup's recipe (3040 episodes, 5000-step cosine),
+# read against that run's curve at equal steps; then lr 3e-3 instead of 1e-3 with it and without
+# it (the paper's network). All three were stopped early (the table says where).
+train count-v3-96-3k-sup-gn
+train count-v3-96-3k-sup-gn-lr3e-3
+train count-v3-96-3k-sup-lr3e-3
 log "all done"

@@ -53,3 +53,9 @@ draw docs/experiments/world-v3/counting-96 count-v3-sup-long count-v3-96-sup cou
 # regression's images from the robot's view (both stopped early).
 draw docs/experiments/world-v3/counting-96-readout count-v3-96-3k-sup count-v3-96-3k-sup-average \
   count-v3-96-3k-sup-robot
+# Session 15: the optimization levers on the 96 px counting ceiling, read against
+# count-v3-96-3k-sup at equal steps of the same schedule: the paper-gn variant (a group
+# normalization of 8 groups after each convolution) at lr 1e-3, and lr 3e-3 with and without
+# it (all three stopped early).
+draw docs/experiments/world-v3/counting-96-norm count-v3-96-3k-sup count-v3-96-3k-sup-gn \
+  count-v3-96-3k-sup-gn-lr3e-3 count-v3-96-3k-sup-lr3e-3
