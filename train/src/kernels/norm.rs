@@ -45,15 +45,25 @@ impl NormGeometry {
 }
 
 /// What the forward pass gives the backward: the normalized values `(x - mean) / std`, the
-/// inverse standard deviation of each (image, group), and the fused ReLU's mask.
+/// inverse standard deviation of each (image, group), and whether a ReLU was fused (its mask
+/// is derived from `xhat`, see [`NormSaved::passes`], not stored).
 #[derive(Debug)]
 pub struct NormSaved {
     /// `[batch, channels, plane]` normalized values.
     pub xhat: Vec<f32>,
     /// `[batch, groups]` `1 / sqrt(var + epsilon)`.
     pub rstd: Vec<f32>,
-    /// Output > 0, where a ReLU was fused.
-    pub mask: Option<Vec<bool>>,
+    /// A ReLU was fused.
+    pub relu: bool,
+}
+
+impl NormSaved {
+    /// Whether element `i` (of channel `c`) passed the fused ReLU: its output
+    /// `xhat * gamma_c + beta_c`, recomputed as the forward pass computed it (the same f32
+    /// operations in the same order, so the same bits), is > 0; always without a ReLU.
+    pub fn passes(&self, i: usize, c: usize, gamma: &[f32], beta: &[f32]) -> bool {
+        !self.relu || self.xhat[i] * gamma[c] + beta[c] > 0.0
+    }
 }
 
 /// `x` `[batch, channels, plane]` -> `gamma * (x - mean) / sqrt(var + epsilon) + beta` per
@@ -146,11 +156,7 @@ pub fn forward(
                 *r = normalize(i, &x[i * block..(i + 1) * block], yb, None);
             });
     }
-    let saved = save.then(|| NormSaved {
-        mask: relu.then(|| y.par_iter().map(|&v| v > 0.0).collect()),
-        xhat,
-        rstd,
-    });
+    let saved = save.then_some(NormSaved { xhat, rstd, relu });
     (y, saved)
 }
 
@@ -171,12 +177,16 @@ pub fn backward(
     dy: &[f32],
     g: NormGeometry,
     gamma: &[f32],
+    beta: &[f32],
     saved: &NormSaved,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let p = g.plane;
-    let masked = |i: usize, v: f32| match &saved.mask {
-        Some(m) if !m[i] => 0.0,
-        _ => v,
+    let masked = |i: usize, c: usize, v: f32| {
+        if saved.passes(i, c, gamma, beta) {
+            v
+        } else {
+            0.0
+        }
     };
     // Per plane (image, channel): (sum d, sum d * xhat), in f64.
     let sums: Vec<(f64, f64)> = (0..g.batch * g.channels)
@@ -185,7 +195,7 @@ pub fn backward(
             let (mut s1, mut s2) = (0.0f64, 0.0f64);
             let r = plane * p..(plane + 1) * p;
             for (i, (&d, &xhat)) in r.clone().zip(dy[r.clone()].iter().zip(&saved.xhat[r])) {
-                let d = f64::from(masked(i, d));
+                let d = f64::from(masked(i, plane % g.channels, d));
                 s1 += d;
                 s2 += d * f64::from(xhat);
             }
@@ -224,7 +234,7 @@ pub fn backward(
         let base = plane * p;
         for (j, out) in dxp.iter_mut().enumerate() {
             let i = base + j;
-            let d = masked(i, dy[i]);
+            let d = masked(i, c, dy[i]);
             *out = r * (ga * d - m1 - saved.xhat[i] * m2);
         }
     });
@@ -235,14 +245,14 @@ pub fn backward(
 struct GroupNormBackward;
 
 impl Backward<Flex, 3> for GroupNormBackward {
-    /// (saved values, geometry, gamma's values)
-    type State = (Arc<NormSaved>, NormGeometry, Arc<Vec<f32>>);
+    /// (saved values, geometry, gamma's and beta's values)
+    type State = (Arc<NormSaved>, NormGeometry, Arc<Vec<f32>>, Arc<Vec<f32>>);
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x, node_gamma, node_beta] = ops.parents;
         let dy: FlexTensor = grads.consume::<Flex>(&ops.node);
-        let (saved, g, gamma) = ops.state;
-        let (dx, dgamma, dbeta) = with_f32(&dy, |dy| backward(dy, g, &gamma, &saved))
+        let (saved, g, gamma, beta) = ops.state;
+        let (dx, dgamma, dbeta) = with_f32(&dy, |dy| backward(dy, g, &gamma, &beta, &saved))
             .expect("group norm: the output gradient is f32");
         let shape = [g.batch, g.channels, g.plane];
         if let Some(node) = node_x {
@@ -317,6 +327,7 @@ pub fn try_fast(norm: &GroupNorm, x: Tensor<4>, relu: bool) -> Option<Tensor<4>>
                 Arc::new(saved.expect("saved when asked")),
                 g,
                 Arc::new(gamma_v),
+                Arc::new(beta_v),
             ),
             y,
         ),
@@ -435,9 +446,10 @@ mod tests {
         assert_eq!(y, vec![0.0, 2.5]);
         let saved = saved.unwrap();
         assert_eq!(saved.xhat, vec![-1.0, 1.0]);
-        assert_eq!(saved.mask, Some(vec![false, true]));
+        let mask: Vec<bool> = (0..2).map(|i| saved.passes(i, 0, &[2.0], &[0.5])).collect();
+        assert_eq!(mask, vec![false, true]);
         // d = [0, 1]: s1 = 1, s2 = 1; dx = 1 * (2 * d - 2 * 1 / 2 - xhat * 2 * 1 / 2).
-        let (dx, dgamma, dbeta) = backward(&[7.0, 1.0], g, &[2.0], &saved);
+        let (dx, dgamma, dbeta) = backward(&[7.0, 1.0], g, &[2.0], &[0.5], &saved);
         assert_eq!(dx, vec![0.0, 0.0]);
         assert_eq!((dgamma, dbeta), (vec![1.0], vec![1.0]));
     }
