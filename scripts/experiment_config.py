@@ -6,7 +6,9 @@ Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoc
 positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
 curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda,
 cycle_weight, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
-(channel groups of a group normalization after each convolution), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+(channel groups of a group normalization after each convolution), channels (the six
+convolutions' widths, comma-separated: "64,64,128,128,256,256"; the network is then named
+"custom"), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
 unknown keys too)."""
 import sys
 
@@ -24,8 +26,16 @@ def main():
              cycle_weight=1.0)
     model = dict(name="paper", embedding=32, softmax_temperature=1.0, fc_bias=True,
                  conv_init="torch", pooling="spatial-softmax")
+    convs = list(PAPER_CONVS)
     for kv in pairs:
         k, v = kv.split("=", 1)
+        if k == "channels":
+            widths = [int(w) for w in v.split(",")]
+            if len(widths) != len(convs) or min(widths) < 1:
+                sys.exit(f"channels={v!r}: {len(convs)} positive widths")
+            convs = [(w, k_, s, p) for w, (_, k_, s, p) in zip(widths, convs)]
+            model["name"] = "custom"
+            continue
         if k == "init_from":
             c["init_from"] = v
             continue
@@ -57,7 +67,7 @@ def main():
     print("\n[model]")
     for k, v in model.items():
         print(f"{k} = {val(v)}")
-    for ch, k, s, p in PAPER_CONVS:
+    for ch, k, s, p in convs:
         print(f"\n[[model.convs]]\nchannels = {ch}\nkernel = {k}\nstride = {s}\npool = {val(p)}")
 
 main()

@@ -135,4 +135,10 @@ train count-v3-96-small-sup-gn
 train count-v3-96-3k-sup-gn
 train count-v3-96-3k-sup-gn-lr3e-3
 train count-v3-96-3k-sup-lr3e-3
+# Session 16: the capacity lever on the same recipe (the paper's layers, lr 1e-3, 5000-step
+# cosine): every convolution twice as wide (64-64-128-128-256-256, ~3x the step time), and only
+# the four layers after the first pool twice as wide (32-32-128-128-256-256, ~1.6x); the two ran
+# side by side, one thread each.
+train count-v3-96-3k-sup-wide
+train count-v3-96-3k-sup-deep-wide
 log "all done"

@@ -3,51 +3,104 @@
 //! with burn's own convolution and pooling and with ours (`phasebench_train::{conv, pool}`).
 //!
 //!     cargo run -p phasebench-train --example layer_profile -- 64
+//!     cargo run -p phasebench-train --example layer_profile -- 64 --model paper-gn
+//!
+//! With `--model paper-gn` the rows are the group-normalized variant's layers as the model runs
+//! them (convolution -> group norm -> pool -> ReLU), burn's `GroupNorm` on burn's rows, the fused
+//! `phasebench_train::kernels::norm` on ours, and a third kind of row, `norm`, times the fused
+//! norm (+ ReLU) alone on that layer's output, so that its share of a layer is read directly.
 //!
 //! (the dev profile already optimizes phasebench-train and its dependencies at opt-level 3).
 use std::time::Instant;
 
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2dConfig;
 use burn::nn::pool::MaxPool2dConfig;
+use burn::nn::{GroupNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
-use phasebench_train::model::ModelConfig;
+use phasebench_train::model::{ModelConfig, ModelPreset};
+
+/// What a row times.
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    Burn,
+    Ours,
+    /// The fused norm (+ ReLU where no pool follows) alone, on the convolution's output shape.
+    Norm,
+}
 
 fn main() {
-    let res: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(64);
+    let (mut res, mut config) = (64, ModelConfig::paper());
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--model" => {
+                config = args
+                    .next()
+                    .unwrap_or_default()
+                    .parse::<ModelPreset>()
+                    .unwrap_or_else(|e| panic!("--model: {e}"))
+                    .config();
+            }
+            r => res = r.parse().expect("a resolution or --model M"),
+        }
+    }
+    // As `phasebench` and `train_bench` do: large buffers stay in the heap between steps (else
+    // each fresh buffer's page faults are timed with the layer).
+    phasebench_train::kernels::alloc::keep_freed_memory();
     let device = Device::flex().autodiff();
-    let config = ModelConfig::paper();
     let pool = MaxPool2dConfig::new([2, 2]).init();
+    let kinds: &[Kind] = if config.group_norm.is_some() {
+        &[Kind::Burn, Kind::Ours, Kind::Norm]
+    } else {
+        &[Kind::Burn, Kind::Ours]
+    };
     println!("kernel  layer  in -> out  kernel  side  forward_ms  backward_ms");
-    for ours in [false, true] {
+    for &kind in kinds {
         let (mut c_in, mut side) = (3, res);
         for (i, l) in config.convs.iter().enumerate() {
             let conv = Conv2dConfig::new([c_in, l.channels], [l.kernel, l.kernel])
                 .with_padding(PaddingConfig2d::Same)
                 .init(&device);
-            let x = Tensor::<4>::random(
-                [48, c_in, side, side],
-                burn::tensor::Distribution::Default,
-                &device,
-            )
-            .require_grad();
+            let norm = config
+                .group_norm
+                .map(|groups| GroupNormConfig::new(groups, l.channels).init(&device));
+            let input = if kind == Kind::Norm {
+                [48, l.channels, side, side]
+            } else {
+                [48, c_in, side, side]
+            };
+            let x = Tensor::<4>::random(input, burn::tensor::Distribution::Default, &device)
+                .require_grad();
             let (mut f, mut b) = (Vec::new(), Vec::new());
             for _ in 0..4 {
                 let t = Instant::now();
                 // As the model runs them: ours fuses the ReLU into the pool, or into the
-                // convolution where no pool follows.
-                use phasebench_train::kernels::{conv as fast_conv, pool as fast_pool};
-                let y = match (ours, l.pool) {
-                    (true, true) => {
+                // convolution (or the norm) where no pool follows.
+                use phasebench_train::kernels::{
+                    conv as fast_conv, norm as fast_norm, pool as fast_pool,
+                };
+                let y = match (kind, &norm, l.pool) {
+                    (Kind::Norm, Some(n), _) => fast_norm::apply(n, x.clone(), !l.pool),
+                    (Kind::Ours, Some(n), true) => fast_pool::apply_fused(
+                        &pool,
+                        fast_norm::apply(n, fast_conv::apply(&conv, x.clone()), false),
+                        true,
+                    ),
+                    (Kind::Ours, Some(n), false) => {
+                        fast_norm::apply(n, fast_conv::apply(&conv, x.clone()), true)
+                    }
+                    (Kind::Ours, None, true) => {
                         fast_pool::apply_fused(&pool, fast_conv::apply(&conv, x.clone()), true)
                     }
-                    (true, false) => fast_conv::apply_relu(&conv, x.clone()),
-                    (false, true) => pool.forward(relu(conv.forward(x.clone()))),
-                    (false, false) => relu(conv.forward(x.clone())),
+                    (Kind::Ours, None, false) => fast_conv::apply_relu(&conv, x.clone()),
+                    (Kind::Burn, Some(n), true) => {
+                        pool.forward(relu(n.forward(conv.forward(x.clone()))))
+                    }
+                    (Kind::Burn, Some(n), false) => relu(n.forward(conv.forward(x.clone()))),
+                    (Kind::Burn, None, true) => pool.forward(relu(conv.forward(x.clone()))),
+                    (_, None, false) => relu(conv.forward(x.clone())),
+                    (Kind::Norm, None, true) => unreachable!("norm rows need a norm"),
                 };
                 let loss = y.sum();
                 let _ = loss.clone().into_scalar::<f32>();
@@ -61,7 +114,11 @@ fn main() {
             b.sort_by(f64::total_cmp);
             println!(
                 "{:>6}  {:>5}  {:>3} -> {:<3}  {:>6}  {:>4}  {:>10.1}  {:>11.1}",
-                if ours { "ours" } else { "burn" },
+                match kind {
+                    Kind::Burn => "burn",
+                    Kind::Ours => "ours",
+                    Kind::Norm => "norm",
+                },
                 i + 1,
                 c_in,
                 l.channels,

@@ -6,7 +6,8 @@
 //!     cargo run --release -p phasebench-train --example train_bench -- --inference 64
 //!
 //! Prints the same lines as `phasebench train-bench` (`--steps N` measured steps, default 10;
-//! `--model paper-gn` for the group-normalized variant).
+//! `--model paper-gn` for the group-normalized variant; `--channels 64,64,128,128,256,256` for
+//! the same layers with other widths).
 use phasebench_train::Device;
 use phasebench_train::model::{ModelConfig, ModelPreset};
 use phasebench_train::throughput::{inference_report, training_report};
@@ -22,16 +23,31 @@ fn main() {
             "--inference" => inference = true,
             "--steps" => steps = args.next().and_then(|s| s.parse().ok()).expect("--steps N"),
             "--model" => {
-                model = match args.next().as_deref() {
-                    Some("paper") => ModelPreset::Paper,
-                    Some("paper-gn") => ModelPreset::PaperGn,
-                    other => panic!("--model paper or paper-gn, got {other:?}"),
+                model = args
+                    .next()
+                    .unwrap_or_default()
+                    .parse::<ModelPreset>()
+                    .unwrap_or_else(|e| panic!("--model: {e}"))
+                    .config();
+            }
+            "--channels" => {
+                let widths: Vec<usize> = args
+                    .next()
+                    .and_then(|s| s.split(',').map(|c| c.parse().ok()).collect())
+                    .expect("--channels C1,C2,... (one per convolution)");
+                assert_eq!(
+                    widths.len(),
+                    model.convs.len(),
+                    "--channels: one width per convolution"
+                );
+                for (layer, c) in model.convs.iter_mut().zip(widths) {
+                    layer.channels = c;
                 }
-                .config();
+                model.name = "custom".into();
             }
             r => resolutions.push(
                 r.parse::<usize>()
-                    .expect("a resolution, --steps N, --model M or --inference"),
+                    .expect("a resolution, --steps N, --model M, --channels C,.. or --inference"),
             ),
         }
     }

@@ -109,6 +109,18 @@ pub enum ModelPreset {
     PaperGn,
 }
 
+impl std::str::FromStr for ModelPreset {
+    type Err = String;
+
+    /// A preset by its kebab-case name (as configs and `--model` spell it).
+    fn from_str(name: &str) -> Result<Self, String> {
+        [Self::Paper, Self::Small, Self::Fast, Self::PaperGn]
+            .into_iter()
+            .find(|p| p.config().name == name)
+            .ok_or_else(|| format!("unknown model preset {name:?}: paper, small, fast or paper-gn"))
+    }
+}
+
 impl ModelPreset {
     /// The preset's architecture.
     pub fn config(self) -> ModelConfig {
@@ -403,6 +415,23 @@ impl Tcn {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_preset_is_parsed_by_its_config_name() {
+        for preset in [
+            ModelPreset::Paper,
+            ModelPreset::Small,
+            ModelPreset::Fast,
+            ModelPreset::PaperGn,
+        ] {
+            assert_eq!(preset.config().name.parse::<ModelPreset>(), Ok(preset));
+        }
+        let err = "paper_gn".parse::<ModelPreset>().unwrap_err();
+        assert!(
+            err.contains("\"paper_gn\"") && err.contains("paper-gn"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn spatial_softmax_of_a_hand_computed_example() {

@@ -58,11 +58,14 @@ pub struct NormSaved {
 }
 
 impl NormSaved {
-    /// Whether element `i` (of channel `c`) passed the fused ReLU: its output
-    /// `xhat * gamma_c + beta_c`, recomputed as the forward pass computed it (the same f32
-    /// operations in the same order, so the same bits), is > 0; always without a ReLU.
-    pub fn passes(&self, i: usize, c: usize, gamma: &[f32], beta: &[f32]) -> bool {
-        !self.relu || self.xhat[i] * gamma[c] + beta[c] > 0.0
+    /// Whether an element of normalized value `xhat` in a channel of scale `gamma_c` and shift
+    /// `beta_c` passed the fused ReLU: its output `xhat * gamma_c + beta_c`, recomputed as the
+    /// forward pass computed it (the same f32 operations in the same order, so the same bits),
+    /// is > 0; always without a ReLU. Per value, so that a plane's loop hoists the channel's
+    /// parameters and compiles it to a vector select, not a branch per element.
+    #[inline]
+    pub fn passes(&self, xhat: f32, gamma_c: f32, beta_c: f32) -> bool {
+        !self.relu || xhat * gamma_c + beta_c > 0.0
     }
 }
 
@@ -116,24 +119,19 @@ pub fn forward(
             let (ga, be) = (gamma[channel0 + c], beta[channel0 + c]);
             let range = c * g.plane..(c + 1) * g.plane;
             let (xs, ys) = (&xb[range.clone()], &mut yb[range.clone()]);
+            // The ReLU in the same pass, as a select (`relu` is hoisted out of the loop).
+            let clip = |z: f32| if relu && z <= 0.0 { 0.0 } else { z };
             match hb.as_deref_mut() {
                 Some(hb) => {
                     for ((yv, hv), &xv) in ys.iter_mut().zip(&mut hb[range]).zip(xs) {
                         let h = (xv - mean) * r;
                         *hv = h;
-                        *yv = h * ga + be;
+                        *yv = clip(h * ga + be);
                     }
                 }
                 None => {
                     for (yv, &xv) in ys.iter_mut().zip(xs) {
-                        *yv = (xv - mean) * r * ga + be;
-                    }
-                }
-            }
-            if relu {
-                for v in ys {
-                    if *v <= 0.0 {
-                        *v = 0.0;
+                        *yv = clip((xv - mean) * r * ga + be);
                     }
                 }
             }
@@ -181,21 +179,21 @@ pub fn backward(
     saved: &NormSaved,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let p = g.plane;
-    let masked = |i: usize, c: usize, v: f32| {
-        if saved.passes(i, c, gamma, beta) {
-            v
-        } else {
-            0.0
-        }
+    // The output gradient through the fused ReLU, for an element of channel `c`.
+    let masked = |c: usize| {
+        let (ga, be) = (gamma[c], beta[c]);
+        move |d: f32, xhat: f32| if saved.passes(xhat, ga, be) { d } else { 0.0 }
     };
     // Per plane (image, channel): (sum d, sum d * xhat), in f64.
-    let sums: Vec<(f64, f64)> = (0..g.batch * g.channels)
-        .into_par_iter()
-        .map(|plane| {
+    let sums: Vec<(f64, f64)> = dy
+        .par_chunks(p)
+        .zip(saved.xhat.par_chunks(p))
+        .enumerate()
+        .map(|(plane, (dyp, xp))| {
+            let mask = masked(plane % g.channels);
             let (mut s1, mut s2) = (0.0f64, 0.0f64);
-            let r = plane * p..(plane + 1) * p;
-            for (i, (&d, &xhat)) in r.clone().zip(dy[r.clone()].iter().zip(&saved.xhat[r])) {
-                let d = f64::from(masked(i, plane % g.channels, d));
+            for (&d, &xhat) in dyp.iter().zip(xp) {
+                let d = f64::from(mask(d, xhat));
                 s1 += d;
                 s2 += d * f64::from(xhat);
             }
@@ -230,12 +228,14 @@ pub fn backward(
         }
         let (m1, m2) = ((m1 / n) as f32, (m2 / n) as f32);
         let r = saved.rstd[b * g.groups + group];
-        let ga = gamma[c];
-        let base = plane * p;
-        for (j, out) in dxp.iter_mut().enumerate() {
-            let i = base + j;
-            let d = masked(i, c, dy[i]);
-            *out = r * (ga * d - m1 - saved.xhat[i] * m2);
+        let (ga, mask) = (gamma[c], masked(c));
+        let range = plane * p..(plane + 1) * p;
+        for ((out, &d), &xhat) in dxp
+            .iter_mut()
+            .zip(&dy[range.clone()])
+            .zip(&saved.xhat[range])
+        {
+            *out = r * (ga * mask(d, xhat) - m1 - xhat * m2);
         }
     });
     (dx, dgamma, dbeta)
@@ -446,7 +446,11 @@ mod tests {
         assert_eq!(y, vec![0.0, 2.5]);
         let saved = saved.unwrap();
         assert_eq!(saved.xhat, vec![-1.0, 1.0]);
-        let mask: Vec<bool> = (0..2).map(|i| saved.passes(i, 0, &[2.0], &[0.5])).collect();
+        let mask: Vec<bool> = saved
+            .xhat
+            .iter()
+            .map(|&h| saved.passes(h, 2.0, 0.5))
+            .collect();
         assert_eq!(mask, vec![false, true]);
         // d = [0, 1]: s1 = 1, s2 = 1; dx = 1 * (2 * d - 2 * 1 / 2 - xhat * 2 * 1 / 2).
         let (dx, dgamma, dbeta) = backward(&[7.0, 1.0], g, &[2.0], &[0.5], &saved);
