@@ -138,7 +138,11 @@ train count-v3-96-3k-sup-lr3e-3
 # Session 16: the capacity lever on the same recipe (the paper's layers, lr 1e-3, 5000-step
 # cosine): every convolution twice as wide (64-64-128-128-256-256, ~3x the step time), and only
 # the four layers after the first pool twice as wide (32-32-128-128-256-256, ~1.6x); the two ran
-# side by side, one thread each.
+# side by side, one thread each. The wide one sat at the constant prediction (val loss 0.21,
+# spread 0.009, chance 1-NN) to step 200, collapsed as the plain network at lr 3e-3 did, and was
+# stopped there; the same widths with the group normalization (`paper-gn`'s 8 groups), which
+# starts the network apart, replaced it, read against count-v3-96-3k-sup-gn at equal steps.
 train count-v3-96-3k-sup-wide
 train count-v3-96-3k-sup-deep-wide
+train count-v3-96-3k-sup-gn-wide
 log "all done"

@@ -313,25 +313,27 @@ pub fn try_fast(norm: &GroupNorm, x: Tensor<4>, relu: bool) -> Option<Tensor<4>>
     let ba = beta.try_into_primitive::<Ad>().ok()?;
     let gamma_v = with_f32(ga.primitive(), <[f32]>::to_vec)?;
     let beta_v = with_f32(ba.primitive(), <[f32]>::to_vec)?;
-    let (y, saved) = with_f32(xa.primitive(), |x| {
-        forward(x, g, &gamma_v, &beta_v, norm.epsilon, relu, true)
-    })?;
-    let y = flex_tensor(y, shape);
+    let run = |save: bool| {
+        with_f32(xa.primitive(), |x| {
+            forward(x, g, &gamma_v, &beta_v, norm.epsilon, relu, save)
+        })
+    };
+    // Whether a gradient is wanted decides what the forward pass keeps: nothing when untracked
+    // (e.g. an autodiff model's inference under no-grad).
     let out = match GroupNormBackward
         .prepare::<NoCheckpointing>([xa.node(), ga.node(), ba.node()])
         .compute_bound()
         .stateful()
     {
-        OpsKind::Tracked(prep) => prep.finish(
-            (
-                Arc::new(saved.expect("saved when asked")),
-                g,
-                Arc::new(gamma_v),
-                Arc::new(beta_v),
-            ),
-            y,
-        ),
-        OpsKind::UnTracked(prep) => prep.finish(y),
+        OpsKind::Tracked(prep) => {
+            let (y, saved) = run(true)?;
+            let saved = Arc::new(saved.expect("saved when asked"));
+            prep.finish(
+                (saved, g, Arc::new(gamma_v), Arc::new(beta_v)),
+                flex_tensor(y, shape),
+            )
+        }
+        OpsKind::UnTracked(prep) => prep.finish(flex_tensor(run(false)?.0, shape)),
     };
     Some(Tensor::from_primitive::<Ad>(out))
 }
@@ -430,6 +432,23 @@ mod tests {
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-5, "{x} vs {y}");
         }
+    }
+
+    /// An untracked autodiff call (no input or parameter wants a gradient) takes the path that
+    /// saves nothing, and gives the tracked call's values.
+    #[test]
+    fn an_untracked_call_gives_the_tracked_values() {
+        use burn::module::Module;
+        let device = Device::flex().autodiff();
+        let norm = GroupNormConfig::new(2, 4).init(&device);
+        let x = Tensor::<4>::random([2, 4, 3, 5], Distribution::Normal(1.0, 3.0), &device);
+        let tracked = try_fast(&norm, x.clone().require_grad(), true).unwrap();
+        let untracked = try_fast(&norm.no_grad(), x, true).unwrap();
+        assert!(!untracked.is_require_grad());
+        assert_eq!(
+            tracked.into_data().try_to_vec::<f32>().unwrap(),
+            untracked.into_data().try_to_vec::<f32>().unwrap()
+        );
     }
 
     /// A hand-computed group: [1, 3] normalizes to [-1, 1] (mean 2, biased variance 1), scaled
