@@ -14,10 +14,14 @@ runs = pathlib.Path(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.a
 out = root / "docs" / "experiments"
 out.mkdir(parents=True, exist_ok=True)
 
+# The paper network's convolution widths (train/src/model.rs, ModelConfig::paper); a run with
+# others says so in its network column.
+PAPER_WIDTHS = [32, 32, 64, 64, 128, 128]
+
 def f(v, d=3):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
 
-print("| experiment | data | objective / sampler | pooling, norm | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
+print("| experiment | data | objective / sampler | network (pooling, norm, widths) | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     name = cfg.stem
@@ -63,6 +67,9 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     network = c["model"]["pooling"]
     if c["model"].get("group_norm"):
         network += f", group norm {c['model']['group_norm']}"
+    widths = [l["channels"] for l in c["model"]["convs"]]
+    if widths != PAPER_WIDTHS:
+        network += ", channels " + "-".join(map(str, widths))
     print(f"| {name} | {c['data']} | {what} | {network} | {c['lr']:g} {c['lr_schedule']} "
           f"| {rows[-1]['steps']}{stopped} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
           f"| {f(float(best['val_nn_accuracy']))} | {held[0]} | {held[1]} |")

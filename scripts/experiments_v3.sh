@@ -145,4 +145,9 @@ train count-v3-96-3k-sup-lr3e-3
 train count-v3-96-3k-sup-wide
 train count-v3-96-3k-sup-deep-wide
 train count-v3-96-3k-sup-gn-wide
+# The deep-wide network fitted slower than the control at every step (stopped at 1300). With
+# Adam every weight moves by about the learning rate whatever its layer's fan-in, so a layer
+# twice as wide, initialized with weights 1/sqrt(2) as large, takes relatively larger steps
+# (the argument of maximal-update parametrization): the same network at half the learning rate.
+train count-v3-96-3k-sup-deep-wide-lr5e-4
 log "all done"

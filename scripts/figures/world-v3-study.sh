@@ -59,3 +59,10 @@ draw docs/experiments/world-v3/counting-96-readout count-v3-96-3k-sup count-v3-9
 # it (all three stopped early).
 draw docs/experiments/world-v3/counting-96-norm count-v3-96-3k-sup count-v3-96-3k-sup-gn \
   count-v3-96-3k-sup-gn-lr3e-3 count-v3-96-3k-sup-lr3e-3
+# Session 16: the capacity lever on the 96 px counting ceiling, read against count-v3-96-3k-sup
+# (and count-v3-96-3k-sup-gn for the normalized one) at equal steps of the same schedule: every
+# convolution twice as wide (collapsed), the four layers after the first pool twice as wide at
+# lr 1e-3 and 5e-4, and every convolution twice as wide with the group normalization.
+draw docs/experiments/world-v3/counting-96-width count-v3-96-3k-sup count-v3-96-3k-sup-gn \
+  count-v3-96-3k-sup-wide count-v3-96-3k-sup-deep-wide count-v3-96-3k-sup-deep-wide-lr5e-4 \
+  count-v3-96-3k-sup-gn-wide
