@@ -70,4 +70,5 @@ def main():
     for ch, k, s, p in convs:
         print(f"\n[[model.convs]]\nchannels = {ch}\nkernel = {k}\nstride = {s}\npool = {val(p)}")
 
-main()
+if __name__ == "__main__":
+    main()

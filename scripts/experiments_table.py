@@ -14,9 +14,11 @@ runs = pathlib.Path(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.a
 out = root / "docs" / "experiments"
 out.mkdir(parents=True, exist_ok=True)
 
-# The paper network's convolution widths (train/src/model.rs, ModelConfig::paper); a run with
-# others says so in its network column.
-PAPER_WIDTHS = [32, 32, 64, 64, 128, 128]
+sys.path.insert(0, str(root / "scripts"))
+from experiment_config import PAPER_CONVS  # noqa: E402  (the one copy of the paper's layers here)
+
+# A run whose convolution widths are not the paper network's says so in its network column.
+PAPER_WIDTHS = [c[0] for c in PAPER_CONVS]
 
 def f(v, d=3):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
