@@ -156,15 +156,24 @@ pub fn preferred(isa: Isa) -> bool {
 /// Whether the weight gradient should run on `isa`'s microkernel over packed panels
 /// (`conv::Algorithm::weight_grad`): when `PHASEBENCH_KERNELS` names an instruction set, and on
 /// AVX2 where the CPU has no AVX-512 (measured there: 1.13-1.34x matrixmultiply's AVX2 GEMM
-/// over the six layers' weight gradients at 64 px, `conv::Algorithm::weight_grad`). On AVX-512 it is not measured yet and matrixmultiply's AVX-512 GEMM
-/// stays; the portable loops (no SIMD) never beat matrixmultiply's SIMD kernels.
+/// over the six layers' weight gradients at 64 px, `conv::Algorithm::weight_grad`). On AVX-512
+/// matrixmultiply's AVX-512 GEMM stays: measured on an Intel Xeon (2026-12-20,
+/// `conv_kernels`, GEMM time over the panels') the panels won on the first layer (1.2-1.3x at
+/// 64 px and 96 px) and lost on the 8- and 4-pixel ones (0.6-0.8x, 0.3-0.7x), but whole
+/// training steps with the panels on every layer, or on the layers of at least 16x16 pixels,
+/// moved 0.97-1.06x at 64 and 96 px in alternated rounds (`train_bench`): within that
+/// machine's noise, not worth changing the bits of every AVX-512 run for
+/// (`docs/performance.md`). The portable loops (no SIMD) never beat matrixmultiply's SIMD
+/// kernels.
 pub fn weight_grad_preferred(isa: Isa) -> bool {
     enabled() && (choice().is_some() || (isa == Isa::Avx2 && !Isa::Avx512.supported()))
 }
 
 /// Whether the direct kernels take output rows `width` pixels wide on `isa`: at least one
 /// register block's pixels (32 on AVX-512, where 16-pixel rows ran at 0.6-0.9x the GEMM with
-/// half the lanes idle), and on AVX2 a whole number of its 16-pixel blocks (16, 32, 48 and 64
+/// half the lanes idle; 24-pixel rows, the 96 px step's fourth layer, ran at 1.08-1.29x on an
+/// Intel Xeon, but taking them moved whole 96 px steps by less than that machine's noise, so
+/// the bits of AVX-512 runs stay as they are), and on AVX2 a whole number of its 16-pixel blocks (16, 32, 48 and 64
 /// ran at 1.0-1.3x the GEMM; 24, half its second block idle, at 0.7-0.9x).
 pub fn takes_width(isa: Isa, width: usize) -> bool {
     match isa {

@@ -22,6 +22,11 @@ use super::flex::{Ad, flex_tensor, with_f32};
 /// The winner's position of a window whose maximum a fused ReLU clipped to zero: no gradient.
 const CLIPPED: u8 = 4;
 
+/// Input floats a thread's task takes at least (whole planes): the small planes of a single
+/// image (the closed loop's batch of one, 16 x 16 to 4 x 4 at 64 px) are not worth waking
+/// the other thread for.
+const MIN_TASK_FLOATS: usize = 1 << 14;
+
 /// `x` `[planes, h, w]` -> (`[planes, h/2, w/2]` maxima, the winner's position 0..4 in each
 /// window: `2 * row + column`).
 pub fn forward(x: &[f32], planes: usize, hw: [usize; 2]) -> (Vec<f32>, Vec<u8>) {
@@ -31,10 +36,9 @@ pub fn forward(x: &[f32], planes: usize, hw: [usize; 2]) -> (Vec<f32>, Vec<u8>) 
 /// [`forward`], followed by a ReLU where `relu` (max-pool and ReLU commute; fused, the ReLU
 /// costs nothing): windows whose maximum is not positive give 0 and no gradient, as burn's
 /// `relu` does at 0.
-#[expect(
-    clippy::cast_possible_truncation,
-    reason = "the winner is a window position, 0..4"
-)]
+///
+/// Rows are walked as slices and each window reduced with selects (`window_max`), not
+/// data-dependent branches, which mispredicted on about every other window.
 pub fn forward_fused(
     x: &[f32],
     planes: usize,
@@ -44,49 +48,70 @@ pub fn forward_fused(
     let (ho, wo) = (h / 2, w / 2);
     let mut out = vec![0.0f32; planes * ho * wo];
     let mut arg = vec![0u8; planes * ho * wo];
+    if ho * wo == 0 {
+        return (out, arg);
+    }
     out.par_chunks_mut(ho * wo)
         .zip(arg.par_chunks_mut(ho * wo))
         .enumerate()
+        .with_min_len(MIN_TASK_FLOATS.div_ceil(h * w))
         .for_each(|(p, (out, arg))| {
-            let plane = &x[p * h * w..(p + 1) * h * w];
-            for oy in 0..ho {
-                let (r0, r1) = (&plane[2 * oy * w..], &plane[(2 * oy + 1) * w..]);
-                for ox in 0..wo {
-                    let v = [r0[2 * ox], r0[2 * ox + 1], r1[2 * ox], r1[2 * ox + 1]];
-                    let mut best = 0;
-                    for k in 1..4 {
-                        if v[k] > v[best] {
-                            best = k;
-                        }
-                    }
-                    if relu && v[best] <= 0.0 {
-                        out[oy * wo + ox] = 0.0;
-                        arg[oy * wo + ox] = CLIPPED;
-                    } else {
-                        out[oy * wo + ox] = v[best];
-                        arg[oy * wo + ox] = best as u8;
-                    }
+            let plane = &x[p * h * w..][..h * w];
+            let rows = out.chunks_exact_mut(wo).zip(arg.chunks_exact_mut(wo));
+            for (oy, (out, arg)) in rows.enumerate() {
+                let r0 = plane[2 * oy * w..][..2 * wo].chunks_exact(2);
+                let r1 = plane[(2 * oy + 1) * w..][..2 * wo].chunks_exact(2);
+                for (((a, b), o), g) in r0.zip(r1).zip(out).zip(arg) {
+                    let (m, best) = window_max([a[0], a[1], b[0], b[1]]);
+                    let clip = relu && m <= 0.0;
+                    *o = if clip { 0.0 } else { m };
+                    *g = if clip { CLIPPED } else { best };
                 }
             }
         });
     (out, arg)
 }
 
-/// The gradient of [`forward`]: each output's gradient goes to its window's winner.
+/// A 2x2 window's maximum and its first winner's position (row-major, `2 * row + column`):
+/// `v[k]` wins where it is greater than the best so far, so ties go to the first and a NaN
+/// never wins (one in the first position stays the maximum, as burn's pool has it).
+#[inline]
+fn window_max(v: [f32; 4]) -> (f32, u8) {
+    let (mut m, mut best) = (v[0], 0u8);
+    for (k, &x) in (1u8..).zip(&v[1..]) {
+        let take = x > m;
+        m = if take { x } else { m };
+        best = if take { k } else { best };
+    }
+    (m, best)
+}
+
+/// The gradient of [`forward`]: each output's gradient goes to its window's winner. One store
+/// per window at an index computed from the winner's position, without a branch on it (a
+/// clipped window stores 0 at its first position, already 0).
 pub fn backward(dy: &[f32], arg: &[u8], planes: usize, [h, w]: [usize; 2]) -> Vec<f32> {
     let (ho, wo) = (h / 2, w / 2);
     let mut dx = vec![0.0f32; planes * h * w];
-    dx.par_chunks_mut(h * w).enumerate().for_each(|(p, plane)| {
-        let (dy, arg) = (&dy[p * ho * wo..], &arg[p * ho * wo..]);
-        for oy in 0..ho {
-            for ox in 0..wo {
-                let a = usize::from(arg[oy * wo + ox]);
-                if a < usize::from(CLIPPED) {
-                    plane[(2 * oy + a / 2) * w + 2 * ox + a % 2] = dy[oy * wo + ox];
+    if ho * wo == 0 {
+        return dx;
+    }
+    let tasks = dx.par_chunks_mut(h * w).enumerate();
+    tasks
+        .with_min_len(MIN_TASK_FLOATS.div_ceil(h * w))
+        .for_each(|(p, plane)| {
+            let (dy, arg) = (
+                &dy[p * ho * wo..][..ho * wo],
+                &arg[p * ho * wo..][..ho * wo],
+            );
+            for (oy, (dy, arg)) in dy.chunks_exact(wo).zip(arg.chunks_exact(wo)).enumerate() {
+                let rows = &mut plane[2 * oy * w..][..2 * w];
+                for (ox, (&d, &a)) in dy.iter().zip(arg).enumerate() {
+                    let a = usize::from(a);
+                    let at = ((a >> 1) & 1) * w + 2 * ox + (a & 1);
+                    rows[at] = if a < usize::from(CLIPPED) { d } else { 0.0 };
                 }
             }
-        }
-    });
+        });
     dx
 }
 
@@ -224,6 +249,14 @@ mod tests {
         for x in [kinks, random] {
             check_against_burn(x, true);
         }
+    }
+
+    #[test]
+    fn a_nan_never_wins_a_window_it_does_not_open() {
+        let (m, best) = window_max([f32::NAN, 1.0, 2.0, 0.0]);
+        assert!(m.is_nan() && best == 0);
+        assert_eq!(window_max([1.0, f32::NAN, 2.0, 2.0]), (2.0, 2));
+        assert_eq!(window_max([-1.0, -3.0, -0.5, -2.0]), (-0.5, 2));
     }
 
     #[test]

@@ -274,13 +274,33 @@ impl Panels {
 }
 
 /// `src` `[rows, cols]` row-major -> `dst` `[cols, rows]`.
+///
+/// In 16 x 16 tiles: a whole tile is read row by row into a fixed-size block and written out
+/// column by column (constant indices, no bounds checks inside the tile); the ragged edges
+/// element by element.
 pub(super) fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
     const T: usize = 16;
+    let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
     for r0 in (0..rows).step_by(T) {
+        let r1 = (r0 + T).min(rows);
         for c0 in (0..cols).step_by(T) {
-            for r in r0..(r0 + T).min(rows) {
-                for c in c0..(c0 + T).min(cols) {
-                    dst[c * rows + r] = src[r * cols + c];
+            let c1 = (c0 + T).min(cols);
+            if r1 - r0 == T && c1 - c0 == T {
+                let mut tile = [[0.0f32; T]; T];
+                for (k, row) in tile.iter_mut().enumerate() {
+                    row.copy_from_slice(&src[(r0 + k) * cols + c0..][..T]);
+                }
+                for c in 0..T {
+                    let out = &mut dst[(c0 + c) * rows + r0..][..T];
+                    for (o, row) in out.iter_mut().zip(&tile) {
+                        *o = row[c];
+                    }
+                }
+            } else {
+                for r in r0..r1 {
+                    for c in c0..c1 {
+                        dst[c * rows + r] = src[r * cols + c];
+                    }
                 }
             }
         }

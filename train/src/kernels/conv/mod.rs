@@ -693,6 +693,24 @@ mod tests {
     }
 
     #[test]
+    fn the_tiled_transpose_is_the_transpose() {
+        // Whole 16 x 16 tiles, ragged edges on either side, fewer rows than a tile.
+        for (rows, cols) in [(32, 64), (33, 17), (3, 4096), (16, 5), (1, 1), (40, 48)] {
+            let src = values(rows * cols, 21);
+            let mut dst = vec![f32::NAN; rows * cols];
+            transpose(&src, rows, cols, &mut dst);
+            for r in 0..rows {
+                for c in 0..cols {
+                    assert!(
+                        dst[c * rows + r].to_bits() == src[r * cols + c].to_bits(),
+                        "{rows}x{cols} at {r},{c}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn the_gemm_forward_does_not_depend_on_the_row_split() {
         // One image of the paper's first layer (the batch-1 query; 24 rows in im2col tiles of
         // 12, so parts end inside tiles), 13 output channels on 9 rows, two images of a 3x3
