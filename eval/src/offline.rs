@@ -91,8 +91,10 @@ pub struct OfflineReport {
 /// The offline report format. 2 (issue #24): Kendall's τ and the VOC average every pair,
 /// an undefined correlation counted as 0; format 1 averaged the defined pairs only. 3: adds the
 /// dataset's content digest and world version, and τ and the VOC per query episode (what their
-/// intervals resample); a format-2 report reads with those empty.
-pub const REPORT_FORMAT: u32 = 3;
+/// intervals resample); a format-2 report reads with those empty. 4 (issue #21): adds each 1-NN
+/// table's accuracy per query episode (`accuracy_per_episode`, what its interval resamples); a
+/// format-3 report reads with it empty.
+pub const REPORT_FORMAT: u32 = 4;
 
 fn format_1() -> u32 {
     1
@@ -106,7 +108,7 @@ impl OfflineReport {
     pub fn from_json(text: &str) -> Result<Self, String> {
         let mut report: Self = serde_json::from_str(text).map_err(|e| e.to_string())?;
         match report.report_format {
-            2 | REPORT_FORMAT => report.report_format = REPORT_FORMAT,
+            2 | 3 | REPORT_FORMAT => report.report_format = REPORT_FORMAT,
             1 => {
                 let all_pairs = |mean: f64, pairs: usize, undefined: usize| {
                     if pairs == 0 {

@@ -35,8 +35,16 @@ fn offline_report_of_pixels_on_the_fixture() {
     assert_eq!(r["embedder"]["name"], "pixels");
     assert_eq!(r["embedder"]["dim"], 16 * 16 * 3);
     assert_eq!(r["robot_view"], 3);
-    // Format 3: which files exactly were scored, and tau and VOC per query episode.
-    assert_eq!(r["report_format"], 3);
+    // Format 3: which files exactly were scored, and tau and VOC per query episode; format 4:
+    // the 1-NN's accuracy per query episode too.
+    assert_eq!(r["report_format"], 4);
+    assert_eq!(
+        r["reference_sequence"]["accuracy_per_episode"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     let ds = phasebench_dataset::Dataset::open(&fixture()).unwrap();
     assert_eq!(r["dataset_sha256"], ds.manifest().content_sha256());
     assert!(r["world_version"].is_null(), "the fixture is not datagen's");

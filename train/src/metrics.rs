@@ -276,6 +276,13 @@ pub struct NnStats {
     pub mean_abs_error: f64,
     /// `confusion[true phase][predicted phase]`: query frames.
     pub confusion: Vec<Vec<u64>>,
+    /// Per query episode (in episode order): the share of its frames, over all its pairs,
+    /// whose neighbour has their phase. Pairs share episodes (each is a query of 79 pairs and a
+    /// reference of 79 more in an 80-episode split), so an interval resamples these, not the
+    /// pairs; `accuracy` is their mean where every query episode has as many pairs (a split
+    /// with every view of every episode). Empty in offline reports before format 4.
+    #[serde(default)]
+    pub accuracy_per_episode: Vec<f64>,
 }
 
 /// [`NnStats`] of query view `query_view` against reference view `reference_view`, over every
@@ -293,7 +300,9 @@ pub fn reference_sequence_nn(
     let n = usize::from(num_phases);
     let mut confusion = vec![vec![0u64; n]; n];
     let (mut pairs, mut frames, mut exact, mut abs_error) = (0usize, 0usize, 0usize, 0usize);
+    let mut accuracy_per_episode = Vec::with_capacity(queries.len());
     for &(qe, q) in &queries {
+        let (frames_before, exact_before) = (frames, exact);
         for &(re, r) in &references {
             if qe == re {
                 continue;
@@ -307,6 +316,10 @@ pub fn reference_sequence_nn(
                 abs_error += predicted.abs_diff(phase);
             }
         }
+        let n = frames - frames_before;
+        if n > 0 {
+            accuracy_per_episode.push((exact - exact_before) as f64 / n as f64);
+        }
     }
     Ok(NnStats {
         query_view,
@@ -315,6 +328,7 @@ pub fn reference_sequence_nn(
         accuracy: exact as f64 / frames.max(1) as f64,
         mean_abs_error: abs_error as f64 / frames.max(1) as f64,
         confusion,
+        accuracy_per_episode,
     })
 }
 
@@ -446,6 +460,9 @@ mod tests {
             (stats.mean_abs_error - 6.0 / 24.0).abs() < 1e-12,
             "{stats:?}"
         );
+        // Per query episode: 0 and 1 miss one frame of 8 (their phase 3 against episode 2),
+        // episode 2 misses its phase 3 against both others; their mean is the accuracy.
+        assert_eq!(stats.accuracy_per_episode, [0.875, 0.875, 0.75]);
         // View 0 embeds everything alike: ties go to phase 0.
         let alike = reference_sequence_nn(&emb, 4, 0, 0).unwrap();
         assert!((alike.accuracy - 0.25).abs() < 1e-12);

@@ -17,11 +17,11 @@
 //!   accuracy, Kendall's tau (mean over views), value-order correlation.
 //!
 //! Confidence intervals are percentile intervals of a stratified bootstrap (`bootstrap`, as
-//! rliable does): each resample draws, within every stratum (goal of a suite; true phase of
-//! the offline 1-NN), as many trials as it holds, with replacement, from a ChaCha8 stream
-//! seeded by [`Options::seed`]; the number of resamples and the seed are recorded. Kendall's tau
-//! and the value-order correlation are reported without an interval: the offline report keeps
-//! only their means. [`Leaderboard::write`] writes the tables as `leaderboard.json`,
+//! rliable does): each resample draws, within every stratum (goal of a suite), as many trials
+//! as it holds, with replacement, from a ChaCha8 stream seeded by [`Options::seed`]; the number
+//! of resamples and the seed are recorded. Offline metrics resample query episodes, the unit
+//! their pairs share (`offline`: reports before format 4 resample the 1-NN's pairs by true
+//! phase, before format 3 give tau and the VOC no interval). [`Leaderboard::write`] writes the tables as `leaderboard.json`,
 //! `leaderboard.parquet` (long format) and `leaderboard.md`.
 //!
 //! Refused (an error naming both files): results of different versions or spec hashes of one

@@ -1,9 +1,10 @@
 //! Offline tables: one per (task, split, dataset) of offline reports (`phasebench eval offline`), a row
-//! per embedder; the reference-sequence 1-NN accuracy with a bootstrap interval over its
-//! query/reference pairs stratified by true phase, Kendall's tau and the value-order
-//! correlation with bootstrap intervals over query episodes (their pairs share episodes, so
-//! the episode is the unit resampled; reports before format 3 carry no per-episode values and
-//! get no interval).
+//! per embedder; the reference-sequence 1-NN accuracy, Kendall's tau and the value-order
+//! correlation, each with a bootstrap interval over query episodes (their pairs share episodes,
+//! so the episode is the unit resampled). Reports before format 4 carry no per-episode 1-NN
+//! values: their accuracy's interval resamples the query/reference pairs stratified by true
+//! phase, as if the pairs were independent (narrower than the episodes' spread says; issue
+//! #21); reports before format 3 carry no per-episode tau and VOC and get no interval for them.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -55,18 +56,11 @@ fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
 /// One embedder's row of an offline table.
 fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
     let name = &r.embedder.name;
-    let seed = interval_seed(options.seed, &["offline", r.task.as_str(), &r.split, name]);
-    let (lo, hi) = stratified_bootstrap(&hit_strata(r), &pooled_mean, options, seed);
     let point = |value: f64| Estimate {
         value,
         ci_low: None,
         ci_high: None,
         at: None,
-    };
-    let accuracy = Estimate {
-        ci_low: Some(lo),
-        ci_high: Some(hi),
-        ..point(r.reference_sequence.accuracy)
     };
     // Views where tau is undefined (too few pairs) do not count.
     let taus: Vec<f64> = r
@@ -93,6 +87,23 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
             ci_high: interval.map(|i| i.1),
             ..point(value)
         }
+    };
+    let per_episode = &r.reference_sequence.accuracy_per_episode;
+    let accuracy = if per_episode.is_empty() {
+        // Before format 4: the pairs, stratified by true phase.
+        let seed = interval_seed(options.seed, &["offline", r.task.as_str(), &r.split, name]);
+        let (lo, hi) = stratified_bootstrap(&hit_strata(r), &pooled_mean, options, seed);
+        Estimate {
+            ci_low: Some(lo),
+            ci_high: Some(hi),
+            ..point(r.reference_sequence.accuracy)
+        }
+    } else {
+        with_interval(
+            r.reference_sequence.accuracy,
+            episode_means(&[per_episode.as_slice()]),
+            "accuracy",
+        )
     };
     let tau_views: Vec<&[f64]> = r
         .alignment
@@ -224,6 +235,36 @@ mod tests {
     }
 
     #[test]
+    fn the_1nn_accuracy_gets_an_interval_over_query_episodes() {
+        let old = committed();
+        let options = Options {
+            resamples: 400,
+            ..Options::default()
+        };
+        let mut r = old.clone();
+        let acc = r.reference_sequence.accuracy;
+        r.reference_sequence.accuracy_per_episode = (0..r.episodes)
+            .map(|i| acc + if i % 2 == 0 { 0.1 } else { -0.1 })
+            .collect();
+        let accuracy = offline_row(Path::new("new.json"), &r, options).values[0].clone();
+        // As wide as episodes that differ by 0.2 say (sd 0.1 over 80 of them), several times
+        // the interval of the pairs (a format-3 report), which treats them as independent.
+        let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
+        let pairs = offline_row(Path::new("old.json"), &old, options).values[0].clone();
+        #[expect(clippy::cast_precision_loss, reason = "a split's episode count")]
+        let expected = 2.0 * 1.96 * 0.1 / (r.episodes as f64).sqrt();
+        assert!(
+            (width(&accuracy) - expected).abs() < 0.3 * expected,
+            "{accuracy:?}: expected a width near {expected}"
+        );
+        assert!(
+            width(&accuracy) > 2.0 * width(&pairs),
+            "{accuracy:?} {pairs:?}"
+        );
+        assert!(accuracy.ci_low.unwrap() < acc && acc < accuracy.ci_high.unwrap());
+    }
+
+    #[test]
     fn tau_and_voc_get_intervals_over_episodes_and_other_data_is_refused() {
         // A report from before format 3: its tau and VOC as reported, without an interval.
         let old = committed();
@@ -254,11 +295,11 @@ mod tests {
             .collect();
         let row = offline_row(Path::new("new.json"), &r, options);
         let (tau, voc) = (&row.values[1], &row.values[2]);
+        let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
         for e in [tau, voc] {
             let (lo, hi) = (e.ci_low.unwrap(), e.ci_high.unwrap());
             assert!(lo < e.value && e.value < hi, "{e:?}");
         }
-        let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
         assert!(width(voc) > 5.0 * width(tau), "{tau:?} {voc:?}");
         assert_eq!(
             offline_row(Path::new("new.json"), &r, options).values,
