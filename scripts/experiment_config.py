@@ -8,7 +8,8 @@ curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_la
 cycle_weight, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
 (channel groups of a group normalization after each convolution), channels (the six
 convolutions' widths, comma-separated: "64,64,128,128,256,256"; the network is then named
-"custom"), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+"custom"), pools (the convolutions, 1-6, that a 2x2 max-pool follows, comma-separated: the
+paper's "2,3,4,5"; "custom" too), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
 unknown keys too)."""
 import sys
 
@@ -34,6 +35,13 @@ def main():
             if len(widths) != len(convs) or min(widths) < 1:
                 sys.exit(f"channels={v!r}: {len(convs)} positive widths")
             convs = [(w, k_, s, p) for w, (_, k_, s, p) in zip(widths, convs)]
+            model["name"] = "custom"
+            continue
+        if k == "pools":
+            after = {int(i) for i in v.split(",") if i}
+            if not after <= set(range(1, len(convs) + 1)):
+                sys.exit(f"pools={v!r}: convolutions 1-{len(convs)}")
+            convs = [(w, k_, s, i + 1 in after) for i, (w, k_, s, _) in enumerate(convs)]
             model["name"] = "custom"
             continue
         if k == "init_from":

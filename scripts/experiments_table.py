@@ -17,13 +17,15 @@ out.mkdir(parents=True, exist_ok=True)
 sys.path.insert(0, str(root / "scripts"))
 from experiment_config import PAPER_CONVS  # noqa: E402  (the one copy of the paper's layers here)
 
-# A run whose convolution widths are not the paper network's says so in its network column.
+# A run whose convolution widths or pools are not the paper network's says so in its network
+# column.
 PAPER_WIDTHS = [c[0] for c in PAPER_CONVS]
+PAPER_POOLS = [c[3] for c in PAPER_CONVS]
 
 def f(v, d=3):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
 
-print("| experiment | data | objective / sampler | network (pooling, norm, widths) | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
+print("| experiment | data | objective / sampler | network (pooling, norm, widths, max-pools) | lr | steps | wall min | best val ref-1NN (epoch) | val ref err | val cross-ep 1NN | test ref-1NN / err | test_ood ref-1NN / err |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     name = cfg.stem
@@ -72,6 +74,9 @@ for cfg in sorted((root / "configs" / "experiments").glob("*.toml")):
     widths = [l["channels"] for l in c["model"]["convs"]]
     if widths != PAPER_WIDTHS:
         network += ", channels " + "-".join(map(str, widths))
+    pools = [l["pool"] for l in c["model"]["convs"]]
+    if pools != PAPER_POOLS:
+        network += ", max-pool after " + ",".join(str(i + 1) for i, p in enumerate(pools) if p)
     print(f"| {name} | {c['data']} | {what} | {network} | {c['lr']:g} {c['lr_schedule']} "
           f"| {rows[-1]['steps']}{stopped} | {wall:.1f} | {f(key(best))} ({best['epoch']}) | {f(float(best['val_ref_phase_error']), 2)} "
           f"| {f(float(best['val_nn_accuracy']))} | {held[0]} | {held[1]} |")

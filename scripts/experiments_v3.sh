@@ -150,4 +150,13 @@ train count-v3-96-3k-sup-gn-wide
 # twice as wide, initialized with weights 1/sqrt(2) as large, takes relatively larger steps
 # (the argument of maximal-update parametrization): the same network at half the learning rate.
 train count-v3-96-3k-sup-deep-wide-lr5e-4
+# Session 17: the read-out's resolution on the same recipe, read against count-v3-96-3k-sup and
+# count-v3-96-3k-sup-average (global average pooling, He initialization) at equal steps: the
+# last max-pool dropped (the final map 12x12 instead of 6x6) with average pooling and with the
+# paper's spatial softmax, and the last two dropped (24x24) with average pooling; ran two at a
+# time, one thread each. A count is how much of a feature there is, and four max-pools merge a
+# pile's neighbouring objects into one maximum before the read-out sees them.
+train count-v3-96-3k-sup-avg-pool234
+train count-v3-96-3k-sup-avg-pool23
+train count-v3-96-3k-sup-pool234
 log "all done"

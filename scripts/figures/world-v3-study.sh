@@ -66,3 +66,9 @@ draw docs/experiments/world-v3/counting-96-norm count-v3-96-3k-sup count-v3-96-3
 draw docs/experiments/world-v3/counting-96-width count-v3-96-3k-sup count-v3-96-3k-sup-gn \
   count-v3-96-3k-sup-wide count-v3-96-3k-sup-deep-wide count-v3-96-3k-sup-deep-wide-lr5e-4 \
   count-v3-96-3k-sup-gn-wide
+# Session 17: the read-out's resolution on the 96 px counting ceiling, read against
+# count-v3-96-3k-sup and count-v3-96-3k-sup-average at equal steps of the same schedule: the
+# last max-pool dropped (a 12x12 final map instead of 6x6) with the spatial softmax and with
+# global average pooling, and the last two dropped (24x24) with average pooling.
+draw docs/experiments/world-v3/counting-96-pools count-v3-96-3k-sup count-v3-96-3k-sup-average \
+  count-v3-96-3k-sup-pool234 count-v3-96-3k-sup-avg-pool234 count-v3-96-3k-sup-avg-pool23
