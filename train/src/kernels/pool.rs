@@ -22,9 +22,9 @@ use super::flex::{Ad, flex_tensor, with_f32};
 /// The winner's position of a window whose maximum a fused ReLU clipped to zero: no gradient.
 const CLIPPED: u8 = 4;
 
-/// Input floats a thread's task takes at least (whole planes): the small planes of a single
-/// image (the closed loop's batch of one, 16 x 16 to 4 x 4 at 64 px) are not worth waking
-/// the other thread for.
+/// Input floats a thread's task takes at least (whole planes): the planes of a single image
+/// (the closed loop's batch of one: 32 to 128 planes of 64 x 64 down to 8 x 8 at 64 px) are
+/// too small to wake the other thread for one each.
 const MIN_TASK_FLOATS: usize = 1 << 14;
 
 /// `x` `[planes, h, w]` -> (`[planes, h/2, w/2]` maxima, the winner's position 0..4 in each
@@ -74,7 +74,7 @@ pub fn forward_fused(
 
 /// A 2x2 window's maximum and its first winner's position (row-major, `2 * row + column`):
 /// `v[k]` wins where it is greater than the best so far, so ties go to the first and a NaN
-/// never wins (one in the first position stays the maximum, as burn's pool has it).
+/// never wins (one in the first position stays the maximum), as the branchy loop before it.
 #[inline]
 fn window_max(v: [f32; 4]) -> (f32, u8) {
     let (mut m, mut best) = (v[0], 0u8);
