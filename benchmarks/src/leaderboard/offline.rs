@@ -228,19 +228,21 @@ fn id_part(name: &str) -> String {
 mod tests {
     use super::*;
 
-    fn committed() -> OfflineReport {
+    /// A committed format-3 report and the options both tests bootstrap with.
+    fn committed() -> (OfflineReport, Options) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("results/2026-12-16-world-v3/offline/counting-pixels.json");
-        OfflineReport::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
-    }
-
-    #[test]
-    fn the_1nn_accuracy_gets_an_interval_over_query_episodes() {
-        let old = committed();
+        let report = OfflineReport::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
         let options = Options {
             resamples: 400,
             ..Options::default()
         };
+        (report, options)
+    }
+
+    #[test]
+    fn the_1nn_accuracy_gets_an_interval_over_query_episodes() {
+        let (old, options) = committed();
         let mut r = old.clone();
         let acc = r.reference_sequence.accuracy;
         r.reference_sequence.accuracy_per_episode = (0..r.episodes)
@@ -267,11 +269,7 @@ mod tests {
     #[test]
     fn tau_and_voc_get_intervals_over_episodes_and_other_data_is_refused() {
         // A report from before format 3: its tau and VOC as reported, without an interval.
-        let old = committed();
-        let options = Options {
-            resamples: 400,
-            ..Options::default()
-        };
+        let (old, options) = committed();
         let row = offline_row(Path::new("old.json"), &old, options);
         assert!(row.values[1].ci_low.is_none() && row.values[2].ci_low.is_none());
         assert!(
