@@ -129,6 +129,11 @@ pub fn table_html(t: &Table, depth: usize) -> String {
             if m.higher_is_better { "↑" } else { "↓" }
         );
     }
+    let _ = write!(
+        s,
+        "<th data-type=\"num\" title=\"this row minus rank 1, paired on the units both were scored on\">{}</th>",
+        esc(&leaderboard::versus_first_label(t))
+    );
     s += "</tr></thead><tbody>\n";
     for r in &t.rows {
         let _ = write!(
@@ -167,6 +172,12 @@ pub fn table_html(t: &Table, depth: usize) -> String {
                 fmt_value(v.value)
             );
         }
+        let versus = r.versus_first.as_ref().map_or(0.0, |d| d.value);
+        let _ = write!(
+            s,
+            "<td data-value=\"{versus}\">{}</td>",
+            esc(&leaderboard::versus_first_cell(r))
+        );
         s += "</tr>\n";
     }
     s += "</tbody></table></section>\n";

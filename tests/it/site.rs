@@ -212,6 +212,15 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
                 }
                 assert!(dom.contains(&format!("<span class=\"v\">{}</span>", fmt_value(value))));
             }
+            // The last column: the paired difference to rank 1 (0 where there is none).
+            let k = 5 + w["values"].as_array().unwrap().len();
+            let versus: f64 = row[k].parse().unwrap();
+            assert_eq!(
+                versus,
+                w["versus_first"]["value"].as_f64().unwrap_or(0.0),
+                "{id} column {k}"
+            );
+            assert_eq!(row.len(), k + 1, "{id}: nothing after the paired difference");
         }
     }
 

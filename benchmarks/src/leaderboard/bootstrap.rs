@@ -3,10 +3,12 @@
 //! replacement, from a ChaCha8 stream; the interval is the percentile interval of the
 //! statistic over the resamples.
 
+use std::collections::BTreeMap;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::Options;
+use super::{Estimate, Options};
 
 /// A statistic of one stratified sample: `strata[h]` holds the values of stratum `h`.
 pub type Statistic<'a> = dyn Fn(&[Vec<f64>]) -> f64 + 'a;
@@ -57,6 +59,35 @@ pub fn stratified_bootstrap(
     (quantile(&stats, alpha), quantile(&stats, 1.0 - alpha))
 }
 
+/// One row's values on the units a bootstrap resamples, by `(stratum, unit)`: a query
+/// episode's 1-NN accuracy (one stratum), a trial's success or |error| (stratum: its goal).
+pub type Units = BTreeMap<(u64, u64), f64>;
+
+/// The paired difference `a - b` of two rows that hold the same units (`None` otherwise, or
+/// when either has none or a value is not finite): the mean of the per-unit differences, every
+/// unit weighing the same (so the difference of the two pooled means), with the percentile
+/// interval of a bootstrap that resamples the units within their strata and keeps each unit's
+/// two values together. Far narrower than the two rows' own intervals when the rows succeed
+/// and fail on the same units.
+pub fn paired_difference(a: &Units, b: &Units, options: Options, seed: u64) -> Option<Estimate> {
+    if a.is_empty() || a.len() != b.len() || a.values().chain(b.values()).any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mut strata: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for (key, x) in a {
+        let y = b.get(key)?;
+        strata.entry(key.0).or_default().push(x - y);
+    }
+    let strata: Vec<Vec<f64>> = strata.into_values().collect();
+    let (lo, hi) = stratified_bootstrap(&strata, &pooled_mean, options, seed);
+    Some(Estimate {
+        value: pooled_mean(&strata),
+        ci_low: Some(lo),
+        ci_high: Some(hi),
+        at: None,
+    })
+}
+
 /// Linear-interpolated quantile of sorted values (numpy's default).
 #[expect(clippy::cast_precision_loss, reason = "resample counts far below 2^52")]
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -104,5 +135,46 @@ mod tests {
         let strata = vec![vec![1.0, 3.0], vec![4.0], vec![0.0, 8.0], vec![]];
         assert_eq!(worst_stratum(&strata), (1, 4.0));
         assert!((pooled_mean(&strata) - 16.0 / 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_paired_difference_keeps_each_units_values_together() {
+        let options = Options {
+            resamples: 500,
+            ..Options::default()
+        };
+        // Two rows 0.1 apart on every unit, whose units spread from 0 to 0.9: each row's own
+        // interval is wide, the difference's is the point.
+        let a: Units = (0..10u32)
+            .map(|i| ((u64::from(i / 5), u64::from(i)), 0.1 * f64::from(i) + 0.1))
+            .collect();
+        let b: Units = (0..10u32)
+            .map(|i| ((u64::from(i / 5), u64::from(i)), 0.1 * f64::from(i)))
+            .collect();
+        let d = paired_difference(&a, &b, options, 7).expect("same units");
+        assert!((d.value - 0.1).abs() < 1e-12);
+        assert!(
+            (d.ci_low.unwrap() - 0.1).abs() < 1e-12 && (d.ci_high.unwrap() - 0.1).abs() < 1e-12
+        );
+        let (lo, hi) =
+            stratified_bootstrap(&[a.values().copied().collect()], &pooled_mean, options, 7);
+        assert!(hi - lo > 0.2, "a row's own interval: [{lo}, {hi}]");
+        // A difference that changes sign from unit to unit gets an interval around zero.
+        let c: Units = a
+            .iter()
+            .map(|(&k, &v)| (k, if k.1 % 2 == 0 { v - 0.2 } else { v }))
+            .collect();
+        let e = paired_difference(&c, &b, options, 7).expect("same units");
+        assert!((e.value - 0.0).abs() < 1e-12);
+        assert!(e.ci_low.unwrap() < 0.0 && e.ci_high.unwrap() > 0.0);
+        // Rows on other units, or with an undefined value, are not paired.
+        let mut other = b.clone();
+        other.remove(&(1, 9));
+        other.insert((1, 11), 0.5);
+        assert_eq!(paired_difference(&a, &other, options, 7), None);
+        assert_eq!(paired_difference(&a, &Units::new(), options, 7), None);
+        let mut nan = b.clone();
+        nan.insert((0, 0), f64::NAN);
+        assert_eq!(paired_difference(&a, &nan, options, 7), None);
     }
 }

@@ -4,7 +4,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::aggregate::RowKey;
-use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap, worst_stratum};
+use super::bootstrap::{Units, interval_seed, pooled_mean, stratified_bootstrap, worst_stratum};
 use super::{
     EmbedderId, Estimate, LeaderboardError, Metric, Options, RerunMark, ResultSet, Row, Table,
     metric, rank,
@@ -134,14 +134,16 @@ fn metrics(counting: bool) -> Vec<Metric> {
     }
 }
 
-/// One embedder's row of a closed-loop table from its (complete) trials.
+/// One embedder's row of a closed-loop table from its (complete) trials, and its trials'
+/// values of the table's first metric (success when counting, |error| when pouring) by
+/// (goal phase, trial): what its paired difference to rank 1 resamples.
 fn closed_loop_row(
     key: &RowKey,
     trials: &[&TrialRow],
     loaded: &ResultSet,
     options: Options,
     counting: bool,
-) -> Row {
+) -> (Row, Units) {
     let aggregates = &loaded.aggregates;
     let (suite, spec, checkpoint) = key;
     // The bootstrap's strata: the row's trials by goal, in goal-phase order.
@@ -217,7 +219,18 @@ fn closed_loop_row(
         .collect::<BTreeSet<_>>()
         .into_iter()
         .collect();
-    Row {
+    let units: Units = trials
+        .iter()
+        .map(|t| {
+            let value = if counting {
+                f64::from(u8::from(t.success))
+            } else {
+                f64::from(t.error.unsigned_abs())
+            };
+            ((u64::from(t.goal_phase), t.trial), value)
+        })
+        .collect();
+    let row = Row {
         rank: 0,
         embedder: EmbedderId {
             spec: spec.clone(),
@@ -231,7 +244,9 @@ fn closed_loop_row(
         values,
         rerun: RerunMark::of(&sources, &loaded.reruns),
         sources,
-    }
+        versus_first: None,
+    };
+    (row, units)
 }
 
 /// One table per suite family of `trials`, refusing what must not be ranked together.
@@ -264,9 +279,15 @@ pub fn closed_loop_tables(
         let mut table_rows = Vec::new();
         for (key, trials) in by_embedder {
             check_complete(&key.1, &trials)?;
-            table_rows.push(closed_loop_row(&key, &trials, loaded, options, counting));
+            let (row, units) = closed_loop_row(&key, &trials, loaded, options, counting);
+            table_rows.push((row, Some(units)));
         }
-        rank(&mut table_rows, metrics[0].higher_is_better);
+        let table_rows = rank(
+            table_rows,
+            metrics[0].higher_is_better,
+            &first.suite_id,
+            options,
+        );
         tables.push(Table {
             id: first.suite_id.clone(),
             kind: "closed-loop".into(),

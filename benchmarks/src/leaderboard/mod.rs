@@ -47,16 +47,19 @@ use serde::{Deserialize, Serialize};
 
 pub use aggregate::GoalStats;
 pub use provenance::{RunInfo, run_dir, spec_run};
-pub use render::fmt_value;
+pub use render::{fmt_value, versus_first_cell, versus_first_label};
 
 use crate::results::TrialRow;
 use crate::verify::RerunRecord;
+use bootstrap::Units;
 
 /// Version of the leaderboard files (`leaderboard.json`, `leaderboard.parquet`). 2 (issue
-/// #24): rows carry the weights digest and their re-run mark ([`RerunMark`]).
-pub const LEADERBOARD_FORMAT: &str = "2";
-/// The versions [`Leaderboard::read`] accepts (format 1 reads with neither).
-pub const LEADERBOARD_READ_FORMATS: [&str; 2] = ["1", LEADERBOARD_FORMAT];
+/// #24): rows carry the weights digest and their re-run mark ([`RerunMark`]). 3: rows carry
+/// their paired difference to rank 1 ([`Row::versus_first`]).
+pub const LEADERBOARD_FORMAT: &str = "3";
+/// The versions [`Leaderboard::read`] accepts (format 1 reads without the weights digest and
+/// the re-run mark, formats 1-2 without the paired difference).
+pub const LEADERBOARD_READ_FORMATS: [&str; 3] = ["1", "2", LEADERBOARD_FORMAT];
 /// Default number of bootstrap resamples.
 pub const DEFAULT_RESAMPLES: usize = 2000;
 
@@ -180,6 +183,14 @@ pub struct Row {
     /// What spot re-runs of those files found (closed loop; `None`: none re-run).
     #[serde(default)]
     pub rerun: Option<RerunMark>,
+    /// This row's first metric minus rank 1's, paired on the units both were scored on (query
+    /// episodes offline, trials within their goals in closed loop), with the interval of a
+    /// bootstrap that resamples those units (`bootstrap::paired_difference`). Two rows whose own
+    /// intervals overlap can still differ beyond doubt when they succeed and fail on the same
+    /// units, and the other way round. `None` for rank 1, for offline reports before format 4
+    /// (no per-episode values) and in files before leaderboard format 3.
+    #[serde(default)]
+    pub versus_first: Option<Estimate>,
 }
 
 /// The re-run records ([`crate::verify::RerunRecord`]) of a row's files, summed.
@@ -399,9 +410,17 @@ fn metric(name: &str, label: &str, higher_is_better: bool) -> Metric {
     }
 }
 
-/// Sorts rows by their first metric (ties: by embedder) and numbers them.
-fn rank(rows: &mut [Row], higher_is_better: bool) {
-    rows.sort_by(|a, b| {
+/// Sorts rows by their first metric (ties: by embedder), numbers them, and gives every row
+/// after the first its paired difference to rank 1 ([`Row::versus_first`]) from the units each
+/// row was scored on (`None`: it cannot be paired). `table` names the table in the difference's
+/// bootstrap seed.
+fn rank(
+    mut rows: Vec<(Row, Option<Units>)>,
+    higher_is_better: bool,
+    table: &str,
+    options: Options,
+) -> Vec<Row> {
+    rows.sort_by(|(a, _), (b, _)| {
         let (x, y) = (a.values[0].value, b.values[0].value);
         let order = if higher_is_better {
             y.total_cmp(&x)
@@ -410,7 +429,21 @@ fn rank(rows: &mut [Row], higher_is_better: bool) {
         };
         order.then_with(|| a.embedder.cmp(&b.embedder))
     });
-    for (i, r) in rows.iter_mut().enumerate() {
-        r.rank = i + 1;
-    }
+    let first = rows
+        .first()
+        .and_then(|(r, u)| Some((r.embedder.spec.clone(), u.clone()?)));
+    rows.into_iter()
+        .enumerate()
+        .map(|(i, (mut r, units))| {
+            r.rank = i + 1;
+            if let (true, Some((first_spec, first_units)), Some(units)) = (i > 0, &first, units) {
+                let seed = bootstrap::interval_seed(
+                    options.seed,
+                    &[table, "versus_first", &r.embedder.spec, first_spec],
+                );
+                r.versus_first = bootstrap::paired_difference(&units, first_units, options, seed);
+            }
+            r
+        })
+        .collect()
 }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use phasebench_dataset::Task;
 use phasebench_eval::offline::OfflineReport;
 
-use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap};
+use super::bootstrap::{Units, interval_seed, pooled_mean, stratified_bootstrap};
 use super::{EmbedderId, Estimate, LeaderboardError, Options, Row, Table, metric, rank};
 
 /// The bootstrap's strata of a report's reference-sequence 1-NN: per true phase, its pairs'
@@ -53,8 +53,9 @@ fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
     values.iter().all(|v| v.is_finite()).then_some(values)
 }
 
-/// One embedder's row of an offline table.
-fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
+/// One embedder's row of an offline table, and its 1-NN accuracy per query episode (format 4
+/// on): what its paired difference to rank 1 resamples.
+fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> (Row, Option<Units>) {
     let name = &r.embedder.name;
     let point = |value: f64| Estimate {
         value,
@@ -118,7 +119,13 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
         "voc",
     );
     let info = super::provenance::run_info(name, r.embedder.checkpoint_sha256.as_deref());
-    Row {
+    let units = (!per_episode.is_empty()).then(|| {
+        (0u64..)
+            .zip(per_episode)
+            .map(|(i, &v)| ((0, i), v))
+            .collect()
+    });
+    let row = Row {
         rank: 0,
         embedder: EmbedderId {
             spec: name.clone(),
@@ -132,7 +139,9 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> Row {
         values: vec![accuracy, tau, voc],
         sources: vec![path.display().to_string()],
         rerun: None,
-    }
+        versus_first: None,
+    };
+    (row, units)
 }
 
 /// One table per (task, split, dataset) of `reports`: reports on differently named datasets (or
@@ -188,12 +197,12 @@ pub fn offline_tables(
             }
             rows.push(offline_row(path, r, options));
         }
-        rank(&mut rows, true);
         let id = if datasets_per_split[&(task, split)] > 1 {
             format!("offline-{task}-{split}-{}-{episodes}", id_part(dataset))
         } else {
             format!("offline-{task}-{split}")
         };
+        let rows = rank(rows, true, &id, options);
         tables.push(Table {
             id,
             kind: "offline".into(),
@@ -248,11 +257,11 @@ mod tests {
         r.reference_sequence.accuracy_per_episode = (0..r.episodes)
             .map(|i| acc + if i % 2 == 0 { 0.1 } else { -0.1 })
             .collect();
-        let accuracy = offline_row(Path::new("new.json"), &r, options).values[0].clone();
+        let accuracy = offline_row(Path::new("new.json"), &r, options).0.values[0].clone();
         // As wide as episodes that differ by 0.2 say (sd 0.1 over 80 of them), several times
         // the interval of the pairs (a format-3 report), which treats them as independent.
         let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
-        let pairs = offline_row(Path::new("old.json"), &old, options).values[0].clone();
+        let pairs = offline_row(Path::new("old.json"), &old, options).0.values[0].clone();
         #[expect(clippy::cast_precision_loss, reason = "a split's episode count")]
         let expected = 2.0 * 1.96 * 0.1 / (r.episodes as f64).sqrt();
         assert!(
@@ -267,10 +276,52 @@ mod tests {
     }
 
     #[test]
+    fn rows_get_their_difference_to_rank_1_paired_on_episodes() {
+        let (old, options) = committed();
+        // Two embedders whose episodes spread from 0.1 to 0.5 and that differ by 0.02 on every
+        // one of them: each row's own interval is wide, their difference is certain.
+        let report = |name: &str, shift: f64| {
+            let mut r = old.clone();
+            r.embedder.name = name.into();
+            r.reference_sequence.accuracy_per_episode = (0..r.episodes)
+                .map(|i| 0.1 + 0.4 * f64::from(u8::try_from(i % 5).unwrap()) / 4.0 + shift)
+                .collect();
+            r.reference_sequence.accuracy =
+                pooled_mean(&[r.reference_sequence.accuracy_per_episode.clone()]);
+            r
+        };
+        let mut pairs_only = old.clone();
+        pairs_only.embedder.name = "format-3".into();
+        pairs_only.reference_sequence.accuracy = 0.2;
+        let reports = vec![
+            (PathBuf::from("b.json"), report("b", 0.0)),
+            (PathBuf::from("a.json"), report("a", 0.02)),
+            (PathBuf::from("old.json"), pairs_only),
+        ];
+        let tables = offline_tables(&reports, options).unwrap();
+        let rows = &tables[0].rows;
+        let names: Vec<&str> = rows.iter().map(|r| r.embedder.spec.as_str()).collect();
+        assert_eq!(names, ["a", "b", "format-3"]);
+        assert_eq!(
+            rows[0].versus_first, None,
+            "rank 1 has no difference to itself"
+        );
+        let d = rows[1].versus_first.clone().expect("both format 4");
+        assert!((d.value + 0.02).abs() < 1e-9, "{d:?}");
+        assert!(
+            (d.ci_high.unwrap() - d.ci_low.unwrap()).abs() < 1e-9,
+            "{d:?}"
+        );
+        let own = &rows[1].values[0];
+        assert!(own.ci_high.unwrap() - own.ci_low.unwrap() > 0.04, "{own:?}");
+        assert_eq!(rows[2].versus_first, None, "no per-episode values to pair");
+    }
+
+    #[test]
     fn tau_and_voc_get_intervals_over_episodes_and_other_data_is_refused() {
         // A report from before format 3: its tau and VOC as reported, without an interval.
         let (old, options) = committed();
-        let row = offline_row(Path::new("old.json"), &old, options);
+        let (row, _) = offline_row(Path::new("old.json"), &old, options);
         assert!(row.values[1].ci_low.is_none() && row.values[2].ci_low.is_none());
         assert!(
             row.values[0].ci_low.is_some(),
@@ -291,7 +342,7 @@ mod tests {
         r.value_order.voc_per_episode = (0..n)
             .map(|i| v + if i % 2 == 0 { 0.2 } else { -0.2 })
             .collect();
-        let row = offline_row(Path::new("new.json"), &r, options);
+        let (row, _) = offline_row(Path::new("new.json"), &r, options);
         let (tau, voc) = (&row.values[1], &row.values[2]);
         let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
         for e in [tau, voc] {
@@ -300,14 +351,14 @@ mod tests {
         }
         assert!(width(voc) > 5.0 * width(tau), "{tau:?} {voc:?}");
         assert_eq!(
-            offline_row(Path::new("new.json"), &r, options).values,
+            offline_row(Path::new("new.json"), &r, options).0.values,
             row.values
         );
         // Views that disagree on their episodes: no interval rather than a wrong one.
         let mut odd = r.clone();
         odd.alignment[0].tau_per_episode.pop();
         assert!(
-            offline_row(Path::new("odd.json"), &odd, options).values[1]
+            offline_row(Path::new("odd.json"), &odd, options).0.values[1]
                 .ci_low
                 .is_none()
         );

@@ -43,6 +43,33 @@ fn fmt_estimate(e: &Estimate) -> String {
     s
 }
 
+/// A row's paired difference to rank 1 ([`Row::versus_first`]): `-0.014 [-0.026, -0.001]`,
+/// `-` for rank 1, `n/a (not paired)` where the rows share no per-unit values.
+pub fn versus_first_cell(r: &Row) -> String {
+    match &r.versus_first {
+        _ if r.rank == 1 => "-".into(),
+        Some(d) if d.value.is_finite() => {
+            let digits = digits(d.value);
+            let mut s = format!("{:+.*}", digits, d.value);
+            if let (Some(lo), Some(hi)) = (d.ci_low, d.ci_high) {
+                s += &format!(" [{lo:+.digits$}, {hi:+.digits$}]");
+            }
+            s
+        }
+        _ => "n/a (not paired)".into(),
+    }
+}
+
+/// The header of the paired-difference column: `exact success vs rank 1 (paired)`.
+pub fn versus_first_label(t: &Table) -> String {
+    format!(
+        "{} vs rank 1 (paired)",
+        t.metrics
+            .first()
+            .map_or("first metric", |m| m.label.as_str())
+    )
+}
+
 /// The trials, and what re-runs found: `800 (re-run 16/16 agreed)`.
 pub fn trials_cell(r: &Row) -> String {
     match &r.rerun {
@@ -67,8 +94,9 @@ impl Leaderboard {
             for m in &t.metrics {
                 out += &format!(" {} |", m.label.replace('|', "\\|"));
             }
+            out += &format!(" {} |", versus_first_label(t).replace('|', "\\|"));
             out += "\n|---|---|---|---|---|";
-            out += &"---|".repeat(t.metrics.len());
+            out += &"---|".repeat(t.metrics.len() + 1);
             out += "\n";
             for r in &t.rows {
                 out += &format!(
@@ -82,13 +110,15 @@ impl Leaderboard {
                 for v in &r.values {
                     out += &format!(" {} |", fmt_estimate(v));
                 }
+                out += &format!(" {} |", versus_first_cell(r));
                 out += "\n";
             }
         }
         out
     }
 
-    /// Long format for Parquet: one row per (table, embedder, metric). Columns: the text
+    /// Long format for Parquet: one row per (table, embedder, metric), and for each row with a
+    /// paired difference to rank 1 one more, metric `<first metric>_vs_rank1`. Columns: the text
     /// columns (`at`, `checkpoint_sha256`, `dataset`, `embedder`, `embedder_kind`, `kind`,
     /// `metric`, `suite_sha256`, `table`, `task`, `training_data`, `variant`,
     /// `weights_sha256`; nullable utf8), then `ci_high`, `ci_low`, `value` (nullable f64), then
@@ -101,7 +131,17 @@ impl Leaderboard {
         let mut ints: BTreeMap<&str, Vec<u64>> = BTreeMap::new();
         for t in &self.tables {
             for r in &t.rows {
-                for (m, v) in t.metrics.iter().zip(&r.values) {
+                let versus = r.versus_first.as_ref().map(|d| {
+                    let name = t.metrics.first().map_or("first", |m| m.name.as_str());
+                    (format!("{name}_vs_rank1"), d)
+                });
+                let cells = t
+                    .metrics
+                    .iter()
+                    .map(|m| m.name.clone())
+                    .zip(&r.values)
+                    .chain(versus);
+                for (m, v) in cells {
                     let mut push =
                         |k: &'static str, v: Option<String>| text.entry(k).or_default().push(v);
                     push("table", Some(t.id.clone()));
@@ -115,7 +155,7 @@ impl Leaderboard {
                     push("weights_sha256", r.embedder.weights_sha256.clone());
                     push("variant", r.embedder.variant.clone());
                     push("training_data", r.embedder.training_data.clone());
-                    push("metric", Some(m.name.clone()));
+                    push("metric", Some(m));
                     push("at", v.at.clone());
                     let mut f = |k: &'static str, v: Option<f64>| num.entry(k).or_default().push(v);
                     f("value", Some(v.value));

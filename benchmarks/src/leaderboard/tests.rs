@@ -208,6 +208,21 @@ fn aggregates_and_intervals_match_an_independent_computation() {
             "[{l}, {h}] vs [{lo}, {hi}]"
         );
     }
+    // Paired on the trials with an oracle that always succeeds, the difference is pixels'
+    // success minus one, and so is its interval.
+    assert_eq!(oracle.versus_first, None);
+    let d = px
+        .versus_first
+        .clone()
+        .expect("the same suite's trials pair");
+    let (mean, lo, hi) = success;
+    let width = hi - lo;
+    assert!((d.value - (mean - 1.0)).abs() < 1e-12, "{d:?}");
+    assert!(
+        (d.ci_low.unwrap() - (lo - 1.0)).abs() < 0.1 * width
+            && (d.ci_high.unwrap() - (hi - 1.0)).abs() < 0.1 * width,
+        "{d:?} vs [{lo}, {hi}] - 1"
+    );
     // The worst goal: the largest per-goal mean |error| (ties: the smallest goal count).
     let suite = Suite::load("counting-v2").unwrap();
     let means: Vec<(u32, f64)> = (0..16)
@@ -252,10 +267,17 @@ fn aggregates_and_intervals_match_an_independent_computation() {
         Some(&LEADERBOARD_FORMAT.to_string())
     );
     let rows: usize = pq.build().unwrap().map(|b| b.unwrap().num_rows()).sum();
-    assert_eq!(rows, 2 * 3, "one row per embedder and metric");
+    assert_eq!(
+        rows,
+        2 * 3 + 1,
+        "one row per embedder and metric, and pixels' difference to rank 1"
+    );
     let md = std::fs::read_to_string(out.join("leaderboard.md")).unwrap();
     assert!(
-        md.contains("| 1 | `oracle` |") && md.contains("4000 resamples, seed 7"),
+        md.contains("| 1 | `oracle` |")
+            && md.contains("4000 resamples, seed 7")
+            && md.contains("exact success vs rank 1 (paired) |")
+            && md.contains(&format!("| {} |", versus_first_cell(px))),
         "{md}"
     );
 }
