@@ -5,7 +5,7 @@ configs/experiments/: python3 scripts/experiment_config.py NAME key=value ... > 
 Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoch, batch,
 positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
 curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda,
-cycle_weight, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
+cycle_weight, classification_temperature, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
 (channel groups of a group normalization after each convolution), channels (the six
 convolutions' widths, comma-separated: "64,64,128,128,256,256"; the network is then named
 "custom"), pools (the convolutions, 1-6, that a 2x2 max-pool follows, comma-separated: the
@@ -24,7 +24,7 @@ def main():
              val_triplets=512, seed=0, device="flex", objective="triplet",
              adjacent_fraction=0.5, curriculum_fraction=0.5, lr_schedule="constant",
              robot_anchor_fraction=0.0, cycle_temperature=0.1, cycle_variance_lambda=0.001,
-             cycle_weight=1.0)
+             cycle_weight=1.0, classification_temperature=0.01)
     model = dict(name="paper", embedding=32, softmax_temperature=1.0, fc_bias=True,
                  conv_init="torch", pooling="spatial-softmax")
     convs = list(PAPER_CONVS)

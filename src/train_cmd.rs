@@ -41,8 +41,8 @@ pub struct TrainArgs {
     #[arg(long, conflicts_with = "config", value_enum)]
     pooling: Option<Pooling>,
     /// Objective: triplet (time-contrastive), cycle-consistency (TCC: whole sequences of two
-    /// episodes aligned, self-supervised), triplet-cycle (both in one step) or
-    /// phase-regression (a supervised ceiling that uses the phase labels).
+    /// episodes aligned, self-supervised), triplet-cycle (both in one step),
+    /// phase-regression or phase-classification (supervised ceilings that use the phase labels).
     #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().objective)]
     objective: Objective,
     /// `mixed` sampler: probability of an adjacent negative.

@@ -153,7 +153,8 @@ pub struct EmbedderInfo {
     /// trainings, whose `model.bpk` files differ in burn's random parameter ids.
     #[serde(default)]
     pub weights_sha256: Option<String>,
-    /// Trained on the phase labels (`--objective phase-regression`, the supervised ceiling)
+    /// Trained on the phase labels (`--objective phase-regression` or `phase-classification`,
+    /// the supervised ceilings)
     /// rather than time-contrastively: a baseline that saw labels the TCN does not.
     #[serde(default)]
     pub trained_with_labels: bool,
@@ -323,8 +324,7 @@ pub fn load(name: &str, size: [u32; 2]) -> Result<(Box<dyn Embedder>, EmbedderIn
         EmbedderSpec::Tcn { run, latest } => {
             let which = if *latest { Which::Latest } else { Which::Best };
             let inner = phasebench_train::inference::Embedder::load(run, which)?;
-            trained_with_labels =
-                inner.config.objective == phasebench_train::training::Objective::PhaseRegression;
+            trained_with_labels = inner.config.objective.uses_labels();
             let sha = sha256_of(&phasebench_train::run_layout::model(run, which))?;
             weights_sha256 = Some(inner.weights_sha256());
             (Box::new(Tcn(inner)), Some(sha))

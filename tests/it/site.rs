@@ -220,7 +220,11 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
                 w["versus_first"]["value"].as_f64().unwrap_or(0.0),
                 "{id} column {k}"
             );
-            assert_eq!(row.len(), k + 1, "{id}: nothing after the paired difference");
+            assert_eq!(
+                row.len(),
+                k + 1,
+                "{id}: nothing after the paired difference"
+            );
         }
     }
 

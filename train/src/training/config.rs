@@ -120,6 +120,15 @@ pub struct TrainConfig {
     /// triplet loss (weight 1).
     #[serde(default = "one")]
     pub cycle_weight: f32,
+    /// [`Objective::PhaseClassification`]: the temperature of the softmax over phases. Two
+    /// neighbouring prototypes are 2 sin(pi / 2(P - 1)) apart (0.209 with 16 phases), so at
+    /// 0.01 an image on its own prototype leads its neighbours' logits by 4.4.
+    #[serde(default = "classification_temperature")]
+    pub classification_temperature: f32,
+}
+
+fn classification_temperature() -> f32 {
+    0.01
 }
 
 fn one() -> f32 {
@@ -152,6 +161,15 @@ pub enum Objective {
     /// dimensions (phase k at angle pi k / (P - 1)); the loss is the mean squared distance to
     /// them. Images are drawn uniformly, `3 * batch` per step (the triplet objective's count).
     PhaseRegression,
+    /// Supervised ceiling, *with labels*, exact phases asked for: the regression's fixed points
+    /// ([`Objective::PhaseRegression`]) as the prototypes of a nearest-prototype classifier. The
+    /// loss is the regression's squared distance to the image's own prototype plus the
+    /// cross-entropy of the softmax over phases of `-|e - t_k|^2 / classification_temperature`
+    /// (which holds the free dimensions at zero and the embedding's scale, and pushes the
+    /// images near a boundary between two phases to the right side of it, where the squared
+    /// distance alone asks little of an image half a phase off). The reference-sequence 1-NN
+    /// between episodes asks exactly that each image lie nearest its own phase.
+    PhaseClassification,
     /// Temporal cycle-consistency (Dwibedi et al. 2019, cycle-back regression with the variance
     /// term; [`crate::loss::cycle_back_regression_loss`]): each step draws `max(2, 3 * batch /
     /// num_phases)` complete sequences of distinct episodes (3 with the paper's batch of 16
@@ -166,6 +184,14 @@ pub enum Objective {
     /// sequences, each on its own images (`3 * batch` + the sequences' frames: 96 with the
     /// paper's batch and 16 phases).
     TripletCycle,
+}
+
+impl Objective {
+    /// Whether the objective reads the phase labels (a supervised ceiling), which the
+    /// time-contrastive and cycle-consistency objectives never do.
+    pub fn uses_labels(self) -> bool {
+        matches!(self, Self::PhaseRegression | Self::PhaseClassification)
+    }
 }
 
 /// Learning rate over the run.
@@ -228,6 +254,7 @@ impl TrainConfig {
             cycle_temperature: cycle_temperature(),
             cycle_variance_lambda: cycle_variance_lambda(),
             cycle_weight: one(),
+            classification_temperature: classification_temperature(),
         }
     }
 }
@@ -279,6 +306,12 @@ pub(super) fn resolved_config(
         return Err(TrainError::Config(format!(
             "cycle_variance_lambda = {}: must be at least 0",
             config.cycle_variance_lambda
+        )));
+    }
+    if !(config.classification_temperature > 0.0 && config.classification_temperature.is_finite()) {
+        return Err(TrainError::Config(format!(
+            "classification_temperature = {}: must be positive",
+            config.classification_temperature
         )));
     }
     if !(config.cycle_weight > 0.0 && config.cycle_weight.is_finite()) {

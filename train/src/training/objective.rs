@@ -39,8 +39,11 @@ pub fn phase_targets(phases: &[u16], num_phases: u16, dim: usize) -> Vec<f32> {
     out
 }
 
-/// [`Objective::PhaseRegression`]'s loss on `3 * batch` uniformly drawn images.
-fn regression_loss(
+/// The supervised objectives' loss ([`Objective::PhaseRegression`],
+/// [`Objective::PhaseClassification`]) on `3 * batch` images (the triplet objective's count),
+/// drawn uniformly (robot-view anchors as `robot_anchor_fraction` sets): the mean squared
+/// distance to the phases' targets ([`phase_targets`]), or [`prototype_loss`].
+fn supervised_loss(
     model: &Tcn,
     split: &DecodedSplit,
     index: &PhaseIndex,
@@ -52,16 +55,52 @@ fn regression_loss(
         .map(|_| index.pair(rng, 0.0).anchor)
         .collect();
     let phases: Vec<u16> = ids.iter().map(|&i| split.keys[i].phase).collect();
-    let dim = config.model.embedding;
-    let targets = Tensor::<2>::from_data(
-        TensorData::new(
-            phase_targets(&phases, index.num_phases, dim),
-            [ids.len(), dim],
-        ),
-        device,
-    );
-    let d = model.forward(input(split, &ids, config, rng, device)) - targets; // [3b, dim]
-    ((d.clone() * d).sum_dim(1).mean().reshape([1]), ids.len())
+    let e = model.forward(input(split, &ids, config, rng, device)); // [3b, dim]
+    let loss = if config.objective == Objective::PhaseClassification {
+        prototype_loss(
+            e,
+            &phases,
+            index.num_phases,
+            config.classification_temperature,
+        )
+    } else {
+        let dim = config.model.embedding;
+        let targets = Tensor::<2>::from_data(
+            TensorData::new(
+                phase_targets(&phases, index.num_phases, dim),
+                [ids.len(), dim],
+            ),
+            device,
+        );
+        let d = e - targets;
+        (d.clone() * d).sum_dim(1).mean().reshape([1])
+    };
+    (loss, ids.len())
+}
+
+/// The mean over the images of embeddings `e` (`[n, dim]`, image i of phase `phases[i]`) of
+/// the squared distance to its phase's prototype ([`phase_targets`]) plus the cross-entropy of
+/// the softmax over the `num_phases` phases of `-|e - t_k|^2 / temperature`. `[1]`.
+fn prototype_loss(e: Tensor<2>, phases: &[u16], num_phases: u16, temperature: f32) -> Tensor<1> {
+    let device = e.device();
+    let [n, dim] = e.dims();
+    let p = usize::from(num_phases);
+    let all: Vec<u16> = (0..num_phases).collect();
+    let prototypes = Tensor::<2>::from_data(
+        TensorData::new(phase_targets(&all, num_phases, dim), [p, dim]),
+        &device,
+    ); // [P, dim]
+    let mut own = vec![0f32; n * p];
+    for (i, &k) in phases.iter().enumerate() {
+        own[i * p + usize::from(k)] = 1.0;
+    }
+    let own = Tensor::<2>::from_data(TensorData::new(own, [n, p]), &device); // [n, P]
+    // |e - t_k|^2 = |e|^2 - 2 e.t_k + |t_k|^2: [n, 1] - [n, P] + [1, P]
+    let squared = (e.clone() * e.clone()).sum_dim(1)
+        - e.matmul(prototypes.clone().transpose()) * 2.0
+        + (prototypes.clone() * prototypes).sum_dim(1).transpose();
+    let log_p = burn::tensor::activation::log_softmax(squared.clone() * (-1.0 / temperature), 1);
+    ((squared - log_p) * own).sum_dim(1).mean().reshape([1])
 }
 
 /// The images of one step (`ids` into the split), as the network's input batch.
@@ -88,7 +127,9 @@ pub(super) fn step_loss(
     device: &Device,
 ) -> (Tensor<1>, usize) {
     match config.objective {
-        Objective::PhaseRegression => regression_loss(model, split, index, config, rng, device),
+        Objective::PhaseRegression | Objective::PhaseClassification => {
+            supervised_loss(model, split, index, config, rng, device)
+        }
         Objective::CycleConsistency => cycle_loss(model, split, index, config, rng, device),
         Objective::Triplet => {
             time_contrastive_loss(model, split, index, config, progress, rng, device)
@@ -291,4 +332,47 @@ fn cycle_loss(
         }
     }
     (Tensor::cat(losses, 0).mean(), ids.len())
+}
+
+#[cfg(test)]
+mod prototype_tests {
+    use super::*;
+
+    #[test]
+    fn the_prototype_loss_is_the_distance_plus_the_cross_entropy() {
+        let device = Device::default();
+        let (p, dim, t) = (4u16, 3usize, 0.05f32);
+        let e = [[0.9f32, 0.1, 0.2], [-0.3, 0.8, -0.1]];
+        let phases = [0u16, 2];
+        let loss = prototype_loss(
+            Tensor::<2>::from_data(TensorData::new(e.concat(), [2, dim]), &device),
+            &phases,
+            p,
+            t,
+        )
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()[0];
+        // By hand, in f64.
+        let targets = phase_targets(&(0..p).collect::<Vec<_>>(), p, dim);
+        let mut want = 0.0f64;
+        for (row, &k) in e.iter().zip(&phases) {
+            let d2: Vec<f64> = (0..usize::from(p))
+                .map(|j| {
+                    (0..dim)
+                        .map(|c| f64::from(row[c] - targets[j * dim + c]).powi(2))
+                        .sum()
+                })
+                .collect();
+            let logits: Vec<f64> = d2.iter().map(|d| -d / f64::from(t)).collect();
+            let max = logits.iter().copied().fold(f64::MIN, f64::max);
+            let log_z = max + logits.iter().map(|l| (l - max).exp()).sum::<f64>().ln();
+            want += d2[usize::from(k)] + (log_z - logits[usize::from(k)]);
+        }
+        want /= 2.0;
+        assert!(
+            (f64::from(loss) - want).abs() < 1e-4 * want.max(1.0),
+            "{loss} vs {want}"
+        );
+    }
 }

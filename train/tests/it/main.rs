@@ -244,7 +244,14 @@ fn every_sampler_trains_without_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("cycle_weight"), "{e}");
-    // The supervised ceiling, with average pooling and a cosine schedule.
+}
+
+#[test]
+fn the_supervised_ceilings_train() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    dataset(&data);
+    // The regression, with average pooling and a cosine schedule.
     let mut c = config(&data, SamplerKind::Random, 1);
     c.steps_per_epoch = 3;
     c.objective = Objective::PhaseRegression;
@@ -258,7 +265,27 @@ fn every_sampler_trains_without_error() {
     assert!(
         last.val_spread != untrained.val_spread && last.train_loss < 4.0,
         "{untrained:?} -> {last:?}"
+    ); // The nearest-prototype ceiling: it trains, and a temperature of zero is refused by name.
+    c.objective = Objective::PhaseClassification;
+    c.model.pooling = Pooling::SpatialSoftmax;
+    let m = train(&c, &dir.path().join("classification"), RunMode::New, |_| {})
+        .unwrap()
+        .metrics;
+    let (untrained, last) = (&m[0], m.last().unwrap());
+    assert!(
+        last.val_spread != untrained.val_spread && last.train_loss.is_finite(),
+        "{untrained:?} -> {last:?}"
     );
+    c.classification_temperature = 0.0;
+    let e = train(
+        &c,
+        &dir.path().join("classification-bad"),
+        RunMode::New,
+        |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("classification_temperature"), "{e}");
 }
 
 #[test]
