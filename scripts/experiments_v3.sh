@@ -159,4 +159,16 @@ train count-v3-96-3k-sup-deep-wide-lr5e-4
 train count-v3-96-3k-sup-avg-pool234
 train count-v3-96-3k-sup-avg-pool23
 train count-v3-96-3k-sup-pool234
+# Session 18: images seen at 96 px: the best recipe so far (count-v3-96-3k-sup-gn-lr3e-3: the
+# group normalization, lr 3e-3) with the cosine schedule over 10000 steps (480 k images) instead
+# of 5000. Then the objective: the nearest-prototype classification ceiling
+# (`phase-classification`, temperature 0.01) from scratch on the same recipe (stopped at 400),
+# and warm-started from count-v3-96-3k-sup-gn-lr3e-3's best checkpoint at lr 3e-4 over 500
+# steps beside the same warm start continuing the regression (the two ran side by side, one
+# thread each). Never three 96 px trainings on these 3040 episodes at once on a 24 GB machine:
+# each holds ~8 GB (the third was killed for memory and resumed with --resume).
+train count-v3-96-3k-sup-gn-lr3e-3-10k
+train count-v3-96-3k-sup-gn-lr3e-3-ce
+train count-v3-96-3k-sup-gn-warm-reg
+train count-v3-96-3k-sup-gn-warm-ce
 log "all done"

@@ -72,3 +72,10 @@ draw docs/experiments/world-v3/counting-96-width count-v3-96-3k-sup count-v3-96-
 # global average pooling, and the last two dropped (24x24) with average pooling.
 draw docs/experiments/world-v3/counting-96-pools count-v3-96-3k-sup count-v3-96-3k-sup-average \
   count-v3-96-3k-sup-pool234 count-v3-96-3k-sup-avg-pool234 count-v3-96-3k-sup-avg-pool23
+# Session 18: images seen and the objective on the 96 px counting ceiling: the best recipe
+# (count-v3-96-3k-sup-gn-lr3e-3) over a 10000-step schedule against its 5000-step one, the
+# nearest-prototype classification from scratch (stopped at 400), and both objectives warm-started
+# from the 5000-step run's best checkpoint (their steps count from the warm start).
+draw docs/experiments/world-v3/counting-96-steps-objective count-v3-96-3k-sup-gn-lr3e-3 \
+  count-v3-96-3k-sup-gn-lr3e-3-10k count-v3-96-3k-sup-gn-lr3e-3-ce count-v3-96-3k-sup-gn-warm-reg \
+  count-v3-96-3k-sup-gn-warm-ce

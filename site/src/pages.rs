@@ -172,7 +172,12 @@ pub fn table_html(t: &Table, depth: usize) -> String {
                 fmt_value(v.value)
             );
         }
-        let versus = r.versus_first.as_ref().map_or(0.0, |d| d.value);
+        // Sorted on: 0 for rank 1, NaN (last, as the page sorts) where a row is not paired.
+        let versus = match &r.versus_first {
+            _ if r.rank == 1 => 0.0,
+            Some(d) => d.value,
+            None => f64::NAN,
+        };
         let _ = write!(
             s,
             "<td data-value=\"{versus}\">{}</td>",

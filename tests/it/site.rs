@@ -212,14 +212,15 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
                 }
                 assert!(dom.contains(&format!("<span class=\"v\">{}</span>", fmt_value(value))));
             }
-            // The last column: the paired difference to rank 1 (0 where there is none).
+            // The last column: the paired difference to rank 1 (0 for rank 1 itself, NaN where
+            // a row is not paired, so that it sorts last).
             let k = 5 + w["values"].as_array().unwrap().len();
             let versus: f64 = row[k].parse().unwrap();
-            assert_eq!(
-                versus,
-                w["versus_first"]["value"].as_f64().unwrap_or(0.0),
-                "{id} column {k}"
-            );
+            match (w["rank"].as_u64(), w["versus_first"]["value"].as_f64()) {
+                (Some(1), _) => assert_eq!(versus, 0.0, "{id} column {k}"),
+                (_, Some(want)) => assert_eq!(versus, want, "{id} column {k}"),
+                (_, None) => assert!(versus.is_nan(), "{id} column {k}: not paired"),
+            }
             assert_eq!(
                 row.len(),
                 k + 1,
