@@ -157,8 +157,10 @@ fn closed_loop_row(
             .map(|v| v.iter().map(|t| f(t)).collect())
             .collect()
     };
-    let success = column(&|t| f64::from(u8::from(t.success)));
-    let abs = column(&|t| f64::from(t.error.unsigned_abs()));
+    let success_of = |t: &TrialRow| f64::from(u8::from(t.success));
+    let abs_of = |t: &TrialRow| f64::from(t.error.unsigned_abs());
+    let success = column(&success_of);
+    let abs = column(&abs_of);
     let percent = column(&|t| t.error_percent.unwrap_or(f64::NAN).abs());
     // Not the checkpoint's hash: burn's records carry random parameter ids, so a rerun with
     // byte-identical weights has another hash, and should still get the same intervals.
@@ -219,16 +221,10 @@ fn closed_loop_row(
         .collect::<BTreeSet<_>>()
         .into_iter()
         .collect();
+    let first_metric: &dyn Fn(&TrialRow) -> f64 = if counting { &success_of } else { &abs_of };
     let units: Units = trials
         .iter()
-        .map(|t| {
-            let value = if counting {
-                f64::from(u8::from(t.success))
-            } else {
-                f64::from(t.error.unsigned_abs())
-            };
-            ((u64::from(t.goal_phase), t.trial), value)
-        })
+        .map(|t| ((u64::from(t.goal_phase), t.trial), first_metric(t)))
         .collect();
     let row = Row {
         rank: 0,
