@@ -12,4 +12,6 @@ pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 here=benchmarks/results/2026-12-18-counting-96
 source benchmarks/scripts/result_rows.sh
 run counting-96-v1 supervised-3k "tcn:$here/runs/count-v3-96-3k-sup"
+# Session 19: the shipped ceiling, the best recipe over 10000 steps (models/sup-counting-96-v3).
+run counting-96-v1 supervised-10k "tcn:models/sup-counting-96-v3"
 for e in oracle pixels random-init; do run counting-96-v1 "$e" "$e"; done
