@@ -320,8 +320,13 @@ fn summary(r: &OfflineReport) -> String {
         r.embedder.name, r.dataset, r.split, r.episodes, r.num_phases
     );
     s += &format!(
-        "reference-sequence 1-NN (view {} vs view {}, {} pairs): accuracy {:.3}, mean |dphase| {:.3}\n",
-        rs.query_view, rs.reference_view, rs.pairs, rs.accuracy, rs.mean_abs_error
+        "reference-sequence 1-NN (view {} vs view {}, {} pairs): accuracy {:.3}, mean |dphase| {:.3}, within one phase {:.3}\n",
+        rs.query_view,
+        rs.reference_view,
+        rs.pairs,
+        rs.accuracy,
+        rs.mean_abs_error,
+        rs.within_one()
     );
     s += &format!(
         "cross-episode 1-NN (all views): accuracy {:.3}, mean |dphase| {:.3}\n",

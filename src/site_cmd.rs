@@ -40,7 +40,7 @@ pub struct SiteArgs {
 #[derive(Debug, Args)]
 pub struct FigureArgs {
     /// Figure: count-error, pouring-error, pouring-tilted, distance-to-go, learning-curves,
-    /// confusion, embedders, or all.
+    /// confusion, phase-accuracy, embedders, or all.
     name: String,
     /// Result directories (results*.parquet, offline*.json).
     #[arg(long, num_args = 1..)]
@@ -187,7 +187,7 @@ fn needs(name: &str) -> &'static str {
         "pouring-tilted" => "pouring-tilted-v2 results",
         "distance-to-go" => "closed-loop results or offline reports",
         "learning-curves" => "--metrics files",
-        "confusion" => "offline reports",
+        "confusion" | "phase-accuracy" => "offline reports",
         _ => "result files",
     }
 }

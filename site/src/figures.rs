@@ -9,6 +9,7 @@
 //! | `distance-to-go` | closed-loop trials and offline reports | embedding distance to the goal frame along rollouts (relative to the first step) and along reference sequences (relative to the largest), mean ± 2σ |
 //! | `learning-curves` | `metrics.csv` of training runs | validation reference-sequence 1-NN accuracy and loss per run (sampler comparison) |
 //! | `confusion` | offline reports | the reference-sequence 1-NN confusion matrix per embedder (rows: true phase, shares) |
+//! | `phase-accuracy` | offline reports | per task, reference-sequence 1-NN accuracy and mean \|dphase\| by true phase, one line per report (where along the task an embedder fails) |
 //! | `embedders` | the leaderboard | each table's headline metric per embedder, with its interval |
 
 use std::collections::BTreeMap;
@@ -18,18 +19,20 @@ use phasebench_benchmarks::leaderboard::{GoalStats, Leaderboard};
 use phasebench_benchmarks::results::TrialRow;
 use phasebench_benchmarks::run::mean_std;
 use phasebench_eval::offline::OfflineReport;
+use phasebench_train::metrics::PhaseStats;
 
 use crate::SiteError;
 use crate::plot::{Chart, Figure, Panel, Series};
 
 /// Every figure's name, in the order the site shows them.
-pub const NAMES: [&str; 7] = [
+pub const NAMES: [&str; 8] = [
     "count-error",
     "pouring-error",
     "pouring-tilted",
     "distance-to-go",
     "learning-curves",
     "confusion",
+    "phase-accuracy",
     "embedders",
 ];
 
@@ -133,6 +136,7 @@ pub fn build(name: &str, inputs: &Inputs<'_>) -> Option<Figure> {
         "distance-to-go" => distance_to_go(inputs),
         "learning-curves" => learning_curves(inputs),
         "confusion" => confusion(inputs),
+        "phase-accuracy" => phase_accuracy(inputs),
         "embedders" => embedders(inputs),
         _ => None,
     }
@@ -310,6 +314,75 @@ fn confusion(inputs: &Inputs<'_>) -> Option<Figure> {
         f.panel_size = (400, 400);
         f
     })
+}
+
+/// One number of a phase's [`PhaseStats`].
+type PhaseValue = fn(&PhaseStats) -> f64;
+
+/// Per task: two panels, the reference-sequence 1-NN accuracy and the mean |dphase| by true
+/// phase ([`phasebench_train::metrics::NnStats::per_phase`]), one line per offline report
+/// (at most 8 per task).
+fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
+    let name = "phase-accuracy";
+    let mut tasks: Vec<&str> = inputs
+        .offline
+        .iter()
+        .map(|(_, r)| r.task.as_str())
+        .collect();
+    tasks.sort_unstable();
+    tasks.dedup();
+    let mut panels = Vec::new();
+    for task in tasks {
+        let rows: Vec<(String, Vec<PhaseStats>)> = inputs
+            .offline
+            .iter()
+            .filter(|(_, r)| r.task.as_str() == task && !r.reference_sequence.confusion.is_empty())
+            .take(8)
+            .map(|(_, r)| {
+                (
+                    format!("{} ({})", r.embedder.name, r.split),
+                    r.reference_sequence.per_phase(),
+                )
+            })
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        #[expect(clippy::cast_precision_loss, reason = "16 phases")]
+        let series = |value: &dyn Fn(&PhaseStats) -> f64| -> Vec<Series> {
+            rows.iter()
+                .map(|(label, phases)| Series {
+                    label: label.clone(),
+                    points: phases
+                        .iter()
+                        .filter(|p| p.frames > 0)
+                        .map(|p| (p.phase as f64, value(p), 0.0))
+                        .collect(),
+                })
+                .collect()
+        };
+        let metrics: [(&str, &str, PhaseValue); 2] = [
+            (
+                "reference-sequence 1-NN accuracy",
+                "exact-phase accuracy",
+                |p| p.accuracy,
+            ),
+            ("mean |dphase|", "mean |predicted - true phase|", |p| {
+                p.mean_abs_error
+            }),
+        ];
+        for (what, y_label, value) in metrics {
+            panels.push(Panel {
+                title: format!("{task}: {what} by phase"),
+                x_label: "true phase".into(),
+                y_label: y_label.into(),
+                chart: Chart::Bands {
+                    series: series(&value),
+                },
+            });
+        }
+    }
+    figure(name, panels, 2)
 }
 
 fn embedders(inputs: &Inputs<'_>) -> Option<Figure> {

@@ -75,6 +75,15 @@ fn offline_report_of_pixels_on_the_fixture() {
     let diagonal: f64 = (0..16).map(|p| confusion[p][p].as_f64().unwrap()).sum();
     let accuracy = rs["accuracy"].as_f64().unwrap();
     assert!((accuracy - diagonal / 32.0).abs() < 1e-12);
+    // The printed share within one phase, from the confusion matrix by hand.
+    let near: u64 = (0..16usize)
+        .flat_map(|p| (0..16usize).map(move |q| (p, q)))
+        .filter(|(p, q)| p.abs_diff(*q) <= 1)
+        .map(|(p, q)| confusion[p][q].as_u64().unwrap())
+        .sum();
+    #[expect(clippy::cast_precision_loss, reason = "32 frames")]
+    let within = format!("within one phase {:.3}", near as f64 / 32.0);
+    assert!(text(&run).contains(&within), "{within}: {}", text(&run));
     assert_eq!(r["view_table"].as_array().unwrap().len(), 16, "4 x 4 views");
     assert_eq!(r["alignment"].as_array().unwrap().len(), 4);
     assert_eq!(

@@ -147,6 +147,7 @@ fn a_pipeline_runs_skips_what_is_complete_and_reruns_what_changed() {
         "leaderboard/leaderboard.json",
         "site/index.html",
         "figures/count-error.png",
+        "figures/phase-accuracy.png",
         "runs/r/metrics.csv",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");

@@ -332,6 +332,94 @@ pub fn reference_sequence_nn(
     })
 }
 
+/// One true phase's row of an [`NnStats`] confusion matrix: how its query frames fared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseStats {
+    /// The true phase.
+    pub phase: usize,
+    /// Query frames of that phase.
+    pub frames: u64,
+    /// Share whose neighbour has their phase (NaN without frames).
+    pub accuracy: f64,
+    /// Share whose neighbour is at most one phase away.
+    pub within_one: f64,
+    /// Mean |predicted phase - phase|.
+    pub mean_abs_error: f64,
+}
+
+impl NnStats {
+    /// Accuracy, within-one share and mean |dphase| per true phase, from the confusion matrix
+    /// (where along the task an embedder fails: counting's errors grow with the count).
+    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+    pub fn per_phase(&self) -> Vec<PhaseStats> {
+        self.confusion
+            .iter()
+            .enumerate()
+            .map(|(phase, row)| {
+                let c = RowCounts::of(phase, row);
+                let share = |k: u64| {
+                    if c.frames == 0 {
+                        f64::NAN
+                    } else {
+                        k as f64 / c.frames as f64
+                    }
+                };
+                PhaseStats {
+                    phase,
+                    frames: c.frames,
+                    accuracy: share(c.exact),
+                    within_one: share(c.within_one),
+                    mean_abs_error: share(c.abs_error),
+                }
+            })
+            .collect()
+    }
+
+    /// Share of all query frames whose neighbour is at most one phase away (NaN without
+    /// frames).
+    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+    pub fn within_one(&self) -> f64 {
+        let (near, all) = self
+            .confusion
+            .iter()
+            .enumerate()
+            .map(|(phase, row)| RowCounts::of(phase, row))
+            .fold((0, 0), |(n, a), c| (n + c.within_one, a + c.frames));
+        if all == 0 {
+            f64::NAN
+        } else {
+            near as f64 / all as f64
+        }
+    }
+}
+
+/// A confusion row's frame counts: all, exact, within one phase, and the summed |dphase|.
+struct RowCounts {
+    frames: u64,
+    exact: u64,
+    within_one: u64,
+    abs_error: u64,
+}
+
+impl RowCounts {
+    fn of(phase: usize, row: &[u64]) -> Self {
+        let mut c = Self {
+            frames: 0,
+            exact: 0,
+            within_one: 0,
+            abs_error: 0,
+        };
+        for (predicted, &n) in row.iter().enumerate() {
+            let d = predicted.abs_diff(phase);
+            c.frames += n;
+            c.exact += if d == 0 { n } else { 0 };
+            c.within_one += if d <= 1 { n } else { 0 };
+            c.abs_error += n * d as u64;
+        }
+        c
+    }
+}
+
 /// Mean squared distance of `[N, dim]` embeddings to their centroid (0: all alike).
 #[expect(
     clippy::cast_precision_loss,
@@ -363,6 +451,48 @@ pub fn spread(embeddings: &[f32], dim: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn per_phase_rows_read_the_confusion_matrix() {
+        let stats = NnStats {
+            query_view: 0,
+            reference_view: 0,
+            pairs: 1,
+            accuracy: 0.0,
+            mean_abs_error: 0.0,
+            // phase 0: 3 right, 1 one off; phase 1: 2 two off (to 3), 2 one off (to 0);
+            // phase 2: no frames; phase 3: 4 right.
+            confusion: vec![
+                vec![3, 1, 0, 0],
+                vec![2, 0, 0, 2],
+                vec![0, 0, 0, 0],
+                vec![0, 0, 0, 4],
+            ],
+            accuracy_per_episode: Vec::new(),
+        };
+        let rows = stats.per_phase();
+        assert_eq!(rows.len(), 4);
+        assert_eq!(
+            (rows[0].frames, rows[0].accuracy, rows[0].within_one),
+            (4, 0.75, 1.0)
+        );
+        assert!((rows[0].mean_abs_error - 0.25).abs() < 1e-12);
+        assert_eq!((rows[1].accuracy, rows[1].within_one), (0.0, 0.5));
+        assert!((rows[1].mean_abs_error - 1.5).abs() < 1e-12);
+        assert_eq!(rows[2].frames, 0);
+        assert!(rows[2].accuracy.is_nan() && rows[2].mean_abs_error.is_nan());
+        assert_eq!(
+            (rows[3].accuracy, rows[3].within_one, rows[3].mean_abs_error),
+            (1.0, 1.0, 0.0)
+        );
+        // 4 + 2 + 4 of 12 frames within one phase.
+        assert!((stats.within_one() - 10.0 / 12.0).abs() < 1e-12);
+        let empty = NnStats {
+            confusion: vec![vec![0; 2]; 2],
+            ..stats
+        };
+        assert!(empty.within_one().is_nan());
+    }
 
     #[test]
     fn ordered_sequences_take_any_length_and_name_a_gap_or_a_repeat() {
