@@ -171,4 +171,11 @@ train count-v3-96-3k-sup-gn-lr3e-3-10k
 train count-v3-96-3k-sup-gn-lr3e-3-ce
 train count-v3-96-3k-sup-gn-warm-reg
 train count-v3-96-3k-sup-gn-warm-ce
+# Session 19: the first counting TCNs at 96 px (no labels): random negatives with robot-view
+# anchors on the 3040 episodes over 8000 steps, the paper's network with the 64 px TCN's recipe
+# (lr 3e-4, cosine) and the paper-gn variant at the same learning rate (at lr 1e-3 it sat
+# collapsed, loss = margin and spread 0, through its first two epochs and was replaced). Side by
+# side, one thread each (RAYON_NUM_THREADS=1): two 96 px runs fit the 24 GB, a third does not.
+train count-v3-96-3k-random
+train count-v3-96-3k-random-gn
 log "all done"
