@@ -178,4 +178,9 @@ train count-v3-96-3k-sup-gn-warm-ce
 # side, one thread each (RAYON_NUM_THREADS=1): two 96 px runs fit the 24 GB, a third does not.
 train count-v3-96-3k-random
 train count-v3-96-3k-random-gn
+# ... then the paper's open question on the variant: warm-started from models/tcn-gn-counting-96-v3
+# (count-v3-96-3k-random-gn's best checkpoint) at lr 1e-4 over 500 steps, adjacent against
+# random negatives, side by side on one thread each.
+train count-v3-96-3k-gn-adjacent-warm
+train count-v3-96-3k-gn-random-warm
 log "all done"

@@ -81,6 +81,8 @@ draw docs/experiments/world-v3/counting-96-steps-objective count-v3-96-3k-sup-gn
   count-v3-96-3k-sup-gn-warm-ce
 # Session 19: the first counting TCNs at 96 px (no labels: random negatives, robot-view anchors,
 # the paper network and paper-gn at lr 3e-4 over 8000 steps), against the 64 px TCN on the same
-# worlds (count-v3-3k-random-long) and the 96 px supervised ceilings that bound them.
+# worlds (count-v3-3k-random-long), the 96 px supervised ceilings that bound them, and the
+# variant's warm starts with adjacent and random negatives (their steps count from the warm start).
 draw docs/experiments/world-v3/counting-96-tcn count-v3-3k-random-long count-v3-96-3k-random \
-  count-v3-96-3k-random-gn count-v3-96-3k-sup count-v3-96-3k-sup-gn-lr3e-3-10k
+  count-v3-96-3k-random-gn count-v3-96-3k-sup count-v3-96-3k-sup-gn-lr3e-3-10k \
+  count-v3-96-3k-gn-adjacent-warm count-v3-96-3k-gn-random-warm
