@@ -349,7 +349,7 @@ fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
             continue;
         }
         #[expect(clippy::cast_precision_loss, reason = "16 phases")]
-        let series = |value: &dyn Fn(&PhaseStats) -> f64| -> Vec<Series> {
+        let series = |value: PhaseValue| -> Vec<Series> {
             rows.iter()
                 .map(|(label, phases)| Series {
                     label: label.clone(),
@@ -377,7 +377,7 @@ fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
                 x_label: "true phase".into(),
                 y_label: y_label.into(),
                 chart: Chart::Bands {
-                    series: series(&value),
+                    series: series(value),
                 },
             });
         }

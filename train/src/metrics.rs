@@ -350,26 +350,18 @@ pub struct PhaseStats {
 impl NnStats {
     /// Accuracy, within-one share and mean |dphase| per true phase, from the confusion matrix
     /// (where along the task an embedder fails: counting's errors grow with the count).
-    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
     pub fn per_phase(&self) -> Vec<PhaseStats> {
         self.confusion
             .iter()
             .enumerate()
             .map(|(phase, row)| {
                 let c = RowCounts::of(phase, row);
-                let share = |k: u64| {
-                    if c.frames == 0 {
-                        f64::NAN
-                    } else {
-                        k as f64 / c.frames as f64
-                    }
-                };
                 PhaseStats {
                     phase,
                     frames: c.frames,
-                    accuracy: share(c.exact),
-                    within_one: share(c.within_one),
-                    mean_abs_error: share(c.abs_error),
+                    accuracy: share(c.exact, c.frames),
+                    within_one: share(c.within_one, c.frames),
+                    mean_abs_error: share(c.abs_error, c.frames),
                 }
             })
             .collect()
@@ -377,7 +369,6 @@ impl NnStats {
 
     /// Share of all query frames whose neighbour is at most one phase away (NaN without
     /// frames).
-    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
     pub fn within_one(&self) -> f64 {
         let (near, all) = self
             .confusion
@@ -385,11 +376,17 @@ impl NnStats {
             .enumerate()
             .map(|(phase, row)| RowCounts::of(phase, row))
             .fold((0, 0), |(n, a), c| (n + c.within_one, a + c.frames));
-        if all == 0 {
-            f64::NAN
-        } else {
-            near as f64 / all as f64
-        }
+        share(near, all)
+    }
+}
+
+/// `k / n`, NaN without frames.
+#[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+fn share(k: u64, n: u64) -> f64 {
+    if n == 0 {
+        f64::NAN
+    } else {
+        k as f64 / n as f64
     }
 }
 
