@@ -183,4 +183,11 @@ train count-v3-96-3k-random-gn
 # random negatives, side by side on one thread each.
 train count-v3-96-3k-gn-adjacent-warm
 train count-v3-96-3k-gn-random-warm
+# Session 20: a second cosine cycle for the counting variant (the curve rose to the end of its
+# 8000 steps): warm-started from models/tcn-gn-counting-96-v3 at the same lr 3e-4 over 6000
+# more steps, sampler seed 2 (fresh triplets); beside it the first pouring TCN on the 1600
+# training episodes of data/pouring-96-v4-2k (paper-gn, random negatives, robot-view anchors
+# 0.5, 6000 steps). Side by side, one thread each.
+train count-v3-96-3k-random-gn-cycle2
+train pour-v4-96-2k-random-gn
 log "all done"

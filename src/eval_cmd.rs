@@ -16,6 +16,24 @@ pub enum EvalCommand {
     /// Run a closed-loop benchmark suite (a built-in one such as counting-v3 or pouring-v4, or a
     /// spec file) with an embedder; writes one Parquet row per trial.
     Run(RunArgs),
+    /// Where along the task offline reports err: per true phase, the reference-sequence 1-NN
+    /// accuracy, the share within one phase, and the signed error's mean and standard
+    /// deviation, with the error variance per remaining phase (counting: per object left).
+    Phases(PhasesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PhasesArgs {
+    /// Offline reports (OUT/offline.json of `eval offline`).
+    #[arg(required = true)]
+    reports: Vec<PathBuf>,
+    /// Fewest remaining phases that the variance per remaining phase averages over (away from
+    /// the task's end, where the phase range truncates the errors).
+    #[arg(long, default_value_t = 2)]
+    min_remaining: usize,
+    /// Most remaining phases it averages over (away from the start).
+    #[arg(long, default_value_t = 12)]
+    max_remaining: usize,
 }
 
 #[derive(Debug, Args)]
@@ -156,7 +174,75 @@ pub fn run(cmd: &EvalCommand) -> Result<ExitCode> {
     match cmd {
         EvalCommand::Offline(args) => offline(args),
         EvalCommand::Run(args) => run_suite(args),
+        EvalCommand::Phases(args) => phases(args),
     }
+}
+
+fn phases(args: &PhasesArgs) -> Result<ExitCode> {
+    if args.min_remaining > args.max_remaining {
+        anyhow::bail!(
+            "--min-remaining {} exceeds --max-remaining {}",
+            args.min_remaining,
+            args.max_remaining
+        );
+    }
+    for path in &args.reports {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let report = OfflineReport::from_json(&text)
+            .map_err(|e| anyhow::anyhow!("{}: not an offline report: {e}", path.display()))?;
+        print!(
+            "{}",
+            phase_table(&report, args.min_remaining..=args.max_remaining)
+        );
+        println!("({})\n", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The per-phase table of one report (Markdown), and its variance per remaining phase over
+/// `remaining`.
+fn phase_table(r: &OfflineReport, remaining: std::ops::RangeInclusive<usize>) -> String {
+    use phasebench_dataset::Task;
+    let rs = &r.reference_sequence;
+    let left = match r.task {
+        Task::Counting => "objects left",
+        Task::Pouring => "phases left",
+    };
+    let n = rs.confusion.len();
+    let mut s = format!(
+        "embedder {} on {} split {} (view {} vs view {}, {} pairs)\n\n\
+         | phase | {left} | frames | 1-NN accuracy | within one | mean abs dphase | mean dphase | sd dphase |\n\
+         |---|---|---|---|---|---|---|---|\n",
+        r.embedder.name, r.dataset, r.split, rs.query_view, rs.reference_view, rs.pairs
+    );
+    let mut signed = Vec::new();
+    for p in rs.per_phase() {
+        s += &format!(
+            "| {} | {} | {} | {:.3} | {:.3} | {:.2} | {:+.2} | {:.2} |\n",
+            p.phase,
+            p.remaining(n),
+            p.frames,
+            p.accuracy,
+            p.within_one,
+            p.mean_abs_error,
+            p.mean_error,
+            p.sd_error
+        );
+        if p.frames > 0 && remaining.contains(&p.remaining(n)) {
+            signed.push(p.mean_error);
+        }
+    }
+    #[expect(clippy::cast_precision_loss, reason = "16 phases")]
+    let mean_signed = signed.iter().sum::<f64>() / signed.len() as f64;
+    s += &format!(
+        "\n{left} {}-{}: mean dphase {mean_signed:+.3}, error variance per {} {:.3}\n",
+        remaining.start(),
+        remaining.end(),
+        left.trim_end_matches(" left").trim_end_matches('s'),
+        rs.variance_per_remaining_phase(remaining.clone())
+    );
+    s
 }
 
 #[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]

@@ -84,6 +84,26 @@ fn offline_report_of_pixels_on_the_fixture() {
     #[expect(clippy::cast_precision_loss, reason = "32 frames")]
     let within = format!("within one phase {:.3}", near as f64 / 32.0);
     assert!(text(&run).contains(&within), "{within}: {}", text(&run));
+    // `eval phases` reads the report back: one row per phase, its accuracy the diagonal's share
+    // (two frames a phase); the fixture is a counting set, so phase p leaves 15 - p objects.
+    let path = out.join("offline.json");
+    let phases = phasebench(&["eval", "phases", path.to_str().unwrap()]);
+    assert!(phases.status.success(), "{}", text(&phases));
+    let table = text(&phases);
+    for (p, row) in confusion.iter().enumerate() {
+        let share = row[p].as_f64().unwrap() / 2.0;
+        let row = format!("| {p} | {} | 2 | {share:.3} |", 15 - p);
+        assert!(table.contains(&row), "{row}: {table}");
+    }
+    assert!(table.contains("objects left 2-12: mean dphase ") && table.contains("per object "));
+    let garbage = dir.path().join("garbage.json");
+    std::fs::write(&garbage, "{\"report_format\": 4}").unwrap();
+    let bad = phasebench(&["eval", "phases", garbage.to_str().unwrap()]);
+    assert!(
+        !bad.status.success() && text(&bad).contains("garbage.json: not an offline report"),
+        "{}",
+        text(&bad)
+    );
     assert_eq!(r["view_table"].as_array().unwrap().len(), 16, "4 x 4 views");
     assert_eq!(r["alignment"].as_array().unwrap().len(), 4);
     assert_eq!(

@@ -5,6 +5,7 @@
 //! accuracy.
 
 use std::collections::BTreeMap;
+use std::ops::RangeInclusive;
 
 use phasebench_dataset::FrameKey;
 use serde::{Deserialize, Serialize};
@@ -345,6 +346,18 @@ pub struct PhaseStats {
     pub within_one: f64,
     /// Mean |predicted phase - phase|.
     pub mean_abs_error: f64,
+    /// Mean signed error, predicted phase - phase (0: unbiased; NaN without frames).
+    pub mean_error: f64,
+    /// Standard deviation of the signed error (population, over the row's frames).
+    pub sd_error: f64,
+}
+
+impl PhaseStats {
+    /// Phases left after this one, `num_phases - 1 - phase` (counting: the objects still in
+    /// the source container, the dataset's `count`).
+    pub fn remaining(&self, num_phases: usize) -> usize {
+        num_phases.saturating_sub(self.phase + 1)
+    }
 }
 
 impl NnStats {
@@ -356,12 +369,16 @@ impl NnStats {
             .enumerate()
             .map(|(phase, row)| {
                 let c = RowCounts::of(phase, row);
+                let mean_error = share(c.over, c.frames) - share(c.under, c.frames);
+                let mean_square = share(c.squares, c.frames);
                 PhaseStats {
                     phase,
                     frames: c.frames,
                     accuracy: share(c.exact, c.frames),
                     within_one: share(c.within_one, c.frames),
                     mean_abs_error: share(c.abs_error, c.frames),
+                    mean_error,
+                    sd_error: (mean_square - mean_error * mean_error).max(0.0).sqrt(),
                 }
             })
             .collect()
@@ -378,6 +395,27 @@ impl NnStats {
             .fold((0, 0), |(n, a), c| (n + c.within_one, a + c.frames));
         share(near, all)
     }
+
+    /// The error variance per remaining phase, `sd_error^2 / remaining`, averaged over the
+    /// phases with frames whose remaining phases lie in `remaining` (NaN if none). Independent
+    /// noise per remaining step (counting: per object left) makes it flat in the count; a
+    /// constant is its level. Keep `remaining` away from the ends, where the phase range
+    /// truncates the errors (issue #21 reads 2..=12 of 16 phases).
+    #[expect(clippy::cast_precision_loss, reason = "16 phases")]
+    pub fn variance_per_remaining_phase(&self, remaining: RangeInclusive<usize>) -> f64 {
+        let n = self.confusion.len();
+        let v: Vec<f64> = self
+            .per_phase()
+            .iter()
+            .filter(|p| p.frames > 0 && remaining.contains(&p.remaining(n)) && p.remaining(n) > 0)
+            .map(|p| p.sd_error * p.sd_error / p.remaining(n) as f64)
+            .collect();
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    }
 }
 
 /// `k / n`, NaN without frames.
@@ -390,12 +428,16 @@ fn share(k: u64, n: u64) -> f64 {
     }
 }
 
-/// A confusion row's frame counts: all, exact, within one phase, and the summed |dphase|.
+/// A confusion row's frame counts: all, exact, within one phase, and the summed |dphase|,
+/// dphase^2, and dphase above and below the true phase.
 struct RowCounts {
     frames: u64,
     exact: u64,
     within_one: u64,
     abs_error: u64,
+    squares: u64,
+    over: u64,
+    under: u64,
 }
 
 impl RowCounts {
@@ -405,13 +447,22 @@ impl RowCounts {
             exact: 0,
             within_one: 0,
             abs_error: 0,
+            squares: 0,
+            over: 0,
+            under: 0,
         };
         for (predicted, &n) in row.iter().enumerate() {
-            let d = predicted.abs_diff(phase);
+            let d = predicted.abs_diff(phase) as u64;
             c.frames += n;
             c.exact += if d == 0 { n } else { 0 };
             c.within_one += if d <= 1 { n } else { 0 };
-            c.abs_error += n * d as u64;
+            c.abs_error += n * d;
+            c.squares += n * d * d;
+            *if predicted > phase {
+                &mut c.over
+            } else {
+                &mut c.under
+            } += n * d;
         }
         c
     }
@@ -482,6 +533,28 @@ mod tests {
             (rows[3].accuracy, rows[3].within_one, rows[3].mean_abs_error),
             (1.0, 1.0, 0.0)
         );
+        // Signed errors: phase 0 is {0, 0, 0, +1}: mean 1/4, variance 1/4 - 1/16 = 3/16;
+        // phase 1 is {+2, +2, -1, -1}: mean 1/2, variance 10/4 - 1/4 = 9/4.
+        assert!((rows[0].mean_error - 0.25).abs() < 1e-12);
+        assert!((rows[0].sd_error - (3.0f64 / 16.0).sqrt()).abs() < 1e-12);
+        assert!((rows[1].mean_error - 0.5).abs() < 1e-12);
+        assert!((rows[1].sd_error - 1.5).abs() < 1e-12);
+        assert!(rows[2].mean_error.is_nan());
+        assert_eq!((rows[3].mean_error, rows[3].sd_error), (0.0, 0.0));
+        assert_eq!(
+            (
+                rows[0].remaining(4),
+                rows[1].remaining(4),
+                rows[3].remaining(4)
+            ),
+            (3, 2, 0)
+        );
+        // Per remaining phase: phase 0 (3 left) 3/16 / 3, phase 1 (2 left) 9/4 / 2; phase 2 has
+        // no frames and phase 3 none left, so neither counts.
+        let both = (1.0 / 16.0 + 9.0 / 8.0) / 2.0;
+        assert!((stats.variance_per_remaining_phase(0..=3) - both).abs() < 1e-12);
+        assert!((stats.variance_per_remaining_phase(2..=2) - 9.0 / 8.0).abs() < 1e-12);
+        assert!(stats.variance_per_remaining_phase(5..=9).is_nan());
         // 4 + 2 + 4 of 12 frames within one phase.
         assert!((stats.within_one() - 10.0 / 12.0).abs() < 1e-12);
         let empty = NnStats {
