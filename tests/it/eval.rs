@@ -148,6 +148,18 @@ fn offline_report_of_a_trained_run_records_its_checkpoint() {
     let again = dir.path().join("tcn2");
     assert!(offline(&spec, "train", &again).status.success());
     assert_eq!(report(&out), report(&again));
+    // The same training in another process writes the same checkpoint bytes (burn's random
+    // parameter ids numbered in module order, the optimizer's state written in name order),
+    // so the recorded checkpoint digest names the training, not the process.
+    let twin = dir.path().join("twin");
+    crate::train_tiny(&fixture(), &twin);
+    for f in ["best/model.bpk", "latest/model.bpk", "latest/optimizer.bpk"] {
+        let read = |r: &Path| std::fs::read(r.join("checkpoints").join(f)).unwrap();
+        assert!(
+            read(&run) == read(&twin),
+            "{f} differs between two processes"
+        );
+    }
 }
 
 fn hex_sha256(bytes: &[u8]) -> String {

@@ -137,8 +137,10 @@ impl Embedder {
 /// SHA-256 of a network's weights (issue #24): every float parameter in the module's own
 /// order, each as the path of its module (`convs.0`), its shape and its values (f32,
 /// little-endian).
-/// Unlike the hash of `model.bpk`, whose record also holds burn's random parameter ids, it
-/// is the same for two byte-identical trainings, so it names the weights that ran.
+/// It is the same for two byte-identical trainings, so it names the weights that ran; the
+/// hash of `model.bpk` is too for runs that number their parameters
+/// ([`crate::model::Tcn::with_sequential_ids`], since session 20), but not for checkpoints
+/// written before, whose records hold burn's random parameter ids.
 pub fn weights_sha256(model: &Tcn) -> String {
     use burn::module::{ModuleVisitor, Param};
     use sha2::{Digest, Sha256};

@@ -10,7 +10,7 @@
 //! (each image is normalized over its own channel groups), so it trains and embeds alike and
 //! keeps training deterministic; it is not the paper's network and never replaces it.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::nn::Initializer;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
@@ -282,7 +282,7 @@ impl ModelConfig {
             }
             c_in = layer.channels;
         }
-        Tcn {
+        let tcn = Tcn {
             convs,
             norms,
             pool: MaxPool2dConfig::new([2, 2]).init(),
@@ -298,7 +298,48 @@ impl ModelConfig {
             temperature: self.softmax_temperature,
             pool_after: self.convs.iter().map(|l| l.pool).collect(),
             pooling: self.pooling,
+        };
+        tcn.with_sequential_ids()
+    }
+}
+
+impl Tcn {
+    /// Renumbers the parameters 1, 2, ... in module order. burn draws each parameter's id at
+    /// random in every process, and both checkpoint files record the ids (`model.bpk` beside
+    /// each tensor, `optimizer.bpk` in every state's name, whose order it is written in):
+    /// numbered, two identical trainings write byte-identical checkpoints. [`ModelConfig::init`] numbers every new network; a warm
+    /// start renumbers the weights it loads (a resume keeps the ids its optimizer state is
+    /// keyed by).
+    #[must_use]
+    pub fn with_sequential_ids(self) -> Self {
+        struct Renumber(u64);
+        impl Renumber {
+            fn next(&mut self) -> ParamId {
+                self.0 += 1;
+                ParamId::from(self.0)
+            }
         }
+        impl ModuleMapper for Renumber {
+            fn map_float<const D: usize>(&mut self, mut p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+                p.id = self.next();
+                p
+            }
+            fn map_int<const D: usize>(
+                &mut self,
+                mut p: Param<Tensor<D, burn::tensor::Int>>,
+            ) -> Param<Tensor<D, burn::tensor::Int>> {
+                p.id = self.next();
+                p
+            }
+            fn map_bool<const D: usize>(
+                &mut self,
+                mut p: Param<Tensor<D, burn::tensor::Bool>>,
+            ) -> Param<Tensor<D, burn::tensor::Bool>> {
+                p.id = self.next();
+                p
+            }
+        }
+        self.map(&mut Renumber(0))
     }
 }
 

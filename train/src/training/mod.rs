@@ -165,7 +165,8 @@ pub fn train(
     let mut model = config.model.init(&device);
     if let Some(from) = &config.init_from {
         // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
-        model = load_model(&run_layout::checkpoint(from, Which::Best), model)?;
+        model =
+            load_model(&run_layout::checkpoint(from, Which::Best), model)?.with_sequential_ids();
     }
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
     let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());

@@ -50,10 +50,7 @@ pub(super) fn save_checkpoint(
         .map_err(|e| ckpt_err(&model_path, e))?;
     if let Some(optim) = optim {
         let path = tmp.join(run_layout::OPTIMIZER_FILE);
-        optim
-            .to_record()
-            .save(&path)
-            .map_err(|e| ckpt_err(&path, e))?;
+        save_optimizer(optim, &path).map_err(|e| ckpt_err(&path, e))?;
     }
     let state_path = tmp.join(run_layout::STATE_FILE);
     std::fs::write(
@@ -65,6 +62,27 @@ pub(super) fn save_checkpoint(
         std::fs::remove_dir_all(dir).map_err(|e| ckpt_err(dir, e))?;
     }
     std::fs::rename(&tmp, dir).map_err(|e| ckpt_err(dir, e))
+}
+
+/// Writes the optimizer's state with its tensors in name order. burn writes them in the
+/// order of a hash map with a random seed, so the same state would land in the file's data
+/// section in another order each time; sorted (and with [`Tcn::with_sequential_ids`]'s ids
+/// in the names), the same state is the same bytes.
+fn save_optimizer(optim: &ModuleOptimizer, path: &Path) -> Result<(), String> {
+    use burn_pack::{Reader, Writer};
+    let bytes = optim.to_record().into_bytes().map_err(|e| e.to_string())?;
+    let reader = Reader::from_bytes(bytes).map_err(|e| e.to_string())?;
+    let (scalars, metadata) = (reader.scalars().clone(), reader.metadata().clone());
+    let mut tensors = reader.into_tensors().map_err(|e| e.to_string())?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = Writer::new(tensors).auto_extension(false);
+    for (key, value) in &scalars {
+        writer = writer.with_scalar(key, *value);
+    }
+    for (key, value) in &metadata {
+        writer = writer.with_metadata(key, value);
+    }
+    writer.write_to_file(path).map_err(|e| e.to_string())
 }
 
 /// Loads the weights of a checkpoint directory into `model`.

@@ -365,6 +365,11 @@ fn resume_after_a_kill_continues_the_same_curve() {
     );
     std::fs::write(&state_file, &state).unwrap();
     train(&c, &killed, RunMode::Resume, |_| {}).unwrap();
+    // The resumed run ends in the straight run's checkpoint, byte for byte.
+    for f in ["latest/model.bpk", "latest/optimizer.bpk", "best/model.bpk"] {
+        let read = |run: &Path| std::fs::read(run.join("checkpoints").join(f)).unwrap();
+        assert!(read(&straight) == read(&killed), "{f}: resumed != straight");
+    }
     let (a, b) = (
         read_metrics(&straight).unwrap(),
         read_metrics(&killed).unwrap(),
@@ -389,9 +394,10 @@ fn resume_after_a_kill_continues_the_same_curve() {
 
 #[test]
 fn two_identical_trainings_have_one_weights_digest() {
-    // issue #24: model.bpk's bytes carry burn's random parameter ids, so its file hash differs
-    // between two byte-identical trainings; the weights digest does not, and another seed's
-    // weights have another.
+    // issue #24: the weights digest names the weights that ran, and another seed's weights
+    // have another. The checkpoint files are byte-identical too: burn draws parameter ids at
+    // random and burn writes the optimizer's state in hash-map order, so the network numbers
+    // its parameters and the optimizer's state is written in name order.
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     dataset(&data);
@@ -400,18 +406,25 @@ fn two_identical_trainings_have_one_weights_digest() {
     let digest = |c: &TrainConfig, name: &str| {
         let run = dir.path().join(name);
         train(c, &run, RunMode::New, |_| {}).unwrap();
-        let bytes = std::fs::read(run.join("checkpoints/best/model.bpk")).unwrap();
+        let files: Vec<Vec<u8>> = ["best/model.bpk", "latest/model.bpk", "latest/optimizer.bpk"]
+            .iter()
+            .map(|f| std::fs::read(run.join("checkpoints").join(f)).unwrap())
+            .collect();
         (
             Embedder::load(&run, Which::Best).unwrap().weights_sha256(),
-            bytes,
+            files,
         )
     };
-    let (a, a_file) = digest(&c, "a");
-    let (b, b_file) = digest(&c, "b");
+    let (a, a_files) = digest(&c, "a");
+    let (b, b_files) = digest(&c, "b");
     assert_eq!(a, b);
     assert_eq!(a.len(), 64);
-    if a_file == b_file {
-        eprintln!("note: this burn wrote identical model.bpk files; the digest still agrees");
+    assert!(a_files.iter().all(|f| !f.is_empty()));
+    for (name, (x, y)) in ["best/model.bpk", "latest/model.bpk", "latest/optimizer.bpk"]
+        .iter()
+        .zip(a_files.iter().zip(&b_files))
+    {
+        assert!(x == y, "{name} differs between two identical trainings");
     }
     c.seed += 1;
     let (other, _) = digest(&c, "other");
