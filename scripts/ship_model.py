@@ -96,7 +96,8 @@ for split, r in reports.items():
 digests = {r["embedder"].get("weights_sha256") for r in reports.values()} - {None}
 if len(digests) == 1:
     lines += ["", f"Weights digest (SHA-256 of the tensors, the same for every byte-identical "
-              f"retraining; `model.bpk`'s file hash is not): `{digests.pop()}`."]
+              f"retraining; `model.bpk`'s file hash is too only where the training numbered "
+              f"its parameter ids, phasebench since session 20): `{digests.pop()}`."]
 lines += ["", "Use it: `phasebench eval run --suite SUITE --embedder tcn:models/" + a.name + " --out DIR`."]
 (tmp / "CARD.md").write_text("\n".join(lines) + "\n")
 shutil.rmtree(out, ignore_errors=True)

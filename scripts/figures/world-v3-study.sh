@@ -86,3 +86,10 @@ draw docs/experiments/world-v3/counting-96-steps-objective count-v3-96-3k-sup-gn
 draw docs/experiments/world-v3/counting-96-tcn count-v3-3k-random-long count-v3-96-3k-random \
   count-v3-96-3k-random-gn count-v3-96-3k-sup count-v3-96-3k-sup-gn-lr3e-3-10k \
   count-v3-96-3k-gn-adjacent-warm count-v3-96-3k-gn-random-warm
+# Session 20: a second cosine cycle for the counting variant (count-v3-96-3k-random-gn-cycle2, its
+# steps count from the warm start at the first cycle's best checkpoint) against the first cycle,
+# and the first pouring TCN on 1600 training episodes (pour-v4-96-2k-random-gn: paper-gn, robot
+# anchors) against the shipped 96 px pouring TCN on 320 (pour-v4-96-random; its own val split, 40
+# other episodes) and the 1600-episode ceiling (pour-v4-96-2k-sup-2400, the same val).
+draw docs/experiments/world-v3/tcn-96-session-20 count-v3-96-3k-random-gn \
+  count-v3-96-3k-random-gn-cycle2 pour-v4-96-random pour-v4-96-2k-random-gn pour-v4-96-2k-sup-2400

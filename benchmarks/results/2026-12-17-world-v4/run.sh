@@ -25,3 +25,6 @@ run pouring-96-v1 supervised-long "tcn:$here/runs/pour-v4-96-sup-long"
 # training episodes instead of 320 (runs/pour-v4-96-2k-sup-2400, data/pouring-96-v4-2k).
 run pouring-96-v1 supervised-2400 "tcn:$here/runs/pour-v4-96-sup-2400"
 run pouring-96-v1 supervised-2k-2400 "tcn:$here/runs/pour-v4-96-2k-sup-2400"
+# Session 20: the first pouring TCN on the 1600 training episodes of data/pouring-96-v4-2k, the
+# paper-gn variant with robot-view anchors (pour-v4-96-2k-random-gn, models/tcn-gn-pouring-96-v4).
+run pouring-96-v1 tcn-gn-pouring-96-v4 tcn:models/tcn-gn-pouring-96-v4

@@ -19,3 +19,6 @@ run counting-96-v1 tcn-96 "tcn:models/tcn-counting-96-v3"
 # ... and its paper-gn variant (count-v3-96-3k-random-gn), chosen on validation.
 run counting-96-v1 tcn-gn-96 "tcn:models/tcn-gn-counting-96-v3"
 for e in oracle pixels random-init; do run counting-96-v1 "$e" "$e"; done
+# Session 20: the variant after a second cosine cycle (count-v3-96-3k-random-gn-cycle2: 6000 more
+# steps from models/tcn-gn-counting-96-v3 at lr 3e-4), models/tcn-gn-counting-96-v3-cycle2.
+run counting-96-v1 tcn-gn-96-cycle2 "tcn:models/tcn-gn-counting-96-v3-cycle2"
