@@ -190,4 +190,8 @@ train count-v3-96-3k-gn-random-warm
 # 0.5, 6000 steps). Side by side, one thread each.
 train count-v3-96-3k-random-gn-cycle2
 train pour-v4-96-2k-random-gn
+# ... then, alone on two threads, the pouring ceiling with the counting ceiling's best recipe
+# (paper-gn, lr 3e-3; count-v3-96-3k-sup-gn-lr3e-3) on the same 1600 episodes, 3000 steps,
+# against pour-v4-96-2k-sup-2400 (the paper network at lr 1e-3).
+train pour-v4-96-2k-sup-gn-lr3e-3
 log "all done"

@@ -307,9 +307,9 @@ impl Tcn {
     /// Renumbers the parameters 1, 2, ... in module order. burn draws each parameter's id at
     /// random in every process, and both checkpoint files record the ids (`model.bpk` beside
     /// each tensor, `optimizer.bpk` in every state's name, whose order it is written in):
-    /// numbered, two identical trainings write byte-identical checkpoints. [`ModelConfig::init`] numbers every new network; a warm
-    /// start renumbers the weights it loads (a resume keeps the ids its optimizer state is
-    /// keyed by).
+    /// numbered, two identical trainings write byte-identical checkpoints.
+    /// [`ModelConfig::init`] numbers every new network; a warm start renumbers the weights it
+    /// loads (a resume keeps the ids its optimizer state is keyed by).
     #[must_use]
     pub fn with_sequential_ids(self) -> Self {
         struct Renumber(u64);
