@@ -216,7 +216,6 @@ fn phase_table(r: &OfflineReport, remaining: std::ops::RangeInclusive<usize>) ->
          |---|---|---|---|---|---|---|---|\n",
         r.embedder.name, r.dataset, r.split, rs.query_view, rs.reference_view, rs.pairs
     );
-    let mut signed = Vec::new();
     for p in rs.per_phase() {
         s += &format!(
             "| {} | {} | {} | {:.3} | {:.3} | {:.2} | {:+.2} | {:.2} |\n",
@@ -229,12 +228,10 @@ fn phase_table(r: &OfflineReport, remaining: std::ops::RangeInclusive<usize>) ->
             p.mean_error,
             p.sd_error
         );
-        if p.frames > 0 && remaining.contains(&p.remaining(n)) {
-            signed.push(p.mean_error);
-        }
     }
+    let signed = rs.phases_remaining(remaining.clone());
     #[expect(clippy::cast_precision_loss, reason = "16 phases")]
-    let mean_signed = signed.iter().sum::<f64>() / signed.len() as f64;
+    let mean_signed = signed.iter().map(|p| p.mean_error).sum::<f64>() / signed.len() as f64;
     s += &format!(
         "\n{left} {}-{}: mean dphase {mean_signed:+.3}, error variance per {} {:.3}\n",
         remaining.start(),

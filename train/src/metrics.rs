@@ -396,6 +396,15 @@ impl NnStats {
         share(near, all)
     }
 
+    /// [`Self::per_phase`]'s rows with frames whose remaining phases lie in `remaining`.
+    pub fn phases_remaining(&self, remaining: RangeInclusive<usize>) -> Vec<PhaseStats> {
+        let n = self.confusion.len();
+        self.per_phase()
+            .into_iter()
+            .filter(|p| p.frames > 0 && remaining.contains(&p.remaining(n)))
+            .collect()
+    }
+
     /// The error variance per remaining phase, `sd_error^2 / remaining`, averaged over the
     /// phases with frames whose remaining phases lie in `remaining` (NaN if none). Independent
     /// noise per remaining step (counting: per object left) makes it flat in the count; a
@@ -405,9 +414,9 @@ impl NnStats {
     pub fn variance_per_remaining_phase(&self, remaining: RangeInclusive<usize>) -> f64 {
         let n = self.confusion.len();
         let v: Vec<f64> = self
-            .per_phase()
+            .phases_remaining(remaining)
             .iter()
-            .filter(|p| p.frames > 0 && remaining.contains(&p.remaining(n)) && p.remaining(n) > 0)
+            .filter(|p| p.remaining(n) > 0)
             .map(|p| p.sd_error * p.sd_error / p.remaining(n) as f64)
             .collect();
         if v.is_empty() {
