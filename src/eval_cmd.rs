@@ -39,7 +39,8 @@ pub struct PhasesArgs {
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, counting-96-v1,
-    /// pouring-v4, pouring-tilted-v4, pouring-96-v1; an unknown id is refused with the list of all) or a
+    /// pouring-v4, pouring-tilted-v4, pouring-96-v1, and counting-96-mean-v1 / pouring-96-mean-v1 with
+    /// references averaged over ten demonstrations; an unknown id is refused with the list of all) or a
     /// spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,
@@ -411,6 +412,17 @@ fn summary(r: &OfflineReport) -> String {
         rs.mean_abs_error,
         rs.within_one()
     );
+    if !r.mean_reference.is_empty() {
+        s += "against the mean of k demonstrations (robot view):";
+        for m in &r.mean_reference {
+            s += &format!(
+                " k={} {:.3} / {:.3};",
+                m.demonstrations, m.nn.accuracy, m.nn.mean_abs_error
+            );
+        }
+        s.pop();
+        s += "\n";
+    }
     s += &format!(
         "cross-episode 1-NN (all views): accuracy {:.3}, mean |dphase| {:.3}\n",
         r.cross_episode.accuracy, r.cross_episode.mean_abs_error

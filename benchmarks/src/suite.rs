@@ -5,7 +5,8 @@
 //! (`t = g * trials_per_goal + j`). It builds its world from `benchmark_seed(seed, t)` and
 //! draws its protocol (initial count, camera roll) from a stream derived from that. Reference
 //! sequence `r` is the episode of seed `benchmark_seed(seed, 2^62 + r)`, and trial `t` uses
-//! reference `t % reference_episodes`. `benchmark_seed` streams never meet the seeds
+//! reference `t % reference_episodes` (or, where the suite sets `reference_demonstrations = k`,
+//! the per-phase mean of references `t % reference_episodes` and the `k - 1` after it). `benchmark_seed` streams never meet the seeds
 //! `phasebench datagen` gives episodes. A reduced run (`--tasks-per-goal N`) runs the first `N`
 //! trials of each goal of the full suite, with the full suite's seeds, so its rows are rows of
 //! the full run.
@@ -27,7 +28,7 @@ use sha2::{Digest, Sha256};
 /// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
 /// older world versions stay: this build still simulates their worlds, so their results can be
 /// checked and re-run.
-pub const BUILT_IN: [(&str, &str); 20] = [
+pub const BUILT_IN: [(&str, &str); 22] = [
     // World version 4 (issue #21): the pouring physics changed; counting is version 3's.
     ("pouring-v4", include_str!("../suites/pouring-v4.toml")),
     (
@@ -39,12 +40,22 @@ pub const BUILT_IN: [(&str, &str); 20] = [
         "pouring-96-v1",
         include_str!("../suites/pouring-96-v1.toml"),
     ),
+    // pouring-96-v1 with references averaged over its ten demonstrations.
+    (
+        "pouring-96-mean-v1",
+        include_str!("../suites/pouring-96-mean-v1.toml"),
+    ),
     // World version 3 (issue #21).
     ("counting-v3", include_str!("../suites/counting-v3.toml")),
     // counting-v3 at 96 px.
     (
         "counting-96-v1",
         include_str!("../suites/counting-96-v1.toml"),
+    ),
+    // counting-96-v1 with references averaged over its ten demonstrations.
+    (
+        "counting-96-mean-v1",
+        include_str!("../suites/counting-96-mean-v1.toml"),
     ),
     (
         "counting-ood-v3",
@@ -199,6 +210,11 @@ pub struct SuiteSpec {
     pub step_cap: u32,
     /// Reference sequences (held-out episodes) the trials share round-robin.
     pub reference_episodes: u32,
+    /// Demonstrations a trial's reference averages: the per-phase mean embedding of this many
+    /// reference episodes, the trial's own and the next ones round-robin
+    /// ([`phasebench_eval::harness::mean_references`]). Absent: one, the paper's protocol.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_demonstrations: Option<u32>,
     /// Appearance preset of the trials' worlds.
     pub world_preset: Preset,
     /// Appearance preset of the reference episodes.
@@ -317,6 +333,14 @@ impl Suite {
                 return Err(invalid(format!("{key} must be positive")));
             }
         }
+        if let Some(d) = spec.reference_demonstrations
+            && !(1..=spec.reference_episodes).contains(&d)
+        {
+            return Err(invalid(format!(
+                "reference_demonstrations = {d}: a reference averages 1 to reference_episodes = {} demonstrations",
+                spec.reference_episodes
+            )));
+        }
         if let Err(e) = WorldVersion::try_from(spec.world_version) {
             return Err(invalid(format!(
                 "world_version = {}: {e}; the suite's seeds would give other worlds",
@@ -385,15 +409,20 @@ impl Suite {
             .collect()
     }
 
+    /// Demonstrations each trial's reference averages (1 unless the spec says otherwise).
+    pub fn reference_demonstrations(&self) -> usize {
+        self.spec.reference_demonstrations.map_or(1, |d| d as usize)
+    }
+
     /// The suite's reference sequences ([`Self::reference_seeds`]) rendered and embedded with
-    /// `embedder`.
+    /// `embedder`, each the mean of [`Self::reference_demonstrations`] of them.
     pub fn build_references(
         &self,
         renderer: &mut phasebench_datagen::render::Renderer,
         embedder: &dyn phasebench_eval::embedder::Embedder,
     ) -> Result<Vec<phasebench_eval::harness::Reference>, phasebench_eval::harness::HarnessError>
     {
-        phasebench_eval::harness::build_references(
+        let references = phasebench_eval::harness::build_references(
             self.spec.task,
             &self.reference_seeds(),
             self.spec.reference_preset,
@@ -401,7 +430,11 @@ impl Suite {
             self.world_version(),
             renderer,
             embedder,
-        )
+        )?;
+        Ok(phasebench_eval::harness::mean_references(
+            references,
+            self.reference_demonstrations(),
+        ))
     }
 
     /// Trial `t` of the full suite.
@@ -512,6 +545,20 @@ mod tests {
             let suite = Suite::load(id).unwrap();
             assert_eq!(suite.spec.id, id);
             assert_eq!(suite.sha256.len(), 64);
+        }
+        // The mean-reference suites are their single-demonstration suites' trials.
+        for (mean, single) in [
+            ("counting-96-mean-v1", "counting-96-v1"),
+            ("pouring-96-mean-v1", "pouring-96-v1"),
+        ] {
+            let (m, s) = (Suite::load(mean).unwrap(), Suite::load(single).unwrap());
+            assert_eq!(m.reference_demonstrations(), 10);
+            assert_eq!(s.reference_demonstrations(), 1);
+            assert_eq!(
+                m.trials(Selection::default()).unwrap(),
+                s.trials(Selection::default()).unwrap()
+            );
+            assert_eq!(m.reference_seeds(), s.reference_seeds());
         }
         let c = Suite::load("counting-v2").unwrap();
         assert_eq!(c.len(), 800);
@@ -632,6 +679,25 @@ mod tests {
         assert!(
             e.contains("old.toml") && e.contains("world_version = 1"),
             "{e}"
+        );
+        // A reference averages 1 to reference_episodes demonstrations.
+        for d in [0, 11] {
+            let e = Suite::parse(
+                &format!("{text}\nreference_demonstrations = {d}\n"),
+                "mean.toml",
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("mean.toml") && e.contains(&format!("reference_demonstrations = {d}")),
+                "{e}"
+            );
+        }
+        let ten = Suite::parse(&format!("{text}\nreference_demonstrations = 10\n"), "m").unwrap();
+        assert_eq!(ten.reference_demonstrations(), 10);
+        assert_eq!(
+            Suite::parse(text, "m").unwrap().reference_demonstrations(),
+            1
         );
         let e = Suite::load("counting-v9").unwrap_err().to_string();
         assert!(

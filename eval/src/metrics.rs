@@ -31,7 +31,8 @@ use serde::{Deserialize, Serialize};
 // reference-sequence 1-NN live in `phasebench_train::metrics` (training's validation reports the
 // same number with the same code); re-exported here, where `eval offline` reports them.
 pub use phasebench_train::metrics::{
-    Embeddings, MetricsError, NnStats, nan_if_null, nearest, reference_sequence_nn,
+    Embeddings, MetricsError, NnStats, mean_reference_nn, nan_if_null, nearest,
+    reference_sequence_nn,
 };
 use phasebench_train::metrics::{of_view, sq_dist};
 

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::embedder::{EmbedError, Embedder, EmbedderInfo, Observation};
 use crate::metrics::{
     Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, alignment_of,
-    reference_sequence_nn, value_order, value_order_of,
+    mean_reference_nn, reference_sequence_nn, value_order, value_order_of,
 };
 
 /// Errors of an offline evaluation.
@@ -43,6 +43,27 @@ pub struct CrossEpisode {
     /// Mean |Δphase|.
     #[serde(deserialize_with = "crate::metrics::nan_if_null")]
     pub mean_abs_error: f64,
+}
+
+/// Robot-view queries against the per-phase mean of several robot-view demonstrations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeanReference {
+    /// Demonstrations averaged into the reference.
+    pub demonstrations: usize,
+    /// The 1-NN against it; `pairs` counts the query episodes.
+    pub nn: NnStats,
+}
+
+/// The demonstration counts a report scores: 1, 2, 4, ... below `others` (the episodes other than
+/// a query's), then `others` itself.
+pub fn demonstration_counts(others: usize) -> Vec<usize> {
+    let mut counts: Vec<usize> = std::iter::successors(Some(1usize), |k| k.checked_mul(2))
+        .take_while(|&k| k < others)
+        .collect();
+    if others > 0 {
+        counts.push(others);
+    }
+    counts
 }
 
 /// The offline report of one embedder on one split.
@@ -80,6 +101,10 @@ pub struct OfflineReport {
     pub reference_sequence: NnStats,
     /// The same for every (query view, reference view), row-major by query view.
     pub view_table: Vec<NnStats>,
+    /// The policy's question against references averaged over 1, 2, 4, ... demonstrations and
+    /// over all the other episodes ([`mean_reference_nn`]; format 5, empty before).
+    #[serde(default)]
+    pub mean_reference: Vec<MeanReference>,
     /// Cross-episode 1-NN over all frames and views.
     pub cross_episode: CrossEpisode,
     /// Nearest-neighbour alignment, per view.
@@ -93,8 +118,9 @@ pub struct OfflineReport {
 /// dataset's content digest and world version, and τ and the VOC per query episode (what their
 /// intervals resample); a format-2 report reads with those empty. 4 (issue #21): adds each 1-NN
 /// table's accuracy per query episode (`accuracy_per_episode`, what its interval resamples); a
-/// format-3 report reads with it empty.
-pub const REPORT_FORMAT: u32 = 4;
+/// format-3 report reads with it empty. 5: adds the mean references (`mean_reference`); a
+/// format-4 report reads with them empty.
+pub const REPORT_FORMAT: u32 = 5;
 
 fn format_1() -> u32 {
     1
@@ -108,7 +134,7 @@ impl OfflineReport {
     pub fn from_json(text: &str) -> Result<Self, String> {
         let mut report: Self = serde_json::from_str(text).map_err(|e| e.to_string())?;
         match report.report_format {
-            2 | 3 | REPORT_FORMAT => report.report_format = REPORT_FORMAT,
+            2..=REPORT_FORMAT => report.report_format = REPORT_FORMAT,
             1 => {
                 let all_pairs = |mean: f64, pairs: usize, undefined: usize| {
                     if pairs == 0 {
@@ -189,6 +215,19 @@ pub fn evaluate(
             view_table.push(reference_sequence_nn(&emb, n, q, r).map_err(err)?);
         }
     }
+    let robot_episodes = emb
+        .keys
+        .iter()
+        .filter(|k| k.view == robot_view && k.phase == 0)
+        .count();
+    let mean_reference = demonstration_counts(robot_episodes.saturating_sub(1))
+        .into_iter()
+        .map(|demonstrations| {
+            mean_reference_nn(&emb, n, robot_view, robot_view, demonstrations)
+                .map(|nn| MeanReference { demonstrations, nn })
+        })
+        .collect::<Result<_, _>>()
+        .map_err(err)?;
     let nn = phasebench_train::metrics::cross_episode_nn(&emb.values, emb.dim, &emb.keys);
     let (accuracy, mean_abs_error) =
         phasebench_train::metrics::nn_accuracy_and_error(&nn, &emb.keys);
@@ -206,6 +245,7 @@ pub fn evaluate(
         embedder: info,
         reference_sequence: reference_sequence_nn(&emb, n, robot_view, robot_view).map_err(err)?,
         view_table,
+        mean_reference,
         cross_episode: CrossEpisode {
             accuracy,
             mean_abs_error,
@@ -305,6 +345,14 @@ pub fn evaluate_sequences(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn demonstration_counts_double_up_to_all_the_others() {
+        assert_eq!(demonstration_counts(79), [1, 2, 4, 8, 16, 32, 64, 79]);
+        assert_eq!(demonstration_counts(4), [1, 2, 4]);
+        assert_eq!(demonstration_counts(1), [1]);
+        assert!(demonstration_counts(0).is_empty());
+    }
 
     #[test]
     fn a_format_1_report_is_read_with_undefined_pairs_as_zero() {

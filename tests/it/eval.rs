@@ -36,8 +36,16 @@ fn offline_report_of_pixels_on_the_fixture() {
     assert_eq!(r["embedder"]["dim"], 16 * 16 * 3);
     assert_eq!(r["robot_view"], 3);
     // Format 3: which files exactly were scored, and tau and VOC per query episode; format 4:
-    // the 1-NN's accuracy per query episode too.
-    assert_eq!(r["report_format"], 4);
+    // the 1-NN's accuracy per query episode too; format 5: the mean references, here one
+    // demonstration (two episodes), which is the pairwise metric itself.
+    assert_eq!(r["report_format"], 5);
+    let means = r["mean_reference"].as_array().unwrap();
+    assert_eq!(means.len(), 1);
+    assert_eq!(means[0]["demonstrations"], 1);
+    for key in ["accuracy", "confusion", "accuracy_per_episode"] {
+        assert_eq!(means[0]["nn"][key], r["reference_sequence"][key], "{key}");
+    }
+    assert!(text(&run).contains("against the mean of k demonstrations (robot view): k=1 "));
     assert_eq!(
         r["reference_sequence"]["accuracy_per_episode"]
             .as_array()

@@ -157,6 +157,16 @@ pub enum MetricsError {
     /// Fewer than two episodes: nothing to compare across.
     #[error("{0} episode(s) with this view: the metrics compare different episodes, need two")]
     TooFewEpisodes(usize),
+    /// A mean reference asked for more demonstrations than there are other episodes.
+    #[error(
+        "a mean reference of {asked} demonstration(s): {available} other episode(s) available (at least one needed)"
+    )]
+    Demonstrations {
+        /// Demonstrations asked for.
+        asked: usize,
+        /// Episodes other than the query's.
+        available: usize,
+    },
 }
 
 /// The row indices of every complete sequence, by (episode, view), each in phase order.
@@ -286,9 +296,65 @@ pub struct NnStats {
     pub accuracy_per_episode: Vec<f64>,
 }
 
+/// The running counts behind an [`NnStats`]: one query frame at a time, one query episode's
+/// share when it ends.
+struct NnTally {
+    confusion: Vec<Vec<u64>>,
+    pairs: usize,
+    frames: usize,
+    exact: usize,
+    abs_error: usize,
+    accuracy_per_episode: Vec<f64>,
+    episode_start: (usize, usize),
+}
+
+impl NnTally {
+    fn new(num_phases: usize) -> Self {
+        Self {
+            confusion: vec![vec![0u64; num_phases]; num_phases],
+            pairs: 0,
+            frames: 0,
+            exact: 0,
+            abs_error: 0,
+            accuracy_per_episode: Vec::new(),
+            episode_start: (0, 0),
+        }
+    }
+
+    fn score(&mut self, phase: usize, predicted: usize) {
+        self.confusion[phase][predicted] += 1;
+        self.frames += 1;
+        self.exact += usize::from(predicted == phase);
+        self.abs_error += predicted.abs_diff(phase);
+    }
+
+    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+    fn end_query_episode(&mut self) {
+        let (frames_before, exact_before) = self.episode_start;
+        let n = self.frames - frames_before;
+        if n > 0 {
+            self.accuracy_per_episode
+                .push((self.exact - exact_before) as f64 / n as f64);
+        }
+        self.episode_start = (self.frames, self.exact);
+    }
+
+    #[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
+    fn finish(self, query_view: u16, reference_view: u16) -> NnStats {
+        NnStats {
+            query_view,
+            reference_view,
+            pairs: self.pairs,
+            accuracy: self.exact as f64 / self.frames.max(1) as f64,
+            mean_abs_error: self.abs_error as f64 / self.frames.max(1) as f64,
+            confusion: self.confusion,
+            accuracy_per_episode: self.accuracy_per_episode,
+        }
+    }
+}
+
 /// [`NnStats`] of query view `query_view` against reference view `reference_view`, over every
 /// ordered pair of different episodes.
-#[expect(clippy::cast_precision_loss, reason = "frame counts far below 2^52")]
 pub fn reference_sequence_nn(
     emb: &Embeddings,
     num_phases: u16,
@@ -298,39 +364,77 @@ pub fn reference_sequence_nn(
     let seqs = emb.sequences(num_phases)?;
     let queries = of_view(&seqs, query_view)?;
     let references = of_view(&seqs, reference_view)?;
-    let n = usize::from(num_phases);
-    let mut confusion = vec![vec![0u64; n]; n];
-    let (mut pairs, mut frames, mut exact, mut abs_error) = (0usize, 0usize, 0usize, 0usize);
-    let mut accuracy_per_episode = Vec::with_capacity(queries.len());
+    let mut tally = NnTally::new(usize::from(num_phases));
     for &(qe, q) in &queries {
-        let (frames_before, exact_before) = (frames, exact);
         for &(re, r) in &references {
             if qe == re {
                 continue;
             }
-            pairs += 1;
+            tally.pairs += 1;
             for (phase, &row) in q.iter().enumerate() {
-                let predicted = emb.nearest(row, r);
-                confusion[phase][predicted] += 1;
-                frames += 1;
-                exact += usize::from(predicted == phase);
-                abs_error += predicted.abs_diff(phase);
+                tally.score(phase, emb.nearest(row, r));
             }
         }
-        let n = frames - frames_before;
-        if n > 0 {
-            accuracy_per_episode.push((exact - exact_before) as f64 / n as f64);
-        }
+        tally.end_query_episode();
     }
-    Ok(NnStats {
-        query_view,
-        reference_view,
-        pairs,
-        accuracy: exact as f64 / frames.max(1) as f64,
-        mean_abs_error: abs_error as f64 / frames.max(1) as f64,
-        confusion,
-        accuracy_per_episode,
-    })
+    Ok(tally.finish(query_view, reference_view))
+}
+
+/// [`NnStats`] against a reference made of several demonstrations: each query episode's
+/// robot-view frames against the per-phase mean embedding of `demonstrations` other episodes'
+/// `reference_view` sequences (the episodes after the query's in episode order, wrapping
+/// around). `pairs` counts the query episodes. One demonstration is a subset of
+/// [`reference_sequence_nn`]'s pairs; the gain as demonstrations are added measures how much
+/// of the 1-NN error the single reference's own noise makes.
+///
+/// # Errors
+/// [`MetricsError::Demonstrations`] when `demonstrations` is 0 or more than the episodes other
+/// than a query's.
+pub fn mean_reference_nn(
+    emb: &Embeddings,
+    num_phases: u16,
+    query_view: u16,
+    reference_view: u16,
+    demonstrations: usize,
+) -> Result<NnStats, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    let queries = of_view(&seqs, query_view)?;
+    let references = of_view(&seqs, reference_view)?;
+    let n = usize::from(num_phases);
+    let mut tally = NnTally::new(n);
+    let mut mean = vec![0f32; n * emb.dim];
+    for &(qe, q) in &queries {
+        let start = references.partition_point(|&(re, _)| re <= qe);
+        let mut demos: Vec<&Vec<usize>> = (0..references.len())
+            .map(|i| references[(start + i) % references.len()])
+            .filter(|&(re, _)| re != qe)
+            .map(|(_, r)| r)
+            .collect();
+        if demonstrations == 0 || demos.len() < demonstrations {
+            return Err(MetricsError::Demonstrations {
+                asked: demonstrations,
+                available: demos.len(),
+            });
+        }
+        demos.truncate(demonstrations);
+        mean.fill(0.0);
+        for r in &demos {
+            for (phase, &row) in r.iter().enumerate() {
+                let m = &mut mean[phase * emb.dim..(phase + 1) * emb.dim];
+                m.iter_mut().zip(emb.row(row)).for_each(|(m, x)| *m += x);
+            }
+        }
+        #[expect(clippy::cast_precision_loss, reason = "a few demonstrations")]
+        let scale = 1.0 / demonstrations as f32;
+        mean.iter_mut().for_each(|m| *m *= scale);
+        tally.pairs += 1;
+        for (phase, &row) in q.iter().enumerate() {
+            let predicted = nearest(emb.row(row), mean.chunks_exact(emb.dim)).map_or(0, |(p, _)| p);
+            tally.score(phase, predicted);
+        }
+        tally.end_query_episode();
+    }
+    Ok(tally.finish(query_view, reference_view))
 }
 
 /// One true phase's row of an [`NnStats`] confusion matrix: how its query frames fared.
@@ -684,6 +788,51 @@ mod tests {
             reference_sequence_nn(&one, 4, 1, 1),
             Err(MetricsError::TooFewEpisodes(1))
         ));
+    }
+
+    /// The embeddings of [`reference_sequence_nn_of_known_embeddings`], against mean references.
+    #[test]
+    fn mean_reference_averages_the_demonstrations_noise() {
+        let mut keys = Vec::new();
+        let mut values = Vec::new();
+        for episode in 0..3u64 {
+            for phase in 0..4u16 {
+                keys.push(FrameKey {
+                    episode,
+                    view: 1,
+                    phase,
+                });
+                values.push(if (episode, phase) == (2, 3) {
+                    1.2
+                } else {
+                    f32::from(phase)
+                });
+            }
+        }
+        let emb = Embeddings {
+            dim: 1,
+            values,
+            keys,
+        };
+        // One demonstration, the next episode (wrapping): episode 0 against 1 (all right), 1
+        // against 2 (its phase 3 at 3.0 is nearest 2.0), 2 against 0 (its 1.2 is nearest 1).
+        let one = mean_reference_nn(&emb, 4, 1, 1, 1).unwrap();
+        assert_eq!(one.pairs, 3);
+        assert_eq!(one.accuracy_per_episode, [1.0, 0.75, 0.75]);
+        assert_eq!(one.confusion[3], [0, 1, 1, 1]);
+        // Two: episodes 0 and 1 see phase 3 at (3 + 1.2) / 2 = 2.1, nearer 3.0 than 2.0 is,
+        // so the outlier no longer misleads them; episode 2's own outlier still errs by 2.
+        let two = mean_reference_nn(&emb, 4, 1, 1, 2).unwrap();
+        assert_eq!(two.accuracy_per_episode, [1.0, 1.0, 0.75]);
+        assert!((two.accuracy - 11.0 / 12.0).abs() < 1e-12, "{two:?}");
+        assert!((two.mean_abs_error - 2.0 / 12.0).abs() < 1e-12, "{two:?}");
+        for demonstrations in [0, 3] {
+            let err = mean_reference_nn(&emb, 4, 1, 1, demonstrations).unwrap_err();
+            assert!(
+                matches!(err, MetricsError::Demonstrations { asked, available: 2 } if asked == demonstrations),
+                "{err}"
+            );
+        }
     }
 
     #[test]

@@ -80,6 +80,7 @@ pub enum HarnessError {
 }
 
 /// An embedded reference sequence: the robot-view frames of one episode.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
     /// Its episode seed.
     pub seed: u64,
@@ -117,6 +118,44 @@ pub fn build_references(
         });
     }
     Ok(out)
+}
+
+/// References that each average `demonstrations` of `references`: reference `r` becomes the
+/// per-phase mean embedding of references `r, r + 1, ...` (wrapping around), with `r`'s seed
+/// and counts (a phase's count is the protocol's, the same in every episode). One
+/// demonstration returns the references as they are. The offline counterpart is
+/// [`crate::metrics::mean_reference_nn`].
+///
+/// # Panics
+/// If `demonstrations` is 0 or more than `references.len()`, or the references differ in shape
+/// (a suite checks both when it is parsed and builds them alike).
+pub fn mean_references(references: Vec<Reference>, demonstrations: usize) -> Vec<Reference> {
+    assert!(
+        (1..=references.len()).contains(&demonstrations),
+        "{demonstrations} demonstrations of {} references",
+        references.len()
+    );
+    if demonstrations == 1 {
+        return references;
+    }
+    #[expect(clippy::cast_precision_loss, reason = "a few demonstrations")]
+    let scale = 1.0 / demonstrations as f32;
+    (0..references.len())
+        .map(|r| {
+            let mut mean = vec![0f32; references[r].embeddings.len()];
+            for d in 0..demonstrations {
+                let other = &references[(r + d) % references.len()].embeddings;
+                assert_eq!(other.len(), mean.len(), "references of one shape");
+                mean.iter_mut().zip(other).for_each(|(m, x)| *m += x);
+            }
+            mean.iter_mut().for_each(|m| *m *= scale);
+            Reference {
+                seed: references[r].seed,
+                embeddings: mean,
+                counts: references[r].counts.clone(),
+            }
+        })
+        .collect()
 }
 
 fn embed(
@@ -427,6 +466,36 @@ mod tests {
             threads: 2,
             keep_rollouts: false,
         }
+    }
+
+    #[test]
+    fn mean_references_average_round_robin() {
+        // Three references of two phases, one-wide: reference r embeds phase p at 10 r + p.
+        let refs: Vec<Reference> = (0..3u64)
+            .map(|r| Reference {
+                seed: 100 + r,
+                #[expect(clippy::cast_precision_loss, reason = "tiny")]
+                embeddings: vec![10.0 * r as f32, 10.0 * r as f32 + 1.0],
+                counts: vec![1, 0],
+            })
+            .collect();
+        let one = mean_references(refs.clone(), 1);
+        assert_eq!(
+            one.iter().map(|r| r.embeddings.clone()).collect::<Vec<_>>(),
+            [[0.0, 1.0], [10.0, 11.0], [20.0, 21.0]]
+        );
+        let two = mean_references(refs.clone(), 2);
+        // 0: mean of 0 and 1; 1: of 1 and 2; 2: of 2 and 0 (wrapping); seeds stay their own.
+        assert_eq!(
+            two.iter().map(|r| r.embeddings.clone()).collect::<Vec<_>>(),
+            [[5.0, 6.0], [15.0, 16.0], [10.0, 11.0]]
+        );
+        assert_eq!(
+            two.iter().map(|r| r.seed).collect::<Vec<_>>(),
+            [100, 101, 102]
+        );
+        let all = mean_references(refs, 3);
+        assert!(all.iter().all(|r| r.embeddings == [10.0, 11.0]));
     }
 
     fn without_times(mut records: Vec<TrialRecord>) -> Vec<TrialRecord> {
