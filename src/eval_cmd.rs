@@ -39,9 +39,9 @@ pub struct PhasesArgs {
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, counting-96-v1,
-    /// pouring-v4, pouring-tilted-v4, pouring-96-v1, and counting-96-mean-v1 / pouring-96-mean-v1 with
-    /// references averaged over ten demonstrations; an unknown id is refused with the list of all) or a
-    /// spec file (benchmarks/suites/*.toml).
+    /// pouring-v4, pouring-tilted-v4, pouring-96-v1, and counting-96-mean-v1 /
+    /// pouring-96-mean-v1 with references averaged over ten demonstrations; an unknown id is
+    /// refused with the list of all) or a spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,
     /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
@@ -413,7 +413,7 @@ fn summary(r: &OfflineReport) -> String {
         rs.within_one()
     );
     if !r.mean_reference.is_empty() {
-        s += "against the mean of k demonstrations (robot view):";
+        s += "against the mean of k demonstrations (robot view; accuracy / mean |dphase|):";
         for m in &r.mean_reference {
             s += &format!(
                 " k={} {:.3} / {:.3};",

@@ -6,10 +6,10 @@
 //! draws its protocol (initial count, camera roll) from a stream derived from that. Reference
 //! sequence `r` is the episode of seed `benchmark_seed(seed, 2^62 + r)`, and trial `t` uses
 //! reference `t % reference_episodes` (or, where the suite sets `reference_demonstrations = k`,
-//! the per-phase mean of references `t % reference_episodes` and the `k - 1` after it). `benchmark_seed` streams never meet the seeds
-//! `phasebench datagen` gives episodes. A reduced run (`--tasks-per-goal N`) runs the first `N`
-//! trials of each goal of the full suite, with the full suite's seeds, so its rows are rows of
-//! the full run.
+//! the per-phase mean of references `t % reference_episodes` and the `k - 1` after it).
+//! `benchmark_seed` streams never meet the seeds `phasebench datagen` gives episodes. A reduced
+//! run (`--tasks-per-goal N`) runs the first `N` trials of each goal of the full suite, with the
+//! full suite's seeds, so its rows are rows of the full run.
 
 use std::path::PathBuf;
 
