@@ -45,9 +45,7 @@ fn offline_report_of_pixels_on_the_fixture() {
     for key in ["accuracy", "confusion", "accuracy_per_episode"] {
         assert_eq!(means[0]["nn"][key], r["reference_sequence"][key], "{key}");
     }
-    assert!(text(&run).contains(
-        "against the mean of k demonstrations (robot view; accuracy / mean |dphase|): k=1 "
-    ));
+    assert!(text(&run).contains("k demonstrations (robot view; accuracy / mean |dphase|): k=1 "));
     assert_eq!(
         r["reference_sequence"]["accuracy_per_episode"]
             .as_array()
