@@ -402,7 +402,6 @@ pub fn mean_reference_nn(
     let references = of_view(&seqs, reference_view)?;
     let n = usize::from(num_phases);
     let mut tally = NnTally::new(n);
-    let mut mean = vec![0f32; n * emb.dim];
     for &(qe, q) in &queries {
         let start = references.partition_point(|&(re, _)| re <= qe);
         let mut demos: Vec<&Vec<usize>> = (0..references.len())
@@ -417,16 +416,9 @@ pub fn mean_reference_nn(
             });
         }
         demos.truncate(demonstrations);
-        mean.fill(0.0);
-        for r in &demos {
-            for (phase, &row) in r.iter().enumerate() {
-                let m = &mut mean[phase * emb.dim..(phase + 1) * emb.dim];
-                m.iter_mut().zip(emb.row(row)).for_each(|(m, x)| *m += x);
-            }
-        }
-        #[expect(clippy::cast_precision_loss, reason = "a few demonstrations")]
-        let scale = 1.0 / demonstrations as f32;
-        mean.iter_mut().for_each(|m| *m *= scale);
+        let mean: Vec<f32> = (0..n)
+            .flat_map(|phase| mean_of(demos.iter().map(|r| emb.row(r[phase]))))
+            .collect();
         tally.pairs += 1;
         for (phase, &row) in q.iter().enumerate() {
             let predicted = nearest(emb.row(row), mean.chunks_exact(emb.dim)).map_or(0, |(p, _)| p);
@@ -435,6 +427,30 @@ pub fn mean_reference_nn(
         tally.end_query_episode();
     }
     Ok(tally.finish(query_view, reference_view))
+}
+
+/// The element-wise mean of equally long vectors, summed in order and then scaled by one over
+/// their number: a reference averaged over demonstrations, offline ([`mean_reference_nn`]) and
+/// in closed loop (`phasebench_eval::harness::mean_references`).
+///
+/// # Panics
+/// If `parts` is empty or their lengths differ.
+pub fn mean_of<'a>(parts: impl IntoIterator<Item = &'a [f32]>) -> Vec<f32> {
+    let mut parts = parts.into_iter();
+    let mut mean = parts
+        .next()
+        .expect("a mean of at least one vector")
+        .to_vec();
+    let mut count = 1usize;
+    for part in parts {
+        assert_eq!(part.len(), mean.len(), "vectors of one length");
+        mean.iter_mut().zip(part).for_each(|(m, x)| *m += x);
+        count += 1;
+    }
+    #[expect(clippy::cast_precision_loss, reason = "a few demonstrations")]
+    let scale = 1.0 / count as f32;
+    mean.iter_mut().for_each(|m| *m *= scale);
+    mean
 }
 
 /// One true phase's row of an [`NnStats`] confusion matrix: how its query frames fared.

@@ -138,17 +138,12 @@ pub fn mean_references(references: Vec<Reference>, demonstrations: usize) -> Vec
     if demonstrations == 1 {
         return references;
     }
-    #[expect(clippy::cast_precision_loss, reason = "a few demonstrations")]
-    let scale = 1.0 / demonstrations as f32;
     (0..references.len())
         .map(|r| {
-            let mut mean = vec![0f32; references[r].embeddings.len()];
-            for d in 0..demonstrations {
-                let other = &references[(r + d) % references.len()].embeddings;
-                assert_eq!(other.len(), mean.len(), "references of one shape");
-                mean.iter_mut().zip(other).for_each(|(m, x)| *m += x);
-            }
-            mean.iter_mut().for_each(|m| *m *= scale);
+            let mean = phasebench_train::metrics::mean_of(
+                (0..demonstrations)
+                    .map(|d| references[(r + d) % references.len()].embeddings.as_slice()),
+            );
             Reference {
                 seed: references[r].seed,
                 embeddings: mean,
