@@ -194,4 +194,8 @@ train pour-v4-96-2k-random-gn
 # (paper-gn, lr 3e-3; count-v3-96-3k-sup-gn-lr3e-3) on the same 1600 episodes, 3000 steps,
 # against pour-v4-96-2k-sup-2400 (the paper network at lr 1e-3).
 train pour-v4-96-2k-sup-gn-lr3e-3
+# Session 22: a second cosine cycle for the pouring variant (its curve rose to the end of its
+# 6000 steps): warm-started from models/tcn-gn-pouring-96-v4 at the same lr 3e-4 over 4000 more
+# steps, sampler seed 2 (fresh triplets); one thread (RAYON_NUM_THREADS=1).
+train pour-v4-96-2k-random-gn-cycle2
 log "all done"

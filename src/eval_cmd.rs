@@ -412,9 +412,20 @@ fn summary(r: &OfflineReport) -> String {
         rs.mean_abs_error,
         rs.within_one()
     );
-    if !r.mean_reference.is_empty() {
-        s += "against the mean of k demonstrations (robot view; accuracy / mean |dphase|):";
-        for m in &r.mean_reference {
+    let mut sets: Vec<&[u16]> = r
+        .mean_reference
+        .iter()
+        .map(|m| m.query_views.as_slice())
+        .collect();
+    sets.dedup();
+    for set in sets {
+        s += &if set == [r.robot_view] {
+            "against the mean of k demonstrations (robot view; accuracy / mean |dphase|):"
+                .to_string()
+        } else {
+            format!("queries averaged over views {set:?}, against the mean of k demonstrations:")
+        };
+        for m in r.mean_reference.iter().filter(|m| m.query_views == set) {
             s += &format!(
                 " k={} {:.3} / {:.3};",
                 m.demonstrations, m.nn.accuracy, m.nn.mean_abs_error

@@ -22,6 +22,31 @@ enum LeaderboardCommand {
     /// sha256, every trial and seed of its selection, provenance; with --rerun N, re-run about
     /// N of its trials with its embedder and compare.
     Verify(VerifyArgs),
+    /// Paired differences across suites whose trials are the same worlds, goals, starts and
+    /// references (a protocol change: averaged references, several looks per decision): for
+    /// each pair BASE NEW of result directories (or files), each one embedder on one suite,
+    /// every metric as base -> new with the paired bootstrap interval of new - base.
+    Compare(CompareArgs),
+}
+
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// Result directories (searched for results*.parquet) or files, in pairs: BASE NEW [BASE
+    /// NEW ...].
+    #[arg(num_args = 2.., required = true)]
+    pairs: Vec<PathBuf>,
+    /// Bootstrap resamples.
+    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
+    resamples: usize,
+    /// Bootstrap seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write the comparisons as JSON to this file (refused if it exists, unless --force).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Replace an existing --json file.
+    #[arg(long, requires = "json")]
+    force: bool,
 }
 
 #[derive(Debug, Args)]
@@ -63,6 +88,7 @@ struct VerifyArgs {
 pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
     match &args.command {
         Some(LeaderboardCommand::Verify(v)) => verify(v),
+        Some(LeaderboardCommand::Compare(c)) => compare(c),
         None => build(&args.build),
     }
 }
@@ -82,6 +108,44 @@ fn build(args: &BuildArgs) -> Result<ExitCode> {
     print!("{}", board.to_markdown());
     for p in paths {
         eprintln!("wrote {}", p.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn compare(args: &CompareArgs) -> Result<ExitCode> {
+    use leaderboard::compare;
+    if !args.pairs.len().is_multiple_of(2) {
+        anyhow::bail!(
+            "{} result paths: give them in pairs, BASE NEW [BASE NEW ...]",
+            args.pairs.len()
+        );
+    }
+    if args.resamples == 0 {
+        anyhow::bail!("--resamples 0: need at least one resample");
+    }
+    if let Some(path) = &args.json
+        && path.exists()
+        && !args.force
+    {
+        anyhow::bail!("{}: exists; --force replaces it", path.display());
+    }
+    let options = Options {
+        resamples: args.resamples,
+        seed: args.seed,
+        ..Options::default()
+    };
+    let mut comparisons = Vec::new();
+    for pair in args.pairs.chunks_exact(2) {
+        let base = leaderboard::load(&pair[..1])?.trials;
+        let new = leaderboard::load(&pair[1..])?.trials;
+        comparisons.push(compare::compare(&base, &new, options).with_context(|| {
+            format!("comparing {} with {}", pair[1].display(), pair[0].display())
+        })?);
+    }
+    print!("{}", compare::to_markdown(&comparisons));
+    if let Some(path) = &args.json {
+        phasebench_dataset::fsutil::write_json_atomic(path, &comparisons)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

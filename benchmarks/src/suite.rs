@@ -28,7 +28,7 @@ use sha2::{Digest, Sha256};
 /// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
 /// older world versions stay: this build still simulates their worlds, so their results can be
 /// checked and re-run.
-pub const BUILT_IN: [(&str, &str); 22] = [
+pub const BUILT_IN: [(&str, &str); 23] = [
     // World version 4 (issue #21): the pouring physics changed; counting is version 3's.
     ("pouring-v4", include_str!("../suites/pouring-v4.toml")),
     (
@@ -56,6 +56,11 @@ pub const BUILT_IN: [(&str, &str); 22] = [
     (
         "counting-96-mean-v1",
         include_str!("../suites/counting-96-mean-v1.toml"),
+    ),
+    // counting-96-mean-v1 with four looks per decision.
+    (
+        "counting-96-mean-looks-v1",
+        include_str!("../suites/counting-96-mean-looks-v1.toml"),
     ),
     (
         "counting-ood-v3",
@@ -215,6 +220,12 @@ pub struct SuiteSpec {
     /// ([`phasebench_eval::harness::mean_references`]). Absent: one, the paper's protocol.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_demonstrations: Option<u32>,
+    /// Viewpoints the counting robot looks from before each decision, the policy deciding on
+    /// the mean of their embeddings ([`phasebench_eval::harness::HarnessConfig::looks`]). Absent:
+    /// one, the paper's protocol. Pouring's camera does not move, so more than one is refused
+    /// there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub looks: Option<u32>,
     /// Appearance preset of the trials' worlds.
     pub world_preset: Preset,
     /// Appearance preset of the reference episodes.
@@ -341,6 +352,19 @@ impl Suite {
                 spec.reference_episodes
             )));
         }
+        match (spec.looks, spec.task) {
+            (Some(0), _) => {
+                return Err(invalid(
+                    "looks = 0: a decision needs at least one look".into(),
+                ));
+            }
+            (Some(l), Task::Pouring) if l > 1 => {
+                return Err(invalid(format!(
+                    "looks = {l}: the pouring robot's camera does not move, so every look would be the same image"
+                )));
+            }
+            _ => {}
+        }
         if let Err(e) = WorldVersion::try_from(spec.world_version) {
             return Err(invalid(format!(
                 "world_version = {}: {e}; the suite's seeds would give other worlds",
@@ -412,6 +436,11 @@ impl Suite {
     /// Demonstrations each trial's reference averages (1 unless the spec says otherwise).
     pub fn reference_demonstrations(&self) -> usize {
         self.spec.reference_demonstrations.map_or(1, |d| d as usize)
+    }
+
+    /// Viewpoints looked from before each decision: [`SuiteSpec::looks`], 1 where absent.
+    pub fn looks(&self) -> u32 {
+        self.spec.looks.unwrap_or(1)
     }
 
     /// The suite's reference sequences ([`Self::reference_seeds`]) rendered and embedded with
@@ -560,6 +589,16 @@ mod tests {
             );
             assert_eq!(m.reference_seeds(), s.reference_seeds());
         }
+        let (looks, mean) = (
+            Suite::load("counting-96-mean-looks-v1").unwrap(),
+            Suite::load("counting-96-mean-v1").unwrap(),
+        );
+        assert_eq!((looks.looks(), mean.looks()), (4, 1));
+        assert_eq!(looks.reference_demonstrations(), 10);
+        assert_eq!(
+            looks.trials(Selection::default()).unwrap(),
+            mean.trials(Selection::default()).unwrap()
+        );
         let c = Suite::load("counting-v2").unwrap();
         assert_eq!(c.len(), 800);
         let p = Suite::load("pouring-v2").unwrap();
@@ -713,5 +752,38 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("--tasks-per-goal 51"), "{e}");
+    }
+
+    #[test]
+    fn looks_are_positive_and_only_where_the_camera_moves() {
+        let text = |id: &str| {
+            BUILT_IN
+                .iter()
+                .find(|(i, _)| *i == id)
+                .map(|(_, t)| *t)
+                .expect("ships")
+        };
+        let counting = text("counting-96-v1");
+        assert_eq!(Suite::parse(counting, "c").unwrap().looks(), 1);
+        let four = Suite::parse(&format!("{counting}\nlooks = 4\n"), "c").unwrap();
+        assert_eq!(four.looks(), 4);
+        let e = Suite::parse(&format!("{counting}\nlooks = 0\n"), "zero.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("zero.toml") && e.contains("looks = 0"), "{e}");
+        let pouring = text("pouring-96-v1");
+        assert_eq!(
+            Suite::parse(&format!("{pouring}\nlooks = 1\n"), "p")
+                .unwrap()
+                .looks(),
+            1
+        );
+        let e = Suite::parse(&format!("{pouring}\nlooks = 2\n"), "pour.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pour.toml") && e.contains("camera does not move"),
+            "{e}"
+        );
     }
 }

@@ -45,13 +45,30 @@ pub struct CrossEpisode {
     pub mean_abs_error: f64,
 }
 
-/// Robot-view queries against the per-phase mean of several robot-view demonstrations.
+/// Queries against the per-phase mean of several robot-view demonstrations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MeanReference {
+    /// The views whose images of a phase are averaged into its query, the robot's first
+    /// (format 6; a format-5 entry reads as the robot view alone).
+    #[serde(default)]
+    pub query_views: Vec<u16>,
     /// Demonstrations averaged into the reference.
     pub demonstrations: usize,
     /// The 1-NN against it; `pairs` counts the query episodes.
     pub nn: NnStats,
+}
+
+/// The query view sets a report scores: the robot's view alone, then the robot's with the others
+/// added in index order (`[3], [3, 0], [3, 0, 1], ...`): a robot that looks from that many
+/// viewpoints before each decision.
+pub fn query_view_sets(robot_view: u16, views: &[u16]) -> Vec<Vec<u16>> {
+    let mut set = vec![robot_view];
+    let mut sets = vec![set.clone()];
+    for &v in views.iter().filter(|&&v| v != robot_view) {
+        set.push(v);
+        sets.push(set.clone());
+    }
+    sets
 }
 
 /// The demonstration counts a report scores: 1, 2, 4, ... below `others` (the episodes other than
@@ -102,7 +119,9 @@ pub struct OfflineReport {
     /// The same for every (query view, reference view), row-major by query view.
     pub view_table: Vec<NnStats>,
     /// The policy's question against references averaged over 1, 2, 4, ... demonstrations and
-    /// over all the other episodes ([`mean_reference_nn`]; format 5, empty before).
+    /// over all the other episodes ([`mean_reference_nn`]; format 5, empty before); then
+    /// (format 6) with queries averaged over 2, 3, ... views ([`query_view_sets`]) against
+    /// one demonstration and against all the others.
     #[serde(default)]
     pub mean_reference: Vec<MeanReference>,
     /// Cross-episode 1-NN over all frames and views.
@@ -119,8 +138,9 @@ pub struct OfflineReport {
 /// intervals resample); a format-2 report reads with those empty. 4 (issue #21): adds each 1-NN
 /// table's accuracy per query episode (`accuracy_per_episode`, what its interval resamples); a
 /// format-3 report reads with it empty. 5: adds the mean references (`mean_reference`); a
-/// format-4 report reads with them empty.
-pub const REPORT_FORMAT: u32 = 5;
+/// format-4 report reads with them empty. 6: adds queries averaged over views (each entry's
+/// `query_views`); a format-5 report's entries read as the robot view alone.
+pub const REPORT_FORMAT: u32 = 6;
 
 fn format_1() -> u32 {
     1
@@ -133,6 +153,12 @@ impl OfflineReport {
     #[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
     pub fn from_json(text: &str) -> Result<Self, String> {
         let mut report: Self = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        if report.report_format < 6 {
+            let robot = report.robot_view;
+            for m in &mut report.mean_reference {
+                m.query_views = vec![robot];
+            }
+        }
         match report.report_format {
             2..=REPORT_FORMAT => report.report_format = REPORT_FORMAT,
             1 => {
@@ -220,11 +246,29 @@ pub fn evaluate(
         .iter()
         .filter(|k| k.view == robot_view && k.phase == 0)
         .count();
-    let mean_reference = demonstration_counts(robot_episodes.saturating_sub(1))
+    let others = robot_episodes.saturating_sub(1);
+    let robot_alone = demonstration_counts(others)
         .into_iter()
-        .map(|demonstrations| {
-            mean_reference_nn(&emb, n, robot_view, robot_view, demonstrations)
-                .map(|nn| MeanReference { demonstrations, nn })
+        .map(|demonstrations| (vec![robot_view], demonstrations));
+    let several_views = query_view_sets(robot_view, &views)
+        .into_iter()
+        .skip(1)
+        .flat_map(|set| {
+            let mut counts = vec![1, others];
+            counts.dedup();
+            counts.retain(|&k| k > 0);
+            counts.into_iter().map(move |k| (set.clone(), k))
+        });
+    let mean_reference = robot_alone
+        .chain(several_views)
+        .map(|(query_views, demonstrations)| {
+            mean_reference_nn(&emb, n, &query_views, robot_view, demonstrations).map(|nn| {
+                MeanReference {
+                    query_views,
+                    demonstrations,
+                    nn,
+                }
+            })
         })
         .collect::<Result<_, _>>()
         .map_err(err)?;
@@ -345,6 +389,15 @@ pub fn evaluate_sequences(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn query_view_sets_grow_from_the_robot_view() {
+        assert_eq!(
+            query_view_sets(3, &[0, 1, 2, 3]),
+            [vec![3], vec![3, 0], vec![3, 0, 1], vec![3, 0, 1, 2]]
+        );
+        assert_eq!(query_view_sets(0, &[0]), [vec![0]]);
+    }
 
     #[test]
     fn demonstration_counts_double_up_to_all_the_others() {

@@ -24,6 +24,31 @@ fn report(out: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(out.join("offline.json")).unwrap()).unwrap()
 }
 
+/// Format 5's mean references, here one demonstration (two episodes), which is the pairwise
+/// metric itself; format 6's queries averaged over the robot's and the other views.
+fn mean_references_of_the_fixture(r: &serde_json::Value, printed: &str) {
+    assert_eq!(r["report_format"], 6);
+    let means = r["mean_reference"].as_array().unwrap();
+    let sets: Vec<_> = means.iter().map(|m| m["query_views"].clone()).collect();
+    assert_eq!(
+        sets,
+        [
+            serde_json::json!([3]),
+            serde_json::json!([3, 0]),
+            serde_json::json!([3, 0, 1]),
+            serde_json::json!([3, 0, 1, 2])
+        ]
+    );
+    assert!(means.iter().all(|m| m["demonstrations"] == 1));
+    for key in ["accuracy", "confusion", "accuracy_per_episode"] {
+        assert_eq!(means[0]["nn"][key], r["reference_sequence"][key], "{key}");
+    }
+    assert!(printed.contains("k demonstrations (robot view; accuracy / mean |dphase|): k=1 "));
+    assert!(printed.contains(
+        "queries averaged over views [3, 0, 1, 2], against the mean of k demonstrations: k=1 "
+    ));
+}
+
 #[test]
 fn offline_report_of_pixels_on_the_fixture() {
     let dir = tempfile::tempdir().unwrap();
@@ -36,16 +61,9 @@ fn offline_report_of_pixels_on_the_fixture() {
     assert_eq!(r["embedder"]["dim"], 16 * 16 * 3);
     assert_eq!(r["robot_view"], 3);
     // Format 3: which files exactly were scored, and tau and VOC per query episode; format 4:
-    // the 1-NN's accuracy per query episode too; format 5: the mean references, here one
-    // demonstration (two episodes), which is the pairwise metric itself.
-    assert_eq!(r["report_format"], 5);
-    let means = r["mean_reference"].as_array().unwrap();
-    assert_eq!(means.len(), 1);
-    assert_eq!(means[0]["demonstrations"], 1);
-    for key in ["accuracy", "confusion", "accuracy_per_episode"] {
-        assert_eq!(means[0]["nn"][key], r["reference_sequence"][key], "{key}");
-    }
-    assert!(text(&run).contains("k demonstrations (robot view; accuracy / mean |dphase|): k=1 "));
+    // the 1-NN's accuracy per query episode too; formats 5 and 6: the mean references and the
+    // queries averaged over views.
+    mean_references_of_the_fixture(&r, &text(&run));
     assert_eq!(
         r["reference_sequence"]["accuracy_per_episode"]
             .as_array()

@@ -167,6 +167,17 @@ pub enum MetricsError {
         /// Episodes other than the query's.
         available: usize,
     },
+    /// A query averaged over views asked for no view, or for one a query episode lacks.
+    #[error("a query averaged over views {views:?}: {}", match episode {
+        Some(e) => format!("episode {e} lacks one of them"),
+        None => "no view given".to_string(),
+    })]
+    QueryViews {
+        /// The views asked for.
+        views: Vec<u16>,
+        /// The query episode that lacks one (`None`: no view was given).
+        episode: Option<u64>,
+    },
 }
 
 /// The row indices of every complete sequence, by (episode, view), each in phase order.
@@ -381,28 +392,44 @@ pub fn reference_sequence_nn(
 }
 
 /// [`NnStats`] against a reference made of several demonstrations: each query episode's
-/// robot-view frames against the per-phase mean embedding of `demonstrations` other episodes'
+/// frames against the per-phase mean embedding of `demonstrations` other episodes'
 /// `reference_view` sequences (the episodes after the query's in episode order, wrapping
-/// around). `pairs` counts the query episodes. One demonstration is a subset of
-/// [`reference_sequence_nn`]'s pairs; the gain as demonstrations are added measures how much
-/// of the 1-NN error the single reference's own noise makes.
+/// around). The query frame of a phase is the mean embedding of that phase's images from
+/// `query_views` (one view: the image itself; several: a robot that looks from several
+/// viewpoints before it decides). `pairs` counts the query episodes; the stats' `query_view`
+/// is the first of `query_views`. One demonstration and one view is a subset of
+/// [`reference_sequence_nn`]'s pairs; the gain as demonstrations (views) are added measures how
+/// much of the 1-NN error the reference's (query's) own noise makes.
 ///
 /// # Errors
 /// [`MetricsError::Demonstrations`] when `demonstrations` is 0 or more than the episodes other
-/// than a query's.
+/// than a query's; [`MetricsError::QueryViews`] when `query_views` is empty or a query episode
+/// lacks one of them.
 pub fn mean_reference_nn(
     emb: &Embeddings,
     num_phases: u16,
-    query_view: u16,
+    query_views: &[u16],
     reference_view: u16,
     demonstrations: usize,
 ) -> Result<NnStats, MetricsError> {
     let seqs = emb.sequences(num_phases)?;
-    let queries = of_view(&seqs, query_view)?;
+    let &first_view = query_views.first().ok_or(MetricsError::QueryViews {
+        views: Vec::new(),
+        episode: None,
+    })?;
+    let queries = of_view(&seqs, first_view)?;
     let references = of_view(&seqs, reference_view)?;
     let n = usize::from(num_phases);
     let mut tally = NnTally::new(n);
-    for &(qe, q) in &queries {
+    for &(qe, _) in &queries {
+        let views: Vec<&Vec<usize>> = query_views
+            .iter()
+            .map(|&v| seqs.get(&(qe, v)))
+            .collect::<Option<_>>()
+            .ok_or_else(|| MetricsError::QueryViews {
+                views: query_views.to_vec(),
+                episode: Some(qe),
+            })?;
         let start = references.partition_point(|&(re, _)| re <= qe);
         let mut demos: Vec<&Vec<usize>> = (0..references.len())
             .map(|i| references[(start + i) % references.len()])
@@ -416,22 +443,24 @@ pub fn mean_reference_nn(
             });
         }
         demos.truncate(demonstrations);
-        let mean: Vec<f32> = (0..n)
+        let reference: Vec<f32> = (0..n)
             .flat_map(|phase| mean_of(demos.iter().map(|r| emb.row(r[phase]))))
             .collect();
         tally.pairs += 1;
-        for (phase, &row) in q.iter().enumerate() {
-            let predicted = nearest(emb.row(row), mean.chunks_exact(emb.dim)).map_or(0, |(p, _)| p);
+        for phase in 0..n {
+            let query = mean_of(views.iter().map(|q| emb.row(q[phase])));
+            let predicted = nearest(&query, reference.chunks_exact(emb.dim)).map_or(0, |(p, _)| p);
             tally.score(phase, predicted);
         }
         tally.end_query_episode();
     }
-    Ok(tally.finish(query_view, reference_view))
+    Ok(tally.finish(first_view, reference_view))
 }
 
 /// The element-wise mean of equally long vectors, summed in order and then scaled by one over
-/// their number: a reference averaged over demonstrations, offline ([`mean_reference_nn`]) and
-/// in closed loop (`phasebench_eval::harness::mean_references`).
+/// their number: a reference averaged over demonstrations or a query over views, offline
+/// ([`mean_reference_nn`]) and in closed loop (`phasebench_eval::harness::mean_references`, the
+/// harness's looks per decision).
 ///
 /// # Panics
 /// If `parts` is empty or their lengths differ.
@@ -751,34 +780,41 @@ mod tests {
         assert_eq!(nn_accuracy_and_error(&nn, &keys), (0.0, 1.0));
     }
 
-    #[test]
-    fn reference_sequence_nn_of_known_embeddings() {
-        // 3 episodes x 2 views x 4 phases, 1-d embeddings. View 1 embeds phase p at p, except
-        // episode 2's phase 3, which sits at 1.2: nearest to phase 1 in the other episodes.
+    /// 1-d embeddings of three episodes x `views` x four phases, `value(episode, view, phase)`
+    /// each, in (episode, view, phase) order.
+    fn three_episodes(views: &[u16], value: impl Fn(u64, u16, u16) -> f32) -> Embeddings {
         let mut keys = Vec::new();
-        let mut emb = Vec::new();
+        let mut values = Vec::new();
         for episode in 0..3u64 {
-            for view in 0..2u16 {
+            for &view in views {
                 for phase in 0..4u16 {
                     keys.push(FrameKey {
                         episode,
                         view,
                         phase,
                     });
-                    emb.push(match (episode, view, phase) {
-                        (_, 0, _) => 0.0,
-                        (2, 1, 3) => 1.2,
-                        (_, 1, p) => f32::from(p),
-                        _ => unreachable!(),
-                    });
+                    values.push(value(episode, view, phase));
                 }
             }
         }
-        let emb = Embeddings {
+        Embeddings {
             dim: 1,
-            values: emb,
+            values,
             keys,
-        };
+        }
+    }
+
+    #[test]
+    fn reference_sequence_nn_of_known_embeddings() {
+        // 3 episodes x 2 views x 4 phases, 1-d embeddings. View 1 embeds phase p at p, except
+        // episode 2's phase 3, which sits at 1.2: nearest to phase 1 in the other episodes.
+        let emb = three_episodes(&[0, 1], |episode, view, phase| {
+            match (episode, view, phase) {
+                (_, 0, _) => 0.0,
+                (2, 1, 3) => 1.2,
+                (_, _, p) => f32::from(p),
+            }
+        });
         let stats = reference_sequence_nn(&emb, 4, 1, 1).unwrap();
         // 6 ordered pairs x 4 frames = 24 queries. Wrong: episode 2's phase 3 against episodes
         // 0 and 1 (predicted 1, error 2 each); and phase 3 of episodes 0 and 1 against episode
@@ -809,43 +845,61 @@ mod tests {
     /// The embeddings of [`reference_sequence_nn_of_known_embeddings`], against mean references.
     #[test]
     fn mean_reference_averages_the_demonstrations_noise() {
-        let mut keys = Vec::new();
-        let mut values = Vec::new();
-        for episode in 0..3u64 {
-            for phase in 0..4u16 {
-                keys.push(FrameKey {
-                    episode,
-                    view: 1,
-                    phase,
-                });
-                values.push(if (episode, phase) == (2, 3) {
-                    1.2
-                } else {
-                    f32::from(phase)
-                });
+        let emb = three_episodes(&[1], |episode, _, phase| {
+            if (episode, phase) == (2, 3) {
+                1.2
+            } else {
+                f32::from(phase)
             }
-        }
-        let emb = Embeddings {
-            dim: 1,
-            values,
-            keys,
-        };
+        });
         // One demonstration, the next episode (wrapping): episode 0 against 1 (all right), 1
         // against 2 (its phase 3 at 3.0 is nearest 2.0), 2 against 0 (its 1.2 is nearest 1).
-        let one = mean_reference_nn(&emb, 4, 1, 1, 1).unwrap();
+        let one = mean_reference_nn(&emb, 4, &[1], 1, 1).unwrap();
         assert_eq!(one.pairs, 3);
         assert_eq!(one.accuracy_per_episode, [1.0, 0.75, 0.75]);
         assert_eq!(one.confusion[3], [0, 1, 1, 1]);
         // Two: episodes 0 and 1 see phase 3 at (3 + 1.2) / 2 = 2.1, nearer 3.0 than 2.0 is,
         // so the outlier no longer misleads them; episode 2's own outlier still errs by 2.
-        let two = mean_reference_nn(&emb, 4, 1, 1, 2).unwrap();
+        let two = mean_reference_nn(&emb, 4, &[1], 1, 2).unwrap();
         assert_eq!(two.accuracy_per_episode, [1.0, 1.0, 0.75]);
         assert!((two.accuracy - 11.0 / 12.0).abs() < 1e-12, "{two:?}");
         assert!((two.mean_abs_error - 2.0 / 12.0).abs() < 1e-12, "{two:?}");
         for demonstrations in [0, 3] {
-            let err = mean_reference_nn(&emb, 4, 1, 1, demonstrations).unwrap_err();
+            let err = mean_reference_nn(&emb, 4, &[1], 1, demonstrations).unwrap_err();
             assert!(
                 matches!(err, MetricsError::Demonstrations { asked, available: 2 } if asked == demonstrations),
+                "{err}"
+            );
+        }
+    }
+
+    /// A second view whose images err the other way: the query averaged over both views is
+    /// right where either alone is wrong.
+    #[test]
+    fn a_query_averaged_over_views_averages_their_noise() {
+        // Episode 2 sees phase 1 at 1.6 from view 0 and at 0.4 from view 1.
+        let emb = three_episodes(&[0, 1], |episode, view, phase| {
+            let noise = match (episode, phase, view) {
+                (2, 1, 0) => 0.6,
+                (2, 1, 1) => -0.6,
+                _ => 0.0,
+            };
+            f32::from(phase) + noise
+        });
+        let alone = |v| mean_reference_nn(&emb, 4, &[v], 0, 1).unwrap();
+        assert_eq!(alone(0).accuracy_per_episode, [1.0, 1.0, 0.75]);
+        assert_eq!(alone(0).confusion[1], [0, 2, 1, 0]);
+        assert_eq!(alone(1).confusion[1], [1, 2, 0, 0]);
+        let both = mean_reference_nn(&emb, 4, &[0, 1], 0, 1).unwrap();
+        assert_eq!(both.accuracy_per_episode, [1.0, 1.0, 1.0]);
+        assert_eq!(
+            (both.query_view, both.reference_view, both.pairs),
+            (0, 0, 3)
+        );
+        for (views, episode) in [(vec![], None), (vec![0, 5], Some(0))] {
+            let err = mean_reference_nn(&emb, 4, &views, 0, 1).unwrap_err();
+            assert!(
+                matches!(&err, MetricsError::QueryViews { views: v, episode: e } if *v == views && *e == episode),
                 "{err}"
             );
         }

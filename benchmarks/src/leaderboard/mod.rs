@@ -24,6 +24,8 @@
 //! phase, before format 3 give tau and the VOC no interval). [`Leaderboard::write`] writes the tables as `leaderboard.json`,
 //! `leaderboard.parquet` (long format) and `leaderboard.md`.
 //!
+//! [`compare`] pairs rows across suites whose trials are the same (`leaderboard compare`).
+//!
 //! Refused (an error naming both files): results of different versions or spec hashes of one
 //! suite, or of a suite (or spec) this build does not ship; full and reduced runs (or
 //! reductions of different sizes) of one suite; offline reports that name one dataset but
@@ -33,6 +35,7 @@
 mod aggregate;
 mod bootstrap;
 mod closed_loop;
+pub mod compare;
 mod offline;
 mod provenance;
 mod render;

@@ -425,6 +425,7 @@ pub fn run_suite(
             concurrency: options.concurrency,
             threads: options.threads,
             keep_rollouts: options.log_rollouts.is_some(),
+            looks: suite.looks(),
         },
         &mut |record: &TrialRecord, rollout: Option<Rollout>| {
             done += 1;

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Issue #21, session 21: the shipped 96 px embedders' offline reports (format 5: with the
-# reference-sequence 1-NN against the mean of 1, 2, 4, ... demonstrations) on the datasets they
-# were scored on, into docs/experiments/mean-reference/<name>/offline-<split>.json.
+# Issue #21, sessions 21-22: the shipped 96 px embedders' offline reports (format 5: with the
+# reference-sequence 1-NN against the mean of 1, 2, 4, ... demonstrations; format 6, the counting
+# models' and the session-22 pouring model's, adds queries averaged over 2, 3 and 4 views) on the
+# datasets they were scored on, into docs/experiments/mean-reference/<name>/offline-<split>.json.
 # Usage: docs/experiments/mean-reference/run.sh [PHASEBENCH]   (run from the repository root)
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
@@ -19,3 +20,4 @@ score sup-pouring-96-v4-2k tcn:benchmarks/results/2026-12-17-world-v4/runs/pour-
 score tcn-gn-counting-96-v3-cycle2 tcn:models/tcn-gn-counting-96-v3-cycle2 data/counting-96-v3-3k
 score tcn-counting-96-v3 tcn:models/tcn-counting-96-v3 data/counting-96-v3-3k
 score sup-counting-96-v3 tcn:models/sup-counting-96-v3 data/counting-96-v3-3k
+score tcn-gn-pouring-96-v4-cycle2 tcn:models/tcn-gn-pouring-96-v4-cycle2 data/pouring-96-v4-2k

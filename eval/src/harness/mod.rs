@@ -5,7 +5,10 @@
 //! thread pool: builds its world (first round), or carries out the policy's last action
 //! (physics, planning, driving), then drives to its next viewpoint. Then the shots of all of
 //! them are rendered in one renderer submission and embedded in one batch, and each trial's
-//! policy decides. Each trial owns its world and random stream (from its seed), and embedders
+//! policy decides, on the mean embedding of its shots where it looks more than once per
+//! decision ([`HarnessConfig::looks`]: the counting robot drives to that many viewpoints on
+//! C's perimeter, the query-side counterpart of a reference averaged over demonstrations).
+//! Each trial owns its world and random stream (from its seed), and embedders
 //! embed each image independently of its batch, so a trial's record does not depend on what
 //! ran beside it, on the number of threads or on the number of trials in flight. The records
 //! it writes: `records`; the robots it drives: [`crate::robot::Robot`].
@@ -184,8 +187,11 @@ pub struct HarnessConfig {
     pub concurrency: usize,
     /// Worker threads for physics and planning.
     pub threads: usize,
-    /// Keep every step's image, camera and scene for a rollout log.
+    /// Keep every step's image, camera and scene for a rollout log (of a step's first look).
     pub keep_rollouts: bool,
+    /// Viewpoints the robot looks from before each decision (at least 1): the policy decides
+    /// on the mean of their embeddings ([`phasebench_train::metrics::mean_of`]).
+    pub looks: u32,
 }
 
 /// A trial in progress: its robot, policy and what it has recorded so far.
@@ -194,7 +200,8 @@ struct RunningTrial {
     policy: NnPolicy,
     robot: Option<Box<dyn Robot>>,
     next: Option<Action>,
-    pending: Option<(RenderScene, Camera)>,
+    /// The shots of the next decision: one per look.
+    pending: Vec<(RenderScene, Camera)>,
     steps: Vec<StepRecord>,
     stop: Option<(StopReason, Option<String>)>,
     times: StageTimes,
@@ -213,7 +220,7 @@ impl RunningTrial {
                 config.world_version,
             ));
             self.times.setup_s += t0.elapsed().as_secs_f64();
-            self.observe(Instant::now());
+            self.observe(Instant::now(), config.looks);
             return;
         };
         if let Some(action) = self.next.take() {
@@ -227,7 +234,7 @@ impl RunningTrial {
             }
         }
         if self.stop.is_none() {
-            self.observe(t0);
+            self.observe(t0, config.looks);
         }
     }
 
@@ -235,17 +242,26 @@ impl RunningTrial {
         self.robot.as_deref().expect("built")
     }
 
-    fn observe(&mut self, t0: Instant) {
-        match self.robot.as_mut().expect("built").observe() {
-            Ok(shot) => self.pending = Some(shot),
-            Err(failure) => self.stop = Some((StopReason::PlannerFailure, Some(failure.0))),
+    /// Takes `looks` shots (a failure to reach a viewpoint stops the trial, the shots taken
+    /// discarded).
+    fn observe(&mut self, t0: Instant, looks: u32) {
+        let robot = self.robot.as_mut().expect("built");
+        for _ in 0..looks.max(1) {
+            match robot.observe() {
+                Ok(shot) => self.pending.push(shot),
+                Err(failure) => {
+                    self.pending.clear();
+                    self.stop = Some((StopReason::PlannerFailure, Some(failure.0)));
+                    break;
+                }
+            }
         }
         self.times.act_s += t0.elapsed().as_secs_f64();
     }
 
     fn decide(&mut self, decision: Decision, cap: u32, image: Vec<u8>) {
         let step = u16::try_from(self.steps.len()).unwrap_or(u16::MAX);
-        let (_, camera) = self.pending.take().expect("a shot was taken");
+        let (_, camera) = self.pending.drain(..).next().expect("a shot was taken");
         if let Some(rollout) = &mut self.rollout {
             let robot = self.robot.as_deref().expect("built");
             rollout.frames.push(RolloutFrame {
@@ -346,7 +362,7 @@ pub fn run(
                     policy,
                     robot: None,
                     next: None,
-                    pending: None,
+                    pending: Vec::new(),
                     steps: Vec::new(),
                     stop: None,
                     times: StageTimes::default(),
@@ -385,7 +401,7 @@ fn round(
     config: HarnessConfig,
 ) -> Result<(), HarnessError> {
     let waiting: Vec<usize> = (0..active.len())
-        .filter(|&i| active[i].1.pending.is_some())
+        .filter(|&i| !active[i].1.pending.is_empty())
         .collect();
     if waiting.is_empty() {
         return Ok(());
@@ -393,32 +409,40 @@ fn round(
     let t0 = Instant::now();
     let shots: Vec<Shot<'_>> = waiting
         .iter()
-        .map(|&i| {
-            let (scene, camera) = active[i].1.pending.as_ref().expect("waiting");
-            Shot { scene, camera }
+        .flat_map(|&i| {
+            active[i]
+                .1
+                .pending
+                .iter()
+                .map(|(scene, camera)| Shot { scene, camera })
         })
         .collect();
+    let looks: Vec<usize> = waiting.iter().map(|&i| active[i].1.pending.len()).collect();
     let images = renderer.render_independent(&shots)?;
     let render_s = t0.elapsed().as_secs_f64() / waiting.len() as f64;
     let t1 = Instant::now();
     let observations: Vec<Observation<'_>> = waiting
         .iter()
+        .zip(&looks)
+        .flat_map(|(&i, &n)| std::iter::repeat_n(active[i].1.robot().count(), n))
         .zip(&images)
-        .map(|(&i, image)| Observation {
-            image,
-            count: active[i].1.robot().count(),
-        })
+        .map(|(count, image)| Observation { image, count })
         .collect();
     let embeddings = embed(embedder, &observations, config.resolution)?;
     let embed_s = t1.elapsed().as_secs_f64() / waiting.len() as f64;
     let dim = embedder.dim();
-    for ((&i, image), e) in waiting.iter().zip(images).zip(embeddings.chunks(dim)) {
+    let mut images = images.into_iter();
+    let mut rows = embeddings.chunks(dim);
+    for (&i, &n) in waiting.iter().zip(&looks) {
         let a = &mut active[i].1;
         a.times.render_s += render_s;
         a.times.embed_s += embed_s;
-        let decision = a.policy.decide(e);
+        let query = phasebench_train::metrics::mean_of(rows.by_ref().take(n));
+        let decision = a.policy.decide(&query);
+        let first = images.next().expect("one image per shot");
+        images.by_ref().take(n - 1).for_each(drop);
         let image = if config.keep_rollouts {
-            image
+            first
         } else {
             Vec::new()
         };
@@ -460,6 +484,7 @@ mod tests {
             concurrency,
             threads: 2,
             keep_rollouts: false,
+            looks: 1,
         }
     }
 
@@ -500,20 +525,25 @@ mod tests {
         records
     }
 
-    #[test]
-    fn the_oracle_cleans_and_spreads_to_the_exact_count_whatever_runs_beside_it() {
-        let mut renderer = Renderer::new(32, 32, 4).expect("an adapter (llvmpipe on CPU machines)");
+    /// Two counting reference sequences of 32 px, embedded by the oracle.
+    fn oracle_counting_references(renderer: &mut Renderer) -> Vec<Reference> {
         let seeds = [benchmark_seed(5, 1 << 62), benchmark_seed(5, (1 << 62) + 1)];
-        let refs = build_references(
+        build_references(
             Task::Counting,
             &seeds,
             Preset::Train,
             32,
             WorldVersion::V3,
-            &mut renderer,
+            renderer,
             &Oracle,
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn the_oracle_cleans_and_spreads_to_the_exact_count_whatever_runs_beside_it() {
+        let mut renderer = Renderer::new(32, 32, 4).expect("an adapter (llvmpipe on CPU machines)");
+        let refs = oracle_counting_references(&mut renderer);
         assert_eq!(refs[0].counts, (0..16).rev().collect::<Vec<u32>>());
         // (goal phase, n_goal, n_init): clean 4 -> 2, spread 1 -> 3, clean everything.
         let specs = specs(&[(13, 2, 4), (12, 3, 1), (15, 0, 2)]);
@@ -549,6 +579,41 @@ mod tests {
         )
         .unwrap();
         assert_eq!(without_times(alone), without_times(records));
+    }
+
+    /// Three looks per decision: the robot drives to three viewpoints before each, and the
+    /// records do not depend on how many trials run at once.
+    #[test]
+    fn several_looks_per_decision_drive_to_each_viewpoint() {
+        let mut renderer = Renderer::new(32, 32, 4).expect("an adapter (llvmpipe on CPU machines)");
+        let refs = oracle_counting_references(&mut renderer);
+        let specs = specs(&[(13, 2, 4), (12, 3, 1)]);
+        let mut go = |looks, concurrency| {
+            let config = HarnessConfig {
+                looks,
+                ..config(Task::Counting, concurrency)
+            };
+            run(
+                &specs,
+                &refs,
+                &Oracle,
+                &mut renderer,
+                config,
+                &mut |_, _| {},
+            )
+            .unwrap()
+        };
+        let (one, three) = (go(1, 2), go(3, 2));
+        for (a, b) in one.iter().zip(&three) {
+            assert_eq!(b.final_count, b.spec.goal_count, "{b:?}");
+            assert_eq!(
+                a.steps.len(),
+                b.steps.len(),
+                "the oracle's decisions do not change"
+            );
+            assert!(b.path_length_m > a.path_length_m, "{a:?} {b:?}");
+        }
+        assert_eq!(without_times(go(3, 1)), without_times(three));
     }
 
     #[test]
