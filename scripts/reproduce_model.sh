@@ -20,7 +20,10 @@ a, b = (list(csv.DictReader(open(p))) for p in sys.argv[1:3])
 cols = ["epoch", "steps", "train_loss", "val_loss", "val_violation_rate", "val_nn_accuracy",
         "val_ref_accuracy", "val_ref_phase_error"]
 bad = [(r["epoch"], c, r[c], s[c]) for r, s in zip(a, b) for c in cols if r[c] != s[c]]
-if len(a) != len(b) or bad:
+# A shipped run stopped before its schedule's end (its card says so) is compared on its epochs:
+# the schedule fixes every epoch's learning rate, so the retraining's first epochs are its.
+if len(a) > len(b) or bad:
     sys.exit(f"differs from the shipped curve: {len(a)} vs {len(b)} epochs; {bad[:5]}")
-print(f"reproduced: {len(a)} epochs, every validation column identical")
+more = f" (the retraining ran on to epoch {len(b) - 1})" if len(b) > len(a) else ""
+print(f"reproduced: {len(a)} epochs, every validation column identical{more}")
 PY
