@@ -136,11 +136,14 @@ pub fn compare(
                 path: s.sources.join(", "),
                 message: e.to_string(),
             })?;
-        Ok::<_, LeaderboardError>((suite.spec.task, trials))
+        // The world version too: suites of one seed on two world versions share their trial
+        // list but not their worlds (counting-v2 and counting-v3).
+        Ok::<_, LeaderboardError>((suite.spec.task, suite.world_version(), trials))
     };
     if trials_of(&b)? != trials_of(&n)? {
         return Err(LeaderboardError::Mixed {
-            what: "suites whose trials differ (other worlds, goals, starts or references)".into(),
+            what: "suites whose trials differ (other worlds, world versions, goals, starts or references)"
+                .into(),
             a: format!("{} ({})", b.sources.join(", "), b.suite_id),
             b: format!("{} ({})", n.sources.join(", "), n.suite_id),
         });
@@ -397,5 +400,26 @@ mod tests {
         let md = to_markdown(&[c.clone(), p, c]);
         assert_eq!(md.matches("| base | new | trials |").count(), 2, "{md}");
         assert_eq!(md.matches("mean_abs_error_percent").count(), 1, "{md}");
+    }
+
+    #[test]
+    fn suites_of_one_trial_list_on_two_world_versions_are_refused() {
+        // counting-v2 holds counting-v3's trial list (the same seeds) on world version 2.
+        let trials = |id: &str| {
+            Suite::load(id)
+                .unwrap()
+                .trials(Selection::default())
+                .unwrap()
+        };
+        assert_eq!(trials("counting-v2"), trials("counting-v3"));
+        let [v2, v3] =
+            ["counting-v2", "counting-v3"].map(|suite| vec![row(suite, "tcn:m", 0, 15, 0)]);
+        let err = compare(&v2, &v3, Options::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("world versions"), "{err}");
+        // The same worlds at another image size pair (counting-v3 at 96 px).
+        let v3_96 = vec![row("counting-96-v1", "tcn:m", 0, 15, 1)];
+        assert!(compare(&v3, &v3_96, Options::default()).is_ok());
     }
 }
