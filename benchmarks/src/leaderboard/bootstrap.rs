@@ -63,6 +63,16 @@ pub fn stratified_bootstrap(
 /// episode's 1-NN accuracy (one stratum), a trial's success or |error| (stratum: its goal).
 pub type Units = BTreeMap<(u64, u64), f64>;
 
+/// `units`' values by stratum (the first part of a unit's key), strata in order, each in unit
+/// order: what [`stratified_bootstrap`], [`pooled_mean`] and [`worst_stratum`] take.
+pub fn strata_of(units: &Units) -> Vec<Vec<f64>> {
+    let mut strata: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for (&(stratum, _), &v) in units {
+        strata.entry(stratum).or_default().push(v);
+    }
+    strata.into_values().collect()
+}
+
 /// The paired difference `a - b` of two rows that hold the same units (`None` otherwise, or
 /// when either has none or a value is not finite): the mean of the per-unit differences, every
 /// unit weighing the same (so the difference of the two pooled means), with the percentile
@@ -73,12 +83,11 @@ pub fn paired_difference(a: &Units, b: &Units, options: Options, seed: u64) -> O
     if a.is_empty() || a.len() != b.len() || a.values().chain(b.values()).any(|v| !v.is_finite()) {
         return None;
     }
-    let mut strata: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    let mut differences = Units::new();
     for (key, x) in a {
-        let y = b.get(key)?;
-        strata.entry(key.0).or_default().push(x - y);
+        differences.insert(*key, x - b.get(key)?);
     }
-    let strata: Vec<Vec<f64>> = strata.into_values().collect();
+    let strata = strata_of(&differences);
     let (lo, hi) = stratified_bootstrap(&strata, &pooled_mean, options, seed);
     Some(Estimate {
         value: pooled_mean(&strata),

@@ -95,24 +95,14 @@ fn units(rows: &[TrialRow], value: impl Fn(&TrialRow) -> f64) -> Units {
         .collect()
 }
 
-/// The largest per-goal mean of `units` (a goal: the first part of a unit's key).
-#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
-fn worst_goal(units: &Units) -> f64 {
-    let mut goals: std::collections::BTreeMap<u64, (f64, usize)> = Default::default();
-    for (&(goal, _), &v) in units {
-        let g = goals.entry(goal).or_default();
-        g.0 += v;
-        g.1 += 1;
-    }
-    goals
-        .values()
-        .map(|&(sum, n)| sum / n as f64)
-        .fold(f64::NEG_INFINITY, f64::max)
+/// The mean over every trial of `units`.
+fn mean(units: &Units) -> f64 {
+    bootstrap::pooled_mean(&bootstrap::strata_of(units))
 }
 
-#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
-fn mean(units: &Units) -> f64 {
-    units.values().sum::<f64>() / units.len().max(1) as f64
+/// The largest per-goal mean of `units` (a goal: the first part of a unit's key).
+fn worst_goal(units: &Units) -> f64 {
+    bootstrap::worst_stratum(&bootstrap::strata_of(units)).1
 }
 
 /// Pairs `new` against `base`: each one embedder's trials on one built-in suite, the two suites'
