@@ -38,10 +38,11 @@ pub struct PhasesArgs {
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, counting-96-v1,
-    /// pouring-v4, pouring-tilted-v4, pouring-96-v1, and counting-96-mean-v1 /
-    /// pouring-96-mean-v1 with references averaged over ten demonstrations; an unknown id is
-    /// refused with the list of all) or a spec file (benchmarks/suites/*.toml).
+    /// Suite: a built-in id (the newest: counting-v3, counting-ood-v3, pouring-v4,
+    /// pouring-tilted-v4; the same at 96 px: counting-96-v1, counting-ood-96-v1, pouring-96-v1,
+    /// pouring-tilted-96-v1; counting-96-mean-v1 / pouring-96-mean-v1 with references averaged
+    /// over ten demonstrations, counting-96-mean-looks-v1 with four looks per decision; an
+    /// unknown id is refused with the list of all) or a spec file (benchmarks/suites/*.toml).
     #[arg(long)]
     suite: String,
     /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;

@@ -28,7 +28,7 @@ use sha2::{Digest, Sha256};
 /// The suites that ship with phasebench: (id, spec text), newest world version first. Suites of
 /// older world versions stay: this build still simulates their worlds, so their results can be
 /// checked and re-run.
-pub const BUILT_IN: [(&str, &str); 23] = [
+pub const BUILT_IN: [(&str, &str); 25] = [
     // World version 4 (issue #21): the pouring physics changed; counting is version 3's.
     ("pouring-v4", include_str!("../suites/pouring-v4.toml")),
     (
@@ -39,6 +39,11 @@ pub const BUILT_IN: [(&str, &str); 23] = [
     (
         "pouring-96-v1",
         include_str!("../suites/pouring-96-v1.toml"),
+    ),
+    // pouring-tilted-v4 at 96 px.
+    (
+        "pouring-tilted-96-v1",
+        include_str!("../suites/pouring-tilted-96-v1.toml"),
     ),
     // pouring-96-v1 with references averaged over its ten demonstrations.
     (
@@ -51,6 +56,11 @@ pub const BUILT_IN: [(&str, &str); 23] = [
     (
         "counting-96-v1",
         include_str!("../suites/counting-96-v1.toml"),
+    ),
+    // counting-ood-v3 at 96 px.
+    (
+        "counting-ood-96-v1",
+        include_str!("../suites/counting-ood-96-v1.toml"),
     ),
     // counting-96-v1 with references averaged over its ten demonstrations.
     (
@@ -599,6 +609,23 @@ mod tests {
             looks.trials(Selection::default()).unwrap(),
             mean.trials(Selection::default()).unwrap()
         );
+        // The 96 px suites are their 64 px suites' trials, rendered larger.
+        for (big, small) in [
+            ("counting-96-v1", "counting-v3"),
+            ("counting-ood-96-v1", "counting-ood-v3"),
+            ("pouring-96-v1", "pouring-v4"),
+            ("pouring-tilted-96-v1", "pouring-tilted-v4"),
+        ] {
+            let (b, s) = (Suite::load(big).unwrap(), Suite::load(small).unwrap());
+            assert_eq!((b.spec.image_size, s.spec.image_size), (96, 64), "{big}");
+            assert_eq!(b.spec.world_version, s.spec.world_version, "{big}");
+            assert_eq!(
+                b.trials(Selection::default()).unwrap(),
+                s.trials(Selection::default()).unwrap(),
+                "{big}"
+            );
+            assert_eq!(b.reference_seeds(), s.reference_seeds(), "{big}");
+        }
         let c = Suite::load("counting-v2").unwrap();
         assert_eq!(c.len(), 800);
         let p = Suite::load("pouring-v2").unwrap();

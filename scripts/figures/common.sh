@@ -7,11 +7,31 @@ set -euo pipefail
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/phasebench-target}"
 OUT="${OUT:-docs/figures}"
 WORK="${WORK:-out/figures-work}"
-# The world-version-3 results of issue #21 (the v2 ones stay in benchmarks/results/2026-12-14-world-v2).
-CACHED="benchmarks/results/2026-12-16-world-v3"
-# The shipped reference models these figures show.
-COUNTING_MODEL="models/tcn-counting-64-v3"
-POURING_MODEL="models/tcn-pouring-64-v3"
+# The shipped 96 px reference models these figures show (issue #21, sessions 19-23): the TCNs the
+# closed-loop tables lead with (the paper-gn variant), the paper's network beside them, and the
+# supervised ceilings. The 64 px version-3 figures are in git history before session 23.
+COUNTING_MODEL="models/tcn-gn-counting-96-v3-cycle2"
+POURING_MODEL="models/tcn-gn-pouring-96-v4"
+COUNTING_PAPER="models/tcn-counting-96-v3"
+POURING_PAPER="models/tcn-pouring-96-v4"
+COUNTING_CEILING="models/sup-counting-96-v3"
+POURING_CEILING="benchmarks/results/2026-12-17-world-v4/runs/pour-v4-96-2k-sup-2400"
+# Their committed closed-loop rows, one directory per (suite, embedder).
+C96=benchmarks/results/2026-12-18-counting-96/suites
+P96=benchmarks/results/2026-12-17-world-v4/suites
+F96=benchmarks/results/2026-12-22-figures-96/suites
+COUNTING_ROWS=("$C96"/counting-96-v1-{oracle,pixels,random-init,supervised-10k,tcn-96,tcn-gn-96-cycle2})
+COUNTING_OOD_ROWS=("$F96"/counting-ood-96-v1-{oracle,pixels,supervised-10k,tcn-96,tcn-gn-96-cycle2})
+POURING_ROWS=("$F96"/pouring-96-v1-{oracle,pixels,random-init}
+              "$P96"/pouring-96-v1-{supervised-2k-2400,tcn-pouring-96-v4,tcn-gn-pouring-96-v4})
+TILTED_ROWS=("$F96"/pouring-tilted-96-v1-{supervised-2k-2400,tcn-pouring-96-v4,tcn-gn-pouring-96-v4})
+# The pixels baseline's offline reports on the same test episodes as the models' own.
+OFFLINE=benchmarks/results/2026-12-22-figures-96/offline
+# FROM_SCRATCH=1: the embedders of those rows, per suite.
+COUNTING_EMBEDDERS=(oracle pixels random-init "tcn:$COUNTING_CEILING" "tcn:$COUNTING_PAPER" "tcn:$COUNTING_MODEL")
+COUNTING_OOD_EMBEDDERS=(oracle pixels "tcn:$COUNTING_CEILING" "tcn:$COUNTING_PAPER" "tcn:$COUNTING_MODEL")
+POURING_EMBEDDERS=(oracle pixels random-init "tcn:$POURING_CEILING" "tcn:$POURING_PAPER" "tcn:$POURING_MODEL")
+TILTED_EMBEDDERS=("tcn:$POURING_CEILING" "tcn:$POURING_PAPER" "tcn:$POURING_MODEL")
 phasebench() { cargo run --quiet --locked -- "$@"; }
 # figure: always redraw (these scripts exist to regenerate docs/figures).
 figure() { phasebench figure "$@" --force; }
@@ -24,6 +44,15 @@ eval_suites() {
     phasebench eval run --suite "$suite" --embedder "$e" --out "$WORK/$suite-$i" --force
     i=$((i + 1))
   done
+}
+
+# small_data TASK: a 40-episode 96 px dataset of TASK's world version in $WORK/data-TASK (the
+# held-out episodes FROM_SCRATCH scores offline, in place of the committed datasets' test split).
+small_data() {
+  local task=$1 seed=1301 world=3
+  [ "$task" = pouring ] && seed=1302 && world=4
+  phasebench datagen --task "$task" --episodes 40 --resolution 96 --seed "$seed" --world-version "$world" \
+    --out "$WORK/data-$task" --force
 }
 
 # offline_reports TASK DATA: offline metrics of the reference model and the baselines on the

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Each embedder beside the others: every leaderboard table's headline metric with its 95 %
-# stratified bootstrap interval, from the committed world-v3 results.
+# Every table's headline metric per embedder, with its interval: the 96 px suites.
 cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
-RESULTS="$CACHED/suites"
+RESULTS=("${COUNTING_ROWS[@]}" "${COUNTING_OOD_ROWS[@]}" "${POURING_ROWS[@]}" "${TILTED_ROWS[@]}")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
-  for s in counting-v3 counting-ood-v3; do eval_suites "$s" oracle pixels tcn:$COUNTING_MODEL; done
-  eval_suites pouring-v3 oracle pixels tcn:$POURING_MODEL
-  RESULTS="$WORK"
+  eval_suites counting-96-v1 "${COUNTING_EMBEDDERS[@]}"
+  eval_suites counting-ood-96-v1 "${COUNTING_OOD_EMBEDDERS[@]}"
+  eval_suites pouring-96-v1 "${POURING_EMBEDDERS[@]}"
+  eval_suites pouring-tilted-96-v1 "${TILTED_EMBEDDERS[@]}"
+  RESULTS=("$WORK")
 fi
-figure embedders --results "$RESULTS" --out "$OUT"
+figure embedders --results "${RESULTS[@]}" --out "$OUT"

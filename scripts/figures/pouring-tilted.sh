@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Tilted-view pouring (the paper's rotated monitor): pouring-tilted-v3, mean ± 2σ per level.
+# The paper's tilted-monitor figure: pouring-tilted-96-v1 (the camera rolled 15-25 degrees, never
+# seen in training), the TCNs and the supervised ceiling.
 cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
-RESULTS="$CACHED/suites"
+RESULTS=("${TILTED_ROWS[@]}")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
-  eval_suites pouring-tilted-v3 tcn:$POURING_MODEL
-  RESULTS="$WORK"
+  eval_suites pouring-tilted-96-v1 "${TILTED_EMBEDDERS[@]}"
+  RESULTS=("$WORK")
 fi
-figure pouring-tilted --results "$RESULTS" --out "$OUT"
+figure pouring-tilted --results "${RESULTS[@]}" --out "$OUT"
