@@ -5,9 +5,17 @@ checkpoint, the experiment config it was trained from, its held-out offline repo
 CARD.md saying how to regenerate the data, retrain and what it scored.
 
     python3 scripts/ship_model.py --run runs/X --config configs/experiments/X.toml \
-        --name tcn-pouring-64 --datagen "phasebench datagen --task pouring ..." [--force]
+        --name tcn-pouring-64 --datagen "phasebench datagen --task pouring ..." [--force] \
+        [--rescore DATA [--phasebench BIN]]
+
+--rescore DATA scores the shipped copy again on DATA's held-out splits (the splits the run has
+reports for), so that the reports, and every leaderboard, figure and site page drawn from them,
+name `tcn:models/NAME` (something a user can load) instead of the run they were first scored as;
+the card's numbers come from those reports, and a split whose headline numbers differ from the
+run's report is named on stderr (another CPU's rounding can break a near tie). The card is
+written last: a models/NAME without CARD.md is an interrupted shipping (rerun it with --force).
 """
-import argparse, csv, hashlib, json, pathlib, shutil, sys
+import argparse, csv, hashlib, json, os, pathlib, shutil, subprocess, sys, tempfile
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--run", required=True)
@@ -15,6 +23,9 @@ ap.add_argument("--config", required=True)
 ap.add_argument("--name", required=True)
 ap.add_argument("--datagen", required=True)
 ap.add_argument("--force", action="store_true")
+ap.add_argument("--rescore", metavar="DATA", help="re-score the shipped copy on this dataset")
+ap.add_argument("--phasebench", metavar="BIN", help="the phasebench binary --rescore runs "
+                "(default: $CARGO_TARGET_DIR/debug/phasebench)")
 a = ap.parse_args()
 root = pathlib.Path(__file__).resolve().parent.parent
 run, out = pathlib.Path(a.run), root / "models" / a.name
@@ -34,10 +45,32 @@ for split in ("test", "test_ood"):
     if p.exists():
         shutil.copyfile(p, tmp / f"offline-{split}.json")
         reports[split] = json.loads(p.read_text())
+shutil.rmtree(out, ignore_errors=True)
+tmp.rename(out)
+
+if a.rescore:
+    pb = a.phasebench or str(pathlib.Path(os.environ.get(
+        "CARGO_TARGET_DIR", root / "target")) / "debug" / "phasebench")
+    for split, old in list(reports.items()):
+        with tempfile.TemporaryDirectory(dir=out) as work:
+            done = subprocess.run([pb, "eval", "offline", "--data", os.path.abspath(a.rescore),
+                                   "--split", split, "--embedder", f"tcn:models/{a.name}",
+                                   "--out", work], cwd=root, capture_output=True, text=True)
+            if done.returncode != 0:
+                sys.exit(f"{out}: re-scoring split {split} failed (its CARD.md is not written; "
+                         f"rerun with --force):\n{done.stderr}")
+            new = json.loads((pathlib.Path(work) / "offline.json").read_text())
+            if new["reference_sequence"] != old["reference_sequence"]:
+                print(f"{out}/offline-{split}.json: reference-sequence numbers differ from "
+                      f"{run}'s report (accuracy {old['reference_sequence']['accuracy']:.4f} -> "
+                      f"{new['reference_sequence']['accuracy']:.4f})", file=sys.stderr)
+            os.replace(pathlib.Path(work) / "offline.json", out / f"offline-{split}.json")
+            reports[split] = new
+
 rows = list(csv.DictReader((run / "metrics.csv").open()))
 state = json.loads((run / "checkpoints" / "best" / "state.json").read_text())
 wall = sum(float(r["epoch_s"]) for r in rows) / 60
-sha = hashlib.sha256((tmp / "checkpoints" / "best" / "model.bpk").read_bytes()).hexdigest()
+sha = hashlib.sha256((out / "checkpoints" / "best" / "model.bpk").read_bytes()).hexdigest()
 cfg = json.loads((run / "config.json").read_text())
 
 
@@ -99,7 +132,7 @@ if len(digests) == 1:
               f"retraining; `model.bpk`'s file hash is too only where the training numbered "
               f"its parameter ids, phasebench since session 20): `{digests.pop()}`."]
 lines += ["", "Use it: `phasebench eval run --suite SUITE --embedder tcn:models/" + a.name + " --out DIR`."]
-(tmp / "CARD.md").write_text("\n".join(lines) + "\n")
-shutil.rmtree(out, ignore_errors=True)
-tmp.rename(out)
+card = out / "CARD.md.partial"
+card.write_text("\n".join(lines) + "\n")
+card.rename(out / "CARD.md")
 print(f"wrote {out}")

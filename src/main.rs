@@ -77,8 +77,49 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", render_error(&err));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// An error and its causes on one line, outermost first, like anyhow's `{:#}`, but a cause
+/// whose text the line already holds is not repeated: most of the workspace's typed errors
+/// name their file and include their source in their own message (`path: source`) and also
+/// expose it as `source()`, which `{:#}` would print a second time.
+fn render_error(err: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::render_error;
+
+    #[test]
+    fn an_error_prints_each_cause_once() {
+        // A typed error that includes its source in its message (the dataset crate's Io).
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "not a phasebench dataset");
+        let typed = phasebench_dataset::DatasetError::io("data/x", io);
+        let err = anyhow::Error::new(typed).context("re-scoring split test");
+        assert_eq!(
+            render_error(&err),
+            "re-scoring split test: data/x: not a phasebench dataset"
+        );
+        // Causes that are not part of the message above them are all kept, in order.
+        let err = anyhow::anyhow!("disk full")
+            .context("writing a.json")
+            .context("shipping");
+        assert_eq!(render_error(&err), "shipping: writing a.json: disk full");
     }
 }
