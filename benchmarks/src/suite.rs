@@ -619,6 +619,21 @@ mod tests {
             let (b, s) = (Suite::load(big).unwrap(), Suite::load(small).unwrap());
             assert_eq!((b.spec.image_size, s.spec.image_size), (96, 64), "{big}");
             assert_eq!(b.spec.world_version, s.spec.world_version, "{big}");
+            // The trials carry the world preset and the camera roll; the protocol besides them:
+            assert_eq!(
+                (
+                    b.spec.step_cap,
+                    b.spec.reference_episodes,
+                    b.spec.reference_preset
+                ),
+                (
+                    s.spec.step_cap,
+                    s.spec.reference_episodes,
+                    s.spec.reference_preset
+                ),
+                "{big}"
+            );
+            assert_eq!((b.looks(), b.reference_demonstrations()), (1, 1), "{big}");
             assert_eq!(
                 b.trials(Selection::default()).unwrap(),
                 s.trials(Selection::default()).unwrap(),
