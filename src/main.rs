@@ -84,14 +84,14 @@ fn main() -> ExitCode {
 }
 
 /// An error and its causes on one line, outermost first, like anyhow's `{:#}`, but a cause
-/// whose text the line already holds is not repeated: most of the workspace's typed errors
-/// name their file and include their source in their own message (`path: source`) and also
+/// whose text the line already ends with is not repeated: most of the workspace's typed errors
+/// name their file and end their own message with their source (`path: source`) and also
 /// expose it as `source()`, which `{:#}` would print a second time.
 fn render_error(err: &anyhow::Error) -> String {
     let mut line = String::new();
     for cause in err.chain() {
         let text = cause.to_string();
-        if line.contains(&text) {
+        if line.ends_with(&text) {
             continue;
         }
         if !line.is_empty() {

@@ -36,13 +36,20 @@ phasebench() { cargo run --quiet --locked -- "$@"; }
 # figure: always redraw (these scripts exist to regenerate docs/figures).
 figure() { phasebench figure "$@" --force; }
 
-# eval_suites SUITE EMBEDDER...: runs the full suite for each embedder into $WORK/SUITE-<n>.
+# FROM_SCRATCH=1: what a script reran, for it to draw from (not all of $WORK, which holds the
+# rows of every script run before it). Each row's directory is named by its suite or split and
+# embedder, and a complete one is kept (the same inputs give the same rows; delete $WORK to
+# rerun everything).
+ROWS=()
+slug() { local s=$1; echo "${s//[^A-Za-z0-9._-]/_}"; }
+
+# eval_suites SUITE EMBEDDER...: the full suite for each embedder into $WORK/suites/SUITE-<embedder>.
 eval_suites() {
   local suite=$1; shift
-  local i=0
   for e in "$@"; do
-    phasebench eval run --suite "$suite" --embedder "$e" --out "$WORK/$suite-$i" --force
-    i=$((i + 1))
+    local out="$WORK/suites/$suite-$(slug "$e")"
+    [ -f "$out/results.parquet" ] || phasebench eval run --suite "$suite" --embedder "$e" --out "$out" --force
+    ROWS+=("$out")
   done
 }
 
@@ -51,18 +58,19 @@ eval_suites() {
 small_data() {
   local task=$1 seed=1301 world=3
   [ "$task" = pouring ] && seed=1302 && world=4
+  [ -f "$WORK/data-$task/manifest.json" ] && return
   phasebench datagen --task "$task" --episodes 40 --resolution 96 --seed "$seed" --world-version "$world" \
     --out "$WORK/data-$task" --force
 }
 
-# offline_reports TASK DATA: offline metrics of the reference model and the baselines on the
-# test split of dataset DATA, into $WORK/offline-TASK-<n>.
+# offline_reports TASK EMBEDDER...: offline metrics on the test split of $WORK/data-TASK
+# (small_data) into $WORK/offline/TASK-<embedder>.
 offline_reports() {
-  local task=$1 data=$2 i=0
-  local model=$COUNTING_MODEL
-  [ "$task" = pouring ] && model=$POURING_MODEL
-  for e in oracle pixels random-init "tcn:$model"; do
-    phasebench eval offline --data "$data" --split test --embedder "$e" --out "$WORK/offline-$task-$i" --force
-    i=$((i + 1))
+  local task=$1; shift
+  small_data "$task"
+  for e in "$@"; do
+    local out="$WORK/offline/$task-$(slug "$e")"
+    [ -f "$out/offline.json" ] || phasebench eval offline --data "$WORK/data-$task" --split test --embedder "$e" --out "$out" --force
+    ROWS+=("$out")
   done
 }

@@ -4,7 +4,8 @@ cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
 RESULTS=("$COUNTING_MODEL/offline-test.json" "$POURING_MODEL/offline-test.json" \
          "$OFFLINE/counting-pixels/offline.json" "$OFFLINE/pouring-pixels/offline.json")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
-  for t in counting pouring; do small_data "$t"; offline_reports "$t" "$WORK/data-$t"; done
-  RESULTS=("$WORK")
+  offline_reports counting "tcn:$COUNTING_MODEL" pixels
+  offline_reports pouring "tcn:$POURING_MODEL" pixels
+  RESULTS=("${ROWS[@]}")
 fi
 figure confusion --results "${RESULTS[@]}" --out "$OUT"

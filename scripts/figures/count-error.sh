@@ -6,6 +6,6 @@ RESULTS=("${COUNTING_ROWS[@]}" "${COUNTING_OOD_ROWS[@]}")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites counting-96-v1 "${COUNTING_EMBEDDERS[@]}"
   eval_suites counting-ood-96-v1 "${COUNTING_OOD_EMBEDDERS[@]}"
-  RESULTS=("$WORK")
+  RESULTS=("${ROWS[@]}")
 fi
 figure count-error --results "${RESULTS[@]}" --out "$OUT"

@@ -8,11 +8,8 @@ RESULTS=("$C96/counting-96-v1-tcn-gn-96-cycle2" "$C96/counting-96-v1-pixels" \
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites counting-96-v1 pixels "tcn:$COUNTING_MODEL"
   eval_suites pouring-96-v1 pixels "tcn:$POURING_MODEL"
-  for t in counting pouring; do
-    small_data "$t"
-    model=$COUNTING_MODEL; [ "$t" = pouring ] && model=$POURING_MODEL
-    phasebench eval offline --data "$WORK/data-$t" --split test --embedder "tcn:$model" --out "$WORK/offline-$t" --force
-  done
-  RESULTS=("$WORK")
+  offline_reports counting "tcn:$COUNTING_MODEL"
+  offline_reports pouring "tcn:$POURING_MODEL"
+  RESULTS=("${ROWS[@]}")
 fi
 figure distance-to-go --results "${RESULTS[@]}" --out "$OUT"

@@ -7,6 +7,6 @@ if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites counting-ood-96-v1 "${COUNTING_OOD_EMBEDDERS[@]}"
   eval_suites pouring-96-v1 "${POURING_EMBEDDERS[@]}"
   eval_suites pouring-tilted-96-v1 "${TILTED_EMBEDDERS[@]}"
-  RESULTS=("$WORK")
+  RESULTS=("${ROWS[@]}")
 fi
 figure embedders --results "${RESULTS[@]}" --out "$OUT"

@@ -5,6 +5,6 @@ cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
 RESULTS=("${POURING_ROWS[@]}")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites pouring-96-v1 "${POURING_EMBEDDERS[@]}"
-  RESULTS=("$WORK")
+  RESULTS=("${ROWS[@]}")
 fi
 figure pouring-error --results "${RESULTS[@]}" --out "$OUT"

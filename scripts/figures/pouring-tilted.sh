@@ -5,6 +5,6 @@ cd "$(dirname "$0")/../.." && source scripts/figures/common.sh
 RESULTS=("${TILTED_ROWS[@]}")
 if [ "${FROM_SCRATCH:-0}" = 1 ]; then
   eval_suites pouring-tilted-96-v1 "${TILTED_EMBEDDERS[@]}"
-  RESULTS=("$WORK")
+  RESULTS=("${ROWS[@]}")
 fi
 figure pouring-tilted --results "${RESULTS[@]}" --out "$OUT"
