@@ -9,7 +9,8 @@ cycle_weight, classification_temperature, conv_init, embedding, model (a preset 
 (channel groups of a group normalization after each convolution), channels (the six
 convolutions' widths, comma-separated: "64,64,128,128,256,256"; the network is then named
 "custom"), pools (the convolutions, 1-6, that a 2x2 max-pool follows, comma-separated: the
-paper's "2,3,4,5"; "custom" too), init_from (a run to warm-start from). Anything else is refused (the trainer refuses
+paper's "2,3,4,5"; "custom" too), init_from (a run to warm-start from), best_min_voc (the best checkpoint's floor on validation
+VOC). Anything else is refused (the trainer refuses
 unknown keys too)."""
 import sys
 
@@ -46,6 +47,9 @@ def main():
             continue
         if k == "init_from":
             c["init_from"] = v
+            continue
+        if k == "best_min_voc":
+            c["best_min_voc"] = float(v)
             continue
         if k == "model":
             if v not in ("paper", "paper-gn"):

@@ -158,7 +158,7 @@ pub struct OfflineArgs {
 /// An `--embedder` argument with a published run: `tcn:URL[@REVISION][@latest]` is fetched
 /// (verified) into the cache and becomes `tcn:DIR[@latest]`. Returns the spec to load and the
 /// name results record (the spec as given).
-fn resolve_embedder(spec: &str) -> Result<(String, String)> {
+pub(crate) fn resolve_embedder(spec: &str) -> Result<(String, String)> {
     if let Some(run) = spec.strip_prefix("tcn:")
         && run.contains("://")
     {

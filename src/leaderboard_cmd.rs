@@ -54,6 +54,11 @@ struct BuildArgs {
     /// Directories (searched recursively) or files: results*.parquet and offline*.json.
     #[arg(long, num_args = 1.., required = true)]
     results: Vec<PathBuf>,
+    /// Training runs of your own that rows may be described by (variant, training data),
+    /// matched by checkpoint digest; the shipped models under models/ always are. A row's
+    /// `tcn:` path is never read: result files are untrusted.
+    #[arg(long, num_args = 1..)]
+    runs: Vec<PathBuf>,
     /// Output directory: leaderboard.json, leaderboard.parquet, leaderboard.md.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
@@ -72,9 +77,16 @@ struct BuildArgs {
 struct VerifyArgs {
     /// The result file.
     file: PathBuf,
-    /// Re-run about N trials with the file's embedder (which must load here) and compare.
+    /// Re-run about N trials and compare. A built-in embedder the file names (oracle, pixels,
+    /// random-init) re-runs as it is; a trained or external one only with --embedder: a re-run
+    /// never runs, fetches or opens what a result file names.
     #[arg(long)]
     rerun: Option<usize>,
+    /// With --rerun: the embedder to re-run, yours, never the file's: tcn:DIR|URL (its
+    /// checkpoint and weights digests must equal the file's) or external:CMD (a command you
+    /// trust), of the file's kind.
+    #[arg(long, requires = "rerun")]
+    embedder: Option<String>,
     /// With --rerun: keep what it found as DIR/rerun-SHA256.json (the file's digest), which
     /// the leaderboard and the site read from the directories they are given (the row's
     /// "re-run" mark).
@@ -102,7 +114,8 @@ fn build(args: &BuildArgs) -> Result<ExitCode> {
         seed: args.seed,
         ..Options::default()
     };
-    let board = leaderboard::build(&args.results, options)?;
+    let loaded = leaderboard::load(&args.results)?.with_runs(&args.runs);
+    let board = leaderboard::build_from(&loaded, options)?;
     let out = args.out.as_ref().context("--out is required")?;
     let paths = board.write(out, args.force)?;
     print!("{}", board.to_markdown());
@@ -158,14 +171,33 @@ fn verify(args: &VerifyArgs) -> Result<ExitCode> {
     {
         let scratch =
             std::env::temp_dir().join(format!("phasebench-verify-{}", std::process::id()));
-        let result = verify::rerun_sample(&args.file, n, env!("PHASEBENCH_GIT_COMMIT"), &scratch);
+        // The verifier's own spec may name a published run (fetched, verified); the file's
+        // never is.
+        let given = match &args.embedder {
+            Some(spec) => Some(crate::eval_cmd::resolve_embedder(spec)?.0),
+            None => None,
+        };
+        let result = verify::rerun_sample(
+            &args.file,
+            n,
+            given.as_deref(),
+            env!("PHASEBENCH_GIT_COMMIT"),
+            &scratch,
+        );
         let _ = std::fs::remove_dir_all(&scratch);
-        let record =
-            result.with_context(|| format!("re-running trials of {}", args.file.display()))?;
+        let record = match result {
+            // A refusal names the file and the command line that re-runs it: said once.
+            Err(phasebench_benchmarks::run::RunError::RerunRefused(refused)) => {
+                return Err(refused.into());
+            }
+            other => {
+                other.with_context(|| format!("re-running trials of {}", args.file.display()))?
+            }
+        };
         report.facts.push(format!(
             "re-ran {} trials with {}: {} agree, {} differ",
             record.trials.len(),
-            record.embedder,
+            phasebench_dataset::text::printable(record.ran.as_deref().unwrap_or_default()),
             record.agreed(),
             record.differing.len()
         ));

@@ -89,6 +89,10 @@ pub struct TrainArgs {
     /// Warm start from the best checkpoint of this run (weights only; same --model).
     #[arg(long, conflicts_with = "config")]
     init_from: Option<PathBuf>,
+    /// The best checkpoint keeps the ordering: an epoch with validation VOC below this never
+    /// beats one at or above it (without it: the highest reference-sequence 1-NN).
+    #[arg(long, conflicts_with = "config")]
+    best_min_voc: Option<f64>,
     /// Brightness/contrast jitter and horizontal flips.
     #[arg(long, conflicts_with = "config")]
     augment: bool,
@@ -104,9 +108,10 @@ pub struct TrainArgs {
     /// Validation split.
     #[arg(long, conflicts_with = "config", default_value_t = defaults().val_split)]
     val_split: String,
-    /// Device (GPU backends need phasebench built with the matching cargo feature).
-    #[arg(long, value_enum, default_value_t = defaults().device)]
-    device: DeviceKind,
+    /// Device (GPU backends need phasebench built with the matching cargo feature); with
+    /// --config, replaces the config's `device` (default: the config's, else flex).
+    #[arg(long, value_enum)]
+    device: Option<DeviceKind>,
     /// Run directory (config, metrics.csv, checkpoints).
     #[arg(long)]
     out: PathBuf,
@@ -126,7 +131,9 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     if let Some(data) = &args.data {
         config.data = crate::remote_cmd::resolve_data(data)?;
     }
-    config.device = args.device;
+    if let Some(device) = args.device {
+        config.device = device;
+    }
     let mode = RunMode::from_flags(args.force, args.resume);
     let total = (config.epochs * config.steps_per_epoch) as u64;
     let bar = ProgressBar::new(total);
@@ -177,6 +184,10 @@ pub struct TrainBenchArgs {
     /// Images per inference batch.
     #[arg(long, default_value_t = 64, requires = "inference")]
     batch: usize,
+    /// Compute device (wgpu and cuda need phasebench built with
+    /// `--features phasebench-train/wgpu` or `/cuda`).
+    #[arg(long, value_enum, default_value_t = DeviceKind::Flex)]
+    device: DeviceKind,
 }
 
 fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
@@ -205,6 +216,7 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
     config.positive_other_episode = args.positive_other_episode;
     config.positive_same_view = args.positive_same_view;
     config.init_from.clone_from(&args.init_from);
+    config.best_min_voc = args.best_min_voc;
     config.augment = args.augment;
     config.val_triplets = args.val_triplets;
     config.seed = args.seed;
@@ -222,32 +234,25 @@ fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
 /// inference with `--inference`.
 pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     let model = args.model.config();
+    let device = args.device.device()?;
     for &r in &args.resolution {
         let line = if args.inference {
             phasebench_train::throughput::inference_report(
-                &model,
-                &burn_device(),
-                r,
-                args.batch,
-                args.steps,
+                &model, &device, r, args.batch, args.steps,
             )
         } else {
-            phasebench_train::throughput::training_report(&model, &burn_device(), r, args.steps)
+            phasebench_train::throughput::training_report(&model, &device, r, args.steps)
         };
         println!("{line}");
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn burn_device() -> phasebench_train::Device {
-    phasebench_train::Device::flex()
-}
-
-const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_ref_acc  val_ref_err  val_spread  images/s  epoch_s";
+const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_ref_acc  val_ref_err  val_voc  val_dist_tau  val_spread  images/s  epoch_s";
 
 fn epoch_line(m: &EpochMetrics) -> String {
     format!(
-        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>10.3}  {:>8.1}  {:>7.1}",
+        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>7.3}  {:>12.3}  {:>10.3}  {:>8.1}  {:>7.1}",
         m.epoch,
         m.train_loss,
         m.val_loss,
@@ -256,6 +261,8 @@ fn epoch_line(m: &EpochMetrics) -> String {
         m.val_nn_phase_error,
         m.val_ref_accuracy,
         m.val_ref_phase_error,
+        m.val_voc,
+        m.val_distance_tau,
         m.val_spread,
         m.images_per_s,
         m.epoch_s

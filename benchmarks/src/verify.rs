@@ -126,7 +126,8 @@ pub fn check(path: &Path) -> Result<Report, ResultsError> {
     r.facts
         .push(format!("suite {id} version {version}, spec sha256 {sha}"));
     r.facts.push(format!(
-        "embedder {embedder} ({}), checkpoint {}",
+        "embedder {} ({}), checkpoint {}",
+        phasebench_dataset::text::printable(&embedder),
         strings(&batch, "embedder_kind")[0]
             .clone()
             .unwrap_or_default(),
@@ -367,8 +368,12 @@ pub struct RerunRecord {
     pub results_file: String,
     /// SHA-256 of the result file's bytes.
     pub results_sha256: String,
-    /// The embedder spec the file names.
+    /// The embedder spec the file names (data: shown escaped, never run).
     pub embedder: String,
+    /// The embedder that re-ran: the file's built-in one, or the verifier's `--embedder`
+    /// (`None` in records written before the verifier named it).
+    #[serde(default)]
+    pub ran: Option<String>,
     /// The weights digest of the embedder that re-ran (`None` for untrained kinds).
     pub weights_sha256: Option<String>,
     /// The weights digest the result file names (`None` for untrained kinds and format-1
@@ -535,11 +540,120 @@ pub fn kernels_note(file_hardware: &str, rerun_hardware: &str) -> Option<String>
     })
 }
 
-/// Re-runs about `n` trials of the file's selection with the embedder its rows name (which
-/// must load here), writing into `scratch`, and compares outcomes with the file's.
+/// Why a spot re-run was refused before anything ran. A result file is untrusted data: the
+/// embedder it names is shown (escaped), never executed, fetched or opened.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}: {message}", file.display())]
+pub struct RerunRefused {
+    /// The result file.
+    pub file: std::path::PathBuf,
+    /// What was refused and the command line that re-runs it explicitly.
+    pub message: String,
+}
+
+/// The embedder a spot re-run may run: a built-in one named by the file (`oracle`, `pixels`,
+/// `random-init`: code of this build, taking no path or command), or the verifier's own
+/// `--embedder` (`given`), of the file's kind, and for a trained embedder with the file's
+/// checkpoint and weights digests. Nothing the file names is executed, fetched or opened here:
+/// its spec is only parsed (a pure function) and compared.
+///
+/// `given` is a spec to load as it is (a `tcn:URL` already fetched by the caller);
+/// `image_size` is the suite's, for loading it. Returns the spec to run.
+pub fn rerun_embedder(
+    path: &Path,
+    original: &RecordBatch,
+    n: usize,
+    given: Option<&str>,
+    image_size: u32,
+) -> Result<String, crate::run::RunError> {
+    use phasebench_dataset::text::printable;
+    use phasebench_eval::embedder::EmbedderSpec;
+    let first = |name: &str| strings(original, name).first().cloned().flatten();
+    let spec = first("embedder").unwrap_or_default();
+    let refuse = |message: String| {
+        crate::run::RunError::RerunRefused(RerunRefused {
+            file: path.to_path_buf(),
+            message,
+        })
+    };
+    let shown = format!("\"{}\"", printable(&spec));
+    let parsed: EmbedderSpec = spec.parse().map_err(|e| {
+        refuse(format!(
+            "its embedder {shown} is not an embedder spec ({e})"
+        ))
+    })?;
+    let command = |flag: &str| {
+        format!(
+            "phasebench leaderboard verify {} --rerun {n} --embedder {flag}",
+            path.display()
+        )
+    };
+    let kind_of = |s: &EmbedderSpec| match s {
+        EmbedderSpec::Tcn { .. } => "tcn",
+        EmbedderSpec::External { .. } => "external",
+        _ => "built-in",
+    };
+    let Some(given) = given else {
+        return match parsed {
+            EmbedderSpec::Tcn { .. } => Err(refuse(format!(
+                "names the trained embedder {shown}; a re-run never loads a checkpoint a result \
+                 file names. Re-run it with the checkpoint you trust (its digests must be the \
+                 file's, checkpoint {}): {}",
+                first("checkpoint_sha256").as_deref().unwrap_or("-"),
+                command("tcn:DIR|URL")
+            ))),
+            EmbedderSpec::External { .. } => Err(refuse(format!(
+                "names the external embedder {shown}; a re-run never runs a command a result \
+                 file names. Re-run it with a command you wrote: {}",
+                command("external:CMD")
+            ))),
+            _ => Ok(spec),
+        };
+    };
+    let mine: EmbedderSpec = given
+        .parse()
+        .map_err(|e| refuse(format!("--embedder {}: {e}", printable(given))))?;
+    if kind_of(&mine) != kind_of(&parsed) || (kind_of(&mine) == "built-in" && mine != parsed) {
+        return Err(refuse(format!(
+            "names the embedder {shown}; --embedder {} is another kind of embedder",
+            printable(given)
+        )));
+    }
+    if let EmbedderSpec::Tcn { .. } = mine {
+        let (_, info) = phasebench_eval::embedder::load(given, [image_size, image_size])?;
+        let want = (first("checkpoint_sha256"), first("weights_sha256"));
+        if want.0.is_none() && want.1.is_none() {
+            return Err(refuse(format!(
+                "names the trained embedder {shown} without a checkpoint or weights digest: \
+                 nothing binds it to the checkpoint --embedder {given} names"
+            )));
+        }
+        for (what, file, here) in [
+            ("checkpoint", &want.0, &info.checkpoint_sha256),
+            ("weights", &want.1, &info.weights_sha256),
+        ] {
+            if let Some(file) = file
+                && Some(file) != here.as_ref()
+            {
+                return Err(refuse(format!(
+                    "its {what} sha256 is {file}; --embedder {given} has {}: a re-run with \
+                     another checkpoint proves nothing about the file",
+                    here.as_deref().unwrap_or("none")
+                )));
+            }
+        }
+    }
+    Ok(given.to_string())
+}
+
+/// Re-runs about `n` trials of the file's selection, writing into `scratch`, and compares
+/// outcomes with the file's. What runs is [`rerun_embedder`]'s choice: the file's built-in
+/// embedder, or the verifier's own `given` one; never a checkpoint, URL or command the file
+/// names.
 pub fn rerun_sample(
     path: &Path,
     n: usize,
+    given: Option<&str>,
     git_commit: &str,
     scratch: &Path,
 ) -> Result<RerunRecord, crate::run::RunError> {
@@ -551,22 +665,10 @@ pub fn rerun_sample(
         .flatten()
         .unwrap_or_default();
     let (suite, selection) = sample_selection(path, &original, n)?;
-    // A trained embedder whose run is not where the file says (result files name the run as it
-    // was when they were written) is the shipped model with the file's checkpoint, found as the
-    // leaderboard finds it.
-    let checkpoint = strings(&original, "checkpoint_sha256")
-        .first()
-        .cloned()
-        .flatten();
-    let embedder = match crate::leaderboard::run_dir(&spec, checkpoint.as_deref()) {
-        Some(run) if Some(run.as_path()) != crate::leaderboard::spec_run(&spec) => {
-            format!("tcn:{}", run.display())
-        }
-        _ => spec.clone(),
-    };
+    let embedder = rerun_embedder(path, &original, n, given, suite.spec.image_size)?;
     let options = crate::run::RunOptions {
         selection,
-        embedder,
+        embedder: embedder.clone(),
         embedder_name: spec.clone(),
         concurrency: 16,
         threads: std::thread::available_parallelism().map_or(1, usize::from),
@@ -610,6 +712,7 @@ pub fn rerun_sample(
         results_file: path.display().to_string(),
         results_sha256,
         embedder: spec,
+        ran: Some(embedder),
         weights_sha256: weights(&rerun),
         file_weights_sha256: weights(&original),
         trials: outcomes(&rerun).into_keys().collect(),
@@ -755,7 +858,7 @@ mod tests {
     #[test]
     fn a_spot_rerun_agrees_with_an_honest_file_names_a_doctored_trial_and_is_recorded() {
         let dir = tempfile::tempdir().unwrap();
-        let record = rerun_sample(&committed(), 2, "test", &dir.path().join("a")).unwrap();
+        let record = rerun_sample(&committed(), 2, None, "test", &dir.path().join("a")).unwrap();
         assert_eq!(record.trials.len(), 2, "800 trials in 400 shards: shard 0");
         assert_eq!((record.agreed(), record.problems.len()), (2, 0));
         assert_eq!(record.results_sha256, file_sha256(&committed()).unwrap());
@@ -783,7 +886,7 @@ mod tests {
             &RecordBatch::try_new(batch.schema(), columns).unwrap(),
         )
         .unwrap();
-        let r = rerun_sample(&doctored, 2, "test", &dir.path().join("b")).unwrap();
+        let r = rerun_sample(&doctored, 2, None, "test", &dir.path().join("b")).unwrap();
         assert_eq!(r.differing, vec![record.trials[0]]);
         assert_eq!(r.agreed(), 1);
         assert!(
@@ -803,6 +906,7 @@ mod tests {
             results_file: "r.parquet".into(),
             results_sha256: "a".repeat(64),
             embedder: "tcn:models/x".into(),
+            ran: Some("tcn:models/x".into()),
             weights_sha256: Some("1".repeat(64)),
             file_weights_sha256: Some("1".repeat(64)),
             trials: vec![0, 1, 2],

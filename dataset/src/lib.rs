@@ -40,6 +40,7 @@ pub mod schema;
 pub mod seed;
 pub mod shard;
 pub mod stats;
+pub mod text;
 pub mod validate;
 pub mod writer;
 

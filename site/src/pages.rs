@@ -16,7 +16,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use phasebench_benchmarks::leaderboard::{
-    self, EmbedderId, GoalStats, Leaderboard, ResultSet, Row, Table, fmt_value,
+    self, EmbedderId, GoalStats, KnownRuns, Leaderboard, ResultSet, Row, Table, fmt_value,
 };
 use phasebench_benchmarks::results::TrialRow;
 
@@ -189,8 +189,11 @@ pub fn table_html(t: &Table, depth: usize) -> String {
     s
 }
 
-fn run_dir(e: &EmbedderId) -> Option<PathBuf> {
-    leaderboard::run_dir(&e.spec, e.checkpoint_sha256.as_deref())
+/// The training run of a row, found by its checkpoint digest among the shipped models and the
+/// runs the site was given; never the path its (untrusted) embedder spec names.
+fn run_dir(runs: &KnownRuns, e: &EmbedderId) -> Option<PathBuf> {
+    runs.find(e.checkpoint_sha256.as_deref())
+        .map(Path::to_path_buf)
 }
 
 /// The run's learning curve; `None` when it has no `metrics.csv`. A file that is there but
@@ -211,11 +214,12 @@ fn curve_of(run: &Path) -> Result<Option<Curve>, SiteError> {
 /// learning-curves figure and the embedder pages.
 fn run_curves(
     inputs: &SiteInputs,
+    known: &KnownRuns,
     board: &Leaderboard,
 ) -> Result<BTreeMap<PathBuf, Curve>, SiteError> {
     let mut runs: Vec<PathBuf> = inputs.runs.clone();
     for t in &board.tables {
-        runs.extend(t.rows.iter().filter_map(|r| run_dir(&r.embedder)));
+        runs.extend(t.rows.iter().filter_map(|r| run_dir(known, &r.embedder)));
     }
     runs.into_iter()
         .filter_map(|r| curve_of(&r).map(|c| c.map(|c| (r, c))).transpose())
@@ -249,7 +253,7 @@ fn draw_figures(
 
 /// Builds every page; see the module docs for the layout.
 pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, SiteError> {
-    let loaded = leaderboard::load(&inputs.results)?;
+    let loaded = leaderboard::load(&inputs.results)?.with_runs(&inputs.runs);
     let board = leaderboard::build_from(&loaded, inputs.options)?;
     for dir in ["assets", "figures", "embedders", "datasets"] {
         phasebench_dataset::fsutil::create_dir_all(&out.join(dir))
@@ -259,7 +263,7 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
     write_atomic(&out.join("assets/site.js"), JS.as_bytes())?;
     board.write(out, true)?;
 
-    let run_curves = run_curves(inputs, &board)?;
+    let run_curves = run_curves(inputs, &loaded.runs, &board)?;
     let drawn = draw_figures(&loaded, &board, &run_curves, out)?;
     let mut pages = Vec::new();
     let mut put = |rel: &str, html: String| -> Result<(), SiteError> {
@@ -372,7 +376,7 @@ fn embedder_page(
         );
     }
     body += "</tbody></table>\n";
-    if let Some(run) = run_dir(e) {
+    if let Some(run) = run_dir(&loaded.runs, e) {
         let config = std::fs::read_to_string(phasebench_train::run_layout::config(&run))
             .map_err(|e| SiteError::file(&run, e))?;
         let _ = writeln!(body, "<h2>Training config</h2><pre>{}</pre>", esc(&config));

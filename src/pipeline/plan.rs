@@ -222,6 +222,14 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         path_arg(&lb),
         "--force".into(),
     ]);
+    if !cfg.train.is_empty() {
+        args.push("--runs".into());
+        args.extend(
+            cfg.train
+                .iter()
+                .map(|t| path_arg(&out.join("runs").join(&t.name))),
+        );
+    }
     v.push(Stage {
         id: "leaderboard".into(),
         args,

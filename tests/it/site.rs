@@ -347,3 +347,155 @@ fn result_files_written_by_pyarrow_verify_with_every_codec_and_list_naming() {
         );
     }
 }
+
+/// A result file with its `embedder` (and `embedder_kind`) columns replaced: what a dishonest
+/// submitter sends.
+fn with_embedder(from: &Path, to: &Path, spec: &str, kind: Option<&str>) {
+    use arrow::array::{RecordBatch, StringArray};
+    let batch = phasebench_benchmarks::results::read(from).unwrap();
+    let mut columns = batch.columns().to_vec();
+    let mut set = |name: &str, value: &str| {
+        let i = batch.schema().index_of(name).unwrap();
+        columns[i] = std::sync::Arc::new(StringArray::from(vec![value; batch.num_rows()]));
+    };
+    set("embedder", spec);
+    if let Some(kind) = kind {
+        set("embedder_kind", kind);
+    }
+    let doctored = RecordBatch::try_new(batch.schema(), columns).unwrap();
+    phasebench_benchmarks::results::write(to, &doctored).unwrap();
+}
+
+/// `phasebench leaderboard verify FILE --rerun 2` in `cwd`, killed (and the test failed) if it
+/// has not ended within a minute: a verifier that opened a FIFO the file names would hang.
+fn verify_rerun_within_a_minute(file: &Path, cwd: &Path, spec: &str) -> std::process::Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_phasebench"))
+        .args([
+            "leaderboard",
+            "verify",
+            file.to_str().unwrap(),
+            "--rerun",
+            "2",
+        ])
+        .current_dir(cwd)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > std::time::Duration::from_secs(60) {
+            child.kill().unwrap();
+            panic!("verify of {spec:?} hung: it opened what the file names");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn committed_suites() -> PathBuf {
+    root().join("benchmarks/results/2026-12-14-world-v2/suites")
+}
+
+/// Issue #47: `verify --rerun` never executes, fetches or opens what a result file names. A
+/// command, a URL on a local port that listens (and would see a connection) and an absolute
+/// path outside the verifier's directories, whose files are FIFOs (opening one to read blocks
+/// until a writer comes, so a verifier that read them would hang and the test fail on its
+/// time limit), are each refused, with the flag that re-runs it explicitly, the spec shown
+/// escaped.
+#[test]
+fn a_rerun_never_runs_fetches_or_opens_what_a_result_file_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let pixels = committed_suites().join("counting-v2-pixels/results.parquet");
+    let trained = committed_suites().join("counting-v2-tcn-counting-64/results.parquet");
+    let marker = dir.path().join("MARKER");
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    listener.set_nonblocking(true).unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let outside = dir.path().join("outside-run");
+    std::fs::create_dir_all(outside.join("checkpoints/best")).unwrap();
+    for fifo in ["config.json", "checkpoints/best/model.bpk"] {
+        let made = Command::new("mkfifo")
+            .arg(outside.join(fifo))
+            .status()
+            .unwrap();
+        assert!(made.success());
+    }
+    let (external, tcn) = ("--embedder external:CMD", "--embedder tcn:DIR|URL");
+    let cases = [
+        (
+            &pixels,
+            format!("external:touch {} && exit 1", marker.display()),
+            Some("external"),
+            external,
+        ),
+        (
+            &trained,
+            format!("tcn:http://127.0.0.1:{port}/run"),
+            None,
+            tcn,
+        ),
+        (&trained, format!("tcn:{}", outside.display()), None, tcn),
+        (
+            &pixels,
+            "external:x\n\u{1b}[2J".to_string(),
+            Some("external"),
+            external,
+        ),
+    ];
+    for (i, (from, spec, kind, flag)) in cases.iter().enumerate() {
+        let file = dir.path().join(format!("results-{i}.parquet"));
+        with_embedder(from, &file, spec, *kind);
+        let out = verify_rerun_within_a_minute(&file, dir.path(), spec);
+        let said = text(&out);
+        assert!(!out.status.success(), "{spec:?} re-ran: {said}");
+        assert!(
+            said.contains(flag) && said.contains("never"),
+            "{spec:?}: {said}"
+        );
+        assert!(
+            !said.contains('\u{1b}') && !said.contains("external:x\n"),
+            "the spec is shown escaped: {said:?}"
+        );
+        assert!(!marker.exists(), "{spec:?} ran a command");
+        assert!(
+            listener.accept().is_err(),
+            "{spec:?} connected to the port the file names"
+        );
+    }
+}
+
+/// Issue #47: with the verifier's own `--embedder` the honest file verifies, one with another
+/// checkpoint is refused before anything runs, and a built-in embedder the file names re-runs
+/// as it is.
+#[test]
+fn a_rerun_runs_the_verifiers_own_embedder_with_the_files_checkpoint() {
+    let pixels = committed_suites().join("counting-v2-pixels/results.parquet");
+    let trained = committed_suites().join("counting-v2-tcn-counting-64/results.parquet");
+    let verify = |embedder: Option<String>, file: &Path| {
+        let mut args = vec![
+            "leaderboard".to_string(),
+            "verify".into(),
+            file.display().to_string(),
+            "--rerun".into(),
+            "2".into(),
+        ];
+        if let Some(e) = embedder {
+            args.extend(["--embedder".into(), e]);
+        }
+        phasebench(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let mine = format!("tcn:{}", root().join("models/tcn-counting-64").display());
+    let out = verify(Some(mine), &trained);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("2 agree, 0 differ"), "{}", text(&out));
+    let other = format!("tcn:{}", root().join("models/tcn-pouring-64").display());
+    let out = verify(Some(other), &trained);
+    assert!(
+        !out.status.success() && text(&out).contains("another checkpoint"),
+        "{}",
+        text(&out)
+    );
+    let out = verify(None, &pixels);
+    assert!(out.status.success(), "{}", text(&out));
+}

@@ -46,7 +46,8 @@ pub struct Embedder {
 }
 
 impl Embedder {
-    /// Loads `run/checkpoints/{best,latest}` with the run's config.
+    /// Loads `run/checkpoints/{best,latest}` with the run's config, on the CPU (flex) device,
+    /// whichever device (`flex`, `wgpu`, `cuda`) trained it.
     pub fn load(run: &Path, which: Which) -> Result<Self, TrainError> {
         let config_path = crate::run_layout::config(run);
         let bytes = std::fs::read(&config_path).map_err(|e| TrainError::Checkpoint {
@@ -65,7 +66,9 @@ impl Embedder {
                 path: config_path.clone(),
                 message,
             })?;
-        let device = config.device.device()?;
+        // Evaluation runs on the CPU backend whatever device trained the run: the checkpoint
+        // format and the weights are the same on every device.
+        let device = Device::flex();
         let dir = crate::run_layout::checkpoint(run, which);
         let model = load_model(&dir, config.model.init(&device))?;
         Ok(Self {

@@ -1,8 +1,9 @@
 //! Offline metrics on embeddings, the one copy of each rule that training's validation,
 //! `eval offline` and the policy share: the squared L2 distance, the nearest-phase rule
 //! ([`nearest`]), complete sequences ([`Embeddings::sequences`]), the reference-sequence 1-NN
-//! ([`reference_sequence_nn`]), margin violations of triplets and cross-episode 1-NN phase
-//! accuracy.
+//! ([`reference_sequence_nn`]), margin violations of triplets, cross-episode 1-NN phase
+//! accuracy, and the distance-to-go ordering ([`value_order`]: the Value-Order Correlation and
+//! the per-phase distance to the goal) with the rank correlations it rests on.
 
 use std::collections::BTreeMap;
 use std::ops::RangeInclusive;
@@ -654,6 +655,213 @@ pub fn spread(embeddings: &[f32], dim: usize) -> f64 {
         / n as f64
 }
 
+/// [`nan_if_null`] for each element of a list.
+fn nans_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    Ok(Vec::<Option<f64>>::deserialize(d)?
+        .into_iter()
+        .map(|v| v.unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// Distance to the goal along sequences, and how well it orders the phases.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValueOrder {
+    /// Query view.
+    pub view: u16,
+    /// Goal view (the goal is the last phase of a reference sequence of another episode).
+    pub goal_view: u16,
+    /// Ordered (query, goal) episode pairs.
+    pub pairs: usize,
+    /// Mean Spearman ρ of (phase, −distance to the goal) over every pair, an undefined ρ
+    /// counted as 0.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub voc: f64,
+    /// Pairs where ρ is undefined (all distances equal), counted as 0.
+    pub voc_undefined: usize,
+    /// Per query episode (in episode order): the mean ρ of its pairs, undefined as 0 (see
+    /// `phasebench_eval::metrics::Alignment::tau_per_episode`). Empty in reports before format 3.
+    #[serde(default)]
+    pub voc_per_episode: Vec<f64>,
+    /// Per phase: mean L2 distance to the goal.
+    #[serde(deserialize_with = "nans_if_null")]
+    pub distance_mean: Vec<f64>,
+    /// Per phase: its standard deviation over the pairs.
+    #[serde(deserialize_with = "nans_if_null")]
+    pub distance_std: Vec<f64>,
+}
+
+impl ValueOrder {
+    /// Kendall's τ-b of (phase, mean distance to the goal) over [`Self::distance_mean`]: −1
+    /// when the mean distance falls at every phase (the paper's figure 8), +1 when it rises at
+    /// every one; NaN when it is undefined (fewer than two phases, or every mean equal).
+    #[expect(clippy::cast_precision_loss, reason = "phase indices, below 2^52")]
+    pub fn distance_tau(&self) -> f64 {
+        let phases: Vec<f64> = (0..self.distance_mean.len()).map(|p| p as f64).collect();
+        kendall_tau_b(&phases, &self.distance_mean).unwrap_or(f64::NAN)
+    }
+}
+
+/// [`ValueOrder`] of the query sequences of `view` against goals from `goal_view`.
+pub fn value_order(
+    emb: &Embeddings,
+    num_phases: u16,
+    view: u16,
+    goal_view: u16,
+) -> Result<ValueOrder, MetricsError> {
+    let seqs = emb.sequences(num_phases)?;
+    Ok(value_order_of(
+        emb,
+        &of_view(&seqs, view)?,
+        &of_view(&seqs, goal_view)?,
+        [view, goal_view],
+        &|_, _| true,
+    ))
+}
+
+/// [`ValueOrder`] of `queries` (any lengths: ρ of frame index and −distance) against the last
+/// frames of `goals`, every pair of different episodes for which `paired(query, goal)` holds;
+/// the distance curves are per frame index, over the pairs whose query has that frame.
+#[expect(clippy::cast_precision_loss, reason = "pair counts far below 2^52")]
+pub fn value_order_of(
+    emb: &Embeddings,
+    queries: &[(u64, &Vec<usize>)],
+    goals: &[(u64, &Vec<usize>)],
+    [view, goal_view]: [u16; 2],
+    paired: &dyn Fn(u64, u64) -> bool,
+) -> ValueOrder {
+    let mut curves: Vec<Vec<f64>> = Vec::new();
+    let (mut vocs, mut undefined) = (Vec::new(), 0usize);
+    let mut voc_per_episode = Vec::with_capacity(queries.len());
+    for &(qe, q) in queries {
+        let first = vocs.len();
+        let frames: Vec<f64> = (0..q.len()).map(|i| i as f64).collect();
+        for &(ge, g) in goals {
+            if qe == ge || !paired(qe, ge) {
+                continue;
+            }
+            let Some(&last) = g.last() else { continue };
+            let goal = emb.row(last);
+            let d: Vec<f64> = q
+                .iter()
+                .map(|&row| f64::from(sq_dist(emb.row(row), goal)).sqrt())
+                .collect();
+            let neg: Vec<f64> = d.iter().map(|v| -v).collect();
+            vocs.push(spearman_rho(&frames, &neg).unwrap_or_else(|| {
+                undefined += 1;
+                0.0
+            }));
+            curves.push(d);
+        }
+        voc_per_episode.push(mean(&vocs[first..]));
+    }
+    let longest = curves.iter().map(Vec::len).max().unwrap_or(0);
+    let at = |p: usize| curves.iter().filter_map(move |c| c.get(p).copied());
+    let distance_mean: Vec<f64> = (0..longest)
+        .map(|p| mean(&at(p).collect::<Vec<_>>()))
+        .collect();
+    let distance_std = (0..longest)
+        .map(|p| {
+            let m = distance_mean[p];
+            let values: Vec<f64> = at(p).collect();
+            (values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / values.len().max(1) as f64)
+                .sqrt()
+        })
+        .collect();
+    ValueOrder {
+        view,
+        goal_view,
+        pairs: curves.len(),
+        voc: mean(&vocs),
+        voc_undefined: undefined,
+        voc_per_episode,
+        distance_mean,
+        distance_std,
+    }
+}
+
+/// The mean of `v`, NaN when it is empty.
+#[expect(clippy::cast_precision_loss, reason = "short lists")]
+pub fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Ranks `1..=n` of `x`, ties given the mean of the ranks they span.
+#[expect(clippy::cast_precision_loss, reason = "ranks of short lists")]
+pub fn average_ranks(x: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..x.len()).collect();
+    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let mut ranks = vec![0.0; x.len()];
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && x[order[end]] == x[order[start]] {
+            end += 1;
+        }
+        // Positions start..end (0-based) share the mean of ranks start+1..=end.
+        let rank = (start + end + 1) as f64 / 2.0;
+        for &i in &order[start..end] {
+            ranks[i] = rank;
+        }
+        start = end;
+    }
+    ranks
+}
+
+/// Pearson's correlation, `None` when either side is constant (or the lengths differ or are
+/// below 2).
+fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 {
+        return None;
+    }
+    let (mx, my) = (mean(x), mean(y));
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+}
+
+/// Spearman's ρ with ties (Pearson's correlation of the average ranks), `None` when a side is
+/// constant.
+pub fn spearman_rho(x: &[f64], y: &[f64]) -> Option<f64> {
+    pearson(&average_ranks(x), &average_ranks(y))
+}
+
+/// Kendall's τ-b, which corrects for ties on either side: `(C − D) / sqrt((n0 − n1)(n0 − n2))`
+/// with `n0 = n(n−1)/2` and `n1`, `n2` the pairs tied in `x`, in `y`. `None` when a side is
+/// constant. O(n²): sequences here have tens of frames.
+#[expect(clippy::cast_precision_loss, reason = "pair counts of short lists")]
+pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 {
+        return None;
+    }
+    let (mut concordant, mut discordant, mut tied_x, mut tied_y) = (0i64, 0i64, 0i64, 0i64);
+    for i in 0..x.len() {
+        for j in i + 1..x.len() {
+            let (dx, dy) = (x[i] - x[j], y[i] - y[j]);
+            match (dx == 0.0, dy == 0.0) {
+                (true, true) => {
+                    tied_x += 1;
+                    tied_y += 1;
+                }
+                (true, false) => tied_x += 1,
+                (false, true) => tied_y += 1,
+                (false, false) if (dx > 0.0) == (dy > 0.0) => concordant += 1,
+                (false, false) => discordant += 1,
+            }
+        }
+    }
+    let n0 = (x.len() * (x.len() - 1) / 2) as f64;
+    let denominator = ((n0 - tied_x as f64) * (n0 - tied_y as f64)).sqrt();
+    (denominator > 0.0).then(|| (concordant - discordant) as f64 / denominator)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -940,5 +1148,25 @@ mod tests {
         let (loss, rate) = triplet_stats(&e, 2, &[t(2), t(3)], 0.2);
         assert!((loss - 0.17 / 2.0).abs() < 1e-6, "{loss}");
         assert_eq!(rate, 0.5);
+    }
+
+    #[test]
+    fn distance_tau_is_minus_one_when_the_distance_falls_at_every_phase() {
+        let order = |distance_mean: Vec<f64>| ValueOrder {
+            view: 0,
+            goal_view: 0,
+            pairs: 1,
+            voc: 1.0,
+            voc_undefined: 0,
+            voc_per_episode: vec![1.0],
+            distance_std: vec![0.0; distance_mean.len()],
+            distance_mean,
+        };
+        assert!((order(vec![3.0, 2.0, 1.5, 0.0]).distance_tau() + 1.0).abs() < 1e-12);
+        assert!((order(vec![0.0, 1.0, 2.0]).distance_tau() - 1.0).abs() < 1e-12);
+        // Rising over the first phases then falling (what the accurate variants do): above -1.
+        let t = order(vec![1.0, 1.2, 1.3, 0.9, 0.5, 0.1]).distance_tau();
+        assert!(t > -1.0 && t < 0.0, "{t}");
+        assert!(order(vec![1.0, 1.0]).distance_tau().is_nan());
     }
 }

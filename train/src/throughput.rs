@@ -128,6 +128,20 @@ pub fn inference_benchmark(
     }
 }
 
+/// What ran, as the reports word it: `flex, avx2 kernels, 2 threads` on the CPU backend, else
+/// burn's name of the device (`wgpu ...`, `cuda ...`), whose convolutions are burn's own.
+fn describe_device(device: &Device) -> String {
+    if *device == Device::flex() {
+        format!(
+            "flex, {} kernels, {} threads",
+            crate::kernels::direct::describe(),
+            rayon::current_num_threads()
+        )
+    } else {
+        format!("{device:?}, burn's kernels")
+    }
+}
+
 /// Runs [`train_step_benchmark`] (`steps` measured after 3 warm-up steps) and words it as
 /// `phasebench train-bench` prints it.
 pub fn training_report(
@@ -138,10 +152,9 @@ pub fn training_report(
 ) -> String {
     let t = train_step_benchmark(model, device, resolution, steps, 3);
     format!(
-        "phasebench {r}x{r} batch 48 ({} net, flex, {} kernels, {} threads): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
+        "phasebench {r}x{r} batch 48 ({} net, {}): {:.0} ms/step (forward {:.0} ms, backward+update {:.0} ms), {:.1} images/s",
         model.name,
-        crate::kernels::direct::describe(),
-        rayon::current_num_threads(),
+        describe_device(device),
         t.step_ms,
         t.forward_ms,
         t.backward_ms,
@@ -162,10 +175,9 @@ pub fn inference_report(
     let t = inference_benchmark(model, device, resolution, batch, steps, 3);
     let one = inference_benchmark(model, device, resolution, 1, steps * 10, 10);
     format!(
-        "phasebench inference {r}x{r} ({} net, flex, {} kernels, {} threads): batch {} {:.1} ms, {:.1} images/s; batch 1 {:.2} ms",
+        "phasebench inference {r}x{r} ({} net, {}): batch {} {:.1} ms, {:.1} images/s; batch 1 {:.2} ms",
         model.name,
-        crate::kernels::direct::describe(),
-        rayon::current_num_threads(),
+        describe_device(device),
         t.batch,
         t.batch_ms,
         t.images_per_s,

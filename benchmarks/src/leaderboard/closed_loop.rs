@@ -214,7 +214,7 @@ fn closed_loop_row(
         );
         vec![mae, p, sr, worst]
     };
-    let info = super::provenance::run_info(spec, checkpoint.as_deref());
+    let info = loaded.runs.run_info(checkpoint.as_deref());
     let sources: Vec<String> = trials
         .iter()
         .map(|t| t.source.clone())

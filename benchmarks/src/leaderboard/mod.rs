@@ -49,7 +49,7 @@ use phasebench_eval::offline::OfflineReport;
 use serde::{Deserialize, Serialize};
 
 pub use aggregate::GoalStats;
-pub use provenance::{RunInfo, run_dir, spec_run};
+pub use provenance::{KnownRuns, RunInfo};
 pub use render::{fmt_value, versus_first_cell, versus_first_label};
 
 use crate::results::TrialRow;
@@ -307,6 +307,9 @@ pub struct ResultSet {
     /// Re-run records, by the result file (as `TrialRow::source` names it) whose bytes they
     /// are about.
     pub reruns: BTreeMap<String, RerunRecord>,
+    /// The training runs rows are described by, found by checkpoint digest: the shipped
+    /// models, and the runs named with [`ResultSet::with_runs`].
+    pub runs: KnownRuns,
     /// The trials' aggregates (`aggregate`).
     aggregates: aggregate::Aggregates,
 }
@@ -315,6 +318,14 @@ impl ResultSet {
     /// The trials' per-goal statistics, sorted by suite, embedder, checkpoint and goal count.
     pub fn goals(&self) -> &[GoalStats] {
         &self.aggregates.goals
+    }
+
+    /// Also describes rows by these training runs (`--runs`: the caller's own), matched by
+    /// checkpoint digest as the shipped models are.
+    #[must_use]
+    pub fn with_runs(mut self, runs: &[PathBuf]) -> Self {
+        self.runs = KnownRuns::new(runs);
+        self
     }
 }
 
@@ -351,7 +362,10 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
         let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
         return Err(LeaderboardError::Empty(names.join(", ")));
     }
-    let mut loaded = ResultSet::default();
+    let mut loaded = ResultSet {
+        runs: KnownRuns::new(&[]),
+        ..ResultSet::default()
+    };
     for path in &results {
         loaded.trials.extend(crate::results::read_trials(path)?);
     }
@@ -395,7 +409,11 @@ pub fn build(dirs: &[PathBuf], options: Options) -> Result<Leaderboard, Leaderbo
 /// Builds the leaderboard of what [`load`] read.
 pub fn build_from(loaded: &ResultSet, options: Options) -> Result<Leaderboard, LeaderboardError> {
     let mut tables = closed_loop::closed_loop_tables(loaded, options)?;
-    tables.extend(offline::offline_tables(&loaded.offline, options)?);
+    tables.extend(offline::offline_tables(
+        &loaded.offline,
+        &loaded.runs,
+        options,
+    )?);
     tables.sort_by(|a, b| a.id.cmp(&b.id));
     Ok(Leaderboard {
         format: LEADERBOARD_FORMAT.into(),

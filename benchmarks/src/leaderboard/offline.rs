@@ -13,6 +13,7 @@ use phasebench_dataset::Task;
 use phasebench_eval::offline::OfflineReport;
 
 use super::bootstrap::{Units, interval_seed, pooled_mean, stratified_bootstrap};
+use super::provenance::KnownRuns;
 use super::{EmbedderId, Estimate, LeaderboardError, Options, Row, Table, metric, rank};
 
 /// The bootstrap's strata of a report's reference-sequence 1-NN: per true phase, its pairs'
@@ -55,7 +56,12 @@ fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
 
 /// One embedder's row of an offline table, and its 1-NN accuracy per query episode (format 4
 /// on): what its paired difference to rank 1 resamples.
-fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> (Row, Option<Units>) {
+fn offline_row(
+    path: &Path,
+    r: &OfflineReport,
+    runs: &KnownRuns,
+    options: Options,
+) -> (Row, Option<Units>) {
     let name = &r.embedder.name;
     let point = |value: f64| Estimate {
         value,
@@ -118,7 +124,7 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> (Row, Option
         episode_means(&[r.value_order.voc_per_episode.as_slice()]),
         "voc",
     );
-    let info = super::provenance::run_info(name, r.embedder.checkpoint_sha256.as_deref());
+    let info = runs.run_info(r.embedder.checkpoint_sha256.as_deref());
     let units = (!per_episode.is_empty()).then(|| {
         (0u64..)
             .zip(per_episode)
@@ -150,6 +156,7 @@ fn offline_row(path: &Path, r: &OfflineReport, options: Options) -> (Row, Option
 /// (differing content digests) are refused.
 pub fn offline_tables(
     reports: &[(PathBuf, OfflineReport)],
+    runs: &KnownRuns,
     options: Options,
 ) -> Result<Vec<Table>, LeaderboardError> {
     type Key<'a> = (Task, &'a str, &'a str, usize);
@@ -195,7 +202,7 @@ pub fn offline_tables(
                     b: side(path, r, a),
                 });
             }
-            rows.push(offline_row(path, r, options));
+            rows.push(offline_row(path, r, runs, options));
         }
         let id = if datasets_per_split[&(task, split)] > 1 {
             format!("offline-{task}-{split}-{}-{episodes}", id_part(dataset))
@@ -257,11 +264,17 @@ mod tests {
         r.reference_sequence.accuracy_per_episode = (0..r.episodes)
             .map(|i| acc + if i % 2 == 0 { 0.1 } else { -0.1 })
             .collect();
-        let accuracy = offline_row(Path::new("new.json"), &r, options).0.values[0].clone();
+        let accuracy = offline_row(Path::new("new.json"), &r, &KnownRuns::default(), options)
+            .0
+            .values[0]
+            .clone();
         // As wide as episodes that differ by 0.2 say (sd 0.1 over 80 of them), several times
         // the interval of the pairs (a format-3 report), which treats them as independent.
         let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
-        let pairs = offline_row(Path::new("old.json"), &old, options).0.values[0].clone();
+        let pairs = offline_row(Path::new("old.json"), &old, &KnownRuns::default(), options)
+            .0
+            .values[0]
+            .clone();
         #[expect(clippy::cast_precision_loss, reason = "a split's episode count")]
         let expected = 2.0 * 1.96 * 0.1 / (r.episodes as f64).sqrt();
         assert!(
@@ -298,7 +311,7 @@ mod tests {
             (PathBuf::from("a.json"), report("a", 0.02)),
             (PathBuf::from("old.json"), pairs_only),
         ];
-        let tables = offline_tables(&reports, options).unwrap();
+        let tables = offline_tables(&reports, &KnownRuns::default(), options).unwrap();
         let rows = &tables[0].rows;
         let names: Vec<&str> = rows.iter().map(|r| r.embedder.spec.as_str()).collect();
         assert_eq!(names, ["a", "b", "format-3"]);
@@ -321,7 +334,7 @@ mod tests {
     fn tau_and_voc_get_intervals_over_episodes_and_other_data_is_refused() {
         // A report from before format 3: its tau and VOC as reported, without an interval.
         let (old, options) = committed();
-        let (row, _) = offline_row(Path::new("old.json"), &old, options);
+        let (row, _) = offline_row(Path::new("old.json"), &old, &KnownRuns::default(), options);
         assert!(row.values[1].ci_low.is_none() && row.values[2].ci_low.is_none());
         assert!(
             row.values[0].ci_low.is_some(),
@@ -342,7 +355,7 @@ mod tests {
         r.value_order.voc_per_episode = (0..n)
             .map(|i| v + if i % 2 == 0 { 0.2 } else { -0.2 })
             .collect();
-        let (row, _) = offline_row(Path::new("new.json"), &r, options);
+        let (row, _) = offline_row(Path::new("new.json"), &r, &KnownRuns::default(), options);
         let (tau, voc) = (&row.values[1], &row.values[2]);
         let width = |e: &Estimate| e.ci_high.unwrap() - e.ci_low.unwrap();
         for e in [tau, voc] {
@@ -351,14 +364,18 @@ mod tests {
         }
         assert!(width(voc) > 5.0 * width(tau), "{tau:?} {voc:?}");
         assert_eq!(
-            offline_row(Path::new("new.json"), &r, options).0.values,
+            offline_row(Path::new("new.json"), &r, &KnownRuns::default(), options)
+                .0
+                .values,
             row.values
         );
         // Views that disagree on their episodes: no interval rather than a wrong one.
         let mut odd = r.clone();
         odd.alignment[0].tau_per_episode.pop();
         assert!(
-            offline_row(Path::new("odd.json"), &odd, options).0.values[1]
+            offline_row(Path::new("odd.json"), &odd, &KnownRuns::default(), options)
+                .0
+                .values[1]
                 .ci_low
                 .is_none()
         );
@@ -374,6 +391,7 @@ mod tests {
                 (PathBuf::from("a.json"), a.clone()),
                 (PathBuf::from("b.json"), b),
             ],
+            &KnownRuns::default(),
             options,
         )
         .unwrap_err()
@@ -388,6 +406,7 @@ mod tests {
                 (PathBuf::from("a.json"), a),
                 (PathBuf::from("old.json"), old),
             ],
+            &KnownRuns::default(),
             options,
         )
         .unwrap();
@@ -403,6 +422,7 @@ mod tests {
                 (PathBuf::from("r.json"), r.clone()),
                 (PathBuf::from("c.json"), c),
             ],
+            &KnownRuns::default(),
             options,
         )
         .unwrap();

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use phasebench_train::inference::Which;
 use phasebench_train::run_layout;
 use serde::Deserialize;
 
@@ -28,25 +29,48 @@ struct RunConfig {
     data: Option<String>,
 }
 
-/// The run a `tcn:RUN[@latest]` spec names, as written (readable here or not).
-pub fn spec_run(spec: &str) -> Option<&Path> {
-    let run = spec.strip_prefix("tcn:")?;
-    Some(Path::new(run.strip_suffix("@latest").unwrap_or(run)))
+/// The training runs a leaderboard may describe a row by: every shipped reference model
+/// (`models/*/` here) and the runs its caller names (`--runs`), each indexed by the SHA-256 of
+/// its best and latest checkpoints. A row is matched by the checkpoint digest it records, never
+/// by the path its embedder spec names: a result file is untrusted, and a spec such as
+/// `tcn:/home/someone/run` must not make the leaderboard or the site read (and publish) that
+/// directory.
+#[derive(Debug, Clone, Default)]
+pub struct KnownRuns {
+    /// `(checkpoint SHA-256, run directory)`.
+    runs: Vec<(String, PathBuf)>,
 }
 
-/// The run directory of a trained embedder: `RUN` of `tcn:RUN` when it is readable here, else
-/// the shipped reference model (`models/*/`) whose best checkpoint has the row's SHA-256 (result
-/// files name the run as it was when they were written).
-pub fn run_dir(spec: &str, checkpoint_sha256: Option<&str>) -> Option<PathBuf> {
-    let run = spec_run(spec)?;
-    if run_layout::config(run).is_file() {
-        return Some(run.to_path_buf());
+impl KnownRuns {
+    /// The shipped models and `runs`; a run without a readable checkpoint is left out.
+    pub fn new(runs: &[PathBuf]) -> Self {
+        let mut all: Vec<(String, PathBuf)> = shipped_models().to_vec();
+        for run in runs {
+            for which in [Which::Best, Which::Latest] {
+                let weights = run_layout::model(run, which);
+                if let Ok((_, sha)) = phasebench_dataset::manifest::hash_file(&weights) {
+                    all.push((sha, run.clone()));
+                }
+            }
+        }
+        Self { runs: all }
     }
-    let want = checkpoint_sha256?;
-    shipped_models()
-        .iter()
-        .find(|(sha, _)| sha == want)
-        .map(|(_, dir)| dir.clone())
+
+    /// The run whose checkpoint has this digest.
+    pub fn find(&self, checkpoint_sha256: Option<&str>) -> Option<&Path> {
+        let want = checkpoint_sha256?;
+        self.runs
+            .iter()
+            .find(|(sha, _)| sha == want)
+            .map(|(_, dir)| dir.as_path())
+    }
+
+    /// The variant and training data of the run with this checkpoint; empty when none is
+    /// known or its config is unreadable (a row is ranked on its trials, not on this).
+    pub fn run_info(&self, checkpoint_sha256: Option<&str>) -> RunInfo {
+        self.find(checkpoint_sha256)
+            .map_or_else(RunInfo::default, run_info)
+    }
 }
 
 /// `(SHA-256 of the best checkpoint's weights, run directory)` of every `models/*/` run here,
@@ -60,7 +84,7 @@ fn shipped_models() -> &'static [(String, PathBuf)] {
         dirs.sort();
         dirs.into_iter()
             .filter_map(|dir| {
-                let weights = run_layout::model(&dir, phasebench_train::inference::Which::Best);
+                let weights = run_layout::model(&dir, Which::Best);
                 let (_, sha) = phasebench_dataset::manifest::hash_file(&weights).ok()?;
                 Some((sha, dir))
             })
@@ -68,14 +92,9 @@ fn shipped_models() -> &'static [(String, PathBuf)] {
     })
 }
 
-/// The variant and training data of a trained embedder whose run is found ([`run_dir`]);
-/// empty when it is not, or its config is unreadable (a row is ranked on its trials, not on
-/// this).
-pub fn run_info(spec: &str, checkpoint_sha256: Option<&str>) -> RunInfo {
-    let Some(run) = run_dir(spec, checkpoint_sha256) else {
-        return RunInfo::default();
-    };
-    let Some(config) = std::fs::read_to_string(run_layout::config(&run))
+/// The variant and training data of a run ([`KnownRuns`] finds it).
+fn run_info(run: &Path) -> RunInfo {
+    let Some(config) = std::fs::read_to_string(run_layout::config(run))
         .ok()
         .and_then(|text| serde_json::from_str::<RunConfig>(&text).ok())
     else {

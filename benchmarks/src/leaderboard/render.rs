@@ -102,9 +102,9 @@ impl Leaderboard {
                 out += &format!(
                     "| {} | `{}` | {} | {} | {} |",
                     r.rank,
-                    r.embedder.spec,
-                    r.embedder.kind,
-                    r.embedder.variant.as_deref().unwrap_or("-"),
+                    cell(&r.embedder.spec).replace('`', "'"),
+                    cell(&r.embedder.kind),
+                    cell(r.embedder.variant.as_deref().unwrap_or("-")),
                     trials_cell(r)
                 );
                 for v in &r.values {
@@ -255,4 +255,10 @@ impl Table {
             ),
         }
     }
+}
+
+/// Text from a result file as one Markdown table cell: escaped for a terminal
+/// ([`phasebench_dataset::text::printable`]) and unable to end the cell.
+fn cell(s: &str) -> String {
+    phasebench_dataset::text::printable(s).replace('|', "\\|")
 }

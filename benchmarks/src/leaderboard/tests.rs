@@ -481,6 +481,7 @@ fn record_of(path: &Path, trials: Vec<u64>, differing: Vec<u64>) -> RerunRecord 
         results_file: path.display().to_string(),
         results_sha256: crate::verify::file_sha256(path).unwrap(),
         embedder: "pixels".into(),
+        ran: Some("pixels".into()),
         weights_sha256: None,
         file_weights_sha256: None,
         problems: differing

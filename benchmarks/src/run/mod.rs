@@ -53,6 +53,9 @@ pub enum RunError {
     /// The staging file is unreadable or another run's.
     #[error(transparent)]
     Staging(#[from] staging::StagingError),
+    /// A spot re-run refused what a result file names (`leaderboard verify --rerun`).
+    #[error(transparent)]
+    RerunRefused(#[from] crate::verify::RerunRefused),
     /// A rollout log could not be written.
     #[error("rollout log {}: {message}", path.display())]
     Rollout {

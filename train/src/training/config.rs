@@ -29,8 +29,11 @@ impl DeviceKind {
     pub fn device(self) -> Result<Device, TrainError> {
         match self {
             Self::Flex => Ok(Device::flex()),
+            // The adapter wgpu ranks first (a discrete GPU before an integrated one, else the
+            // CPU's: lavapipe or llvmpipe); `CUBECL_WGPU_DEFAULT_DEVICE` (e.g. `Cpu`,
+            // `DiscreteGpu(1)`) picks another.
             #[cfg(feature = "wgpu")]
-            Self::Wgpu => Ok(Device::wgpu(0)),
+            Self::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
             #[cfg(feature = "cuda")]
             Self::Cuda => Ok(Device::cuda(0)),
             #[cfg_attr(
@@ -80,6 +83,12 @@ pub struct TrainConfig {
     /// initialization.
     #[serde(default)]
     pub init_from: Option<PathBuf>,
+    /// The best checkpoint must keep the ordering: an epoch whose validation VOC (robot view,
+    /// distance to the goal frame) is below this never beats one at or above it
+    /// ([`super::EpochMetrics::score`]). `None`: the best is the highest reference-sequence
+    /// 1-NN alone, as before this field existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_min_voc: Option<f64>,
     /// Random brightness/contrast jitter and horizontal flips.
     pub augment: bool,
     /// Fixed validation triplets (random sampler) for loss and violation rate.
@@ -241,6 +250,7 @@ impl TrainConfig {
             positive_other_episode: 0.0,
             positive_same_view: false,
             init_from: None,
+            best_min_voc: None,
             augment: false,
             val_triplets: 512,
             seed: 0,
@@ -295,6 +305,13 @@ pub(super) fn resolved_config(
                 "{key} = {value}: a probability, in [0, 1]"
             )));
         }
+    }
+    if let Some(floor) = config.best_min_voc
+        && !(-1.0..=1.0).contains(&floor)
+    {
+        return Err(TrainError::Config(format!(
+            "best_min_voc = {floor}: a correlation, in [-1, 1]"
+        )));
     }
     if !(config.cycle_temperature > 0.0 && config.cycle_temperature.is_finite()) {
         return Err(TrainError::Config(format!(

@@ -42,18 +42,26 @@ pub struct EpochMetrics {
     /// Its mean |phase difference|.
     #[serde(default = "nan")]
     pub val_ref_phase_error: f64,
+    /// Value-Order Correlation of the robot view on the validation split
+    /// ([`Validation::voc`]); NaN without a robot view and in runs before this column existed.
+    #[serde(default = "nan")]
+    pub val_voc: f64,
+    /// Kendall's τ of its mean distance to the goal against the phase
+    /// ([`Validation::distance_tau`]; −1 when it falls at every phase).
+    #[serde(default = "nan")]
+    pub val_distance_tau: f64,
 }
 
 fn nan() -> f64 {
     f64::NAN
 }
 
-const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s,val_ref_accuracy,val_ref_phase_error";
+const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s,val_ref_accuracy,val_ref_phase_error,val_voc,val_distance_tau";
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3},{:.6},{:.6}",
+            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3},{:.6},{:.6},{:.6},{:.6}",
             self.epoch,
             self.steps,
             self.train_loss,
@@ -65,14 +73,16 @@ impl EpochMetrics {
             self.images_per_s,
             self.epoch_s,
             self.val_ref_accuracy,
-            self.val_ref_phase_error
+            self.val_ref_phase_error,
+            self.val_voc,
+            self.val_distance_tau
         )
     }
 }
 
 /// The columns of `metrics.csv` that every version of the file has; the others
-/// (`val_nn_phase_error`, `val_ref_accuracy`, `val_ref_phase_error`) came later and read as
-/// NaN where absent.
+/// (`val_nn_phase_error`, `val_ref_accuracy`, `val_ref_phase_error`, `val_voc`,
+/// `val_distance_tau`) came later and read as NaN where absent.
 const METRICS_REQUIRED: [&str; 9] = [
     "epoch",
     "steps",
@@ -138,6 +148,8 @@ pub fn read_metrics_file(path: &Path) -> Result<Vec<EpochMetrics>, TrainError> {
             epoch_s: num("epoch_s")?,
             val_ref_accuracy: num("val_ref_accuracy")?,
             val_ref_phase_error: num("val_ref_phase_error")?,
+            val_voc: num("val_voc")?,
+            val_distance_tau: num("val_distance_tau")?,
         });
     }
     Ok(rows)
@@ -195,26 +207,37 @@ impl EpochMetrics {
             epoch_s: 0.0,
             val_ref_accuracy: v.ref_accuracy,
             val_ref_phase_error: v.ref_phase_error,
+            val_voc: v.voc,
+            val_distance_tau: v.distance_tau,
         }
     }
 
     /// What the best checkpoint maximizes: the reference-sequence accuracy where the dataset
     /// has a robot view (the policy's question), else the cross-episode accuracy.
-    pub fn score(&self) -> f64 {
-        if self.val_ref_accuracy.is_finite() {
+    ///
+    /// With `min_voc` (a run's `best_min_voc`), an epoch whose validation VOC is below it
+    /// scores `val_voc - min_voc` (negative): every epoch that keeps the ordering beats every
+    /// one that lost it, and among the ones that lost it the most ordered wins. A model whose
+    /// distance-to-go collapsed while its 1-NN rose is then never the best checkpoint.
+    pub fn score(&self, min_voc: Option<f64>) -> f64 {
+        let accuracy = if self.val_ref_accuracy.is_finite() {
             self.val_ref_accuracy
         } else {
             self.val_nn_accuracy
+        };
+        match min_voc {
+            Some(floor) if self.val_voc.is_finite() && self.val_voc < floor => self.val_voc - floor,
+            _ => accuracy,
         }
     }
 }
 
 /// The best validation score of the trained epochs (`-inf` before the first).
-pub(super) fn best_score(metrics: &[EpochMetrics]) -> f64 {
+pub(super) fn best_score(metrics: &[EpochMetrics], min_voc: Option<f64>) -> f64 {
     metrics
         .iter()
         .filter(|m| m.epoch > 0)
-        .map(EpochMetrics::score)
+        .map(|m| m.score(min_voc))
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
@@ -253,5 +276,41 @@ mod tests {
         std::fs::write(&path, "epoch,steps\n1,100\n").unwrap();
         let err = read_metrics_file(&path).unwrap_err().to_string();
         assert!(err.contains("line 1: no column train_loss"), "{err}");
+    }
+
+    #[test]
+    fn the_best_checkpoint_keeps_the_ordering_where_a_run_asks() {
+        let epoch = |epoch: usize, acc: f64, voc: f64| EpochMetrics {
+            epoch,
+            steps: epoch * 100,
+            train_loss: 0.1,
+            val_loss: 0.1,
+            val_violation_rate: 0.1,
+            val_nn_accuracy: 0.2,
+            val_nn_phase_error: 1.0,
+            val_spread: 0.5,
+            images_per_s: 1.0,
+            epoch_s: 1.0,
+            val_ref_accuracy: acc,
+            val_ref_phase_error: 1.0,
+            val_voc: voc,
+            val_distance_tau: -1.0,
+        };
+        let run = [
+            epoch(0, 0.1, 0.99),
+            epoch(1, 0.30, 0.96),
+            epoch(2, 0.40, 0.80),
+            epoch(3, 0.35, 0.70),
+        ];
+        // Without a floor: the highest 1-NN, ordering lost or not.
+        assert!((best_score(&run, None) - 0.40).abs() < 1e-12);
+        // With one: the best of the ordered epochs; an unordered one never wins.
+        assert!((best_score(&run, Some(0.9)) - 0.30).abs() < 1e-12);
+        assert!(run[2].score(Some(0.9)) < run[1].score(Some(0.9)));
+        // None ordered: the most ordered wins (the least negative score).
+        assert!(run[2].score(Some(0.99)) > run[3].score(Some(0.99)));
+        assert!(run[1].score(Some(0.99)) > run[2].score(Some(0.99)));
+        // A run before the VOC column (NaN) scores on its 1-NN as before.
+        assert!((epoch(1, 0.3, f64::NAN).score(Some(0.9)) - 0.3).abs() < 1e-12);
     }
 }

@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::Device;
 use phasebench_dataset::Dataset;
 use phasebench_dataset::seed::derive_seed;
 use rand::SeedableRng;
@@ -33,6 +34,7 @@ pub use validation::Validation;
 use crate::data::PhaseIndex;
 use crate::inference::Which;
 use crate::metrics::MetricsError;
+use crate::model::Tcn;
 use crate::run_layout;
 use config::resolved_config;
 use curves::{MetricsWriter, best_score};
@@ -138,6 +140,28 @@ fn train_index(
     Ok(index)
 }
 
+/// The network a run starts from: drawn on the CPU (flex's generator, seeded) whatever the
+/// device, or the `init_from` run's best weights, then moved to `device`: a run starts from
+/// the same weights on flex, wgpu or cuda.
+fn initial_model(config: &TrainConfig, device: &Device) -> Result<Tcn, TrainError> {
+    let host = Device::flex().autodiff();
+    host.seed(config.seed);
+    let mut model = config.model.init(&host);
+    if let Some(from) = &config.init_from {
+        // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
+        model =
+            load_model(&run_layout::checkpoint(from, Which::Best), model)?.with_sequential_ids();
+    }
+    if config.device != DeviceKind::Flex {
+        // burn draws a parameter lazily, at its first use, on the device it lives on: the
+        // record draws them here, on the host, and loading it into a network on the device
+        // moves them (as leaves of the device's graph; `to_device` would make each a node
+        // of the host's graph, consumed by the first backward pass).
+        model = config.model.init(device).load_record(model.into_record());
+    }
+    Ok(model)
+}
+
 /// Trains `config` into the run directory `run`, treated as `mode` says.
 #[expect(
     clippy::cast_precision_loss,
@@ -161,13 +185,7 @@ pub fn train(
     let base = config.device.device()?;
     let validator = Validator::new(&val_split, config, &dataset, base.clone());
     let device = base.autodiff();
-    device.seed(config.seed);
-    let mut model = config.model.init(&device);
-    if let Some(from) = &config.init_from {
-        // Warm start (e.g. `adjacent` after `random`): weights only, a fresh optimizer.
-        model =
-            load_model(&run_layout::checkpoint(from, Which::Best), model)?.with_sequential_ids();
-    }
+    let mut model = initial_model(config, &device)?;
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
     let (mut start_epoch, mut steps, mut metrics) = (0, 0, Vec::new());
     let kernels = run_dir::kernels_name(config.device);
@@ -185,7 +203,7 @@ pub fn train(
         progress(TrainProgress::Epoch(m.clone()));
         metrics.push(m);
     }
-    let mut best_accuracy = best_score(&metrics);
+    let mut best_accuracy = best_score(&metrics, config.best_min_voc);
     let total_steps = config.epochs * config.steps_per_epoch;
 
     for epoch in start_epoch + 1..=config.epochs {
@@ -242,8 +260,8 @@ pub fn train(
             kernels: Some(kernels.clone()),
         };
         save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
-        if m.score() > best_accuracy {
-            best_accuracy = m.score();
+        if m.score(config.best_min_voc) > best_accuracy {
+            best_accuracy = m.score(config.best_min_voc);
             save_checkpoint(&dir.best, &model, None, &state)?;
         }
         csv.push(&m)?;

@@ -1,5 +1,5 @@
 //! Validation: the same fixed triplets every epoch, cross-episode and reference-sequence 1-NN,
-//! spread.
+//! spread, and the robot view's distance-to-go ordering (VOC, distance τ).
 
 use burn::tensor::Device;
 use phasebench_dataset::seed::{VALIDATION_STREAM, derive_seed};
@@ -12,7 +12,7 @@ use crate::data::{Normalization, PhaseIndex, Triplet};
 use crate::inference::embed_split;
 use crate::metrics::{
     Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,
-    spread, triplet_stats,
+    spread, triplet_stats, value_order,
 };
 use crate::model::Tcn;
 
@@ -33,6 +33,13 @@ pub struct Validation {
     pub ref_accuracy: f64,
     /// Its mean |phase difference|.
     pub ref_phase_error: f64,
+    /// Value-Order Correlation in the robot view ([`crate::metrics::value_order`]: Spearman's ρ
+    /// of phase and −distance to the last frame of every other episode's robot-view sequence;
+    /// NaN without a robot view or two episodes).
+    pub voc: f64,
+    /// Kendall's τ of the mean distance to that goal against the phase
+    /// ([`crate::metrics::ValueOrder::distance_tau`]): −1 when it falls at every phase.
+    pub distance_tau: f64,
 }
 
 /// Evaluates networks on the validation split with fixed triplets.
@@ -95,6 +102,14 @@ impl<'a> Validator<'a> {
             Some(Ok(stats)) => (stats.accuracy, stats.mean_abs_error),
             Some(Err(e)) => return Err(TrainError::Validation(e)),
         };
+        let (voc, distance_tau) = match self
+            .robot_view
+            .map(|v| value_order(&embeddings, self.num_phases, v, v))
+        {
+            Some(Ok(order)) if order.pairs > 0 => (order.voc, order.distance_tau()),
+            None | Some(Ok(_) | Err(MetricsError::TooFewEpisodes(_))) => (f64::NAN, f64::NAN),
+            Some(Err(e)) => return Err(TrainError::Validation(e)),
+        };
         Ok(Validation {
             loss,
             violation_rate,
@@ -103,6 +118,8 @@ impl<'a> Validator<'a> {
             spread,
             ref_accuracy,
             ref_phase_error,
+            voc,
+            distance_tau,
         })
     }
 }

@@ -12,6 +12,9 @@ use phasebench_train::training::{
     LrSchedule, Objective, RunMode, TrainConfig, TrainError, TrainProgress, read_metrics, train,
 };
 
+#[cfg(feature = "wgpu")]
+mod wgpu;
+
 /// Writes the procedural fixture of `config` to `root`.
 fn write_fixture(root: &Path, config: &FixtureConfig) {
     phasebench_dataset::fixture::write_fixture(root, config, WriterOptions::default()).unwrap();
