@@ -102,8 +102,13 @@ lines = [
     + (f", warm-started from `{cfg['init_from']}`'s best checkpoint" if cfg.get("init_from") else "")
     + ".",
     f"Best checkpoint: epoch {state['epoch']} (step {state['steps']}), chosen on validation "
-    f"reference-sequence 1-NN accuracy {state['metrics']['val_ref_accuracy']:.3f}. "
-    f"`model.bpk` SHA-256 `{sha}`.",
+    f"reference-sequence 1-NN accuracy {state['metrics']['val_ref_accuracy']:.3f}"
+    + (f" among the epochs whose validation value-order correlation is at least "
+       f"{cfg['best_min_voc']:g} (`best_min_voc`; this one's "
+       f"{state['metrics'].get('val_voc', float('nan')):.3f}, distance tau "
+       f"{state['metrics'].get('val_distance_tau', float('nan')):.3f})"
+       if cfg.get("best_min_voc") is not None else "")
+    + f". `model.bpk` SHA-256 `{sha}`.",
     "",
     "## Reproduce",
     "```sh",
@@ -119,18 +124,50 @@ lines = [
     "",
     "## Held-out metrics (`phasebench eval offline`, never used for a choice)",
     "",
-    "| split | episodes | reference-sequence 1-NN | mean abs phase error | cross-episode 1-NN (all views) | cross-episode error |",
-    "|---|---|---|---|---|---|",
+    "| split | episodes | reference-sequence 1-NN | within one phase | mean abs phase error | cross-episode 1-NN (all views) | cross-episode error | value-order correlation | distance tau |",
+    "|---|---|---|---|---|---|---|---|---|",
 ]
+
+
+def within_one(confusion):
+    """The share of lookups within one phase of the truth (rows: true phase)."""
+    total = sum(map(sum, confusion))
+    near = sum(c for t, row in enumerate(confusion) for p, c in enumerate(row) if abs(t - p) <= 1)
+    return near / total if total else float("nan")
+
+
+def kendall_tau_b(x, y):
+    """Kendall's tau-b (ties on either side), as phasebench computes it."""
+    c = d = tx = ty = 0
+    for i in range(len(x)):
+        for j in range(i + 1, len(x)):
+            dx, dy = x[i] - x[j], y[i] - y[j]
+            if dx == 0 and dy == 0:
+                tx += 1; ty += 1
+            elif dx == 0:
+                tx += 1
+            elif dy == 0:
+                ty += 1
+            elif (dx > 0) == (dy > 0):
+                c += 1
+            else:
+                d += 1
+    n0 = len(x) * (len(x) - 1) / 2
+    den = ((n0 - tx) * (n0 - ty)) ** 0.5
+    return (c - d) / den if den > 0 else float("nan")
+
+
 for split, r in reports.items():
-    rs, ce = r["reference_sequence"], r["cross_episode"]
-    lines.append(f"| {split} | {r['episodes']} | {rs['accuracy']:.3f} | {rs['mean_abs_error']:.2f} | "
-                 f"{ce['accuracy']:.3f} | {ce['mean_abs_error']:.2f} |")
+    rs, ce, vo = r["reference_sequence"], r["cross_episode"], r["value_order"]
+    dist = vo["distance_mean"]
+    lines.append(f"| {split} | {r['episodes']} | {rs['accuracy']:.3f} | {within_one(rs['confusion']):.3f} | "
+                 f"{rs['mean_abs_error']:.2f} | {ce['accuracy']:.3f} | {ce['mean_abs_error']:.2f} | "
+                 f"{vo['voc']:.3f} | {kendall_tau_b(list(range(len(dist))), dist):.2f} |")
 digests = {r["embedder"].get("weights_sha256") for r in reports.values()} - {None}
 if len(digests) == 1:
     lines += ["", f"Weights digest (SHA-256 of the tensors, the same for every byte-identical "
               f"retraining; `model.bpk`'s file hash is too only where the training numbered "
-              f"its parameter ids, phasebench since session 20): `{digests.pop()}`."]
+              f"its parameter ids): `{digests.pop()}`."]
 lines += ["", "Use it: `phasebench eval run --suite SUITE --embedder tcn:models/" + a.name + " --out DIR`."]
 card = out / "CARD.md.partial"
 card.write_text("\n".join(lines) + "\n")

@@ -447,8 +447,12 @@ fn summary(r: &OfflineReport) -> String {
     }
     let v = &r.value_order;
     s += &format!(
-        "value-order correlation (view {}): {:.3} ({} of {} pairs undefined)\n",
-        v.view, v.voc, v.voc_undefined, v.pairs
+        "value-order correlation (view {}): {:.3} ({} of {} pairs undefined); distance tau {:.3} (Kendall's tau of the mean distance to the goal frame against the phase: -1 when it falls at every phase)\n",
+        v.view,
+        v.voc,
+        v.voc_undefined,
+        v.pairs,
+        v.distance_tau()
     );
     s
 }

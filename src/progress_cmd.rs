@@ -13,7 +13,8 @@ use serde::Serialize;
 
 #[derive(Debug, Args)]
 pub struct ProgressArgs {
-    /// Embedder: tcn:RUN, pixels, random-init, external:CMD (as eval offline).
+    /// Embedder: tcn:RUN (a run directory, or a published run URL or URL@REVISION;
+    /// tcn:RUN@latest), pixels, random-init, external:CMD (as eval offline).
     #[arg(long)]
     embedder: String,
     /// The data (a phasebench dataset's robot view, or a LeRobot dataset's camera).
@@ -123,8 +124,11 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             src.split.as_deref().unwrap_or("test"),
         )?
     };
-    let (embedder, info) =
-        phasebench_eval::embedder::load(&args.embedder, [f.frames.height, f.frames.width])?;
+    // A published run (`tcn:URL[@REVISION]`) is fetched and verified as `eval` fetches it.
+    let (spec, name) = crate::eval_cmd::resolve_embedder(&args.embedder)?;
+    let (embedder, mut info) =
+        phasebench_eval::embedder::load(&spec, [f.frames.height, f.frames.width])?;
+    info.name = name;
     let emb = phasebench_eval::offline::embed_split(embedder.as_ref(), &f.frames)?;
     let seqs = emb.ordered_sequences()?;
     let reference = match args.reference_episode {
