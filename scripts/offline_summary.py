@@ -11,6 +11,43 @@ missing, truncated or not an offline report is refused by name.
 """
 import json, pathlib, sys
 
+
+def within_one(confusion):
+    """The share of lookups within one phase of the truth (rows: true phase)."""
+    total = sum(map(sum, confusion))
+    near = sum(c for t, row in enumerate(confusion) for p, c in enumerate(row) if abs(t - p) <= 1)
+    return near / total if total else float("nan")
+
+
+def kendall_tau_b(x, y):
+    """Kendall's tau-b (ties on either side), as phasebench computes it
+    (train::metrics::kendall_tau_b); NaN when a side is constant."""
+    c = d = tx = ty = 0
+    for i in range(len(x)):
+        for j in range(i + 1, len(x)):
+            dx, dy = x[i] - x[j], y[i] - y[j]
+            if dx == 0 and dy == 0:
+                tx += 1; ty += 1
+            elif dx == 0:
+                tx += 1
+            elif dy == 0:
+                ty += 1
+            elif (dx > 0) == (dy > 0):
+                c += 1
+            else:
+                d += 1
+    n0 = len(x) * (len(x) - 1) / 2
+    den = ((n0 - tx) * (n0 - ty)) ** 0.5
+    return (c - d) / den if den > 0 else float("nan")
+
+
+def distance_tau(value_order):
+    """Kendall's tau of a report's mean distance to the goal against the phase
+    (ValueOrder::distance_tau): -1 when it falls at every phase."""
+    dist = value_order["distance_mean"]
+    return kendall_tau_b(list(range(len(dist))), dist)
+
+
 def entry(path):
     p = pathlib.Path(path)
     try:
@@ -25,6 +62,9 @@ def entry(path):
             "episodes": r["episodes"],
             "ref_accuracy": round(rs["accuracy"], 4),
             "ref_mean_abs_error": round(rs["mean_abs_error"], 4),
+            "ref_within_one": round(within_one(rs["confusion"]), 4),
+            "voc": round(r["value_order"]["voc"], 4),
+            "distance_tau": round(distance_tau(r["value_order"]), 4),
         }
     except (OSError, ValueError, KeyError, TypeError) as e:
         sys.exit(f"{p}: not a readable offline report ({type(e).__name__}: {e})")
@@ -48,4 +88,5 @@ def main():
         entries[e["report"]] = e
     print(json.dumps([entries[k] for k in sorted(entries)], indent=1))
 
-main()
+if __name__ == "__main__":
+    main()

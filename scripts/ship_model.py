@@ -17,6 +17,9 @@ written last: a models/NAME without CARD.md is an interrupted shipping (rerun it
 """
 import argparse, csv, hashlib, json, os, pathlib, shutil, subprocess, sys, tempfile
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from offline_summary import distance_tau, within_one  # noqa: E402
+
 ap = argparse.ArgumentParser()
 ap.add_argument("--run", required=True)
 ap.add_argument("--config", required=True)
@@ -129,40 +132,11 @@ lines = [
 ]
 
 
-def within_one(confusion):
-    """The share of lookups within one phase of the truth (rows: true phase)."""
-    total = sum(map(sum, confusion))
-    near = sum(c for t, row in enumerate(confusion) for p, c in enumerate(row) if abs(t - p) <= 1)
-    return near / total if total else float("nan")
-
-
-def kendall_tau_b(x, y):
-    """Kendall's tau-b (ties on either side), as phasebench computes it."""
-    c = d = tx = ty = 0
-    for i in range(len(x)):
-        for j in range(i + 1, len(x)):
-            dx, dy = x[i] - x[j], y[i] - y[j]
-            if dx == 0 and dy == 0:
-                tx += 1; ty += 1
-            elif dx == 0:
-                tx += 1
-            elif dy == 0:
-                ty += 1
-            elif (dx > 0) == (dy > 0):
-                c += 1
-            else:
-                d += 1
-    n0 = len(x) * (len(x) - 1) / 2
-    den = ((n0 - tx) * (n0 - ty)) ** 0.5
-    return (c - d) / den if den > 0 else float("nan")
-
-
 for split, r in reports.items():
     rs, ce, vo = r["reference_sequence"], r["cross_episode"], r["value_order"]
-    dist = vo["distance_mean"]
     lines.append(f"| {split} | {r['episodes']} | {rs['accuracy']:.3f} | {within_one(rs['confusion']):.3f} | "
                  f"{rs['mean_abs_error']:.2f} | {ce['accuracy']:.3f} | {ce['mean_abs_error']:.2f} | "
-                 f"{vo['voc']:.3f} | {kendall_tau_b(list(range(len(dist))), dist):.2f} |")
+                 f"{vo['voc']:.3f} | {distance_tau(vo):.2f} |")
 digests = {r["embedder"].get("weights_sha256") for r in reports.values()} - {None}
 if len(digests) == 1:
     lines += ["", f"Weights digest (SHA-256 of the tensors, the same for every byte-identical "

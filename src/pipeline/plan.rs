@@ -206,6 +206,21 @@ fn eval_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) -> Vec<String> {
     results_deps
 }
 
+/// `--runs RUN...` of the pipeline's own training runs (none without any): the runs the
+/// leaderboard and the site may describe a row by, matched by checkpoint digest.
+fn runs_args(cfg: &PipelineConfig) -> Vec<String> {
+    if cfg.train.is_empty() {
+        return Vec::new();
+    }
+    let mut args = vec!["--runs".to_string()];
+    args.extend(
+        cfg.train
+            .iter()
+            .map(|t| path_arg(&cfg.out.join("runs").join(&t.name))),
+    );
+    args
+}
+
 /// Leaderboard, figures and site over everything the evaluation stages wrote.
 fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[String]) {
     let out = &cfg.out;
@@ -222,14 +237,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
         path_arg(&lb),
         "--force".into(),
     ]);
-    if !cfg.train.is_empty() {
-        args.push("--runs".into());
-        args.extend(
-            cfg.train
-                .iter()
-                .map(|t| path_arg(&out.join("runs").join(&t.name))),
-        );
-    }
+    args.extend(runs_args(cfg));
     v.push(Stage {
         id: "leaderboard".into(),
         args,
@@ -271,14 +279,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
             .keys()
             .map(|n| path_arg(&out.join("data").join(n))),
     );
-    if !cfg.train.is_empty() {
-        args.push("--runs".into());
-        args.extend(
-            cfg.train
-                .iter()
-                .map(|t| path_arg(&out.join("runs").join(&t.name))),
-        );
-    }
+    args.extend(runs_args(cfg));
     args.extend([
         "--resamples".into(),
         cfg.leaderboard.resamples.to_string(),
