@@ -7,9 +7,9 @@ set -euo pipefail
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/phasebench-target}"
 OUT="${OUT:-docs/figures}"
 WORK="${WORK:-out/figures-work}"
-# The shipped 96 px reference models these figures show (issue #21, sessions 19-23): the TCNs the
+# The shipped 96 px reference models these figures show (issue #21, 2026-12-20 to 2026-12-22): the TCNs the
 # closed-loop tables lead with (the paper-gn variant), the paper's network beside them, and the
-# supervised ceilings. The 64 px version-3 figures are in git history before session 23.
+# supervised ceilings. The 64 px version-3 figures are in git history before 2026-12-22.
 COUNTING_MODEL="models/tcn-gn-counting-96-v3-cycle2"
 POURING_MODEL="models/tcn-gn-pouring-96-v4"
 COUNTING_PAPER="models/tcn-counting-96-v3"

@@ -142,7 +142,7 @@ impl Embedder {
 /// little-endian).
 /// It is the same for two byte-identical trainings, so it names the weights that ran; the
 /// hash of `model.bpk` is too for runs that number their parameters
-/// ([`crate::model::Tcn::with_sequential_ids`], since session 20), but not for checkpoints
+/// ([`crate::model::Tcn::with_sequential_ids`], since 2026-12-20), but not for checkpoints
 /// written before, whose records hold burn's random parameter ids.
 pub fn weights_sha256(model: &Tcn) -> String {
     use burn::module::{ModuleVisitor, Param};

@@ -23,10 +23,10 @@ for task in ${tasks[*]}; do
       run counting-v3 supervised "tcn:$here/runs/count-v3-sup"
       run counting-v3 supervised-long "tcn:$here/runs/count-v3-sup-long"
       run counting-ood-v3 tcn-counting-64-v3 tcn:models/tcn-counting-64-v3
-      # Session 5: temporal cycle consistency warm-started from the TCN (issue #21).
+      # 2026-12-16: temporal cycle consistency warm-started from the TCN (issue #21).
       run counting-v3 tcc-counting-64-v3 tcn:models/tcc-counting-64-v3
       run counting-ood-v3 tcc-counting-64-v3 tcn:models/tcc-counting-64-v3
-      # Session 12: the supervised ceiling on 3040 training episodes (count-v3-3k-sup-long),
+      # 2026-12-17: the supervised ceiling on 3040 training episodes (count-v3-3k-sup-long),
       # the 64 px comparator of the 96 px ceiling in ../2026-12-18-counting-96.
       run counting-v3 supervised-3k "tcn:$here/runs/count-v3-3k-sup-long" ;;
   esac

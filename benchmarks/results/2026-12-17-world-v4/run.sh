@@ -19,12 +19,12 @@ run pouring-v4 tcn-pouring-64-v3 tcn:models/tcn-pouring-64-v3
 # pouring-v4 at 96 px: the 96 px reference TCN and supervised ceiling (runs/pour-v4-96-sup).
 run pouring-96-v1 tcn-pouring-96-v4 tcn:models/tcn-pouring-96-v4
 run pouring-96-v1 supervised "tcn:$here/runs/pour-v4-96-sup"
-# Session 10: the 96 px ceiling over 1200 steps instead of 600 (runs/pour-v4-96-sup-long).
+# 2026-12-17: the 96 px ceiling over 1200 steps instead of 600 (runs/pour-v4-96-sup-long).
 run pouring-96-v1 supervised-long "tcn:$here/runs/pour-v4-96-sup-long"
-# Session 11: the same over 2400 steps (runs/pour-v4-96-sup-2400), and over 2400 steps on 1600
+# 2026-12-17: the same over 2400 steps (runs/pour-v4-96-sup-2400), and over 2400 steps on 1600
 # training episodes instead of 320 (runs/pour-v4-96-2k-sup-2400, data/pouring-96-v4-2k).
 run pouring-96-v1 supervised-2400 "tcn:$here/runs/pour-v4-96-sup-2400"
 run pouring-96-v1 supervised-2k-2400 "tcn:$here/runs/pour-v4-96-2k-sup-2400"
-# Session 20: the first pouring TCN on the 1600 training episodes of data/pouring-96-v4-2k, the
+# 2026-12-20: the first pouring TCN on the 1600 training episodes of data/pouring-96-v4-2k, the
 # paper-gn variant with robot-view anchors (pour-v4-96-2k-random-gn, models/tcn-gn-pouring-96-v4).
 run pouring-96-v1 tcn-gn-pouring-96-v4 tcn:models/tcn-gn-pouring-96-v4

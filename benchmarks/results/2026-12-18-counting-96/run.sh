@@ -12,13 +12,13 @@ pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 here=benchmarks/results/2026-12-18-counting-96
 source benchmarks/scripts/result_rows.sh
 run counting-96-v1 supervised-3k "tcn:$here/runs/count-v3-96-3k-sup"
-# Session 19: the shipped ceiling, the best recipe over 10000 steps (models/sup-counting-96-v3).
+# 2026-12-20: the shipped ceiling, the best recipe over 10000 steps (models/sup-counting-96-v3).
 run counting-96-v1 supervised-10k "tcn:models/sup-counting-96-v3"
-# Session 19: the first 96 px counting TCN (no labels; count-v3-96-3k-random).
+# 2026-12-20: the first 96 px counting TCN (no labels; count-v3-96-3k-random).
 run counting-96-v1 tcn-96 "tcn:models/tcn-counting-96-v3"
 # ... and its paper-gn variant (count-v3-96-3k-random-gn), chosen on validation.
 run counting-96-v1 tcn-gn-96 "tcn:models/tcn-gn-counting-96-v3"
 for e in oracle pixels random-init; do run counting-96-v1 "$e" "$e"; done
-# Session 20: the variant after a second cosine cycle (count-v3-96-3k-random-gn-cycle2: 6000 more
+# 2026-12-20: the variant after a second cosine cycle (count-v3-96-3k-random-gn-cycle2: 6000 more
 # steps from models/tcn-gn-counting-96-v3 at lr 3e-4), models/tcn-gn-counting-96-v3-cycle2.
 run counting-96-v1 tcn-gn-96-cycle2 "tcn:models/tcn-gn-counting-96-v3-cycle2"

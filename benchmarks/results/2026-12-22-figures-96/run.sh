@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue #21, session 23: the rows the paper's figures need for the 96 px reference models that
+# Issue #21, 2026-12-22: the rows the paper's figures need for the 96 px reference models that
 # are not in the earlier results directories: the baselines on pouring-96-v1, and the
 # out-of-distribution (counting-ood-96-v1) and tilted (pouring-tilted-96-v1) suites for the
 # shipped TCNs and the supervised ceilings. The figures read these with the rows of

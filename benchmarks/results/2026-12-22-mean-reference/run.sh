@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue #21, session 21: the closed loop against references averaged over demonstrations. The
+# Issue #21, 2026-12-22: the closed loop against references averaged over demonstrations. The
 # suites counting-96-mean-v1 and pouring-96-mean-v1 are counting-96-v1's and pouring-96-v1's
 # trials (the same worlds, goals and ten reference episodes) with each trial's reference the
 # per-phase mean of the ten reference episodes' embeddings; their single-demonstration rows are
