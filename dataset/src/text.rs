@@ -9,7 +9,6 @@ use std::borrow::Cow;
 /// terminal escape sequences, bidirectional overrides and other invisible characters become
 /// `\n`, `\u{1b}`, `\u{202e}`, ...), so that what a reader sees is what the file holds.
 pub fn printable(s: &str) -> Cow<'_, str> {
-    let mut escaped = s.escape_debug();
     // `escape_debug` also escapes quotes and backslashes, which print as themselves.
     let plain = s
         .chars()
@@ -17,7 +16,7 @@ pub fn printable(s: &str) -> Cow<'_, str> {
     if plain {
         Cow::Borrowed(s)
     } else {
-        Cow::Owned(escaped.by_ref().collect())
+        Cow::Owned(s.escape_debug().to_string())
     }
 }
 
