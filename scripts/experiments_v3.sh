@@ -5,7 +5,7 @@
 # seen through version 3's cameras), then the supervised ceiling and the TCN on each task.
 # Usage: scripts/experiments_v3.sh [PHASEBENCH]   (default target/debug/phasebench)
 #        ONLY="data/pouring-64-v3 pour-v3-tcc-warm-t005" scripts/experiments_v3.sh   (only those)
-# (the name says version 3: it began there; the session-8 runs at its end are on version 4)
+# (the name says version 3: it began there; the 2026-12-17 runs at its end are on version 4)
 set -euo pipefail
 pb="${1:-${CARGO_TARGET_DIR:-target}/debug/phasebench}"
 log() { echo "== $(date -u +%H:%M:%S) $*"; }
@@ -78,7 +78,7 @@ train pour-v4-sup
 train pour-v4-random
 
 # 2026-12-17: resolution on version 4 (96 px gave +0.05 on version 3), rendered through GL (the
-# renderer's choice is pinned from this session on: datagen and the closed loop had switched to
+# renderer's choice is pinned from 2026-12-17 on: datagen and the closed loop had switched to
 # lavapipe (Vulkan) once ffmpeg's install pulled in mesa-vulkan-drivers; data/pouring-64-v4 of
 # 2026-12-17 was drawn that way, reproduce it with WGPU_BACKEND=vulkan).
 WORLD=4 data pouring 400 40 1202 data/pouring-96-v4 96

@@ -97,6 +97,55 @@ struct VerifyArgs {
     force: bool,
 }
 
+#[derive(Debug, Args)]
+pub struct ScorecardArgs {
+    /// Directories (searched recursively) or files: results*.parquet and offline*.json (held
+    /// out: offline reports on other splits are listed as left out).
+    #[arg(long, num_args = 1.., required = true)]
+    results: Vec<PathBuf>,
+    /// Training runs of your own that rows are named by (their directory name), matched by
+    /// checkpoint digest; the shipped models under models/ always are.
+    #[arg(long, num_args = 1..)]
+    runs: Vec<PathBuf>,
+    /// Output directory: scorecard.json, scorecard.md.
+    #[arg(long)]
+    out: PathBuf,
+    /// Bootstrap resamples.
+    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
+    resamples: usize,
+    /// Bootstrap seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace an existing scorecard.
+    #[arg(long)]
+    force: bool,
+}
+
+/// The bootstrap of `--resamples` and `--seed` (at least one resample).
+fn bootstrap_options(resamples: usize, seed: u64) -> Result<Options> {
+    if resamples == 0 {
+        anyhow::bail!("--resamples 0: need at least one resample");
+    }
+    Ok(Options {
+        resamples,
+        seed,
+        ..Options::default()
+    })
+}
+
+/// `phasebench scorecard`: the leaderboard's checks, then every claim on every complete row.
+pub fn scorecard(args: &ScorecardArgs) -> Result<ExitCode> {
+    let options = bootstrap_options(args.resamples, args.seed)?;
+    let loaded = leaderboard::load(&args.results)?.with_runs(&args.runs);
+    let card = leaderboard::scorecard::build(&loaded, options)?;
+    let paths = card.write(&args.out, args.force)?;
+    print!("{}", card.to_markdown());
+    for p in paths {
+        eprintln!("wrote {}", p.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
     match &args.command {
         Some(LeaderboardCommand::Verify(v)) => verify(v),
@@ -106,14 +155,7 @@ pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
 }
 
 fn build(args: &BuildArgs) -> Result<ExitCode> {
-    if args.resamples == 0 {
-        anyhow::bail!("--resamples 0: need at least one resample");
-    }
-    let options = Options {
-        resamples: args.resamples,
-        seed: args.seed,
-        ..Options::default()
-    };
+    let options = bootstrap_options(args.resamples, args.seed)?;
     let loaded = leaderboard::load(&args.results)?.with_runs(&args.runs);
     let board = leaderboard::build_from(&loaded, options)?;
     let out = args.out.as_ref().context("--out is required")?;
@@ -133,20 +175,13 @@ fn compare(args: &CompareArgs) -> Result<ExitCode> {
             args.pairs.len()
         );
     }
-    if args.resamples == 0 {
-        anyhow::bail!("--resamples 0: need at least one resample");
-    }
+    let options = bootstrap_options(args.resamples, args.seed)?;
     if let Some(path) = &args.json
         && path.exists()
         && !args.force
     {
         anyhow::bail!("{}: exists; --force replaces it", path.display());
     }
-    let options = Options {
-        resamples: args.resamples,
-        seed: args.seed,
-        ..Options::default()
-    };
     let mut comparisons = Vec::new();
     for pair in args.pairs.chunks_exact(2) {
         let base = leaderboard::load(&pair[..1])?.trials;

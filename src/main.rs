@@ -43,6 +43,10 @@ enum Command {
     /// Rank embedders: aggregate result files into per-suite tables with bootstrap intervals
     /// (JSON, Parquet, Markdown); `leaderboard verify FILE` checks a submission.
     Leaderboard(leaderboard_cmd::LeaderboardArgs),
+    /// Check the paper's claims against held-out results: one row per claim, embedder and
+    /// suite, with the value, its bootstrap interval, the paper's statement and a verdict
+    /// (scorecard.json, scorecard.md).
+    Scorecard(leaderboard_cmd::ScorecardArgs),
     /// Draw a figure (PNG and SVG) from result files or training metrics.
     Figure(site_cmd::FigureArgs),
     /// Build the static results site.
@@ -69,6 +73,7 @@ fn main() -> ExitCode {
         Command::Viz(args) => viz_cmd::run(&args),
         Command::Eval(cmd) => eval_cmd::run(&cmd),
         Command::Leaderboard(args) => leaderboard_cmd::run(&args),
+        Command::Scorecard(args) => leaderboard_cmd::scorecard(&args),
         Command::Figure(args) => site_cmd::figure(&args),
         Command::Site(cmd) => site_cmd::run(&cmd),
         Command::Progress(args) => progress_cmd::run(&args),

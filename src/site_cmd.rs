@@ -49,6 +49,10 @@ pub struct FigureArgs {
     /// each labelled by its file stem (or its run directory's name for metrics.csv).
     #[arg(long, num_args = 1..)]
     metrics: Vec<PathBuf>,
+    /// Training runs of your own that embedders are named by in legends (their directory
+    /// name), matched by checkpoint digest; the shipped models under models/ always are.
+    #[arg(long, num_args = 1..)]
+    runs: Vec<PathBuf>,
     /// Output directory: NAME.png and NAME.svg.
     #[arg(long)]
     out: PathBuf,
@@ -122,7 +126,7 @@ pub fn figure(args: &FigureArgs) -> Result<ExitCode> {
     let loaded = if args.results.is_empty() {
         leaderboard::ResultSet::default()
     } else {
-        leaderboard::load(&args.results)?
+        leaderboard::load(&args.results)?.with_runs(&args.runs)
     };
     // The leaderboard (and its refusal to mix suites or datasets) only for the figure drawn
     // from it.
@@ -144,6 +148,7 @@ pub fn figure(args: &FigureArgs) -> Result<ExitCode> {
         offline: &loaded.offline,
         curves: &curves,
         leaderboard: board.as_ref(),
+        runs: Some(&loaded.runs),
     };
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
     for name in names {

@@ -91,5 +91,5 @@ draw docs/experiments/world-v3/counting-96-tcn count-v3-3k-random-long count-v3-
 # and the first pouring TCN on 1600 training episodes (pour-v4-96-2k-random-gn: paper-gn, robot
 # anchors) against the shipped 96 px pouring TCN on 320 (pour-v4-96-random; its own val split, 40
 # other episodes) and the 1600-episode ceiling (pour-v4-96-2k-sup-2400, the same val).
-draw docs/experiments/world-v3/tcn-96-session-20 count-v3-96-3k-random-gn \
+draw docs/experiments/world-v3/tcn-96-2026-12-20 count-v3-96-3k-random-gn \
   count-v3-96-3k-random-gn-cycle2 pour-v4-96-random pour-v4-96-2k-random-gn pour-v4-96-2k-sup-2400

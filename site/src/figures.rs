@@ -3,7 +3,7 @@
 //!
 //! | name | from | shows |
 //! |---|---|---|
-//! | `count-error` | a counting suite's trials | n_final - n_goal vs n_goal, mean ± std per embedder (the paper's counting figure) |
+//! | `count-error` | a counting suite's trials | n_final - n_goal vs n_goal, mean ± 2σ per embedder (the paper's counting figure) |
 //! | `pouring-error` | `pouring-v2` trials | error in particles vs desired fullness, mean ± 2σ (the paper's pouring figure) |
 //! | `pouring-tilted` | `pouring-tilted-v2` trials | the same with the camera rolled (the paper's tilted monitor) |
 //! | `distance-to-go` | closed-loop trials and offline reports | embedding distance to the goal frame along rollouts (relative to the first step) and along reference sequences (relative to the largest), mean ± 2σ |
@@ -11,18 +11,24 @@
 //! | `confusion` | offline reports | the reference-sequence 1-NN confusion matrix per embedder (rows: true phase, shares) |
 //! | `phase-accuracy` | offline reports | per task, reference-sequence 1-NN accuracy and mean \|dphase\| by true phase, one line per report (where along the task an embedder fails) |
 //! | `embedders` | the leaderboard | each table's headline metric per embedder, with its interval |
+//!
+//! Every figure names an embedder as the scorecard does
+//! ([`phasebench_benchmarks::leaderboard::scorecard::display_name`]: a model by its directory,
+//! never by a path) and draws it in one colour across panels and figures ([`Names`]). The
+//! untrained baselines (`pixels`, `random-init`), whose error bars would dwarf the methods', go
+//! to a panel of their own beside the methods' ([`split_off_scale`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use phasebench_benchmarks::leaderboard::{GoalStats, Leaderboard};
+use phasebench_benchmarks::leaderboard::scorecard::{display_name, rollout_distance_curve};
+use phasebench_benchmarks::leaderboard::{GoalStats, KnownRuns, Leaderboard};
 use phasebench_benchmarks::results::TrialRow;
-use phasebench_benchmarks::run::mean_std;
 use phasebench_eval::offline::OfflineReport;
 use phasebench_train::metrics::PhaseStats;
 
 use crate::SiteError;
-use crate::plot::{Chart, Figure, Panel, Series};
+use crate::plot::{Bar, Chart, Figure, PALETTE, Panel, Series};
 
 /// Every figure's name, in the order the site shows them.
 pub const NAMES: [&str; 8] = [
@@ -85,13 +91,151 @@ pub struct Inputs<'a> {
     pub curves: &'a [Curve],
     /// The leaderboard of the same results.
     pub leaderboard: Option<&'a Leaderboard>,
+    /// The training runs embedders are named by (matched by checkpoint digest; the shipped
+    /// models always are).
+    pub runs: Option<&'a KnownRuns>,
 }
 
-/// Trials of one suite, by embedder (sorted).
-fn by_embedder<'a>(trials: &'a [TrialRow], suite: &str) -> BTreeMap<&'a str, Vec<&'a TrialRow>> {
-    let mut m: BTreeMap<&str, Vec<&TrialRow>> = BTreeMap::new();
+/// The baselines' fixed colours (indices into [`PALETTE`]): grey for the ground truth, brown
+/// and olive for the two that see no training.
+const BASELINE_COLORS: [(&str, usize); 3] = [("oracle", 7), ("pixels", 5), ("random-init", 8)];
+
+/// How every embedder of one set of inputs is named and coloured: one name per (spec,
+/// checkpoint) ([`display_name`]), one colour per name across every panel and figure drawn
+/// from those inputs: the baselines' fixed, each shipped model's fixed by its place among the
+/// shipped models (the 96 px ones first), the other names after them in name order.
+#[derive(Debug, Default)]
+pub struct Names {
+    names: BTreeMap<(String, Option<String>), String>,
+    colors: BTreeMap<String, usize>,
+}
+
+impl Names {
+    /// The names of the embedders of `inputs` (trials, offline reports, training curves).
+    pub fn new(inputs: &Inputs<'_>) -> Self {
+        let empty = KnownRuns::default();
+        let runs = inputs.runs.unwrap_or(&empty);
+        let mut names = BTreeMap::new();
+        for t in inputs.trials {
+            names
+                .entry((t.embedder.clone(), t.checkpoint_sha256.clone()))
+                .or_insert_with(|| {
+                    display_name(
+                        &t.embedder,
+                        &t.embedder_kind,
+                        t.checkpoint_sha256.as_deref(),
+                        runs,
+                    )
+                });
+        }
+        for (_, r) in inputs.offline {
+            let e = &r.embedder;
+            names
+                .entry((e.name.clone(), e.checkpoint_sha256.clone()))
+                .or_insert_with(|| {
+                    display_name(&e.name, &e.kind(), e.checkpoint_sha256.as_deref(), runs)
+                });
+        }
+        let mut all: Vec<String> = names.values().map(|n| base(n).to_string()).collect();
+        all.extend(inputs.curves.iter().map(|c| base(&c.label).to_string()));
+        all.sort();
+        all.dedup();
+        let fixed = |n: &str| {
+            BASELINE_COLORS
+                .iter()
+                .find(|(b, _)| n.starts_with(b))
+                .map(|(_, c)| *c)
+        };
+        // A name's colour follows from the name alone (a hash), so that one embedder keeps its
+        // colour across figures drawn from other inputs; two names of one set that hash alike
+        // take the next free colour, in name order.
+        // The shipped models first, each always in the same colour (the current 96 px ones
+        // take the strong colours), then the inputs' other names in name order.
+        let mut shipped = KnownRuns::shipped_names();
+        shipped.sort_by_key(|n| (!n.contains("-96-"), n.clone()));
+        let order: Vec<&String> = shipped
+            .iter()
+            .chain(all.iter().filter(|n| !shipped.contains(n)))
+            .filter(|n| fixed(n).is_none())
+            .collect();
+        let free: Vec<usize> = (0..PALETTE.len())
+            .filter(|i| BASELINE_COLORS.iter().all(|(_, c)| c != i) && *i != 17)
+            .collect();
+        let mut colors = BTreeMap::new();
+        for n in &all {
+            if let Some(c) = fixed(n) {
+                colors.insert(n.clone(), c);
+            }
+        }
+        for (k, n) in order.into_iter().enumerate() {
+            colors.insert(n.clone(), free[k % free.len()]);
+        }
+        Self { names, colors }
+    }
+
+    /// The name of an embedder spec with this checkpoint.
+    pub fn name(&self, spec: &str, checkpoint_sha256: Option<&str>) -> String {
+        self.names
+            .get(&(spec.to_string(), checkpoint_sha256.map(str::to_string)))
+            .cloned()
+            .unwrap_or_else(|| phasebench_dataset::text::printable(spec).into_owned())
+    }
+
+    /// The colour of a name (`NAME (supervised ceiling, labels)` has `NAME`'s).
+    pub fn color(&self, name: &str) -> Option<usize> {
+        self.colors.get(base(name)).copied()
+    }
+
+    /// A series named and coloured.
+    fn series(&self, label: String, points: Vec<(f64, f64, f64)>) -> Series {
+        self.series_of(&label.clone(), label, points)
+    }
+
+    /// A series in the colour of the embedder `name`, labelled `label`.
+    fn series_of(&self, name: &str, label: String, points: Vec<(f64, f64, f64)>) -> Series {
+        let color = self.color(name);
+        Series {
+            label,
+            points,
+            color,
+        }
+    }
+}
+
+/// A display name without its parenthesized note: `sup-counting-96-v3 (supervised ceiling,
+/// labels)` is `sup-counting-96-v3`, the run it names.
+fn base(name: &str) -> &str {
+    name.split(" (").next().unwrap_or(name)
+}
+
+/// Whether a series is a baseline that sees no training (its error can dwarf the methods').
+fn is_untrained_baseline(label: &str) -> bool {
+    label.starts_with("pixels") || label.starts_with("random-init")
+}
+
+/// Splits the series of an error chart: the untrained baselines (`pixels`, `random-init`),
+/// whose error bars span most of the task, go to a second list drawn in a panel of their own
+/// whenever a method (a trained embedder or the oracle) is beside them, so that the methods'
+/// error bars can be read on their own scale.
+pub fn split_off_scale(series: Vec<Series>) -> (Vec<Series>, Vec<Series>) {
+    if series.iter().all(|s| is_untrained_baseline(&s.label)) {
+        return (series, Vec::new());
+    }
+    series
+        .into_iter()
+        .partition(|s| !is_untrained_baseline(&s.label))
+}
+
+/// An embedder spec and its checkpoint: who a row of trials is.
+type Who<'a> = (&'a str, Option<&'a str>);
+
+/// Trials of one suite, by embedder and checkpoint (sorted).
+fn by_embedder<'a>(trials: &'a [TrialRow], suite: &str) -> BTreeMap<Who<'a>, Vec<&'a TrialRow>> {
+    let mut m: BTreeMap<Who<'a>, Vec<&TrialRow>> = BTreeMap::new();
     for t in trials.iter().filter(|t| t.suite_id == suite) {
-        m.entry(t.embedder.as_str()).or_default().push(t);
+        m.entry((t.embedder.as_str(), t.checkpoint_sha256.as_deref()))
+            .or_default()
+            .push(t);
     }
     m
 }
@@ -99,23 +243,52 @@ fn by_embedder<'a>(trials: &'a [TrialRow], suite: &str) -> BTreeMap<&'a str, Vec
 /// Error vs goal per embedder (and checkpoint): `(goal x, mean error, sigmas * std)`.
 fn error_series(
     goals: &[GoalStats],
+    names: &Names,
     suite: &str,
     x: &dyn Fn(u32) -> f64,
     sigmas: f64,
 ) -> Vec<Series> {
-    let mut rows: BTreeMap<&str, Vec<&GoalStats>> = BTreeMap::new();
+    let mut rows: BTreeMap<(&str, Option<&str>), Vec<&GoalStats>> = BTreeMap::new();
     for g in goals.iter().filter(|g| g.suite_id == suite) {
-        rows.entry(g.embedder.as_str()).or_default().push(g);
+        rows.entry((g.embedder.as_str(), g.checkpoint_sha256.as_deref()))
+            .or_default()
+            .push(g);
     }
-    rows.into_iter()
-        .map(|(name, goals)| Series {
-            label: name.to_string(),
-            points: goals
-                .iter()
-                .map(|g| (x(g.goal_count), g.mean_error, sigmas * g.std_error))
-                .collect(),
+    let mut series: Vec<Series> = rows
+        .into_iter()
+        .map(|((spec, checkpoint), goals)| {
+            names.series(
+                names.name(spec, checkpoint),
+                goals
+                    .iter()
+                    .map(|g| (x(g.goal_count), g.mean_error, sigmas * g.std_error))
+                    .collect(),
+            )
         })
-        .collect()
+        .collect();
+    series.sort_by(|a, b| a.label.cmp(&b.label));
+    series
+}
+
+/// The panels of an error chart: the methods', and beside it the untrained baselines' where
+/// they are off the methods' scale ([`split_off_scale`]).
+fn error_panels(title: &str, x_label: &str, y_label: &str, series: Vec<Series>) -> Vec<Panel> {
+    let (methods, off) = split_off_scale(series);
+    let mut panels = vec![Panel {
+        title: title.to_string(),
+        x_label: x_label.into(),
+        y_label: y_label.into(),
+        chart: Chart::Whiskers { series: methods },
+    }];
+    if !off.is_empty() {
+        panels.push(Panel {
+            title: format!("{title}: untrained baselines"),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            chart: Chart::Whiskers { series: off },
+        });
+    }
+    panels
 }
 
 fn figure(name: &str, panels: Vec<Panel>, columns: usize) -> Option<Figure> {
@@ -166,17 +339,21 @@ fn full(g: u32) -> f64 {
     100.0 * f64::from(g) / phasebench_benchmarks::results::FULL_PARTICLES as f64
 }
 
+/// Twice the standard deviation: the paper's band on every error figure.
+const SIGMAS: f64 = 2.0;
+
 fn count_error(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "count-error";
+    let names = Names::new(inputs);
     let panels = of(inputs, "counting", false, true)
         .into_iter()
-        .map(|suite| Panel {
-            title: format!("{suite}: final count error by goal"),
-            x_label: "n_goal (objects left in the area)".into(),
-            y_label: "n_final - n_goal (mean ± std)".into(),
-            chart: Chart::Whiskers {
-                series: error_series(inputs.goals, suite, &f64::from, 1.0),
-            },
+        .flat_map(|suite| {
+            error_panels(
+                &format!("{suite}: final count error by goal"),
+                "n_goal (objects left in the area)",
+                "n_final - n_goal (mean ± 2σ)",
+                error_series(inputs.goals, &names, suite, &f64::from, SIGMAS),
+            )
         })
         .collect();
     figure(name, panels, 2)
@@ -188,15 +365,16 @@ fn pouring(inputs: &Inputs<'_>, tilted: bool) -> Option<Figure> {
     } else {
         "pouring-error"
     };
+    let names = Names::new(inputs);
     let panels = of(inputs, "pouring", tilted, true)
         .into_iter()
-        .map(|suite| Panel {
-            title: format!("{suite}: pouring error by desired fullness"),
-            x_label: "desired fullness (% of full = 345 particles)".into(),
-            y_label: "final - goal particles (mean ± 2σ)".into(),
-            chart: Chart::Whiskers {
-                series: error_series(inputs.goals, suite, &full, 2.0),
-            },
+        .flat_map(|suite| {
+            error_panels(
+                &format!("{suite}: pouring error by desired fullness"),
+                "desired fullness (% of full = 345 particles)",
+                "final - goal particles (mean ± 2σ)",
+                error_series(inputs.goals, &names, suite, &full, SIGMAS),
+            )
         })
         .collect();
     figure(name, panels, 2)
@@ -204,6 +382,7 @@ fn pouring(inputs: &Inputs<'_>, tilted: bool) -> Option<Figure> {
 
 fn distance_to_go(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "distance-to-go";
+    let names = Names::new(inputs);
     let mut panels: Vec<Panel> = ["counting", "pouring"]
         .iter()
         .filter_map(|task| of(inputs, task, false, false).first().copied())
@@ -212,7 +391,7 @@ fn distance_to_go(inputs: &Inputs<'_>) -> Option<Figure> {
             x_label: "policy step".into(),
             y_label: "distance / first step's (mean ± 2σ)".into(),
             chart: Chart::Bands {
-                series: rollout_distance(inputs.trials, suite),
+                series: rollout_distance(inputs.trials, &names, suite),
             },
         })
         .collect();
@@ -221,7 +400,7 @@ fn distance_to_go(inputs: &Inputs<'_>) -> Option<Figure> {
             .offline
             .iter()
             .filter(|(_, r)| r.task.as_str() == task && !r.value_order.distance_mean.is_empty())
-            .map(|(_, r)| reference_distance(r))
+            .map(|(_, r)| reference_distance(r, &names))
             .collect();
         if !series.is_empty() {
             panels.push(Panel {
@@ -240,24 +419,26 @@ fn learning_curves(inputs: &Inputs<'_>) -> Option<Figure> {
     if inputs.curves.is_empty() {
         return None;
     }
+    let names = Names::new(inputs);
     let pick = |k: usize| -> Vec<Series> {
         inputs
             .curves
             .iter()
-            .map(|c| Series {
-                label: c.label.clone(),
-                points: c
-                    .points
-                    .iter()
-                    .filter(|p| {
-                        if k == 1 {
-                            p.1.is_finite()
-                        } else {
-                            p.2.is_finite()
-                        }
-                    })
-                    .map(|p| (p.0, if k == 1 { p.1 } else { p.2 }, 0.0))
-                    .collect(),
+            .map(|c| {
+                names.series(
+                    c.label.clone(),
+                    c.points
+                        .iter()
+                        .filter(|p| {
+                            if k == 1 {
+                                p.1.is_finite()
+                            } else {
+                                p.2.is_finite()
+                            }
+                        })
+                        .map(|p| (p.0, if k == 1 { p.1 } else { p.2 }, 0.0))
+                        .collect(),
+                )
             })
             .collect()
     };
@@ -283,6 +464,7 @@ fn learning_curves(inputs: &Inputs<'_>) -> Option<Figure> {
 
 fn confusion(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "confusion";
+    let names = Names::new(inputs);
     let panels = inputs
         .offline
         .iter()
@@ -302,7 +484,10 @@ fn confusion(inputs: &Inputs<'_>) -> Option<Figure> {
             Panel {
                 title: format!(
                     "{} · {} {}: 1-NN {:.3}",
-                    r.embedder.name, r.task, r.split, r.reference_sequence.accuracy
+                    names.name(&r.embedder.name, r.embedder.checkpoint_sha256.as_deref()),
+                    r.task,
+                    r.split,
+                    r.reference_sequence.accuracy
                 ),
                 x_label: "nearest reference phase".into(),
                 y_label: "true phase".into(),
@@ -324,6 +509,7 @@ type PhaseValue = fn(&PhaseStats) -> f64;
 /// (at most 8 per task).
 fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "phase-accuracy";
+    let names = Names::new(inputs);
     let mut tasks: Vec<&str> = inputs
         .offline
         .iter()
@@ -333,14 +519,16 @@ fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
     tasks.dedup();
     let mut panels = Vec::new();
     for task in tasks {
-        let rows: Vec<(String, Vec<PhaseStats>)> = inputs
+        let rows: Vec<(String, String, Vec<PhaseStats>)> = inputs
             .offline
             .iter()
             .filter(|(_, r)| r.task.as_str() == task && !r.reference_sequence.confusion.is_empty())
             .take(8)
             .map(|(_, r)| {
+                let name = names.name(&r.embedder.name, r.embedder.checkpoint_sha256.as_deref());
                 (
-                    format!("{} ({})", r.embedder.name, r.split),
+                    format!("{name} ({})", r.split),
+                    name,
                     r.reference_sequence.per_phase(),
                 )
             })
@@ -351,13 +539,16 @@ fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
         #[expect(clippy::cast_precision_loss, reason = "16 phases")]
         let series = |value: PhaseValue| -> Vec<Series> {
             rows.iter()
-                .map(|(label, phases)| Series {
-                    label: label.clone(),
-                    points: phases
-                        .iter()
-                        .filter(|p| p.frames > 0)
-                        .map(|p| (p.phase as f64, value(p), 0.0))
-                        .collect(),
+                .map(|(label, name, phases)| {
+                    names.series_of(
+                        name,
+                        label.clone(),
+                        phases
+                            .iter()
+                            .filter(|p| p.frames > 0)
+                            .map(|p| (p.phase as f64, value(p), 0.0))
+                            .collect(),
+                    )
                 })
                 .collect()
         };
@@ -388,6 +579,7 @@ fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
 fn embedders(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "embedders";
     let lb = inputs.leaderboard?;
+    let names = Names::new(inputs);
     let panels = lb
         .tables
         .iter()
@@ -409,7 +601,14 @@ fn embedders(inputs: &Inputs<'_>) -> Option<Figure> {
                     .iter()
                     .map(|r| {
                         let v = &r.values[0];
-                        (r.embedder.spec.clone(), v.value, v.ci_low, v.ci_high)
+                        let label =
+                            names.name(&r.embedder.spec, r.embedder.checkpoint_sha256.as_deref());
+                        Bar {
+                            color: names.color(&label),
+                            label,
+                            value: v.value,
+                            interval: v.ci_low.zip(v.ci_high),
+                        }
                     })
                     .collect(),
             },
@@ -419,44 +618,28 @@ fn embedders(inputs: &Inputs<'_>) -> Option<Figure> {
 }
 
 /// Per embedder: each trial's distance to the goal frame relative to its first step, mean ±
-/// 2σ per step, over the steps at least a quarter of the trials reached.
+/// 2σ per step, over the steps at least a quarter of the trials reached
+/// ([`rollout_distance_curve`], the curve the scorecard's `rollout_distance_tau` reads).
 #[expect(clippy::cast_precision_loss, reason = "step indices far below 2^52")]
-fn rollout_distance(trials: &[TrialRow], suite: &str) -> Vec<Series> {
-    by_embedder(trials, suite)
+fn rollout_distance(trials: &[TrialRow], names: &Names, suite: &str) -> Vec<Series> {
+    let mut series: Vec<Series> = by_embedder(trials, suite)
         .into_iter()
         .filter(|(_, ts)| ts.iter().any(|t| t.distance_to_goal.len() > 1))
-        .map(|(name, ts)| {
-            let longest = ts
-                .iter()
-                .map(|t| t.distance_to_goal.len())
-                .max()
-                .unwrap_or(0);
-            let points = (0..longest)
-                .map_while(|k| {
-                    let v: Vec<f64> = ts
-                        .iter()
-                        .filter_map(|t| {
-                            let d0 = f64::from(*t.distance_to_goal.first()?);
-                            let d = f64::from(*t.distance_to_goal.get(k)?);
-                            (d0 > 0.0).then(|| d / d0)
-                        })
-                        .collect();
-                    (v.len() * 4 >= ts.len() && !v.is_empty()).then(|| {
-                        let (m, s) = mean_std(&v);
-                        (k as f64, m, 2.0 * s)
-                    })
-                })
+        .map(|((spec, checkpoint), ts)| {
+            let points = rollout_distance_curve(&ts)
+                .into_iter()
+                .enumerate()
+                .map(|(k, (m, s))| (k as f64, m, 2.0 * s))
                 .collect();
-            Series {
-                label: name.to_string(),
-                points,
-            }
+            names.series(names.name(spec, checkpoint), points)
         })
-        .collect()
+        .collect();
+    series.sort_by(|a, b| a.label.cmp(&b.label));
+    series
 }
 
 #[expect(clippy::cast_precision_loss, reason = "16 phases")]
-fn reference_distance(r: &OfflineReport) -> Series {
+fn reference_distance(r: &OfflineReport, names: &Names) -> Series {
     let v = &r.value_order;
     let top = v
         .distance_mean
@@ -464,14 +647,15 @@ fn reference_distance(r: &OfflineReport) -> Series {
         .copied()
         .fold(0.0_f64, f64::max)
         .max(1e-12);
-    Series {
-        label: format!("{} ({})", r.embedder.name, r.split),
-        points: v
-            .distance_mean
+    let name = names.name(&r.embedder.name, r.embedder.checkpoint_sha256.as_deref());
+    names.series_of(
+        &name,
+        format!("{name} ({})", r.split),
+        v.distance_mean
             .iter()
             .zip(&v.distance_std)
             .enumerate()
             .map(|(p, (m, s))| (p as f64, m / top, 2.0 * s / top))
             .collect(),
-    }
+    )
 }

@@ -10,8 +10,9 @@ use plotters::prelude::*;
 
 use crate::SiteError;
 
-/// The palette series are drawn in (Tableau 10), by series index.
-pub const PALETTE: [RGBColor; 10] = [
+/// The palette series are drawn in (Tableau 20: the ten strong colours, then their light
+/// variants), by [`Series::color`] (or the series index where it names none).
+pub const PALETTE: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -22,6 +23,16 @@ pub const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
+    RGBColor(247, 182, 210),
+    RGBColor(199, 199, 199),
+    RGBColor(219, 219, 141),
+    RGBColor(158, 218, 229),
 ];
 
 fn color(i: usize) -> RGBColor {
@@ -48,6 +59,22 @@ pub struct Series {
     pub label: String,
     /// Points, by x.
     pub points: Vec<(f64, f64, f64)>,
+    /// Its colour, an index into [`PALETTE`] (`None`: the series' index in its chart). One
+    /// embedder keeps one colour across panels and figures (`figures::Names`).
+    pub color: Option<usize>,
+}
+
+/// One bar of a [`Chart::Bars`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    /// Label drawn on it.
+    pub label: String,
+    /// Its length.
+    pub value: f64,
+    /// Interval, when there is one.
+    pub interval: Option<(f64, f64)>,
+    /// Colour, as [`Series::color`].
+    pub color: Option<usize>,
 }
 
 /// What a chart shows.
@@ -67,7 +94,7 @@ pub enum Chart {
     /// Horizontal bars with interval whiskers: `(label, value, low, high)`.
     Bars {
         /// Bars, top to bottom.
-        bars: Vec<(String, f64, Option<f64>, Option<f64>)>,
+        bars: Vec<Bar>,
     },
     /// A matrix of shares in `[0, 1]`, `cells[row][col]`, row 0 at the bottom; the darkest
     /// cell is the largest.
@@ -160,6 +187,8 @@ fn draw_lines<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
         .label_style(("sans-serif", 12))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
@@ -181,7 +210,7 @@ fn draw_lines<DB: DrawingBackend>(
         0.0
     };
     for (i, s) in series.iter().enumerate() {
-        let c = color(i);
+        let c = color(s.color.unwrap_or(i));
         let dx = (i as f64 - (n - 1.0) / 2.0) * step;
         if whiskers {
             chart
@@ -223,6 +252,17 @@ fn draw_lines<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A tick label: whole numbers without decimals (`12`, not `12.0`), others with as few as show
+/// them (`0.25`, `1.5`).
+fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{:.0}", v.round())
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
 /// The corner of a line chart where the legend hides the fewest data points (upper right on a
 /// tie): rising curves (accuracies) leave the lower right free, falling ones (losses) the
 /// upper right. The legend is taken as a third of the width and about 0.06 of the height per
@@ -259,11 +299,13 @@ fn legend_corner(series: &[Series], x: (f64, f64), y: (f64, f64)) -> SeriesLabel
 fn draw_bars<DB: DrawingBackend>(
     mut builder: ChartBuilder<'_, '_, DB>,
     p: &Panel,
-    bars: &[(String, f64, Option<f64>, Option<f64>)],
+    bars: &[Bar],
 ) -> DrawResult {
     let (lo, hi) = range(
-        bars.iter()
-            .flat_map(|b| [b.1, b.2.unwrap_or(b.1), b.3.unwrap_or(b.1), 0.0]),
+        bars.iter().flat_map(|b| {
+            let (l, h) = b.interval.unwrap_or((b.value, b.value));
+            [b.value, l, h, 0.0]
+        }),
         0.05,
     );
     let n = bars.len();
@@ -278,19 +320,21 @@ fn draw_bars<DB: DrawingBackend>(
         .disable_y_mesh()
         .disable_y_axis()
         .x_desc(&p.x_label)
+        .x_label_formatter(&tick)
         .label_style(("sans-serif", 12))
         .draw()
         .map_err(err)?;
-    for (i, (label, v, l, h)) in bars.iter().enumerate() {
+    for (i, bar) in bars.iter().enumerate() {
+        let (label, v) = (&bar.label, &bar.value);
         let y = (slots - 1 - i) as f64;
-        let c = color(i);
+        let c = color(bar.color.unwrap_or(i));
         chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(0.0_f64.max(lo), y + 0.15), (*v, y + 0.85)],
                 c.mix(0.75).filled(),
             )))
             .map_err(err)?;
-        if let (Some(l), Some(h)) = (l, h) {
+        if let Some((l, h)) = &bar.interval {
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![(*l, y + 0.5), (*h, y + 0.5)],
@@ -413,7 +457,17 @@ mod tests {
                 .enumerate()
                 .map(|(i, &y)| (f64::from(u8::try_from(i).unwrap()), y, 0.0))
                 .collect(),
+            color: None,
         }
+    }
+
+    #[test]
+    fn ticks_show_whole_numbers_without_decimals() {
+        assert_eq!(tick(&12.0), "12");
+        assert_eq!(tick(&-4.0), "-4");
+        assert_eq!(tick(&0.25), "0.25");
+        assert_eq!(tick(&1.5), "1.5");
+        assert_eq!(tick(&0.1234), "0.123");
     }
 
     #[test]

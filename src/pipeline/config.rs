@@ -73,15 +73,36 @@ pub(super) struct EvalConfig {
     pub(super) tasks_per_goal: Option<u32>,
     /// Embedders every suite runs (oracle, pixels, random-init, ...).
     pub(super) baselines: Vec<String>,
-    /// Reference runs by task (`counting = "models/tcn-counting-64"`).
+    /// Reference runs by task: one (`counting = "models/tcn-counting-64"`) or several
+    /// (`counting = ["models/a", "models/b"]`).
     #[serde(default)]
-    pub(super) reference_models: BTreeMap<Task, PathBuf>,
+    pub(super) reference_models: BTreeMap<Task, ReferenceRuns>,
     /// Held-out split of the offline metrics (none: no offline stage).
     #[serde(default)]
     pub(super) offline_split: Option<String>,
     /// Trials in flight.
     #[serde(default)]
     pub(super) concurrency: Option<usize>,
+}
+
+/// One reference run of a task, or several.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub(super) enum ReferenceRuns {
+    /// `counting = "models/a"`.
+    One(PathBuf),
+    /// `counting = ["models/a", "models/b"]`.
+    Many(Vec<PathBuf>),
+}
+
+impl ReferenceRuns {
+    /// The runs, in the order given.
+    pub(super) fn paths(&self) -> &[PathBuf] {
+        match self {
+            Self::One(p) => std::slice::from_ref(p),
+            Self::Many(v) => v,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -231,15 +252,17 @@ fn check_eval(cfg: &PipelineConfig) -> Result<(), Invalid> {
         b.parse::<phasebench_eval::embedder::EmbedderSpec>()
             .map_err(|e| (format!("eval.baselines[{i}]"), e.to_string()))?;
     }
-    for (task, run) in &cfg.eval.reference_models {
-        if !phasebench_train::run_layout::is_run(run) {
-            return Err((
-                format!("eval.reference_models.{task}"),
-                format!(
-                    "{}: not a training run (no config.json and checkpoints/ there)",
-                    run.display()
-                ),
-            ));
+    for (task, runs) in &cfg.eval.reference_models {
+        for run in runs.paths() {
+            if !phasebench_train::run_layout::is_run(run) {
+                return Err((
+                    format!("eval.reference_models.{task}"),
+                    format!(
+                        "{}: not a training run (no config.json and checkpoints/ there)",
+                        run.display()
+                    ),
+                ));
+            }
         }
     }
     if let Some(split) = &cfg.eval.offline_split

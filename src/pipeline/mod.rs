@@ -93,6 +93,10 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         started.elapsed().as_secs_f64()
     );
     eprintln!("leaderboard: {}", md.display());
+    eprintln!(
+        "scorecard:   {}",
+        out.join("scorecard").join("scorecard.md").display()
+    );
     eprintln!("figures:     {}", out.join("figures").display());
     eprintln!(
         "site:        {}",

@@ -108,7 +108,7 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
     }
 }
 
-/// The embedders a task's stages evaluate: the baselines, the reference model, this config's
+/// The embedders a task's stages evaluate: the baselines, the reference models, this config's
 /// runs on the task's datasets; each with the stages it needs.
 fn embedders(cfg: &PipelineConfig, task: Task) -> Vec<(String, Vec<String>)> {
     let out = &cfg.out;
@@ -118,8 +118,12 @@ fn embedders(cfg: &PipelineConfig, task: Task) -> Vec<(String, Vec<String>)> {
         .iter()
         .map(|b| (b.clone(), vec![]))
         .collect();
-    if let Some(run) = cfg.eval.reference_models.get(&task) {
-        e.push((format!("tcn:{}", run.display()), vec![]));
+    if let Some(runs) = cfg.eval.reference_models.get(&task) {
+        e.extend(
+            runs.paths()
+                .iter()
+                .map(|run| (format!("tcn:{}", run.display()), vec![])),
+        );
     }
     for t in &cfg.train {
         if cfg.datasets[&t.data].task == task {
@@ -221,30 +225,33 @@ fn runs_args(cfg: &PipelineConfig) -> Vec<String> {
     args
 }
 
-/// Leaderboard, figures and site over everything the evaluation stages wrote.
+/// Leaderboard, scorecard, figures and site over everything the evaluation stages wrote.
 fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[String]) {
     let out = &cfg.out;
     let results = [path_arg(&out.join("eval")), path_arg(&out.join("offline"))];
-    let lb = out.join("leaderboard");
-    let mut args = vec!["leaderboard".into(), "--results".into()];
-    args.extend(results.iter().cloned());
-    args.extend([
-        "--resamples".into(),
-        cfg.leaderboard.resamples.to_string(),
-        "--seed".into(),
-        cfg.leaderboard.seed.to_string(),
-        "--out".into(),
-        path_arg(&lb),
-        "--force".into(),
-    ]);
-    args.extend(runs_args(cfg));
-    v.push(Stage {
-        id: "leaderboard".into(),
-        args,
-        output: lb,
-        deps: results_deps.to_vec(),
-        resume_marker: None,
-    });
+    // The leaderboard and the scorecard: the same results, bootstrap and runs.
+    for command in ["leaderboard", "scorecard"] {
+        let dir = out.join(command);
+        let mut args = vec![command.to_string(), "--results".into()];
+        args.extend(results.iter().cloned());
+        args.extend([
+            "--resamples".into(),
+            cfg.leaderboard.resamples.to_string(),
+            "--seed".into(),
+            cfg.leaderboard.seed.to_string(),
+            "--out".into(),
+            path_arg(&dir),
+            "--force".into(),
+        ]);
+        args.extend(runs_args(cfg));
+        v.push(Stage {
+            id: command.into(),
+            args,
+            output: dir,
+            deps: results_deps.to_vec(),
+            resume_marker: None,
+        });
+    }
     let mut args = vec![
         "figure".into(),
         "all".into(),
@@ -261,6 +268,7 @@ fn report_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>, results_deps: &[Strin
             ))
         }));
     }
+    args.extend(runs_args(cfg));
     args.extend(["--out".into(), path_arg(&out.join("figures"))]);
     let mut deps = results_deps.to_vec();
     deps.extend(cfg.train.iter().map(|t| format!("train-{}", t.name)));

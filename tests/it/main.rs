@@ -8,6 +8,7 @@ mod eval;
 mod lerobot;
 mod pipeline;
 mod publish;
+mod scorecard;
 mod site;
 mod viz;
 

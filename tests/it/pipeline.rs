@@ -53,7 +53,7 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let good = config(&out);
-    let cases: [(&str, String, &[&str]); 10] = [
+    let cases: [(&str, String, &[&str]); 11] = [
         (
             "world version of the suites",
             good.replace("world_version = 2\n", ""),
@@ -80,6 +80,14 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
         (
             "missing file",
             good.replace("models/tcn-counting-64", "models/no-such-run"),
+            &["eval.reference_models.counting", "models/no-such-run"],
+        ),
+        (
+            "missing file in a list of reference models",
+            good.replace(
+                "counting = \"models/tcn-counting-64\"",
+                "counting = [\"models/tcn-counting-64\", \"models/no-such-run\"]",
+            ),
             &["eval.reference_models.counting", "models/no-such-run"],
         ),
         (
@@ -137,15 +145,18 @@ fn a_pipeline_runs_skips_what_is_complete_and_reruns_what_changed() {
     let first = run_config(dir.path(), &cfg);
     assert!(first.status.success(), "{}", text(&first));
     let log = text(&first);
-    // 1 dataset, 1 run, 3 suite runs (oracle, reference, run), 3 offline, leaderboard, figures, site.
-    assert!(log.contains("11 stages (11 run, 0 skipped"), "{log}");
+    // 1 dataset, 1 run, 3 suite runs (oracle, reference, run), 3 offline, leaderboard,
+    // scorecard, figures, site.
+    assert!(log.contains("12 stages (12 run, 0 skipped"), "{log}");
     assert!(
         log.contains("| `oracle` |"),
         "the leaderboard is printed:\n{log}"
     );
     for f in [
         "leaderboard/leaderboard.json",
+        "scorecard/scorecard.json",
         "site/index.html",
+        "site/scorecard.html",
         "figures/count-error.png",
         "figures/phase-accuracy.png",
         "runs/r/metrics.csv",
@@ -156,7 +167,7 @@ fn a_pipeline_runs_skips_what_is_complete_and_reruns_what_changed() {
     let second = run_config(dir.path(), &cfg);
     assert!(second.status.success(), "{}", text(&second));
     assert!(
-        text(&second).contains("11 stages (0 run, 11 skipped"),
+        text(&second).contains("12 stages (0 run, 12 skipped"),
         "{}",
         text(&second)
     );
@@ -168,7 +179,9 @@ fn a_pipeline_runs_skips_what_is_complete_and_reruns_what_changed() {
     assert!(third.status.success(), "{}", text(&third));
     let log = text(&third);
     assert!(
-        log.contains("run eval-counting-v2-oracle") && log.contains("run leaderboard"),
+        log.contains("run eval-counting-v2-oracle")
+            && log.contains("run leaderboard")
+            && log.contains("run scorecard"),
         "{log}"
     );
     assert!(

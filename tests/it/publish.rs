@@ -1,4 +1,4 @@
-//! Publishing from the command line (issue #5): the scale-out flow of README "Scaling out"
+//! Publishing from the command line (issue #5): the scale-out flow of docs/datagen.md "Scaling out"
 //! (slices generated apart, published, merged from their URLs, published, downloaded) and a
 //! training run published and downloaded like a dataset.
 

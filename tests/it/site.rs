@@ -146,10 +146,16 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
     );
 
     // Every page loads without console output and with every image.
-    let mut pages: Vec<PathBuf> = ["index.html", "figures.html", "datasets.html", "submit.html"]
-        .iter()
-        .map(|p| site.join(p))
-        .collect();
+    let mut pages: Vec<PathBuf> = [
+        "index.html",
+        "scorecard.html",
+        "figures.html",
+        "datasets.html",
+        "submit.html",
+    ]
+    .iter()
+    .map(|p| site.join(p))
+    .collect();
     for sub in ["embedders", "datasets"] {
         for e in std::fs::read_dir(site.join(sub)).unwrap() {
             let p = e.unwrap().path();
@@ -190,8 +196,29 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
         figs.matches("<img ").count()
     );
 
-    // The tables hold the numbers of the leaderboard built from the result files.
+    // The scorecard page holds the scorecard's rows, and the index links to it.
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(site.join("scorecard.json")).unwrap())
+            .unwrap();
+    let rows = card["rows"].as_array().unwrap();
+    assert!(!rows.is_empty(), "no scorecard rows");
+    let (dom, _) = load(&url(&site.join("scorecard.html")), &profile);
+    assert_eq!(
+        dom.matches("<td class=\"verdict").count(),
+        rows.len(),
+        "one verdict cell per scorecard row"
+    );
+    for r in rows.iter().filter(|r| r["id"] == "counting-bias") {
+        assert!(dom.contains(r["verdict"].as_str().unwrap()));
+        assert!(dom.contains(&fmt_value(r["value"].as_f64().unwrap())));
+    }
     let (dom, _) = load(&url(&site.join("index.html")), &profile);
+    assert!(
+        dom.contains("href=\"scorecard.html\""),
+        "the index links the scorecard"
+    );
+
+    // The tables hold the numbers of the leaderboard built from the result files.
     for t in tables {
         let id = format!("t-{}", t["id"].as_str().unwrap().replace('.', "-"));
         let rows = table_values(&dom, &id);

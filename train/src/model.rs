@@ -47,7 +47,7 @@ pub struct ModelConfig {
     /// al.'s spatial softmax). Freshly initialized convolutions give activations of order 0.1,
     /// for which a unit temperature makes the softmax nearly uniform and every image embeds
     /// alike. Fixed here (Levine et al. learn it); a learned temperature made no difference to the
-    /// collapse described in the session notes of issue #4.
+    /// collapse described in the notes of issue #4.
     pub softmax_temperature: f32,
     /// Whether the fully connected layer has a bias.
     pub fc_bias: bool,

@@ -17,7 +17,7 @@ run pouring-96-mean-v1 supervised-2k-2400 "tcn:benchmarks/results/2026-12-17-wor
 run counting-96-mean-v1 supervised-10k "tcn:models/sup-counting-96-v3"
 run pouring-96-mean-v1 tcn-pouring-96-v4 tcn:models/tcn-pouring-96-v4
 run counting-96-mean-v1 tcn-96 "tcn:models/tcn-counting-96-v3"
-# The baselines on the same suites (random-init was not run: the session ended first).
+# The baselines on the same suites (random-init was not run: time ran out first).
 for e in oracle pixels; do
   run counting-96-mean-v1 "$e" "$e"
   run pouring-96-mean-v1 "$e" "$e"

@@ -39,6 +39,7 @@ pub mod compare;
 mod offline;
 mod provenance;
 mod render;
+pub mod scorecard;
 #[cfg(test)]
 mod tests;
 

@@ -43,7 +43,7 @@ fn hit_strata(r: &OfflineReport) -> Vec<Vec<f64>> {
 /// column's point value is their mean), or `None` when the report has no per-episode values
 /// (format 2) or its views list different episode counts.
 #[expect(clippy::cast_precision_loss, reason = "view counts far below 2^52")]
-fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
+pub(super) fn episode_means(per_view: &[&[f64]]) -> Option<Vec<f64>> {
     let n = per_view.first()?.len();
     if n == 0 || per_view.iter().any(|v| v.len() != n) {
         return None;

@@ -56,6 +56,17 @@ impl KnownRuns {
         Self { runs: all }
     }
 
+    /// The shipped models' names (their directories under `models/`), sorted.
+    pub fn shipped_names() -> Vec<String> {
+        let mut names: Vec<String> = shipped_models()
+            .iter()
+            .filter_map(|(_, dir)| dir.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect();
+        names.sort();
+        names.dedup();
+        names
+    }
+
     /// The run whose checkpoint has this digest.
     pub fn find(&self, checkpoint_sha256: Option<&str>) -> Option<&Path> {
         let want = checkpoint_sha256?;

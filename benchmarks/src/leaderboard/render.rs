@@ -28,7 +28,8 @@ pub fn fmt_value(v: f64) -> String {
     }
 }
 
-fn fmt_estimate(e: &Estimate) -> String {
+/// An estimate with its interval (the value's decimals) and where it is taken.
+pub(super) fn fmt_estimate(e: &Estimate) -> String {
     if !e.value.is_finite() {
         return "n/a (undefined)".into();
     }

@@ -13,16 +13,16 @@ use super::*;
 use crate::suite::{Selection, Suite};
 
 /// One embedder's trials of a reduced counting-v2 run: `error(goal_index, j)` per trial.
-struct Run<'a> {
-    suite_id: &'a str,
-    embedder: &'a str,
-    tasks_per_goal: u32,
-    error: &'a dyn Fn(usize, usize) -> i32,
+pub(super) struct Run<'a> {
+    pub(super) suite_id: &'a str,
+    pub(super) embedder: &'a str,
+    pub(super) tasks_per_goal: u32,
+    pub(super) error: &'a dyn Fn(usize, usize) -> i32,
 }
 
 /// Writes a result file as `eval run` does (`results::to_batch`, `results::write`: format
 /// 1 with its version key), one trial per task of the reduced suite.
-fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
+pub(super) fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
     use phasebench_eval::harness::{StageTimes, StepRecord, StopReason, TrialRecord};
     let suite = Suite::load(run.suite_id).unwrap();
     let selection = Selection {

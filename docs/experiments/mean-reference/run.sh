@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Issue #21, 2026-12-22: the shipped 96 px embedders' offline reports (format 5: with the
 # reference-sequence 1-NN against the mean of 1, 2, 4, ... demonstrations; format 6, the counting
-# models' and the session-22 pouring model's, adds queries averaged over 2, 3 and 4 views) on the
+# models' and the 2026-12-22 pouring model's, adds queries averaged over 2, 3 and 4 views) on the
 # datasets they were scored on, into docs/experiments/mean-reference/<name>/offline-<split>.json.
 # Usage: docs/experiments/mean-reference/run.sh [PHASEBENCH]   (run from the repository root)
 set -euo pipefail
