@@ -59,6 +59,11 @@ struct BuildArgs {
     /// `tcn:` path is never read: result files are untrusted.
     #[arg(long, num_args = 1..)]
     runs: Vec<PathBuf>,
+    /// Directories of re-run records (`leaderboard verify --rerun N --record DIR`) that mark
+    /// rows as re-run; default: the repository's own, benchmarks/results/reruns. Records among
+    /// the --results are never read: they are the submitter's word.
+    #[arg(long, num_args = 1..)]
+    reruns: Option<Vec<PathBuf>>,
     /// Output directory: leaderboard.json, leaderboard.parquet, leaderboard.md.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
@@ -156,7 +161,9 @@ pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
 
 fn build(args: &BuildArgs) -> Result<ExitCode> {
     let options = bootstrap_options(args.resamples, args.seed)?;
-    let loaded = leaderboard::load(&args.results)?.with_runs(&args.runs);
+    let loaded = leaderboard::load(&args.results)?
+        .with_runs(&args.runs)
+        .with_reruns(args.reruns.as_deref())?;
     let board = leaderboard::build_from(&loaded, options)?;
     let out = args.out.as_ref().context("--out is required")?;
     let paths = board.write(out, args.force)?;

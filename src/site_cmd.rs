@@ -26,6 +26,10 @@ pub struct SiteArgs {
     /// Training runs whose curves to draw (tcn:RUN embedders' runs are found on their own).
     #[arg(long, num_args = 1..)]
     runs: Vec<PathBuf>,
+    /// Directories of re-run records that mark rows as re-run; default: the repository's own,
+    /// benchmarks/results/reruns. Records among the --results are never read.
+    #[arg(long, num_args = 1..)]
+    reruns: Option<Vec<PathBuf>>,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -75,6 +79,7 @@ fn build(args: &SiteArgs) -> Result<ExitCode> {
         results: args.results.clone(),
         datasets: args.data.clone(),
         runs: args.runs.clone(),
+        reruns: args.reruns.clone(),
         options: Options {
             resamples: args.resamples,
             ..Options::default()

@@ -88,6 +88,18 @@ impl EmbedderSpec {
     pub fn uses_ground_truth(&self) -> bool {
         matches!(self, Self::Oracle)
     }
+
+    /// The embedding width of a built-in embedder (`oracle` 1, `pixels:N` 3N², `random-init`
+    /// the paper network's), what any result row naming it must record; `None` for trained
+    /// and external embedders, whose width is their own.
+    pub fn builtin_dim(&self) -> Option<usize> {
+        match self {
+            Self::Oracle => Some(Oracle.dim()),
+            Self::Pixels { side } => Some(Pixels { side: *side }.dim()),
+            Self::RandomInit { .. } => Some(ModelConfig::paper().embedding),
+            Self::Tcn { .. } | Self::External { .. } => None,
+        }
+    }
 }
 
 impl std::str::FromStr for EmbedderSpec {

@@ -59,6 +59,9 @@ pub struct SiteInputs {
     pub datasets: Vec<PathBuf>,
     /// Training runs whose curves are drawn (besides the `tcn:RUN` embedders' own runs).
     pub runs: Vec<PathBuf>,
+    /// Directories of re-run records that mark rows as re-run (`None`: the repository's own,
+    /// `phasebench_benchmarks::leaderboard::DEFAULT_RERUNS`).
+    pub reruns: Option<Vec<PathBuf>>,
     /// Bootstrap options of the leaderboard.
     pub options: phasebench_benchmarks::leaderboard::Options,
 }

@@ -322,7 +322,9 @@ fn draw_figures(
 
 /// Builds every page; see the module docs for the layout.
 pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, SiteError> {
-    let loaded = leaderboard::load(&inputs.results)?.with_runs(&inputs.runs);
+    let loaded = leaderboard::load(&inputs.results)?
+        .with_runs(&inputs.runs)
+        .with_reruns(inputs.reruns.as_deref())?;
     let board = leaderboard::build_from(&loaded, inputs.options)?;
     let card = leaderboard::scorecard::build(&loaded, inputs.options)?;
     for dir in ["assets", "figures", "embedders", "datasets"] {

@@ -177,3 +177,83 @@ fn preview_writes_a_contact_sheet() {
     ]);
     assert!(!again.status.success(), "no overwrite without --force");
 }
+
+/// The relative link targets of a Markdown text, outside fenced code blocks: `[text](target)`
+/// and `![alt](target)`, without `#anchors`; web and in-page links left out.
+fn markdown_links(text: &str) -> Vec<String> {
+    let mut links = Vec::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            continue;
+        }
+        let mut rest = line;
+        while let Some(i) = rest.find("](") {
+            rest = &rest[i + 2..];
+            let Some(end) = rest.find(')') else { break };
+            let target = rest[..end].split('#').next().unwrap_or_default();
+            if !target.is_empty()
+                && !target.contains("://")
+                && !target.starts_with("mailto:")
+                && !target.contains(' ')
+            {
+                links.push(target.to_string());
+            }
+            rest = &rest[end..];
+        }
+    }
+    links
+}
+
+#[test]
+fn every_link_in_the_docs_resolves() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut pages: Vec<std::path::PathBuf> = ["README.md", "ARCHITECTURE.md", "CODE_STYLE.md"]
+        .iter()
+        .map(|p| root.join(p))
+        .collect();
+    let mut dirs = vec![
+        root.join("docs"),
+        root.join("models"),
+        root.join("benchmarks"),
+    ];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|e| e == "md") {
+                pages.push(p);
+            }
+        }
+    }
+    assert!(pages.len() > 20, "{} pages", pages.len());
+    let mut broken = Vec::new();
+    for page in &pages {
+        let text = std::fs::read_to_string(page).unwrap();
+        for target in markdown_links(&text) {
+            if !page.parent().unwrap().join(&target).exists() {
+                broken.push(format!(
+                    "{}: {target}",
+                    page.strip_prefix(root).unwrap().display()
+                ));
+            }
+        }
+    }
+    assert!(
+        broken.is_empty(),
+        "links that resolve to nothing:\n{}",
+        broken.join("\n")
+    );
+    // The scanner is not blind: a page's own broken link is found.
+    assert_eq!(
+        markdown_links(
+            "see [a](docs/a.md#x), ![b](b.png) and [web](https://x.y)\n```\n[c](c.md)\n```"
+        ),
+        ["docs/a.md", "b.png"]
+    );
+}

@@ -306,8 +306,10 @@ pub struct ResultSet {
     /// Offline reports, by path.
     pub offline: Vec<(PathBuf, OfflineReport)>,
     /// Re-run records, by the result file (as `TrialRow::source` names it) whose bytes they
-    /// are about.
+    /// are about: only those read with [`ResultSet::with_reruns`].
     pub reruns: BTreeMap<String, RerunRecord>,
+    /// The result files read, in order.
+    pub result_files: Vec<PathBuf>,
     /// The training runs rows are described by, found by checkpoint digest: the shipped
     /// models, and the runs named with [`ResultSet::with_runs`].
     pub runs: KnownRuns,
@@ -330,14 +332,18 @@ impl ResultSet {
     }
 }
 
-/// Reads every `results*.parquet`, `offline*.json` and re-run record (`rerun-<sha256>.json`)
-/// under `dirs` (files are taken as they are). A record joins the result file whose bytes it
-/// names; records of files not read are left out.
+/// The repository's own re-run records (`leaderboard verify --rerun N --record DIR`), read
+/// when no other directory of records is given ([`ResultSet::with_reruns`]).
+pub const DEFAULT_RERUNS: &str = "benchmarks/results/reruns";
+
+/// Reads every `results*.parquet` and `offline*.json` under `dirs` (files are taken as they
+/// are). Re-run records found there are not read: a record beside a submitted file is the
+/// submitter's word; records come only from directories given as such
+/// ([`ResultSet::with_reruns`]).
 pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
     let is_input = |n: &str| {
         (n.starts_with("results") && n.ends_with(".parquet"))
             || (n.starts_with("offline") && n.ends_with(".json"))
-            || crate::verify::is_record_name(n)
     };
     let mut results = Vec::new();
     for dir in dirs {
@@ -347,18 +353,11 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
         find(dir, &is_input, &mut results)?;
     }
     // One walk; then the result files apart from the offline reports.
-    let (mut results, offline): (Vec<PathBuf>, Vec<PathBuf>) = results
+    let (mut results, mut offline): (Vec<PathBuf>, Vec<PathBuf>) = results
         .into_iter()
         .partition(|p| p.extension().is_some_and(|e| e == "parquet"));
-    let (mut records, mut offline): (Vec<PathBuf>, Vec<PathBuf>) =
-        offline.into_iter().partition(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(crate::verify::is_record_name)
-        });
     results.dedup();
     offline.dedup();
-    records.dedup();
     if results.is_empty() && offline.is_empty() {
         let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
         return Err(LeaderboardError::Empty(names.join(", ")));
@@ -370,6 +369,7 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
     for path in &results {
         loaded.trials.extend(crate::results::read_trials(path)?);
     }
+    loaded.result_files = results.clone();
     loaded.aggregates =
         aggregate::aggregate(&loaded.trials).map_err(|e| LeaderboardError::File {
             path: results
@@ -378,9 +378,40 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
                 .unwrap_or_default(),
             message: format!("aggregating the trials: {e}"),
         })?;
-    if !records.is_empty() {
+    for path in offline {
+        let text = std::fs::read_to_string(&path).map_err(|e| file_err(&path, e))?;
+        let report = OfflineReport::from_json(&text)
+            .map_err(|e| file_err(&path, format!("not an offline report: {e}")))?;
+        loaded.offline.push((path, report));
+    }
+    Ok(loaded)
+}
+
+impl ResultSet {
+    /// Reads the re-run records (`rerun-<sha256>.json`) under `dirs`, and joins each to the
+    /// result file whose bytes it names; records of files not read are left out. `None`: the
+    /// repository's own, [`DEFAULT_RERUNS`], where that directory exists. Only records from
+    /// here mark a row as re-run: never one found among the results being ranked.
+    pub fn with_reruns(mut self, dirs: Option<&[PathBuf]>) -> Result<Self, LeaderboardError> {
+        let default = [PathBuf::from(DEFAULT_RERUNS)];
+        let dirs: &[PathBuf] = match dirs {
+            Some(d) => d,
+            None if default[0].is_dir() => &default,
+            None => &[],
+        };
+        let mut records = Vec::new();
+        for dir in dirs {
+            if !dir.exists() {
+                return Err(file_err(dir, "no such directory of re-run records"));
+            }
+            find(dir, &crate::verify::is_record_name, &mut records)?;
+        }
+        records.dedup();
+        if records.is_empty() || self.result_files.is_empty() {
+            return Ok(self);
+        }
         let mut by_digest = BTreeMap::new();
-        for path in &results {
+        for path in &self.result_files {
             by_digest.insert(
                 crate::verify::file_sha256(path)?,
                 path.display().to_string(),
@@ -389,17 +420,11 @@ pub fn load(dirs: &[PathBuf]) -> Result<ResultSet, LeaderboardError> {
         for path in &records {
             let record = RerunRecord::read(path)?;
             if let Some(source) = by_digest.get(&record.results_sha256) {
-                loaded.reruns.entry(source.clone()).or_insert(record);
+                self.reruns.entry(source.clone()).or_insert(record);
             }
         }
+        Ok(self)
     }
-    for path in offline {
-        let text = std::fs::read_to_string(&path).map_err(|e| file_err(&path, e))?;
-        let report = OfflineReport::from_json(&text)
-            .map_err(|e| file_err(&path, format!("not an offline report: {e}")))?;
-        loaded.offline.push((path, report));
-    }
-    Ok(loaded)
 }
 
 /// Builds the leaderboard of everything under `dirs`.

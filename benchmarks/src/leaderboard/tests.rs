@@ -69,10 +69,11 @@ pub(super) fn write_run(dir: &Path, run: &Run<'_>) -> PathBuf {
             }
         })
         .collect();
+    let spec: phasebench_eval::embedder::EmbedderSpec = run.embedder.parse().unwrap();
     let embedder = phasebench_eval::embedder::EmbedderInfo {
-        spec: run.embedder.parse().unwrap(),
+        dim: spec.builtin_dim().unwrap_or(8),
+        spec,
         name: run.embedder.to_string(),
-        dim: 8,
         checkpoint_sha256: None,
         weights_sha256: None,
         trained_with_labels: false,
@@ -514,7 +515,15 @@ fn a_rerun_record_marks_the_rows_of_exactly_the_bytes_it_names() {
     record_of(&path, vec![0, 16, 31], vec![16])
         .write(&records, false)
         .unwrap();
-    let board = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    // A record among the results being ranked is the submitter's word: never read.
+    let beside = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    assert_eq!(beside.tables[0].rows[0].rerun, None);
+    let with_records = |dirs: &[PathBuf]| {
+        load(&[dir.path().to_path_buf()])
+            .and_then(|l| l.with_reruns(Some(dirs)))
+            .and_then(|l| build_from(&l, Options::default()))
+    };
+    let board = with_records(std::slice::from_ref(&records)).unwrap();
     let mark = board.tables[0].rows[0].rerun.clone().unwrap();
     assert_eq!(
         mark,
@@ -536,7 +545,7 @@ fn a_rerun_record_marks_the_rows_of_exactly_the_bytes_it_names() {
 
     // The file changed after its re-run: its record stands for other bytes, so no mark.
     rewrite(&path, &set_text("hardware", "another machine"));
-    let board = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    let board = with_records(std::slice::from_ref(&records)).unwrap();
     assert_eq!(board.tables[0].rows[0].rerun, None);
 
     // A record renamed to stand beside other bytes is refused, naming it.
@@ -550,7 +559,9 @@ fn a_rerun_record_marks_the_rows_of_exactly_the_bytes_it_names() {
     .write(&records, false)
     .unwrap();
     std::fs::rename(&written, &real).unwrap();
-    let e = build_error(dir.path());
+    let e = with_records(std::slice::from_ref(&records))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains(&real.display().to_string()) && e.contains("is called"),
         "{e}"
@@ -560,9 +571,56 @@ fn a_rerun_record_marks_the_rows_of_exactly_the_bytes_it_names() {
     let bad = record_of(&path, vec![0], vec![5])
         .write(&records, false)
         .unwrap();
-    let e = build_error(dir.path());
+    let e = with_records(std::slice::from_ref(&records))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains(&bad.display().to_string()) && e.contains("did not re-run"),
         "{e}"
     );
+}
+
+#[test]
+fn a_forged_file_and_the_record_beside_it_are_not_taken_at_their_word() {
+    // The oracle's trials renamed `pixels`, with a re-run record of those bytes beside them.
+    let dir = tempfile::tempdir().unwrap();
+    let path = write_run(
+        dir.path(),
+        &Run {
+            suite_id: "counting-v2",
+            embedder: "oracle",
+            tasks_per_goal: 1,
+            error: &|_, _| 0,
+        },
+    );
+    rewrite(&path, &set_text("embedder", "pixels"));
+    rewrite(&path, &set_text("embedder_kind", "pixels"));
+    record_of(&path, (0..16).collect(), vec![])
+        .write(&dir.path().join("reruns"), false)
+        .unwrap();
+    // The file tells on itself: pixels never reads the ground truth, and is 768 wide.
+    let e = build_error(dir.path());
+    assert!(
+        e.contains("uses_ground_truth") && e.contains("never reads the ground truth"),
+        "{e}"
+    );
+    assert!(e.contains("embedder_dim") && e.contains("768 wide"), "{e}");
+    assert!(e.contains(&path.display().to_string()), "{e}");
+
+    // A consistent file with a record beside it: ranked, but not marked re-run, unless the
+    // records are given as such.
+    let dir = tempfile::tempdir().unwrap();
+    let path = pixels_run(dir.path(), 1);
+    let records = dir.path().join("reruns");
+    record_of(&path, (0..16).collect(), vec![])
+        .write(&records, false)
+        .unwrap();
+    let board = build(&[dir.path().to_path_buf()], Options::default()).unwrap();
+    assert_eq!(board.tables[0].rows[0].rerun, None);
+    assert!(!board.to_markdown().contains("re-run"));
+    let given = load(&[dir.path().to_path_buf()])
+        .and_then(|l| l.with_reruns(Some(std::slice::from_ref(&records))))
+        .and_then(|l| build_from(&l, Options::default()))
+        .unwrap();
+    assert_eq!(given.tables[0].rows[0].rerun.as_ref().unwrap().trials, 16);
 }

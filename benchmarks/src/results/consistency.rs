@@ -19,7 +19,12 @@
 //! - counting: an action changes the count as it says (`remove` never adds, `spread` never
 //!   takes away, `remove_none_left` and `spread_tray_empty` change nothing);
 //! - nearest frames are phases (below [`NUM_PHASES`]); distances, times and lengths are finite
-//!   and not negative; the camera roll, where present, is finite.
+//!   and not negative; the camera roll, where present, is finite;
+//! - the embedder is what its spec says: only `oracle` reads the ground truth
+//!   (`uses_ground_truth`), and a built-in embedder (`oracle`, `pixels[:N]`,
+//!   `random-init[:SEED]`) has its own width (`embedder_dim`,
+//!   [`phasebench_eval::embedder::EmbedderSpec::builtin_dim`]): the oracle's rows renamed
+//!   `pixels` are refused.
 
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{Float32Type, Float64Type, Int32Type, UInt32Type, UInt64Type};
@@ -46,6 +51,48 @@ pub fn success_of(task: Task, error: i32) -> bool {
 )]
 pub fn error_percent_of(task: Task, error: i32) -> Option<f64> {
     (task == Task::Pouring).then(|| 100.0 * f64::from(error) / super::FULL_PARTICLES as f64)
+}
+
+/// What a row's embedder columns say against its spec: only the oracle reads the ground
+/// truth, and a built-in embedder has its own width.
+fn embedder_problems(
+    spec: &str,
+    dim: u32,
+    uses_ground_truth: bool,
+    bad: &mut dyn FnMut(&'static str, String),
+) {
+    let Ok(parsed) = spec.parse::<phasebench_eval::embedder::EmbedderSpec>() else {
+        bad(
+            "embedder",
+            format!(
+                "{:?} is not an embedder spec",
+                phasebench_dataset::text::printable(spec)
+            ),
+        );
+        return;
+    };
+    let shown = phasebench_dataset::text::printable(spec);
+    if uses_ground_truth != parsed.uses_ground_truth() {
+        bad(
+            "uses_ground_truth",
+            format!(
+                "{uses_ground_truth}, but {shown} {} the ground truth",
+                if parsed.uses_ground_truth() {
+                    "reads"
+                } else {
+                    "never reads"
+                }
+            ),
+        );
+    }
+    if let Some(width) = parsed.builtin_dim()
+        && usize::try_from(dim).ok() != Some(width)
+    {
+        bad(
+            "embedder_dim",
+            format!("{dim}, but the built-in {shown} is {width} wide"),
+        );
+    }
 }
 
 /// One contradiction: the trial, the column and what is wrong.
@@ -121,6 +168,8 @@ pub fn row_problems(batch: &RecordBatch) -> Vec<RowProblem> {
     .map(|name| (name, f64s(name)))
     .collect();
 
+    let (embedder, dim) = (text("embedder"), u32s("embedder_dim"));
+    let ground_truth = col("uses_ground_truth").as_boolean().clone();
     let mut out = Vec::new();
     for i in 0..batch.num_rows() {
         let t = trial.value(i);
@@ -131,6 +180,12 @@ pub fn row_problems(batch: &RecordBatch) -> Vec<RowProblem> {
                 message,
             });
         };
+        embedder_problems(
+            embedder.value(i),
+            dim.value(i),
+            ground_truth.value(i),
+            &mut bad,
+        );
         let n = steps.value(i) as usize;
         let list_len =
             |l: &arrow::array::ListArray| usize::try_from(l.value_length(i)).unwrap_or(usize::MAX);

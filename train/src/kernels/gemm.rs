@@ -63,7 +63,8 @@ pub(crate) fn matmul(
     .reach();
     assert!(dst.len() >= reach, "matmul: destination too small");
     assert!(lhs.data.len() >= lhs.reach() && rhs.data.len() >= rhs.reach());
-    // The crate's one unsafe call: matrixmultiply takes raw pointers and strides.
+    // This file's one unsafe call (the others in the crate: `direct.rs`'s intrinsics and
+    // `alloc.rs`'s mallopt): matrixmultiply takes raw pointers and strides.
     // SAFETY: the asserts above keep every element the strides reach inside its slice, and
     // `dst` (a `&mut` borrow) cannot alias `lhs` or `rhs`.
     unsafe {
