@@ -692,7 +692,7 @@ pub struct ValueOrder {
 
 impl ValueOrder {
     /// Kendall's τ-b of (phase, mean distance to the goal) over [`Self::distance_mean`]: −1
-    /// when the mean distance falls at every phase (the paper's figure 8), +1 when it rises at
+    /// when the mean distance falls at every phase (the paper's figure 10), +1 when it rises at
     /// every one; NaN when it is undefined (fewer than two phases, or every mean equal).
     #[expect(clippy::cast_precision_loss, reason = "phase indices, below 2^52")]
     pub fn distance_tau(&self) -> f64 {
