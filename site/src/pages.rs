@@ -326,7 +326,7 @@ pub(crate) fn build(inputs: &SiteInputs, out: &Path) -> Result<Vec<PathBuf>, Sit
         .with_runs(&inputs.runs)
         .with_reruns(inputs.reruns.as_deref())?;
     let board = leaderboard::build_from(&loaded, inputs.options)?;
-    let card = leaderboard::scorecard::build(&loaded, inputs.options)?;
+    let card = leaderboard::scorecard::build_with(&loaded, &board, inputs.options)?;
     for dir in ["assets", "figures", "embedders", "datasets"] {
         phasebench_dataset::fsutil::create_dir_all(&out.join(dir))
             .map_err(|e| SiteError::file(out, e))?;

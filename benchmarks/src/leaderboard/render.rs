@@ -260,6 +260,6 @@ impl Table {
 
 /// Text from a result file as one Markdown table cell: escaped for a terminal
 /// ([`phasebench_dataset::text::printable`]) and unable to end the cell.
-fn cell(s: &str) -> String {
+pub(super) fn cell(s: &str) -> String {
     phasebench_dataset::text::printable(s).replace('|', "\\|")
 }

@@ -21,8 +21,10 @@ use phasebench_train::metrics::kendall_tau_b;
 use serde::{Deserialize, Serialize};
 
 use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap};
-use super::{KnownRuns, LeaderboardError, Options, ResultSet, Table, file_err};
-use crate::results::{FULL_PARTICLES, TrialRow};
+use super::render::cell;
+use super::{KnownRuns, Leaderboard, LeaderboardError, Options, ResultSet, Table, file_err};
+use crate::results::{TrialRow, error_percent_of};
+use crate::run::mean_std;
 use crate::suite::Suite;
 
 /// Version of `scorecard.json`.
@@ -386,15 +388,13 @@ fn protocol(suite: &Suite) -> Result<Protocol, String> {
     })
 }
 
-#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
 fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
+    mean_std(v).0
 }
 
 /// Twice the standard deviation (divisor n, as [`super::GoalStats::std_error`]).
 fn two_sigma(v: &[f64]) -> f64 {
-    let m = mean(v);
-    2.0 * mean(&v.iter().map(|x| (x - m).powi(2)).collect::<Vec<_>>()).sqrt()
+    2.0 * mean_std(v).1
 }
 
 /// The index and value of the largest `f(stratum)`; the first on a tie.
@@ -412,7 +412,6 @@ fn argmax(strata: &[Vec<f64>], f: &dyn Fn(&[f64]) -> f64) -> (usize, f64) {
 /// policy step, the mean and standard deviation over the trials that reached it, for the steps
 /// at least a quarter of the trials reached. The curve the distance-to-go figure draws and the
 /// `rollout_distance_tau` measure reads (one copy of the rule).
-#[expect(clippy::cast_precision_loss, reason = "trial counts far below 2^52")]
 pub fn rollout_distance_curve(trials: &[&TrialRow]) -> Vec<(f64, f64)> {
     let longest = trials
         .iter()
@@ -429,11 +428,7 @@ pub fn rollout_distance_curve(trials: &[&TrialRow]) -> Vec<(f64, f64)> {
                     (d0 > 0.0).then(|| d / d0)
                 })
                 .collect();
-            (v.len() * 4 >= trials.len() && !v.is_empty()).then(|| {
-                let m = mean(&v);
-                let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64;
-                (m, var.sqrt())
-            })
+            (v.len() * 4 >= trials.len() && !v.is_empty()).then(|| mean_std(&v))
         })
         .collect()
 }
@@ -501,10 +496,9 @@ impl<'a> Trials<'a> {
     }
 }
 
-/// `100 * count / full`.
-#[expect(clippy::cast_precision_loss, reason = "345 particles")]
+/// `100 * count / full`: the results module's rule for an error in % of full.
 fn percent_of_full(count: u32) -> f64 {
-    100.0 * f64::from(count) / FULL_PARTICLES as f64
+    error_percent_of(Task::Pouring, i32::try_from(count).unwrap_or(i32::MAX)).unwrap_or(f64::NAN)
 }
 
 /// The rows one embedder's complete trials on one suite give.
@@ -811,7 +805,16 @@ pub fn display_name(
 /// every claim on every complete row of a paper-protocol suite and on every offline report on a
 /// held-out split.
 pub fn build(loaded: &ResultSet, options: Options) -> Result<Scorecard, LeaderboardError> {
-    let board = super::build_from(loaded, options)?;
+    build_with(loaded, &super::build_from(loaded, options)?, options)
+}
+
+/// [`build`] for a caller that already built the leaderboard of `loaded` with `options` (the
+/// site): its checks passed, its tables are read, nothing is bootstrapped twice.
+pub fn build_with(
+    loaded: &ResultSet,
+    board: &Leaderboard,
+    options: Options,
+) -> Result<Scorecard, LeaderboardError> {
     let mut rows = Vec::new();
     let mut left_out = Vec::new();
     for table in board.tables.iter().filter(|t| t.kind == "closed-loop") {
@@ -915,11 +918,6 @@ pub fn fmt_row_value(r: &ScoreRow) -> String {
         ci_high: r.ci_high,
         at: None,
     })
-}
-
-/// Text as one Markdown table cell.
-fn cell(s: &str) -> String {
-    phasebench_dataset::text::printable(s).replace('|', "\\|")
 }
 
 impl Scorecard {
