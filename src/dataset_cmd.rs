@@ -121,7 +121,7 @@ pub struct FixtureArgs {
     val_episodes: u32,
     /// Image width and height in pixels.
     #[arg(long, default_value_t = FixtureConfig::default().resolution,
-          value_parser = clap::value_parser!(u32).range(16..=1024))]
+          value_parser = clap::value_parser!(u32).range(phasebench_dataset::image::RESOLUTION_ARG_RANGE))]
     resolution: u32,
     /// Master seed.
     #[arg(long, default_value_t = FixtureConfig::default().seed)]

@@ -5,6 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
+use phasebench_dataset::source::DataSource;
+use phasebench_eval::embedder::{EmbedderInfo, EmbedderSpec};
 use phasebench_eval::offline::{OfflineReport, evaluate};
 
 #[derive(Debug, Subcommand)]
@@ -104,16 +106,16 @@ pub struct DataArgs {
     pub camera: Option<String>,
     /// lerobot:DIR only: center-crop each frame to a square and resize it to this side (the
     /// resolution the embedder was trained at).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(phasebench_dataset::image::RESOLUTION_ARG_RANGE))]
     pub resize: Option<u32>,
 }
 
 impl DataArgs {
     /// The LeRobot dataset directory of `lerobot:DIR`, else `None` (after refusing the options
     /// that apply to LeRobot data only).
-    pub fn lerobot(&self) -> Result<Option<&Path>> {
-        if let Some(dir) = self.data.strip_prefix("lerobot:") {
-            return Ok(Some(Path::new(dir)));
+    pub fn lerobot(&self) -> Result<Option<PathBuf>> {
+        if let DataSource::LeRobot(dir) = self.data.parse::<DataSource>()? {
+            return Ok(Some(dir));
         }
         if self.camera.is_some() || self.resize.is_some() {
             anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
@@ -155,21 +157,23 @@ pub struct OfflineArgs {
     force: bool,
 }
 
-/// An `--embedder` argument with a published run: `tcn:URL[@REVISION][@latest]` is fetched
-/// (verified) into the cache and becomes `tcn:DIR[@latest]`. Returns the spec to load and the
-/// name results record (the spec as given).
-pub(crate) fn resolve_embedder(spec: &str) -> Result<(String, String)> {
-    if let Some(run) = spec.strip_prefix("tcn:")
-        && run.contains("://")
-    {
-        let (run, latest) = match run.strip_suffix("@latest") {
-            Some(r) => (r, "@latest"),
-            None => (run, ""),
-        };
-        let dir = crate::remote_cmd::resolve_data(run)?;
-        return Ok((format!("tcn:{}{latest}", dir.display()), spec.to_string()));
-    }
-    Ok((spec.to_string(), spec.to_string()))
+/// An `--embedder` argument, parsed, with a published run (`tcn:URL[@REVISION][@latest]`)
+/// fetched and verified into the cache. Returns the spec to load and the name results record
+/// (the spec as given).
+pub(crate) fn resolve_embedder(given: &str) -> Result<(EmbedderSpec, String)> {
+    let spec = given
+        .parse::<EmbedderSpec>()?
+        .resolve(crate::remote_cmd::resolve_data)?;
+    Ok((spec, given.to_string()))
+}
+
+/// [`resolve_embedder`], then the embedder loaded for images of `size` (`[H, W]`).
+pub(crate) fn load_embedder(
+    given: &str,
+    size: [u32; 2],
+) -> Result<(Box<dyn phasebench_eval::embedder::Embedder>, EmbedderInfo)> {
+    let (spec, name) = resolve_embedder(given)?;
+    Ok(phasebench_eval::embedder::load_named(&spec, &name, size)?)
 }
 
 pub fn run(cmd: &EvalCommand) -> Result<ExitCode> {
@@ -340,13 +344,11 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
         );
     }
     if let Some(dir) = args.source.lerobot()? {
-        return offline_lerobot(args, dir, &path);
+        return offline_lerobot(args, &dir, &path);
     }
     let data = crate::remote_cmd::resolve_data(&args.source.data)?;
     let image = phasebench_dataset::Dataset::open(&data)?.info().image;
-    let (spec, name) = resolve_embedder(&args.embedder)?;
-    let (embedder, mut info) = phasebench_eval::embedder::load(&spec, [image.height, image.width])?;
-    info.name = name;
+    let (embedder, info) = load_embedder(&args.embedder, [image.height, image.width])?;
     let split = args.source.split.as_deref().unwrap_or("test");
     let report = evaluate(&data, split, embedder.as_ref(), info)?;
     phasebench_dataset::fsutil::create_dir_all(&args.out)?;
@@ -360,9 +362,7 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
 fn offline_lerobot(args: &OfflineArgs, dir: &Path, path: &Path) -> Result<ExitCode> {
     let imported = args.source.load_lerobot(dir)?;
     let size = [imported.frames.height, imported.frames.width];
-    let (spec, name) = resolve_embedder(&args.embedder)?;
-    let (embedder, mut info) = phasebench_eval::embedder::load(&spec, size)?;
-    info.name = name;
+    let (embedder, info) = load_embedder(&args.embedder, size)?;
     let report = phasebench_eval::offline::evaluate_sequences(
         &imported,
         &dir.display().to_string(),

@@ -216,20 +216,20 @@ fn verify(args: &VerifyArgs) -> Result<ExitCode> {
         // The verifier's own spec may name a published run (fetched, verified); the file's
         // never is.
         let given = match &args.embedder {
-            Some(spec) => Some(crate::eval_cmd::resolve_embedder(spec)?.0),
+            Some(spec) => Some(crate::eval_cmd::resolve_embedder(spec)?),
             None => None,
         };
         let result = verify::rerun_sample(
             &args.file,
             n,
-            given.as_deref(),
+            given.as_ref().map(|(spec, name)| (name.as_str(), spec)),
             env!("PHASEBENCH_GIT_COMMIT"),
             &scratch,
         );
         let _ = std::fs::remove_dir_all(&scratch);
         let record = match result {
             // A refusal names the file and the command line that re-runs it: said once.
-            Err(phasebench_benchmarks::run::RunError::RerunRefused(refused)) => {
+            Err(verify::RerunError::Refused(refused)) => {
                 return Err(refused.into());
             }
             other => {

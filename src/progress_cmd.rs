@@ -103,7 +103,7 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     }
     let src = &args.source;
     let f = if let Some(dir) = src.lerobot()? {
-        let imported = src.load_lerobot(dir)?;
+        let imported = src.load_lerobot(&dir)?;
         let provenance = DataProvenance {
             dataset: dir.display().to_string(),
             dataset_sha256: imported.dataset_sha256,
@@ -125,10 +125,8 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
         )?
     };
     // A published run (`tcn:URL[@REVISION]`) is fetched and verified as `eval` fetches it.
-    let (spec, name) = crate::eval_cmd::resolve_embedder(&args.embedder)?;
-    let (embedder, mut info) =
-        phasebench_eval::embedder::load(&spec, [f.frames.height, f.frames.width])?;
-    info.name = name;
+    let (embedder, info) =
+        crate::eval_cmd::load_embedder(&args.embedder, [f.frames.height, f.frames.width])?;
     let emb = phasebench_eval::offline::embed_split(embedder.as_ref(), &f.frames)?;
     let seqs = emb.ordered_sequences()?;
     let reference = match args.reference_episode {

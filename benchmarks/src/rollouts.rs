@@ -11,7 +11,16 @@ use phasebench_dataset::rollout_log::{
 use phasebench_eval::harness::{ROBOT_VIEW, Rollout, TrialRecord};
 
 use crate::results::RunContext;
-use crate::run::RunError;
+
+/// A rollout log that could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("rollout log {}: {message}", path.display())]
+pub struct RolloutError {
+    /// The log.
+    pub path: PathBuf,
+    /// What went wrong.
+    pub message: String,
+}
 
 /// The log of trial `index` of `suite` under `dir`.
 pub fn log_path(dir: &Path, suite: &str, index: u64) -> PathBuf {
@@ -24,10 +33,10 @@ pub fn write(
     ctx: &RunContext<'_>,
     record: &TrialRecord,
     rollout: &Rollout,
-) -> Result<(), RunError> {
+) -> Result<(), RolloutError> {
     let spec = &ctx.suite.spec;
     let path = log_path(dir, &spec.id, record.spec.index);
-    let fail = |message: String| RunError::Rollout {
+    let fail = |message: String| RolloutError {
         path: path.clone(),
         message,
     };

@@ -11,6 +11,8 @@ use std::path::Path;
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{UInt32Type, UInt64Type};
 
+use phasebench_eval::embedder::EmbedderSpec;
+
 use crate::results::{self, ResultsError, file_err};
 use crate::suite::{Selection, Suite};
 
@@ -551,27 +553,43 @@ pub struct RerunRefused {
     pub message: String,
 }
 
+/// Why a spot re-run did not come back.
+#[derive(Debug, thiserror::Error)]
+pub enum RerunError {
+    /// Refused before anything ran.
+    #[error(transparent)]
+    Refused(#[from] RerunRefused),
+    /// The re-run itself failed.
+    #[error(transparent)]
+    Run(#[from] crate::run::RunError),
+    /// The result file could not be read.
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    /// The verifier's embedder could not be loaded.
+    #[error(transparent)]
+    Embedder(#[from] phasebench_eval::embedder::EmbedError),
+}
+
 /// The embedder a spot re-run may run: a built-in one named by the file (`oracle`, `pixels`,
 /// `random-init`: code of this build, taking no path or command), or the verifier's own
 /// `--embedder` (`given`), of the file's kind, and for a trained embedder with the file's
 /// checkpoint and weights digests. Nothing the file names is executed, fetched or opened here:
 /// its spec is only parsed (a pure function) and compared.
 ///
-/// `given` is a spec to load as it is (a `tcn:URL` already fetched by the caller);
-/// `image_size` is the suite's, for loading it. Returns the spec to run.
+/// `given` is the verifier's spec as given and resolved (a `tcn:URL` already fetched by the
+/// caller); `image_size` is the suite's, for loading it. Returns the spec to run.
 pub fn rerun_embedder(
     path: &Path,
     original: &RecordBatch,
     n: usize,
-    given: Option<&str>,
+    given: Option<(&str, &EmbedderSpec)>,
     image_size: u32,
-) -> Result<String, crate::run::RunError> {
+) -> Result<EmbedderSpec, RerunError> {
     use phasebench_dataset::text::printable;
-    use phasebench_eval::embedder::EmbedderSpec;
     let first = |name: &str| strings(original, name).first().cloned().flatten();
     let spec = first("embedder").unwrap_or_default();
     let refuse = |message: String| {
-        crate::run::RunError::RerunRefused(RerunRefused {
+        RerunError::Refused(RerunRefused {
             file: path.to_path_buf(),
             message,
         })
@@ -607,12 +625,10 @@ pub fn rerun_embedder(
                  file names. Re-run it with a command you wrote: {}",
                 command("external:CMD")
             ))),
-            _ => Ok(spec),
+            builtin => Ok(builtin),
         };
     };
-    let mine: EmbedderSpec = given
-        .parse()
-        .map_err(|e| refuse(format!("--embedder {}: {e}", printable(given))))?;
+    let (given, mine) = (given.0, given.1.clone());
     if kind_of(&mine) != kind_of(&parsed) || (kind_of(&mine) == "built-in" && mine != parsed) {
         return Err(refuse(format!(
             "names the embedder {shown}; --embedder {} is another kind of embedder",
@@ -620,7 +636,8 @@ pub fn rerun_embedder(
         )));
     }
     if let EmbedderSpec::Tcn { .. } = mine {
-        let (_, info) = phasebench_eval::embedder::load(given, [image_size, image_size])?;
+        let (_, info) =
+            phasebench_eval::embedder::load_named(&mine, given, [image_size, image_size])?;
         let want = (first("checkpoint_sha256"), first("weights_sha256"));
         if want.0.is_none() && want.1.is_none() {
             return Err(refuse(format!(
@@ -643,7 +660,7 @@ pub fn rerun_embedder(
             }
         }
     }
-    Ok(given.to_string())
+    Ok(mine)
 }
 
 /// Re-runs about `n` trials of the file's selection, writing into `scratch`, and compares
@@ -653,10 +670,10 @@ pub fn rerun_embedder(
 pub fn rerun_sample(
     path: &Path,
     n: usize,
-    given: Option<&str>,
+    given: Option<(&str, &EmbedderSpec)>,
     git_commit: &str,
     scratch: &Path,
-) -> Result<RerunRecord, crate::run::RunError> {
+) -> Result<RerunRecord, RerunError> {
     let results_sha256 = file_sha256(path)?;
     let original = results::read(path)?;
     let spec = strings(&original, "embedder")
@@ -711,8 +728,8 @@ pub fn rerun_sample(
         version: RERUN_VERSION,
         results_file: path.display().to_string(),
         results_sha256,
+        ran: Some(given.map_or_else(|| spec.clone(), |(name, _)| name.to_string())),
         embedder: spec,
-        ran: Some(embedder),
         weights_sha256: weights(&rerun),
         file_weights_sha256: weights(&original),
         trials: outcomes(&rerun).into_keys().collect(),

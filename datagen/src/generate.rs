@@ -13,8 +13,7 @@ use crate::appearance::Preset;
 use crate::episode::{self, NUM_PHASES, NUM_VIEWS, view_names};
 use crate::render::{AdapterDescription, RenderError, Renderer};
 
-/// Smallest and largest image sizes accepted.
-pub const RESOLUTION_RANGE: std::ops::RangeInclusive<u32> = 16..=1024;
+pub use phasebench_dataset::image::RESOLUTION_RANGE;
 /// Most episodes one run may generate.
 pub const MAX_EPISODES: u32 = 1_000_000;
 

@@ -2,6 +2,14 @@
 
 use std::io::Cursor;
 
+/// The image sides (pixels) phasebench accepts wherever a resolution is given: datagen's
+/// `--resolution`, a fixture's, a pipeline dataset's, `--resize` of LeRobot frames.
+pub const RESOLUTION_RANGE: std::ops::RangeInclusive<u32> = 16..=1024;
+
+/// `RESOLUTION_RANGE` for a clap `value_parser!(u32).range(..)`.
+pub const RESOLUTION_ARG_RANGE: std::ops::RangeInclusive<i64> =
+    *RESOLUTION_RANGE.start() as i64..=*RESOLUTION_RANGE.end() as i64;
+
 /// Encodes `[height, width, 3]` RGB pixels as PNG. Same pixels give the same bytes.
 pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
     let expected = rgb_len(width, height);

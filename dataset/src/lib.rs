@@ -39,6 +39,7 @@ pub mod scene;
 pub mod schema;
 pub mod seed;
 pub mod shard;
+pub mod source;
 pub mod stats;
 pub mod text;
 pub mod validate;

@@ -30,7 +30,7 @@ use arrow::datatypes::{DataType, Field, Float32Type, Schema};
 use arrow::ipc::reader::StreamReader;
 use arrow::ipc::writer::StreamWriter;
 
-use crate::embedder::{EmbedError, Embedder};
+use crate::embedder::api::{EmbedError, Embedder};
 
 /// Protocol version, in the request schema's metadata.
 pub const PROTOCOL_VERSION: &str = "1";

@@ -157,10 +157,16 @@ fn check_datasets(cfg: &PipelineConfig) -> Result<(), Invalid> {
                 ),
             ));
         }
-        if !(16..=1024).contains(&d.resolution) {
+        let range = phasebench_dataset::image::RESOLUTION_RANGE;
+        if !range.contains(&d.resolution) {
             return Err((
                 format!("datasets.{name}.resolution"),
-                format!("{}: 16 to 1024 pixels", d.resolution),
+                format!(
+                    "{}: {} to {} pixels",
+                    d.resolution,
+                    range.start(),
+                    range.end()
+                ),
             ));
         }
         if let Some(w) = d.world_version
@@ -220,6 +226,17 @@ fn check_eval(cfg: &PipelineConfig) -> Result<(), Invalid> {
             let version = d
                 .world_version
                 .unwrap_or(phasebench_datagen::WORLD_VERSION.number());
+            if d.resolution != suite.spec.image_size {
+                return Err((
+                    format!("datasets.{name}.resolution"),
+                    format!(
+                        "{}, but suite {id} (eval.suites[{i}]) renders its trials at {} px: \
+                         a model trained on it would be benchmarked on images of another size; \
+                         set resolution = {} or use a suite of {} px",
+                        d.resolution, suite.spec.image_size, suite.spec.image_size, d.resolution
+                    ),
+                ));
+            }
             if version != suite.spec.world_version {
                 return Err((
                     format!("datasets.{name}.world_version"),

@@ -25,6 +25,15 @@ fn path_arg(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// The `--embedder` of a run's best checkpoint.
+fn tcn_spec(run: &Path) -> String {
+    phasebench_eval::embedder::EmbedderSpec::Tcn {
+        run: run.to_path_buf(),
+        latest: false,
+    }
+    .to_string()
+}
+
 /// The stages of a config, in the order they run.
 pub(super) fn stages(cfg: &PipelineConfig) -> Vec<Stage> {
     let mut v = Vec::new();
@@ -119,16 +128,12 @@ fn embedders(cfg: &PipelineConfig, task: Task) -> Vec<(String, Vec<String>)> {
         .map(|b| (b.clone(), vec![]))
         .collect();
     if let Some(runs) = cfg.eval.reference_models.get(&task) {
-        e.extend(
-            runs.paths()
-                .iter()
-                .map(|run| (format!("tcn:{}", run.display()), vec![])),
-        );
+        e.extend(runs.paths().iter().map(|run| (tcn_spec(run), vec![])));
     }
     for t in &cfg.train {
         if cfg.datasets[&t.data].task == task {
             e.push((
-                format!("tcn:{}", path_arg(&out.join("runs").join(&t.name))),
+                tcn_spec(&out.join("runs").join(&t.name)),
                 vec![format!("train-{}", t.name)],
             ));
         }

@@ -53,7 +53,17 @@ fn a_bad_config_is_refused_before_any_work_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let good = config(&out);
-    let cases: [(&str, String, &[&str]); 11] = [
+    let cases: [(&str, String, &[&str]); 13] = [
+        (
+            "resolution of the suites",
+            good.replace("resolution = 64", "resolution = 96"),
+            &["datasets.c.resolution", "counting-v2", "64 px"],
+        ),
+        (
+            "resolution out of range",
+            good.replace("resolution = 64", "resolution = 8"),
+            &["datasets.c.resolution", "16 to 1024"],
+        ),
         (
             "world version of the suites",
             good.replace("world_version = 2\n", ""),

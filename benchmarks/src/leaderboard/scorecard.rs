@@ -786,12 +786,8 @@ pub fn display_name(
         .and_then(|dir| dir.file_name())
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| {
-            let body = spec.split_once(':').map_or(spec, |(_, rest)| rest);
-            let body = body.split('@').next().unwrap_or(body).trim_end_matches('/');
-            match kind {
-                "oracle" | "pixels" | "random-init" => spec.to_string(),
-                _ => body.rsplit('/').next().unwrap_or(body).to_string(),
-            }
+            spec.parse::<phasebench_eval::embedder::EmbedderSpec>()
+                .map_or_else(|_| spec.to_string(), |s| s.label())
         });
     let base = phasebench_dataset::text::printable(&base).into_owned();
     match kind {

@@ -53,17 +53,9 @@ pub enum RunError {
     /// The staging file is unreadable or another run's.
     #[error(transparent)]
     Staging(#[from] staging::StagingError),
-    /// A spot re-run refused what a result file names (`leaderboard verify --rerun`).
-    #[error(transparent)]
-    RerunRefused(#[from] crate::verify::RerunRefused),
     /// A rollout log could not be written.
-    #[error("rollout log {}: {message}", path.display())]
-    Rollout {
-        /// The log.
-        path: PathBuf,
-        /// What went wrong.
-        message: String,
-    },
+    #[error(transparent)]
+    Rollout(#[from] crate::rollouts::RolloutError),
 }
 
 /// How to run a suite.
@@ -71,8 +63,8 @@ pub enum RunError {
 pub struct RunOptions {
     /// Which trials.
     pub selection: Selection,
-    /// The embedder spec to load (`--embedder`, a published run already fetched).
-    pub embedder: String,
+    /// The embedder to load (`--embedder`, a published run already resolved).
+    pub embedder: embedder::EmbedderSpec,
     /// The name rows record for it (the spec as given, e.g. a run's URL).
     pub embedder_name: String,
     /// Trials in flight at once.
@@ -371,8 +363,8 @@ pub fn run_suite(
     let spec = &suite.spec;
     let size = spec.image_size;
     let trials = suite.trials(options.selection)?;
-    let (embedder, mut info) = embedder::load(&options.embedder, [size, size])?;
-    info.name.clone_from(&options.embedder_name);
+    let (embedder, info) =
+        embedder::load_named(&options.embedder, &options.embedder_name, [size, size])?;
     let mut renderer = Renderer::new(size, size, options.msaa)?;
     let provenance = Provenance::here(&options.git_commit, &renderer.adapter().label());
     let header = staging::Header::new(suite, options.selection, &info, options.msaa, &provenance);
@@ -485,7 +477,7 @@ impl Sink<'_> {
             && self.rollout_error.is_none()
             && let Err(e) = crate::rollouts::write(dir, ctx, record, &rollout)
         {
-            self.rollout_error = Some(e);
+            self.rollout_error = Some(e.into());
         }
     }
 

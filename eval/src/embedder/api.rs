@@ -1,0 +1,114 @@
+//! What every embedder is: the [`Embedder`] trait, the [`Observation`] it embeds, the
+//! [`EmbedderInfo`] a result file records of it and the [`EmbedError`] it fails with.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::spec::EmbedderSpec;
+
+/// Errors of embedders, naming the spec or file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum EmbedError {
+    /// The spec does not parse.
+    #[error("--embedder {spec:?}: {message}")]
+    Spec {
+        /// The spec as given.
+        spec: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Loading a checkpoint failed.
+    #[error(transparent)]
+    Train(#[from] phasebench_train::training::TrainError),
+    /// An external embedder misbehaved (see [`crate::external`]).
+    #[error("external embedder `{command}`: {message}")]
+    External {
+        /// The command.
+        command: String,
+        /// What it did.
+        message: String,
+    },
+    /// The oracle was asked to embed bare images.
+    #[error(
+        "the oracle embedder reads the world's ground truth, not images: it embeds observations \
+         (image + count) only"
+    )]
+    NeedsGroundTruth,
+    /// A file could not be read.
+    #[error("{}: {message}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// What a result file records about the embedder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmbedderInfo {
+    /// The spec it was built from.
+    pub spec: EmbedderSpec,
+    /// The spec string.
+    pub name: String,
+    /// Embedding width.
+    pub dim: usize,
+    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders): names the file.
+    pub checkpoint_sha256: Option<String>,
+    /// SHA-256 of the weights themselves (trained embedders,
+    /// [`phasebench_train::inference::weights_sha256`]): the same for two byte-identical
+    /// trainings, whose `model.bpk` files differ in burn's random parameter ids.
+    #[serde(default)]
+    pub weights_sha256: Option<String>,
+    /// Trained on the phase labels (`--objective phase-regression` or `phase-classification`,
+    /// the supervised ceilings)
+    /// rather than time-contrastively: a baseline that saw labels the TCN does not.
+    #[serde(default)]
+    pub trained_with_labels: bool,
+}
+
+impl EmbedderInfo {
+    /// The kind a result row records: the spec's (`tcn`, `pixels`, ...), or `supervised` for
+    /// a network trained on the phase labels.
+    pub fn kind(&self) -> String {
+        if self.trained_with_labels {
+            return "supervised".into();
+        }
+        serde_json::to_value(&self.spec)
+            .ok()
+            .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
+            .unwrap_or_default()
+    }
+}
+
+/// One picture as the harness holds it: the image, and the ground truth of the world it shows
+/// (read by `oracle` only).
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// RGB `[H, W, 3]`, u8.
+    pub image: &'a [u8],
+    /// Objects in C (counting) or particles in the cup (pouring).
+    pub count: u32,
+}
+
+/// Maps batches of images to embeddings.
+pub trait Embedder {
+    /// Embedding width.
+    fn dim(&self) -> usize;
+
+    /// `images`: RGB `[H, W, 3]` u8 each, `size` = `[H, W]` -> `[images.len(), dim]`,
+    /// row-major. Deterministic, and each row independent of the rest of the batch.
+    fn embed(&self, images: &[&[u8]], size: [u32; 2]) -> Result<Vec<f32>, EmbedError>;
+
+    /// Embeds observations: `[observations.len(), dim]`. All but the oracle look at the images
+    /// only.
+    fn embed_observations(
+        &self,
+        observations: &[Observation<'_>],
+        size: [u32; 2],
+    ) -> Result<Vec<f32>, EmbedError> {
+        let images: Vec<&[u8]> = observations.iter().map(|o| o.image).collect();
+        self.embed(&images, size)
+    }
+}
