@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Dependency direction (ARCHITECTURE.md, CODE_STYLE.md): dataset <- datagen, train <- eval <-
-# benchmarks <- site; the network (phasebench-hub: object_store, tokio) only under the CLI.
+# Dependency direction (ARCHITECTURE.md, CODE_STYLE.md): dataset <- metrics, datagen; metrics <-
+# train <- eval <- benchmarks <- site; the network (phasebench-hub: object_store, tokio) only under the CLI.
 # Reads `cargo tree` (normal and build dependencies, not dev) and fails if a crate depends on
 # something it must not. rerun keeps its layering with exactly such a check.
 set -euo pipefail
@@ -27,6 +27,8 @@ heavy='burn|burn-[a-z0-9-]+|wgpu|wgpu-[a-z0-9-]+|rapier3d|rapier3d-[a-z0-9-]+'
 network='phasebench-hub|object_store|tokio|reqwest|hyper|rustls|aws-lc-rs|aws-lc-sys'
 check phasebench-dataset "$heavy|$network|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
   "the format crate stays light: no GPU, physics, learning, viewer or network, no other phasebench crate"
+check phasebench-metrics "$heavy|$network|rerun|re_[a-z0-9_]+|phasebench-(hub|datagen|train|viz|eval|benchmarks|site)" \
+  "the shared rules stand below everything that uses them: the dataset format and nothing else"
 check phasebench-hub "$heavy|rerun|re_[a-z0-9_]+|phasebench-(datagen|train|viz|eval|benchmarks|site)" \
   "publishing moves files; it does not simulate, train or visualize"
 check phasebench-datagen "burn|burn-[a-z0-9-]+|$network|phasebench-(train|eval|benchmarks|site)" \

@@ -2,9 +2,8 @@
 //! reference sequence, the simulated robots with their motion planner, and closed-loop episodes.
 //!
 //! Modules: [`embedder`] (the `Embedder` trait and the `tcn:RUN`, `pixels`, `random-init`
-//! specs), [`metrics`] (reference-sequence 1-NN, alignment error and Kendall's τ, value-order
-//! correlation and distance-to-go curves, rank correlations with ties) and [`offline`] (all of
-//! them for one embedder on one split, as `phasebench eval offline` writes them) and [`policy`]
+//! specs), [`offline`] (every metric of `phasebench-metrics` for one embedder on one split, as
+//! `phasebench eval offline` writes them) and [`policy`]
 //! (the nearest-neighbour policy over a reference sequence, with its distance to go) and
 //! [`planner`] (A* over an inflated occupancy grid with line-of-sight smoothing, for the mobile
 //! robot), the simulated robots ([`robot`]: [`robot::counting`], [`robot::pouring`]) and the closed-loop harness
@@ -14,7 +13,6 @@
 pub mod embedder;
 pub mod external;
 pub mod harness;
-pub mod metrics;
 pub mod offline;
 pub mod planner;
 pub mod policy;

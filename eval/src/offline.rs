@@ -7,7 +7,7 @@ use phasebench_dataset::{Dataset, DatasetError, DecodedSplit, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::embedder::{EmbedError, Embedder, EmbedderInfo, Observation};
-use crate::metrics::{
+use phasebench_metrics::{
     Alignment, Embeddings, MetricsError, NnStats, ValueOrder, alignment, alignment_of,
     mean_reference_nn, reference_sequence_nn, value_order, value_order_of,
 };
@@ -38,10 +38,10 @@ pub enum OfflineError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrossEpisode {
     /// Exact-phase accuracy.
-    #[serde(deserialize_with = "crate::metrics::nan_if_null")]
+    #[serde(deserialize_with = "phasebench_metrics::nan_if_null")]
     pub accuracy: f64,
     /// Mean |Δphase|.
-    #[serde(deserialize_with = "crate::metrics::nan_if_null")]
+    #[serde(deserialize_with = "phasebench_metrics::nan_if_null")]
     pub mean_abs_error: f64,
 }
 
@@ -272,9 +272,8 @@ pub fn evaluate(
         })
         .collect::<Result<_, _>>()
         .map_err(err)?;
-    let nn = phasebench_train::metrics::cross_episode_nn(&emb.values, emb.dim, &emb.keys);
-    let (accuracy, mean_abs_error) =
-        phasebench_train::metrics::nn_accuracy_and_error(&nn, &emb.keys);
+    let nn = phasebench_metrics::cross_episode_nn(&emb.values, emb.dim, &emb.keys);
+    let (accuracy, mean_abs_error) = phasebench_metrics::nn_accuracy_and_error(&nn, &emb.keys);
     Ok(OfflineReport {
         report_format: REPORT_FORMAT,
         dataset: format!("{} {}", meta.name, meta.version),
@@ -360,7 +359,7 @@ pub fn evaluate_sequences(
         source,
     };
     let seqs = emb.ordered_sequences().map_err(err)?;
-    let view = phasebench_train::metrics::of_view(&seqs, 0).map_err(err)?;
+    let view = phasebench_metrics::of_view(&seqs, 0).map_err(err)?;
     let task = |e: u64| imported.tasks.get(&e);
     let same_task = |a: u64, b: u64| task(a) == task(b);
     let mut tasks = std::collections::BTreeMap::new();

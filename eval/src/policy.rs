@@ -100,7 +100,7 @@ impl NnPolicy {
     }
 
     /// The decision for the current embedding `current` (`[dim]`). Ties between equally near
-    /// frames go to the lower phase ([`phasebench_train::metrics::nearest`], the rule the offline
+    /// frames go to the lower phase ([`phasebench_metrics::nearest`], the rule the offline
     /// metrics score).
     ///
     /// # Panics
@@ -108,7 +108,7 @@ impl NnPolicy {
     pub fn decide(&self, current: &[f32]) -> Decision {
         assert_eq!(current.len(), self.dim, "embedding width");
         let (nearest, _) =
-            phasebench_train::metrics::nearest(current, self.reference.chunks_exact(self.dim))
+            phasebench_metrics::nearest(current, self.reference.chunks_exact(self.dim))
                 .expect("a policy has at least one frame");
         let action = match nearest.cmp(&self.goal) {
             std::cmp::Ordering::Less => Action::Forward,
@@ -118,8 +118,7 @@ impl NnPolicy {
         Decision {
             nearest,
             action,
-            distance_to_goal: phasebench_train::metrics::sq_dist(current, self.frame(self.goal))
-                .sqrt(),
+            distance_to_goal: phasebench_metrics::sq_dist(current, self.frame(self.goal)).sqrt(),
         }
     }
 }

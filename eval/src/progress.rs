@@ -7,11 +7,11 @@
 //!   frame farthest from it; missing where every distance is 0). A hindsight label, as reward
 //!   annotation uses.
 //! - with a reference sequence (another episode), `phasebench.reference_phase`: the position of
-//!   frame t's nearest reference frame ([`crate::metrics::nearest`]) over the reference's
+//!   frame t's nearest reference frame ([`phasebench_metrics::nearest`]) over the reference's
 //!   length − 1, the NN policy's estimate of how far along the task the frame is (0 to 1).
 
 use phasebench_dataset::lerobot::signals::Descriptor;
-use phasebench_train::metrics::{Embeddings, Sequences, nearest, sq_dist};
+use phasebench_metrics::{Embeddings, Sequences, nearest, sq_dist};
 
 /// One sequence's signals, in frame order.
 #[derive(Debug, Clone, PartialEq)]

@@ -25,7 +25,7 @@ use phasebench_benchmarks::leaderboard::scorecard::{display_name, rollout_distan
 use phasebench_benchmarks::leaderboard::{GoalStats, KnownRuns, Leaderboard};
 use phasebench_benchmarks::results::TrialRow;
 use phasebench_eval::offline::OfflineReport;
-use phasebench_train::metrics::PhaseStats;
+use phasebench_metrics::PhaseStats;
 
 use crate::SiteError;
 use crate::plot::{Bar, Chart, Figure, PALETTE, Panel, Series};
@@ -505,7 +505,7 @@ fn confusion(inputs: &Inputs<'_>) -> Option<Figure> {
 type PhaseValue = fn(&PhaseStats) -> f64;
 
 /// Per task: two panels, the reference-sequence 1-NN accuracy and the mean |dphase| by true
-/// phase ([`phasebench_train::metrics::NnStats::per_phase`]), one line per offline report
+/// phase ([`phasebench_metrics::NnStats::per_phase`]), one line per offline report
 /// (at most 8 per task).
 fn phase_accuracy(inputs: &Inputs<'_>) -> Option<Figure> {
     let name = "phase-accuracy";

@@ -1,6 +1,6 @@
 //! TCN training in burn: the paper's network and its variants (`model`), triplet and n-pairs
 //! losses (`loss`), negative samplers (`data`), the training loop with learning curves and
-//! checkpoints (`training`), offline metrics (`metrics`), an inference API (`inference`) and the
+//! checkpoints (`training`), an inference API (`inference`) and the
 //! training and inference throughput benchmark (`throughput`).
 //!
 //! It reads datasets through `phasebench-dataset`; it does not simulate or render.
@@ -9,7 +9,6 @@ pub mod data;
 pub mod inference;
 pub mod kernels;
 pub mod loss;
-pub mod metrics;
 pub mod model;
 pub mod run_layout;
 pub mod throughput;

@@ -131,7 +131,7 @@ impl Default for Options {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Estimate {
     /// The value on all trials (NaN where undefined: `null` in JSON).
-    #[serde(deserialize_with = "phasebench_eval::metrics::nan_if_null")]
+    #[serde(deserialize_with = "phasebench_metrics::nan_if_null")]
     pub value: f64,
     /// Lower end of the interval (`None`: not available for this metric).
     pub ci_low: Option<f64>,

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use phasebench_dataset::Task;
 use phasebench_eval::offline::OfflineReport;
-use phasebench_train::metrics::kendall_tau_b;
+use phasebench_metrics::kendall_tau_b;
 use serde::{Deserialize, Serialize};
 
 use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap};
@@ -330,7 +330,7 @@ pub struct ScoreRow {
     /// The suite id, or `offline DATASET SPLIT`.
     pub suite: String,
     /// The value (NaN where undefined: `null` in JSON).
-    #[serde(deserialize_with = "phasebench_eval::metrics::nan_if_null")]
+    #[serde(deserialize_with = "phasebench_metrics::nan_if_null")]
     pub value: f64,
     /// Lower end of the 95 % interval (`None`: the inputs hold no units to resample).
     pub ci_low: Option<f64>,

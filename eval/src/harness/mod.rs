@@ -127,7 +127,7 @@ pub fn build_references(
 /// per-phase mean embedding of references `r, r + 1, ...` (wrapping around), with `r`'s seed
 /// and counts (a phase's count is the protocol's, the same in every episode). One
 /// demonstration returns the references as they are. The offline counterpart is
-/// [`crate::metrics::mean_reference_nn`].
+/// [`phasebench_metrics::mean_reference_nn`].
 ///
 /// # Panics
 /// If `demonstrations` is 0 or more than `references.len()`, or the references differ in shape
@@ -143,7 +143,7 @@ pub fn mean_references(references: Vec<Reference>, demonstrations: usize) -> Vec
     }
     (0..references.len())
         .map(|r| {
-            let mean = phasebench_train::metrics::mean_of(
+            let mean = phasebench_metrics::mean_of(
                 (0..demonstrations)
                     .map(|d| references[(r + d) % references.len()].embeddings.as_slice()),
             );
@@ -190,7 +190,7 @@ pub struct HarnessConfig {
     /// Keep every step's image, camera and scene for a rollout log (of a step's first look).
     pub keep_rollouts: bool,
     /// Viewpoints the robot looks from before each decision (at least 1): the policy decides
-    /// on the mean of their embeddings ([`phasebench_train::metrics::mean_of`]).
+    /// on the mean of their embeddings ([`phasebench_metrics::mean_of`]).
     pub looks: u32,
 }
 
@@ -437,7 +437,7 @@ fn round(
         let a = &mut active[i].1;
         a.times.render_s += render_s;
         a.times.embed_s += embed_s;
-        let query = phasebench_train::metrics::mean_of(rows.by_ref().take(n));
+        let query = phasebench_metrics::mean_of(rows.by_ref().take(n));
         let decision = a.policy.decide(&query);
         let first = images.next().expect("one image per shot");
         images.by_ref().take(n - 1).for_each(drop);

@@ -33,12 +33,12 @@ pub use validation::Validation;
 
 use crate::data::PhaseIndex;
 use crate::inference::Which;
-use crate::metrics::MetricsError;
 use crate::model::Tcn;
 use crate::run_layout;
 use config::resolved_config;
 use curves::{MetricsWriter, best_score};
 use objective::step_loss;
+use phasebench_metrics::MetricsError;
 use run_dir::{RunDir, save_checkpoint};
 use validation::{Validator, robot_view};
 

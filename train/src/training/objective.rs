@@ -232,12 +232,12 @@ fn mined_triplet_loss(
     let d: Vec<Vec<f32>> = (0..b)
         .map(|i| {
             (0..2 * b)
-                .map(|j| crate::metrics::sq_dist(row(i), row(j)))
+                .map(|j| phasebench_metrics::sq_dist(row(i), row(j)))
                 .collect()
         })
         .collect();
     let d_ap: Vec<f32> = (0..b)
-        .map(|i| crate::metrics::sq_dist(row(i), row(b + i)))
+        .map(|i| phasebench_metrics::sq_dist(row(i), row(b + i)))
         .collect();
     let chosen = mine(&d, &phases, &phases[..b], &d_ap, config.sampler);
     let (anchors, negatives): (Vec<usize>, Vec<usize>) = chosen

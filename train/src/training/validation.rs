@@ -10,11 +10,11 @@ use rand_chacha::ChaCha8Rng;
 use super::{TrainConfig, TrainError};
 use crate::data::{Normalization, PhaseIndex, Triplet};
 use crate::inference::embed_split;
-use crate::metrics::{
-    Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,
-    spread, triplet_stats, value_order,
-};
 use crate::model::Tcn;
+use phasebench_metrics::{
+    Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,
+    spread, sq_dist, value_order,
+};
 
 /// The validation metrics of one network.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,12 +33,12 @@ pub struct Validation {
     pub ref_accuracy: f64,
     /// Its mean |phase difference|.
     pub ref_phase_error: f64,
-    /// Value-Order Correlation in the robot view ([`crate::metrics::value_order`]: Spearman's ρ
+    /// Value-Order Correlation in the robot view ([`phasebench_metrics::value_order`]: Spearman's ρ
     /// of phase and −distance to the last frame of every other episode's robot-view sequence;
     /// NaN without a robot view or two episodes).
     pub voc: f64,
     /// Kendall's τ of the mean distance to that goal against the phase
-    /// ([`crate::metrics::ValueOrder::distance_tau`]): −1 when it falls at every phase.
+    /// ([`phasebench_metrics::ValueOrder::distance_tau`]): −1 when it falls at every phase.
     pub distance_tau: f64,
 }
 
@@ -132,4 +132,57 @@ pub(super) fn robot_view(dataset: &Dataset) -> Option<u16> {
         .iter()
         .find(|v| v.is_robot_view)
         .map(|v| v.index)
+}
+
+/// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over
+/// `embeddings` (`[N, dim]`, row-major).
+#[expect(
+    clippy::cast_precision_loss,
+    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
+)]
+pub fn triplet_stats(
+    embeddings: &[f32],
+    dim: usize,
+    triplets: &[Triplet],
+    margin: f32,
+) -> (f64, f64) {
+    if triplets.is_empty() {
+        return (0.0, 0.0);
+    }
+    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
+    let mut loss = 0.0f64;
+    let mut violations = 0usize;
+    for t in triplets {
+        let term = sq_dist(row(t.anchor), row(t.positive))
+            - sq_dist(row(t.anchor), row(t.negative))
+            + margin;
+        if term > 0.0 {
+            violations += 1;
+            loss += f64::from(term);
+        }
+    }
+    let n = triplets.len() as f64;
+    (loss / n, violations as f64 / n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triplet_stats_of_a_known_case() {
+        let e = [
+            0.0, 0.0, /* p */ 0.1, 0.0, /* n */ 1.0, 0.0, /* close n */ 0.2, 0.0,
+        ];
+        let t = |negative| Triplet {
+            anchor: 0,
+            positive: 1,
+            negative,
+        };
+        // d_ap = 0.01; far negative d_an = 1.0 -> no violation; close negative d_an = 0.04 ->
+        // term = 0.01 - 0.04 + 0.2 = 0.17.
+        let (loss, rate) = triplet_stats(&e, 2, &[t(2), t(3)], 0.2);
+        assert!((loss - 0.17 / 2.0).abs() < 1e-6, "{loss}");
+        assert_eq!(rate, 0.5);
+    }
 }

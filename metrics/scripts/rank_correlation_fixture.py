@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
-"""Writes eval/tests/fixtures/rank_correlations.json: random inputs (many with ties) and
+"""Writes metrics/tests/fixtures/rank_correlations.json: random inputs (many with ties) and
 SciPy's Kendall tau-b and Spearman rho of each, the independent reference that
 `phasebench_eval::metrics` is tested against (to 1e-9).
 
     pip install scipy numpy
-    python3 eval/scripts/rank_correlation_fixture.py > eval/tests/fixtures/rank_correlations.json
+    python3 metrics/scripts/rank_correlation_fixture.py > metrics/tests/fixtures/rank_correlations.json
 """
 import json
 import sys

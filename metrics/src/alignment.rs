@@ -1,40 +1,10 @@
-//! Offline progress metrics of an embedding of held-out episodes: how well nearest neighbours,
-//! alignments and distances to a goal recover the task phase.
-//!
-//! Every metric reads an [`Embeddings`] table (one row per (episode, view, phase), L2 distance)
-//! and compares *different* episodes only, so that nothing is scored by matching an episode to
-//! itself. A *sequence* is one (episode, view): its `num_phases` frames in phase order.
-//!
-//! - [`reference_sequence_nn`]: the policy's own question (paper §III-B). Each frame of a query
-//!   sequence (view `query_view`) is matched to its nearest neighbour among the `num_phases`
-//!   frames of a reference sequence of another episode (view `reference_view`); the predicted
-//!   phase is the neighbour's. Exact-phase accuracy, mean |Δphase| and the confusion matrix,
-//!   over every ordered pair of episodes.
-//! - [`alignment`]: per ordered pair of same-view sequences of different episodes, the
-//!   nearest-neighbour alignment σ(i) of every frame i; the TCN *alignment error* (mean
-//!   |σ(i) − i| / (num_phases − 1), 0 = perfect, as in Sermanet et al.) and *Kendall's τ* of
-//!   (i, σ(i)) (tau-b, as TCC reports it; 1 = perfectly ordered).
-//!
-//! **Undefined correlations count as 0** (issue #24; OpenGVL's convention for VOC): a pair
-//! whose τ or ρ is undefined (every frame aligned to one frame; every distance equal) enters
-//! the mean as 0, and the count of such pairs is reported beside it. Leaving them out would
-//! let an embedder score better the more it collapses.
-//! - [`value_order`]: the distance-to-go signal. For a query sequence and the goal frame (the
-//!   last phase of a reference sequence of another episode), `d(p)` = distance of frame p to the
-//!   goal; the *Value-Order Correlation* is Spearman's ρ of (p, −d(p)) (as GVL/OpenGVL define
-//!   VOC: 1 when the distance shrinks monotonically toward the goal); the curves' per-phase mean
-//!   and standard deviation too.
+//! Nearest-neighbour alignment of sequences of one view: the TCN alignment error and Kendall's
+//! τ of each ordered pair of sequences of different episodes.
 
 use serde::{Deserialize, Serialize};
 
-// The embeddings table, its complete sequences, the nearest-phase rule and the
-// reference-sequence 1-NN live in `phasebench_train::metrics` (training's validation reports the
-// same number with the same code); re-exported here, where `eval offline` reports them.
-pub use phasebench_train::metrics::{
-    Embeddings, MetricsError, NnStats, ValueOrder, average_ranks, kendall_tau_b, mean_reference_nn,
-    nan_if_null, nearest, reference_sequence_nn, spearman_rho, value_order, value_order_of,
-};
-use phasebench_train::metrics::{mean, of_view};
+use crate::embeddings::{Embeddings, MetricsError, nan_if_null, of_view};
+use crate::rank::{kendall_tau_b, mean};
 
 /// Nearest-neighbour alignment of sequences of one view.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -123,8 +93,9 @@ pub fn alignment_of(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use phasebench_dataset::FrameKey;
+
+    use crate::*;
 
     fn key(episode: u64, view: u16, phase: u16) -> FrameKey {
         FrameKey {
@@ -190,65 +161,6 @@ mod tests {
         // Episodes that share no task are not compared.
         let none = alignment_of(&emb, &view, 0, &|a, b| a == b);
         assert_eq!(none.pairs, 0);
-    }
-
-    #[test]
-    fn ranks_average_over_ties() {
-        assert_eq!(
-            average_ranks(&[10.0, 20.0, 10.0, 5.0]),
-            [2.5, 4.0, 2.5, 1.0]
-        );
-        assert_eq!(average_ranks(&[1.0, 1.0, 1.0]), [2.0, 2.0, 2.0]);
-    }
-
-    #[test]
-    fn correlations_by_hand() {
-        let x = [1.0, 2.0, 3.0, 4.0];
-        assert_eq!(kendall_tau_b(&x, &[1.0, 2.0, 3.0, 4.0]), Some(1.0));
-        assert_eq!(kendall_tau_b(&x, &[4.0, 3.0, 2.0, 1.0]), Some(-1.0));
-        // Pairs of [1,2,3,4] vs [1,3,2,4]: 5 concordant, 1 discordant -> 4/6.
-        let t = kendall_tau_b(&x, &[1.0, 3.0, 2.0, 4.0]).unwrap();
-        assert!((t - 4.0 / 6.0).abs() < 1e-12, "{t}");
-        // y = [1, 1, 2]: pairs (C, C, tie in y) -> 2 / sqrt(3 * 2).
-        let t = kendall_tau_b(&[1.0, 2.0, 3.0], &[1.0, 1.0, 2.0]).unwrap();
-        assert!((t - 2.0 / 6f64.sqrt()).abs() < 1e-12, "{t}");
-        // Spearman of [1,2,3,4] vs [1,3,2,4]: 1 - 6 * 2 / (4 * 15) = 0.8.
-        let r = spearman_rho(&x, &[1.0, 3.0, 2.0, 4.0]).unwrap();
-        assert!((r - 0.8).abs() < 1e-12, "{r}");
-        assert_eq!(kendall_tau_b(&x, &[2.0; 4]), None);
-        assert_eq!(spearman_rho(&[2.0; 4], &x), None);
-    }
-
-    /// Kendall's τ-b and Spearman's ρ agree with SciPy's on random inputs, ties included
-    /// (issue #11; the fixture's generator is `eval/scripts/rank_correlation_fixture.py`).
-    #[test]
-    fn rank_correlations_match_scipy() {
-        let text = include_str!("../tests/fixtures/rank_correlations.json");
-        let fixture: serde_json::Value = serde_json::from_str(text).unwrap();
-        let cases = fixture["cases"].as_array().unwrap();
-        assert_eq!(cases.len(), 60);
-        let floats = |v: &serde_json::Value| -> Vec<f64> {
-            v.as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        };
-        for (i, case) in cases.iter().enumerate() {
-            let (x, y) = (floats(&case["x"]), floats(&case["y"]));
-            for (name, ours) in [
-                ("kendall_tau_b", kendall_tau_b(&x, &y)),
-                ("spearman_rho", spearman_rho(&x, &y)),
-            ] {
-                let theirs = case[name].as_f64();
-                match (ours, theirs) {
-                    (Some(a), Some(b)) => {
-                        assert!((a - b).abs() < 1e-9, "case {i} {name}: {a} vs {b}")
-                    }
-                    (a, b) => assert_eq!(a, b, "case {i} {name}"),
-                }
-            }
-        }
     }
 
     #[test]

@@ -1,9 +1,8 @@
-//! Offline metrics on embeddings, the one copy of each rule that training's validation,
-//! `eval offline` and the policy share: the squared L2 distance, the nearest-phase rule
+//! Metrics on an embeddings table: the squared L2 distance, the nearest-phase rule
 //! ([`nearest`]), complete sequences ([`Embeddings::sequences`]), the reference-sequence 1-NN
-//! ([`reference_sequence_nn`]), margin violations of triplets, cross-episode 1-NN phase
-//! accuracy, and the distance-to-go ordering ([`value_order`]: the Value-Order Correlation and
-//! the per-phase distance to the goal) with the rank correlations it rests on.
+//! ([`reference_sequence_nn`]), cross-episode 1-NN phase accuracy, and the distance-to-go
+//! ordering ([`value_order`]: the Value-Order Correlation and the per-phase distance to the
+//! goal).
 
 use std::collections::BTreeMap;
 use std::ops::RangeInclusive;
@@ -11,7 +10,7 @@ use std::ops::RangeInclusive;
 use phasebench_dataset::FrameKey;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Triplet;
+use crate::rank::{kendall_tau_b, mean, spearman_rho};
 
 /// Squared L2 distance of two embeddings.
 pub fn sq_dist(a: &[f32], b: &[f32]) -> f32 {
@@ -34,37 +33,6 @@ pub fn nearest<'a>(
         }
     }
     best
-}
-
-/// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over
-/// `embeddings` (`[N, dim]`, row-major).
-#[expect(
-    clippy::cast_precision_loss,
-    reason = "counts, sizes and loop indices here are far below 2^23, exact as floats"
-)]
-pub fn triplet_stats(
-    embeddings: &[f32],
-    dim: usize,
-    triplets: &[Triplet],
-    margin: f32,
-) -> (f64, f64) {
-    if triplets.is_empty() {
-        return (0.0, 0.0);
-    }
-    let row = |i: usize| &embeddings[i * dim..(i + 1) * dim];
-    let mut loss = 0.0f64;
-    let mut violations = 0usize;
-    for t in triplets {
-        let term = sq_dist(row(t.anchor), row(t.positive))
-            - sq_dist(row(t.anchor), row(t.negative))
-            + margin;
-        if term > 0.0 {
-            violations += 1;
-            loss += f64::from(term);
-        }
-    }
-    let n = triplets.len() as f64;
-    (loss / n, violations as f64 / n)
 }
 
 /// For each image, its nearest neighbour among the images of *other* episodes (ties broken by
@@ -779,89 +747,6 @@ pub fn value_order_of(
     }
 }
 
-/// The mean of `v`, NaN when it is empty.
-#[expect(clippy::cast_precision_loss, reason = "short lists")]
-pub fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
-}
-
-/// Ranks `1..=n` of `x`, ties given the mean of the ranks they span.
-#[expect(clippy::cast_precision_loss, reason = "ranks of short lists")]
-pub fn average_ranks(x: &[f64]) -> Vec<f64> {
-    let mut order: Vec<usize> = (0..x.len()).collect();
-    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-    let mut ranks = vec![0.0; x.len()];
-    let mut start = 0;
-    while start < order.len() {
-        let mut end = start + 1;
-        while end < order.len() && x[order[end]] == x[order[start]] {
-            end += 1;
-        }
-        // Positions start..end (0-based) share the mean of ranks start+1..=end.
-        let rank = (start + end + 1) as f64 / 2.0;
-        for &i in &order[start..end] {
-            ranks[i] = rank;
-        }
-        start = end;
-    }
-    ranks
-}
-
-/// Pearson's correlation, `None` when either side is constant (or the lengths differ or are
-/// below 2).
-fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
-    if x.len() != y.len() || x.len() < 2 {
-        return None;
-    }
-    let (mx, my) = (mean(x), mean(y));
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx) * (a - mx);
-        syy += (b - my) * (b - my);
-    }
-    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
-}
-
-/// Spearman's ρ with ties (Pearson's correlation of the average ranks), `None` when a side is
-/// constant.
-pub fn spearman_rho(x: &[f64], y: &[f64]) -> Option<f64> {
-    pearson(&average_ranks(x), &average_ranks(y))
-}
-
-/// Kendall's τ-b, which corrects for ties on either side: `(C − D) / sqrt((n0 − n1)(n0 − n2))`
-/// with `n0 = n(n−1)/2` and `n1`, `n2` the pairs tied in `x`, in `y`. `None` when a side is
-/// constant. O(n²): sequences here have tens of frames.
-#[expect(clippy::cast_precision_loss, reason = "pair counts of short lists")]
-pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
-    if x.len() != y.len() || x.len() < 2 {
-        return None;
-    }
-    let (mut concordant, mut discordant, mut tied_x, mut tied_y) = (0i64, 0i64, 0i64, 0i64);
-    for i in 0..x.len() {
-        for j in i + 1..x.len() {
-            let (dx, dy) = (x[i] - x[j], y[i] - y[j]);
-            match (dx == 0.0, dy == 0.0) {
-                (true, true) => {
-                    tied_x += 1;
-                    tied_y += 1;
-                }
-                (true, false) => tied_x += 1,
-                (false, true) => tied_y += 1,
-                (false, false) if (dx > 0.0) == (dy > 0.0) => concordant += 1,
-                (false, false) => discordant += 1,
-            }
-        }
-    }
-    let n0 = (x.len() * (x.len() - 1) / 2) as f64;
-    let denominator = ((n0 - tied_x as f64) * (n0 - tied_y as f64)).sqrt();
-    (denominator > 0.0).then(|| (concordant - discordant) as f64 / denominator)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1131,23 +1016,6 @@ mod tests {
         assert_eq!(spread(&[0.6, 0.8, 0.6, 0.8], 2), 0.0);
         // (1, 0) and (-1, 0): centroid 0, each at squared distance 1.
         assert!((spread(&[1.0, 0.0, -1.0, 0.0], 2) - 1.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn triplet_stats_of_a_known_case() {
-        let e = [
-            0.0, 0.0, /* p */ 0.1, 0.0, /* n */ 1.0, 0.0, /* close n */ 0.2, 0.0,
-        ];
-        let t = |negative| Triplet {
-            anchor: 0,
-            positive: 1,
-            negative,
-        };
-        // d_ap = 0.01; far negative d_an = 1.0 -> no violation; close negative d_an = 0.04 ->
-        // term = 0.01 - 0.04 + 0.2 = 0.17.
-        let (loss, rate) = triplet_stats(&e, 2, &[t(2), t(3)], 0.2);
-        assert!((loss - 0.17 / 2.0).abs() < 1e-6, "{loss}");
-        assert_eq!(rate, 0.5);
     }
 
     #[test]
