@@ -17,9 +17,9 @@ use std::time::Instant;
 
 use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::Preset;
-use phasebench_datagen::episode::pouring_setup;
 use phasebench_datagen::sim::counting::UnitMeshes;
 use phasebench_datagen::sim::pouring::{PER_PHASE, PouringPhysics, PouringWorld};
+use phasebench_datagen::world::pouring_setup;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;

@@ -2,24 +2,20 @@
 
 use phasebench_dataset::scene::{ObjectInfo, RobotPose, SceneState};
 use phasebench_dataset::{Camera, Episode, Frame, Task};
-use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::WorldVersion;
-use crate::appearance::{Appearance, Preset, appearance, color, contrasting_color};
-use crate::cameras::{Nominal, counting_views, pouring_views};
+use crate::appearance::{Appearance, Preset};
+use crate::cameras::Nominal;
 use crate::render::{Instance, RenderError, RenderScene, Renderer, Shot};
-use crate::sim::counting::{CountingWorld, UnitMeshes};
-use crate::sim::pouring::{Cup, PER_PHASE, PouringPhysics, PouringWorld, random_cup};
+use crate::sim::pouring::{Cup, PER_PHASE};
+use crate::world::{self, CountingStart, PouringSetup, PouringStart, Views};
 
 /// Phases per sequence for both tasks.
 pub const NUM_PHASES: u16 = 16;
 /// Views per episode; the last is the robot's sensor.
 pub const NUM_VIEWS: u16 = 4;
-/// Objects of a counting episode.
-pub const COUNTING_OBJECTS: usize = 15;
-
 /// Camera names of a task, in view order.
 pub fn view_names(task: Task) -> [&'static str; 4] {
     match task {
@@ -77,16 +73,6 @@ pub struct SimulatedEpisode {
     pub physics_steps: usize,
 }
 
-/// Mesh detail for images of `resolution`: (segments around objects, around particles).
-pub fn mesh_detail(resolution: u32) -> (u32, u32) {
-    // (objects, particles): segments around. A particle covers about resolution / 40 pixels, so
-    // small images need very few triangles per particle.
-    (
-        resolution.div_ceil(8).clamp(8, 24),
-        resolution.div_ceil(20).clamp(5, 12),
-    )
-}
-
 fn cameras(views: &[Nominal], rng: &mut ChaCha8Rng, resolution: u32) -> Vec<Vec<Camera>> {
     (0..NUM_PHASES)
         .map(|_| {
@@ -120,17 +106,12 @@ fn simulate_counting(
     resolution: u32,
     version: WorldVersion,
 ) -> SimulatedEpisode {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let appearance = counting_appearance(&mut rng, preset);
-    let views = counting_views(&mut rng, appearance.roll, version);
-    let unit = UnitMeshes::new(mesh_detail(resolution).0);
-    let mut world = CountingWorld::new(&mut rng, preset, unit);
-    world.drop_objects(
-        &mut rng,
-        preset,
-        COUNTING_OBJECTS,
-        &[appearance.floor.color_a, appearance.floor.color_b],
-    );
+    let CountingStart {
+        mut rng,
+        appearance,
+        views,
+        mut world,
+    } = world::counting(seed, preset, resolution, version, Views::Drawn);
     // The robot stands where its head camera is, facing C's centre (the camera does not move).
     let head = views[usize::from(NUM_VIEWS - 1)];
     let robot = RobotPose {
@@ -146,11 +127,7 @@ fn simulate_counting(
             scene: SceneState::Counting(scene),
         });
         if phase + 1 < NUM_PHASES {
-            let in_area = world.indices_in_area();
-            if !in_area.is_empty() {
-                let pick = in_area[rng.random_range(0..in_area.len())];
-                world.move_to_storage(pick, &mut rng);
-            }
+            world.move_random_to_storage(&mut rng);
         }
     }
     let cameras = cameras(&views, &mut rng, resolution);
@@ -169,53 +146,6 @@ fn simulate_counting(
         phases,
         cameras,
         physics_steps: world.steps,
-    }
-}
-
-/// The look of a counting world: floor and wall patterns of 0.15-0.6 m.
-pub fn counting_appearance(rng: &mut ChaCha8Rng, preset: Preset) -> Appearance {
-    appearance(rng, preset, 0.15..0.6)
-}
-
-/// A pouring world's random parts: its look, the cup and the particles' colour.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PouringSetup {
-    /// Table and wall patterns of 4-15 cm, light, camera roll.
-    pub appearance: Appearance,
-    /// The cup.
-    pub cup: Cup,
-    /// Particle colour (RGBA; alpha < 1 for translucent particles).
-    pub particle_color: [f32; 4],
-}
-
-impl PouringSetup {
-    /// The pouring world of this cup and particle colour under world `version`'s physics,
-    /// meshed for images of `resolution`.
-    pub fn world(&self, resolution: u32, version: WorldVersion) -> PouringWorld {
-        PouringWorld::new(
-            self.cup,
-            self.particle_color,
-            UnitMeshes::new(mesh_detail(resolution).1),
-            PouringPhysics::of(version),
-        )
-    }
-}
-
-/// Draws a pouring world's look, cup and particle colour (particles contrast with the cup).
-pub fn pouring_setup(rng: &mut ChaCha8Rng, preset: Preset) -> PouringSetup {
-    let appearance = appearance(rng, preset, 0.04..0.15);
-    let cup_color = color(rng, preset);
-    let cup = random_cup(rng, cup_color);
-    let particle = contrasting_color(rng, preset, cup_color, 0.2);
-    let alpha = if rng.random_bool(0.7) {
-        1.0
-    } else {
-        rng.random_range(0.6..0.95)
-    };
-    PouringSetup {
-        appearance,
-        cup,
-        particle_color: [particle[0], particle[1], particle[2], alpha],
     }
 }
 
@@ -261,15 +191,17 @@ fn simulate_pouring(
     resolution: u32,
     version: WorldVersion,
 ) -> SimulatedEpisode {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let setup = pouring_setup(&mut rng, preset);
-    let mut world = setup.world(resolution, version);
-    let PouringSetup {
-        appearance,
-        cup,
-        particle_color,
-    } = setup;
-    let views = pouring_views(&mut rng, appearance.roll, cup.height, version);
+    let PouringStart {
+        mut rng,
+        setup:
+            PouringSetup {
+                appearance,
+                cup,
+                particle_color,
+            },
+        views,
+        mut world,
+    } = world::pouring(seed, preset, resolution, version, Views::Drawn);
     let mut phases = Vec::new();
     for phase in 0..NUM_PHASES {
         let scene = world.scene(phase);
@@ -348,10 +280,12 @@ pub fn render(
 #[cfg(test)]
 mod tests {
     use glam::Vec3;
+    use rand::SeedableRng;
 
     use super::*;
     use crate::cameras::Framing;
     use crate::render::project;
+    use crate::world::COUNTING_OBJECTS;
 
     const SIZE: u32 = 64;
 

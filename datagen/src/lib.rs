@@ -81,3 +81,4 @@ pub mod episode;
 pub mod generate;
 pub mod render;
 pub mod sim;
+pub mod world;

@@ -371,6 +371,18 @@ impl CountingWorld {
         body.set_angvel(Vec3::ZERO, true);
     }
 
+    /// Takes an object of C, drawn at random, out and into storage ([`Self::move_to_storage`]):
+    /// how both datagen's phases and a trial's initial count empty C. `false` when C is empty.
+    pub fn move_random_to_storage(&mut self, rng: &mut ChaCha8Rng) -> bool {
+        let in_area = self.indices_in_area();
+        if in_area.is_empty() {
+            return false;
+        }
+        let pick = in_area[rng.random_range(0..in_area.len())];
+        self.move_to_storage(pick, rng);
+        true
+    }
+
     /// Takes object `index` out of C and drops it into storage (at a random point), then settles.
     pub fn move_to_storage(&mut self, index: usize, rng: &mut ChaCha8Rng) {
         let [cx, cy] = STORAGE_CENTER;

@@ -25,16 +25,15 @@ use phasebench_datagen::appearance::{Appearance, Preset};
 use phasebench_datagen::cameras::{
     head_camera, head_height, head_position, outward_normal, perimeter_point,
 };
-use phasebench_datagen::episode::{
-    COUNTING_OBJECTS, counting_appearance, mesh_detail, render_scene,
-};
+use phasebench_datagen::episode::render_scene;
 use phasebench_datagen::render::RenderScene;
 use phasebench_datagen::sim::counting::{
-    AREA_HALF, CountingWorld, STORAGE_CENTER, STORAGE_HALF, UnitMeshes, bounding_radius,
+    AREA_HALF, CountingWorld, STORAGE_CENTER, STORAGE_HALF, bounding_radius,
 };
+use phasebench_datagen::world::{self, CountingStart, Views};
 use phasebench_dataset::Camera;
 use phasebench_dataset::scene::{RobotPose, SceneState};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{PlannerFailure, Robot, RobotSummary};
@@ -144,8 +143,9 @@ fn tray_box() -> Aabb {
 }
 
 impl CountingTrial {
-    /// A new world from `seed`: appearance of `preset`, 15 objects dropped into C, then all
-    /// but `initial_count` moved into the tray; the robot on C's perimeter. Images are
+    /// A new world from `seed`, built as datagen builds its episodes' ([`world::counting`]
+    /// without the episode's cameras): appearance of `preset`, 15 objects dropped into C, then
+    /// all but `initial_count` moved into the tray; the robot on C's perimeter. Images are
     /// `resolution` square.
     pub fn new(
         seed: u64,
@@ -154,21 +154,13 @@ impl CountingTrial {
         resolution: u32,
         world_version: WorldVersion,
     ) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let appearance = counting_appearance(&mut rng, preset);
-        let unit = UnitMeshes::new(mesh_detail(resolution).0);
-        let mut world = CountingWorld::new(&mut rng, preset, unit);
-        world.drop_objects(
-            &mut rng,
-            preset,
-            COUNTING_OBJECTS,
-            &[appearance.floor.color_a, appearance.floor.color_b],
-        );
-        while world.count_in_area() > initial_count {
-            let in_area = world.indices_in_area();
-            let pick = in_area[rng.random_range(0..in_area.len())];
-            world.move_to_storage(pick, &mut rng);
-        }
+        let CountingStart {
+            mut rng,
+            appearance,
+            mut world,
+            ..
+        } = world::counting(seed, preset, resolution, world_version, Views::None);
+        while world.count_in_area() > initial_count && world.move_random_to_storage(&mut rng) {}
         let mut trial = Self {
             rng,
             world,
@@ -483,6 +475,22 @@ impl Robot for CountingTrial {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trial's world is the one datagen's builder makes of its seed (without the episode's
+    /// cameras), emptied to the trial's count by the rule datagen's phases use.
+    #[test]
+    fn a_trial_starts_from_the_world_the_builder_makes() {
+        let v = WorldVersion::V4;
+        let trial = CountingTrial::new(11, Preset::Train, 15, 32, v);
+        let built = world::counting(11, Preset::Train, 32, v, Views::None);
+        assert_eq!(
+            trial.world.scene(0, None).objects,
+            built.world.scene(0, None).objects
+        );
+        assert_eq!(trial.appearance, built.appearance);
+        let trial = CountingTrial::new(11, Preset::Train, 9, 32, v);
+        assert_eq!(trial.world.count_in_area(), 9);
+    }
 
     /// Issue #21: from world version 3 on the head camera is at the robot's centre, where the
     /// robot stands to look (the datagen framing's standoff is this crate's `VIEW_STANDOFF`).

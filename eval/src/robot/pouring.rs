@@ -6,12 +6,12 @@
 use phasebench_datagen::WorldVersion;
 use phasebench_datagen::appearance::{Appearance, Preset};
 use phasebench_datagen::cameras::hand_camera;
-use phasebench_datagen::episode::{PouringSetup, pouring_setup, render_scene};
+use phasebench_datagen::episode::render_scene;
 use phasebench_datagen::render::RenderScene;
 use phasebench_datagen::sim::pouring::{PER_PHASE, PouringWorld};
+use phasebench_datagen::world::{self, PouringSetup, PouringStart, Views};
 use phasebench_dataset::Camera;
 use phasebench_dataset::scene::SceneState;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{PlannerFailure, Robot, RobotSummary};
@@ -52,7 +52,8 @@ pub struct PouringTrial {
 }
 
 impl PouringTrial {
-    /// A new world from `seed`: cup, particles and appearance of `preset`, `initial` particles
+    /// A new world from `seed`, built as datagen builds its episodes' ([`world::pouring`]
+    /// without the episode's cameras): cup, particles and appearance of `preset`, `initial` particles
     /// poured in (23 at a time, as datagen fills its cups), the camera rolled by `roll`
     /// (radians; `None`: the appearance's own small roll). Images are `resolution` square.
     pub fn new(
@@ -63,12 +64,14 @@ impl PouringTrial {
         resolution: u32,
         world_version: WorldVersion,
     ) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let setup = pouring_setup(&mut rng, preset);
-        let mut world = setup.world(resolution, world_version);
-        let PouringSetup {
-            appearance, cup, ..
-        } = setup;
+        let PouringStart {
+            mut rng,
+            setup: PouringSetup {
+                appearance, cup, ..
+            },
+            mut world,
+            ..
+        } = world::pouring(seed, preset, resolution, world_version, Views::None);
         let mut left = initial as usize;
         while left > 0 {
             let n = left.min(PER_PHASE);
@@ -162,6 +165,17 @@ impl Robot for PouringTrial {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trial's cup and look are the ones datagen's builder makes of its seed.
+    #[test]
+    fn a_trial_starts_from_the_world_the_builder_makes() {
+        let v = WorldVersion::V4;
+        let trial = PouringTrial::new(11, Preset::Train, 0, None, 32, v);
+        let built = world::pouring(11, Preset::Train, 32, v, Views::None);
+        assert_eq!(trial.appearance, built.setup.appearance);
+        assert_eq!(trial.world.scene(0).cup, built.world.scene(0).cup);
+        assert_eq!(trial.count(), 0);
+    }
 
     #[test]
     fn pours_move_fifteen_particles() {
