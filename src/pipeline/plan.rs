@@ -105,7 +105,7 @@ fn train_stages(cfg: &PipelineConfig, v: &mut Vec<Stage>) {
         args.extend(["--out".into(), path_arg(&dir)]);
         let latest = phasebench_train::run_layout::checkpoint(
             &dir,
-            phasebench_train::inference::Which::Latest,
+            phasebench_train::run_layout::Which::Latest,
         );
         v.push(Stage {
             id: format!("train-{}", t.name),

@@ -6,36 +6,12 @@ use burn::module::Module;
 use burn::tensor::Device;
 use phasebench_dataset::DecodedSplit;
 
-use crate::data::{Normalization, batch_tensor, images_tensor};
+use crate::data::{Normalization, images_tensor};
+use crate::embed::embed_split;
 use crate::model::ModelConfig;
 use crate::model::Tcn;
+use crate::run_layout::Which;
 use crate::training::{TrainConfig, TrainError, load_model};
-
-/// Embeds every image of `split` with `model` (an inference copy), batched: `[N, dim]`.
-pub fn embed_split(
-    model: &Tcn,
-    split: &DecodedSplit,
-    norm: &Normalization,
-    device: &Device,
-    batch: usize,
-) -> Vec<f32> {
-    let mut out = Vec::new();
-    let all: Vec<usize> = (0..split.len()).collect();
-    for chunk in all.chunks(batch.max(1)) {
-        let e = model.forward(batch_tensor(split, chunk, norm, device, None));
-        out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
-    }
-    out
-}
-
-/// Which checkpoint of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Which {
-    /// Best validation 1-NN accuracy.
-    Best,
-    /// Last epoch.
-    Latest,
-}
 
 /// A trained embedder.
 pub struct Embedder {

@@ -6,6 +6,7 @@
 //! It reads datasets through `phasebench-dataset`; it does not simulate or render.
 
 pub mod data;
+pub mod embed;
 pub mod inference;
 pub mod kernels;
 pub mod loss;

@@ -10,7 +10,14 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::inference::Which;
+/// Which checkpoint of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    /// Best validation 1-NN accuracy.
+    Best,
+    /// Last epoch.
+    Latest,
+}
 
 /// The run's complete training configuration, relative to the run directory.
 pub const CONFIG_PATH: &str = "config.json";

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use phasebench_train::inference::Which;
 use phasebench_train::run_layout;
+use phasebench_train::run_layout::Which;
 use serde::Deserialize;
 
 /// What the leaderboard shows of a trained embedder's run: the variant (the objective, or the

@@ -1,11 +1,7 @@
-//! What every embedder is: the [`Embedder`] trait, the [`Observation`] it embeds, the
-//! [`EmbedderInfo`] a result file records of it and the [`EmbedError`] it fails with.
+//! What every embedder is: the [`Embedder`] trait, the [`Observation`] it embeds and the
+//! [`EmbedError`] it fails with.
 
 use std::path::PathBuf;
-
-use serde::{Deserialize, Serialize};
-
-use super::spec::EmbedderSpec;
 
 /// Errors of embedders, naming the spec or file at fault.
 #[derive(Debug, thiserror::Error)]
@@ -43,43 +39,6 @@ pub enum EmbedError {
         /// What went wrong.
         message: String,
     },
-}
-
-/// What a result file records about the embedder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EmbedderInfo {
-    /// The spec it was built from.
-    pub spec: EmbedderSpec,
-    /// The spec string.
-    pub name: String,
-    /// Embedding width.
-    pub dim: usize,
-    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders): names the file.
-    pub checkpoint_sha256: Option<String>,
-    /// SHA-256 of the weights themselves (trained embedders,
-    /// [`phasebench_train::inference::weights_sha256`]): the same for two byte-identical
-    /// trainings, whose `model.bpk` files differ in burn's random parameter ids.
-    #[serde(default)]
-    pub weights_sha256: Option<String>,
-    /// Trained on the phase labels (`--objective phase-regression` or `phase-classification`,
-    /// the supervised ceilings)
-    /// rather than time-contrastively: a baseline that saw labels the TCN does not.
-    #[serde(default)]
-    pub trained_with_labels: bool,
-}
-
-impl EmbedderInfo {
-    /// The kind a result row records: the spec's (`tcn`, `pixels`, ...), or `supervised` for
-    /// a network trained on the phase labels.
-    pub fn kind(&self) -> String {
-        if self.trained_with_labels {
-            return "supervised".into();
-        }
-        serde_json::to_value(&self.spec)
-            .ok()
-            .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
-            .unwrap_or_default()
-    }
 }
 
 /// One picture as the harness holds it: the image, and the ground truth of the world it shows

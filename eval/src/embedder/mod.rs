@@ -8,21 +8,59 @@
 //! | `external:CMD` | any program speaking the Arrow IPC protocol of [`crate::external`] on its stdin/stdout |
 //! | `oracle` | the ground-truth count of what the image shows (objects in C, particles in the cup): the only embedder that sees more than the image, so that the harness can be shown to lose nothing |
 //!
-//! Modules: [`spec`] (the grammar), [`api`] (the trait and what results record),
+//! Modules: [`spec`] (the grammar), [`api`] (the trait), [`EmbedderInfo`] (what results record),
 //! [`builtin`] (oracle, pixels, TCN).
 
 use std::path::Path;
 
-use phasebench_train::inference::Which;
 use phasebench_train::model::ModelConfig;
+use phasebench_train::run_layout::Which;
+use serde::{Deserialize, Serialize};
 
 pub mod api;
 pub mod builtin;
 pub mod spec;
 
-pub use api::{EmbedError, Embedder, EmbedderInfo, Observation};
+pub use api::{EmbedError, Embedder, Observation};
 pub use builtin::{Oracle, Pixels, Tcn};
 pub use spec::EmbedderSpec;
+
+/// What a result file records about the embedder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmbedderInfo {
+    /// The spec it was built from.
+    pub spec: EmbedderSpec,
+    /// The spec string.
+    pub name: String,
+    /// Embedding width.
+    pub dim: usize,
+    /// SHA-256 of the checkpoint's `model.bpk` (trained embedders): names the file.
+    pub checkpoint_sha256: Option<String>,
+    /// SHA-256 of the weights themselves (trained embedders,
+    /// [`phasebench_train::inference::weights_sha256`]): the same for two byte-identical
+    /// trainings, whose `model.bpk` files differ in burn's random parameter ids.
+    #[serde(default)]
+    pub weights_sha256: Option<String>,
+    /// Trained on the phase labels (`--objective phase-regression` or `phase-classification`,
+    /// the supervised ceilings)
+    /// rather than time-contrastively: a baseline that saw labels the TCN does not.
+    #[serde(default)]
+    pub trained_with_labels: bool,
+}
+
+impl EmbedderInfo {
+    /// The kind a result row records: the spec's (`tcn`, `pixels`, ...), or `supervised` for
+    /// a network trained on the phase labels.
+    pub fn kind(&self) -> String {
+        if self.trained_with_labels {
+            return "supervised".into();
+        }
+        serde_json::to_value(&self.spec)
+            .ok()
+            .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(str::to_string)))
+            .unwrap_or_default()
+    }
+}
 
 /// What went wrong reading a file, without the path [`EmbedError::Io`] adds.
 fn io_message(e: phasebench_dataset::DatasetError) -> String {

@@ -6,8 +6,8 @@
 
 use std::path::PathBuf;
 
-use phasebench_train::inference::Which;
 use phasebench_train::model::ModelConfig;
+use phasebench_train::run_layout::Which;
 use serde::{Deserialize, Serialize};
 
 use super::api::{EmbedError, Embedder};

@@ -215,7 +215,7 @@ impl RunningTrial {
         let Some(robot) = &mut self.robot else {
             self.robot = Some(robot::build(
                 config.task,
-                &self.spec,
+                self.spec.start(),
                 config.resolution,
                 config.world_version,
             ));

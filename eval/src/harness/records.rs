@@ -27,6 +27,18 @@ pub struct TrialSpec {
     pub roll: Option<f32>,
 }
 
+impl TrialSpec {
+    /// The world the trial starts in.
+    pub fn start(&self) -> crate::robot::Start {
+        crate::robot::Start {
+            seed: self.seed,
+            preset: self.preset,
+            initial_count: self.initial_count,
+            roll: self.roll,
+        }
+    }
+}
+
 /// Why a trial ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -8,11 +8,11 @@ pub mod counting;
 pub mod pouring;
 
 use phasebench_datagen::WorldVersion;
+use phasebench_datagen::appearance::Preset;
 use phasebench_datagen::render::RenderScene;
 use phasebench_dataset::scene::SceneState;
 use phasebench_dataset::{Camera, Task};
 
-use crate::harness::TrialSpec;
 use crate::policy::Action;
 
 /// A viewpoint, object or drop point the robot could not reach: the trial stops, saying what.
@@ -54,26 +54,39 @@ pub trait Robot: Send {
     fn summary(&self) -> RobotSummary;
 }
 
-/// The robot of `task` in the world of trial `spec`, with `resolution`-square images.
+/// The world a trial starts in: what [`build`] needs of a trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Start {
+    /// The world's seed.
+    pub seed: u64,
+    /// The world's appearance distribution.
+    pub preset: Preset,
+    /// Objects in C / particles in the cup at the start.
+    pub initial_count: u32,
+    /// Camera roll, radians (pouring; `None`: the appearance's own).
+    pub roll: Option<f32>,
+}
+
+/// The robot of `task` in the world `start` names, with `resolution`-square images.
 pub fn build(
     task: Task,
-    spec: &TrialSpec,
+    start: Start,
     resolution: u32,
     world_version: WorldVersion,
 ) -> Box<dyn Robot> {
     match task {
         Task::Counting => Box::new(counting::CountingTrial::new(
-            spec.seed,
-            spec.preset,
-            spec.initial_count,
+            start.seed,
+            start.preset,
+            start.initial_count,
             resolution,
             world_version,
         )),
         Task::Pouring => Box::new(pouring::PouringTrial::new(
-            spec.seed,
-            spec.preset,
-            spec.initial_count,
-            spec.roll,
+            start.seed,
+            start.preset,
+            start.initial_count,
+            start.roll,
             resolution,
             world_version,
         )),

@@ -32,9 +32,9 @@ pub use run_dir::{CheckpointState, RunMode, load_model};
 pub use validation::Validation;
 
 use crate::data::PhaseIndex;
-use crate::inference::Which;
 use crate::model::Tcn;
 use crate::run_layout;
+use crate::run_layout::Which;
 use config::resolved_config;
 use curves::{MetricsWriter, best_score};
 use objective::step_loss;

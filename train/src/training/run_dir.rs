@@ -10,9 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use super::curves::{EpochMetrics, read_metrics};
 use super::{DeviceKind, TrainConfig, TrainError, ckpt_err};
-use crate::inference::Which;
 use crate::model::Tcn;
 use crate::run_layout;
+use crate::run_layout::Which;
 
 /// Checkpoint state beside the weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

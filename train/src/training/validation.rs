@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::{TrainConfig, TrainError};
 use crate::data::{Normalization, PhaseIndex, Triplet};
-use crate::inference::embed_split;
+use crate::embed::embed_split;
 use crate::model::Tcn;
 use phasebench_metrics::{
     Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,

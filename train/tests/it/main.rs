@@ -6,8 +6,9 @@ use std::path::Path;
 use phasebench_dataset::WriterOptions;
 use phasebench_dataset::fixture::FixtureConfig;
 use phasebench_train::data::SamplerKind;
-use phasebench_train::inference::{Embedder, Which};
+use phasebench_train::inference::Embedder;
 use phasebench_train::model::{ModelConfig, Pooling};
+use phasebench_train::run_layout::Which;
 use phasebench_train::training::{
     LrSchedule, Objective, RunMode, TrainConfig, TrainError, TrainProgress, read_metrics, train,
 };

@@ -6,9 +6,10 @@
 //! flex with the same weights digest as on wgpu.
 
 use phasebench_train::data::SamplerKind;
-use phasebench_train::inference::{Embedder, Which, weights_sha256};
+use phasebench_train::inference::{Embedder, weights_sha256};
 use phasebench_train::model::ModelConfig;
 use phasebench_train::run_layout;
+use phasebench_train::run_layout::Which;
 use phasebench_train::training::{
     DeviceKind, EpochMetrics, RunMode, TrainProgress, load_model, train,
 };
