@@ -14,9 +14,11 @@
 //! [`Renderer::render_independent`] draws one pass per shot at the origin, so that an image
 //! depends on its shot alone (the closed-loop benchmarks, which batch shots of many worlds).
 
+mod adapter;
 mod camera;
 pub mod mesh;
 mod pipelines;
+mod readback;
 mod scene;
 
 use std::collections::HashMap;
@@ -24,12 +26,13 @@ use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat3, Mat4, Vec3};
-use serde::{Deserialize, Serialize};
 
+pub use adapter::{AdapterDescription, adapter_rank};
 pub use camera::{project, projection, world_from_camera};
 pub use mesh::{Mesh, Vertex};
 pub use scene::{Instance, Light, Material, Pattern, RenderScene, Shot, Surface};
 
+use adapter::choose_adapter;
 use pipelines::{COLOR_FORMAT, DEPTH_FORMAT, Pipelines, Surfaces, begin_pass, surfaces};
 
 /// Errors of the renderer.
@@ -159,90 +162,6 @@ pub struct Renderer {
     meshes: Option<GpuMeshes>,
     targets: Option<Targets>,
     atlas: Option<Atlas>,
-}
-
-/// What a renderer runs on.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct AdapterDescription {
-    /// Adapter name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
-    pub name: String,
-    /// Backend, e.g. `Gl`, `Vulkan`.
-    pub backend: String,
-    /// Device type, e.g. `Cpu`, `DiscreteGpu`.
-    pub device_type: String,
-    /// Driver description.
-    pub driver: String,
-    /// MSAA samples used.
-    pub samples: u32,
-}
-
-/// The order in which [`Renderer::new`] prefers adapters, lowest first: hardware GPUs
-/// (discrete, integrated) before virtual and CPU ones, then by backend. Among CPU adapters GL
-/// comes first: Mesa's llvmpipe through GL rendered every committed dataset and result file,
-/// and lavapipe (the same rasterizer behind Vulkan, which installing ffmpeg pulls in through
-/// `mesa-vulkan-drivers`) draws edges differently: 3 % of a 64 px pouring frame's pixels on
-/// average, enough to change 3 of 17 re-run closed-loop trials of a TCN. wgpu's own choice
-/// takes Vulkan whenever it exists, so the pixels a machine renders would depend on what else
-/// is installed on it. For GPUs the native APIs come before GL.
-pub fn adapter_rank(device_type: wgpu::DeviceType, backend: wgpu::Backend) -> (u8, u8) {
-    use wgpu::{Backend, DeviceType};
-    let device = match device_type {
-        DeviceType::DiscreteGpu => 0,
-        DeviceType::IntegratedGpu => 1,
-        DeviceType::Other => 2,
-        DeviceType::VirtualGpu => 3,
-        DeviceType::Cpu => 4,
-    };
-    let api = match (device_type, backend) {
-        (DeviceType::Cpu, Backend::Gl) => 0,
-        (_, Backend::Vulkan | Backend::Metal | Backend::Dx12) => 1,
-        (_, Backend::Gl) => 2,
-        _ => 3,
-    };
-    (device, api)
-}
-
-/// The adapter of `instance` that [`adapter_rank`] prefers, among those whose name contains
-/// `WGPU_ADAPTER_NAME` (case-insensitive) where that is set; ties keep wgpu's order.
-fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, RenderError> {
-    let wanted = std::env::var("WGPU_ADAPTER_NAME")
-        .ok()
-        .map(|n| n.to_lowercase());
-    let adapters: Vec<(wgpu::AdapterInfo, wgpu::Adapter)> =
-        pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
-            .into_iter()
-            .map(|a| (a.get_info(), a))
-            .collect();
-    let found: Vec<String> = adapters
-        .iter()
-        .map(|(i, _)| format!("{} ({:?})", i.name, i.backend))
-        .collect();
-    adapters
-        .into_iter()
-        .filter(|(i, _)| {
-            wanted
-                .as_ref()
-                .is_none_or(|n| i.name.to_lowercase().contains(n))
-        })
-        .min_by_key(|(i, _)| adapter_rank(i.device_type, i.backend))
-        .map(|(_, a)| a)
-        .ok_or_else(|| {
-            RenderError::NoAdapter(match wanted {
-                Some(n) => format!(
-                    "none named like WGPU_ADAPTER_NAME={n:?} among [{}]",
-                    found.join(", ")
-                ),
-                None => "no adapter on any enabled backend".into(),
-            })
-        })
-}
-
-impl AdapterDescription {
-    /// `name via Backend`, as provenance records a renderer: llvmpipe is one name on two
-    /// backends that rasterize differently.
-    pub fn label(&self) -> String {
-        format!("{} via {}", self.name, self.backend)
-    }
 }
 
 impl Renderer {
@@ -721,65 +640,6 @@ impl Renderer {
         pass.set_scissor_rect(0, 0, cols * self.width, rows * self.height);
     }
 
-    /// Copies the atlas to the readback buffer, submits `encoder`, waits, and cuts the first
-    /// `n` tiles out as RGB images.
-    fn read_back_atlas(
-        &self,
-        mut encoder: wgpu::CommandEncoder,
-        n: u32,
-        (cols, rows): (u32, u32),
-    ) -> Result<Vec<Vec<u8>>, RenderError> {
-        let targets = self.atlas.as_ref().expect("ensured");
-        let source = targets
-            .resolve
-            .as_ref()
-            .map_or(&targets.color_texture, |(t, _)| t);
-        let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: source,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(atlas_h),
-                },
-            },
-            wgpu::Extent3d {
-                width: atlas_w,
-                height: atlas_h,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([encoder.finish()]);
-        let slice = targets
-            .readback
-            .slice(..u64::from(targets.padded_row) * u64::from(atlas_h));
-        self.map_blocking(&slice)?;
-        let mut images = Vec::with_capacity(n as usize);
-        {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Render(e.to_string()))?;
-            let row_bytes = targets.padded_row as usize;
-            for s in 0..n {
-                let (x0, y0) = ((s % cols) * self.width, (s / cols) * self.height);
-                images.push(self.tile_rgb(
-                    &data,
-                    y0 as usize * row_bytes + x0 as usize * 4,
-                    row_bytes,
-                ));
-            }
-        }
-        targets.readback.unmap();
-        Ok(images)
-    }
-
     /// Records one shot's render pass: the whole target at the origin (so that an image never
     /// depends on where in the batch it was drawn), cleared to its sky, opaque draws first,
     /// transparent ones back faces then front faces.
@@ -808,92 +668,6 @@ impl Renderer {
         pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.set_bind_group(0, bind_group, &[uniform_offset]);
         self.draw_shot(&mut pass, shot_draws, instance_buffer);
-    }
-
-    /// Records the copy of the rendered (resolved) image into slot `s` of the readback buffer.
-    fn encode_copy(&self, encoder: &mut wgpu::CommandEncoder, s: u32) {
-        let targets = self.targets.as_ref().expect("ensured");
-        let source = targets
-            .resolve
-            .as_ref()
-            .map_or(&targets.color_texture, |(t, _)| t);
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: source,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: u64::from(s) * u64::from(targets.padded_row) * u64::from(self.height),
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
-    }
-
-    /// Maps `slice` for reading and waits until it is.
-    fn map_blocking(&self, slice: &wgpu::BufferSlice<'_>) -> Result<(), RenderError> {
-        let (sender, receiver) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = sender.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Render(e.to_string()))?;
-        receiver
-            .recv()
-            .map_err(|e| RenderError::Render(e.to_string()))?
-            .map_err(|e| RenderError::Render(e.to_string()))
-    }
-
-    /// One `[height, width, 3]` RGB image cut out of mapped RGBA rows `row_bytes` apart, its
-    /// top-left pixel at byte `first`.
-    fn tile_rgb(&self, data: &[u8], first: usize, row_bytes: usize) -> Vec<u8> {
-        let (w, h) = (self.width as usize, self.height as usize);
-        let mut rgb = Vec::with_capacity(w * h * 3);
-        for y in 0..h {
-            let start = first + y * row_bytes;
-            for px in data[start..start + w * 4].chunks_exact(4) {
-                rgb.extend_from_slice(&px[..3]);
-            }
-        }
-        rgb
-    }
-
-    /// Submits `encoder`, waits, and cuts the first `n` images out of the readback buffer as
-    /// RGB.
-    fn read_back(
-        &self,
-        encoder: wgpu::CommandEncoder,
-        n: u32,
-    ) -> Result<Vec<Vec<u8>>, RenderError> {
-        let targets = self.targets.as_ref().expect("ensured");
-        self.queue.submit([encoder.finish()]);
-        let image_bytes = u64::from(targets.padded_row) * u64::from(self.height);
-        let slice = targets.readback.slice(..image_bytes * u64::from(n));
-        self.map_blocking(&slice)?;
-        let mut images = Vec::with_capacity(n as usize);
-        {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Render(e.to_string()))?;
-            let row_bytes = targets.padded_row as usize;
-            let image_bytes = usize::try_from(image_bytes).expect("a mapped buffer fits in memory");
-            for s in 0..n as usize {
-                images.push(self.tile_rgb(&data, s * image_bytes, row_bytes));
-            }
-        }
-        targets.readback.unmap();
-        Ok(images)
     }
 }
 
@@ -973,28 +747,4 @@ fn shot_draws(
         }
     }
     draws
-}
-
-#[cfg(test)]
-mod tests {
-    use wgpu::{Backend, DeviceType};
-
-    use super::adapter_rank;
-
-    #[test]
-    fn gpus_come_first_and_a_cpu_renders_through_gl() {
-        let rank = adapter_rank;
-        // Both of Mesa's CPU rasterizers installed: GL's, the one the committed data used.
-        assert!(rank(DeviceType::Cpu, Backend::Gl) < rank(DeviceType::Cpu, Backend::Vulkan));
-        // Any hardware GPU beats a CPU adapter, and takes its native API over GL.
-        assert!(rank(DeviceType::IntegratedGpu, Backend::Gl) < rank(DeviceType::Cpu, Backend::Gl));
-        assert!(
-            rank(DeviceType::DiscreteGpu, Backend::Vulkan)
-                < rank(DeviceType::DiscreteGpu, Backend::Gl)
-        );
-        assert!(
-            rank(DeviceType::DiscreteGpu, Backend::Metal)
-                < rank(DeviceType::IntegratedGpu, Backend::Vulkan)
-        );
-    }
 }
