@@ -782,7 +782,7 @@ mod tests {
 
     fn committed() -> std::path::PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("results/2026-12-14-world-v2/suites/counting-v2-oracle/results.parquet")
+            .join("../tests/fixtures/results/counting-v2-oracle/results.parquet")
     }
 
     #[test]

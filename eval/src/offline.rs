@@ -411,7 +411,7 @@ mod tests {
         // A committed report written before format 2 (no report_format): its tau and VOC were
         // means over the defined pairs only.
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../benchmarks/results/2026-12-16-world-v3/offline/counting-pixels.json");
+            .join("../tests/fixtures/results/offline/counting-v3-pixels-format-1.json");
         let text = std::fs::read_to_string(&path).unwrap();
         let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert!(raw.get("report_format").is_none());

@@ -247,7 +247,7 @@ mod tests {
     /// A committed format-3 report and the options both tests bootstrap with.
     fn committed() -> (OfflineReport, Options) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("results/2026-12-16-world-v3/offline/counting-pixels.json");
+            .join("../tests/fixtures/results/offline/counting-v3-pixels-format-1.json");
         let report = OfflineReport::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
         let options = Options {
             resamples: 400,

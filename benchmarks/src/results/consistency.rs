@@ -439,7 +439,7 @@ mod tests {
 
     fn committed(suite: &str) -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("results/2026-12-16-world-v3/suites")
+            .join("../tests/fixtures/results")
             .join(suite)
             .join("results.parquet")
     }

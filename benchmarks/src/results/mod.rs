@@ -690,7 +690,7 @@ mod tests {
     #[test]
     fn compliant_list_names_and_nullable_columns_read_and_nulls_are_named() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+            .join("../tests/fixtures/results/counting-v3-pixels/results.parquet");
         let batch = read(&path).unwrap();
         let theirs = as_pyarrow_writes(&batch);
         assert_eq!(schema_problems(&theirs), Vec::<String>::new());
@@ -743,7 +743,7 @@ mod tests {
     #[test]
     fn a_format_1_file_reads_as_format_2_and_a_future_one_is_refused() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+            .join("../tests/fixtures/results/counting-v3-pixels/results.parquet");
         assert_eq!(
             open(&path).unwrap().schema().metadata()[FORMAT_KEY],
             "1",
