@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """Model cards from the scorecard: each models/NAME/CARD.md gets (or has replaced) its section
 "## On the paper's claims (held out)" with the scorecard rows of the model, read from a
-scorecard.json that `phasebench scorecard` wrote (benchmarks/results/scorecard/, by its run.sh).
+scorecard.json that `phasebench scorecard` wrote (lab/results/scorecard/, by its run.sh).
 The cards' dated "## Where it stands (DATE ...)" sections move to the lab notes,
-docs/experiments/model-history.md, once.
+lab/experiments/model-history.md, once.
 
-    python3 scripts/card_scorecard.py benchmarks/results/scorecard/scorecard.json
+    python3 scripts/card_scorecard.py lab/results/scorecard/scorecard.json
 """
 import json
 import pathlib
@@ -13,7 +13,7 @@ import re
 import sys
 
 SECTION = "## On the paper's claims (held out)"
-HISTORY = pathlib.Path("docs/experiments/model-history.md")
+HISTORY = pathlib.Path("lab/experiments/model-history.md")
 
 
 def digits(v):
@@ -37,7 +37,7 @@ def section(name, rows):
     if not mine:
         return None
     out = [SECTION, "",
-           "From `benchmarks/results/scorecard/scorecard.md` (`phasebench scorecard`: measures and "
+           "From `lab/results/scorecard/scorecard.md` (`phasebench scorecard`: measures and "
            "verdict rules in `docs/scorecard.md`; 95 % stratified bootstrap intervals; closed loop on "
            "the full suites, offline on the held-out splits).", "",
            "| claim | measure | suite | value [95 % CI] | at | verdict |",
@@ -68,7 +68,7 @@ def main():
         if new:
             body += "\n" + new
         if dated:
-            body += f"\nIts dated history: [docs/experiments/model-history.md](../../docs/experiments/model-history.md#{name}).\n"
+            body += f"\nIts dated history: [lab/experiments/model-history.md](../../lab/experiments/model-history.md#{name}).\n"
         card.write_text(body)
         print(f"{card}: {len([r for r in rows if r['embedder'].split(' (')[0] == name])} scorecard rows, {len(dated)} dated sections moved")
     HISTORY.write_text(history.rstrip() + "\n")

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """One JSON list of `eval offline` reports' reference-sequence scores, with the embedder's and the
-dataset's digests, for docs/experiments (the runs themselves are not committed):
+dataset's digests, for lab/experiments (the runs themselves are not committed):
 
-    python3 scripts/offline_summary.py [--merge docs/experiments/fitting-test.json] \
-        runs/NAME/offline-small-train/offline.json ... > docs/experiments/fitting-test.json
+    python3 scripts/offline_summary.py [--merge lab/experiments/fitting-test.json] \
+        runs/NAME/offline-small-train/offline.json ... > lab/experiments/fitting-test.json
 
 With --merge, the entries already in that file are kept unless a report of the same path is given
 (a report given again replaces its entry); the list is sorted by report path. A report that is

@@ -4,7 +4,7 @@ config.json (so `--embedder tcn:models/NAME` loads it like a run), metrics.csv, 
 checkpoint, the experiment config it was trained from, its held-out offline reports, and a
 CARD.md saying how to regenerate the data, retrain and what it scored.
 
-    python3 scripts/ship_model.py --run runs/X --config configs/experiments/X.toml \
+    python3 scripts/ship_model.py --run runs/X --config lab/configs/X.toml \
         --name tcn-pouring-64 --datagen "phasebench datagen --task pouring ..." [--force] \
         [--rescore DATA [--phasebench BIN]]
 
@@ -120,7 +120,7 @@ lines = [
     f"scripts/reproduce_model.sh models/{a.name} {cfg['data']}   # the same, compared with the shipped curve",
     "```",
     f"Training took {wall:.1f} min wall-clock (training and per-epoch validation) on the 2-core "
-    "CPU machine (see docs/experiments for what shared it). Training is deterministic and "
+    "CPU machine (see lab/experiments for what shared it). Training is deterministic and "
     "independent of the thread count: the same data and config give the same metrics.csv. "
     "The learning curve is `metrics.csv` here (validation after every epoch; epoch 0 is the "
     "untrained network).",

@@ -60,7 +60,7 @@ struct BuildArgs {
     #[arg(long, num_args = 1..)]
     runs: Vec<PathBuf>,
     /// Directories of re-run records (`leaderboard verify --rerun N --record DIR`) that mark
-    /// rows as re-run; default: the repository's own, benchmarks/results/reruns. Records among
+    /// rows as re-run; default: the repository's own, lab/results/reruns. Records among
     /// the --results are never read: they are the submitter's word.
     #[arg(long, num_args = 1..)]
     reruns: Option<Vec<PathBuf>>,

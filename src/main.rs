@@ -33,7 +33,7 @@ enum Command {
     Datagen(datagen_cmd::DatagenArgs),
     /// Train a TCN embedder on a dataset (learning curves, checkpoints, --resume).
     Train(train_cmd::TrainArgs),
-    /// Measure training-step throughput (compare with benchmarks/pytorch/tcn_train_bench.py).
+    /// Measure training-step throughput (compare with lab/pytorch/tcn_train_bench.py).
     TrainBench(train_cmd::TrainBenchArgs),
     /// Turn dataset episodes or MCAP episode logs into a rerun recording (.rrd or a viewer).
     Viz(viz_cmd::VizArgs),

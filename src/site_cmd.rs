@@ -27,7 +27,7 @@ pub struct SiteArgs {
     #[arg(long, num_args = 1..)]
     runs: Vec<PathBuf>,
     /// Directories of re-run records that mark rows as re-run; default: the repository's own,
-    /// benchmarks/results/reruns. Records among the --results are never read.
+    /// lab/results/reruns. Records among the --results are never read.
     #[arg(long, num_args = 1..)]
     reruns: Option<Vec<PathBuf>>,
     /// Output directory.
@@ -49,7 +49,7 @@ pub struct FigureArgs {
     /// Result directories (results*.parquet, offline*.json).
     #[arg(long, num_args = 1..)]
     results: Vec<PathBuf>,
-    /// Training metrics (metrics.csv of runs, or docs/experiments/*.csv) for learning-curves;
+    /// Training metrics (metrics.csv of runs, or lab/experiments/*.csv) for learning-curves;
     /// each labelled by its file stem (or its run directory's name for metrics.csv).
     #[arg(long, num_args = 1..)]
     metrics: Vec<PathBuf>,

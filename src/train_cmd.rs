@@ -20,7 +20,7 @@ fn defaults() -> TrainConfig {
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// A complete training configuration (TOML, the fields of the run's `config.json`; see
-    /// `configs/experiments/`). Unknown keys are refused. The tuning flags conflict with it;
+    /// `lab/configs/`). Unknown keys are refused. The tuning flags conflict with it;
     /// `--data` overrides its `data`.
     #[arg(long)]
     config: Option<PathBuf>,

@@ -2,7 +2,7 @@
 //! phases of `--episodes` worlds (no rendering), reads each phase's fill level
 //! ([`PouringWorld::fill_level`]) and prints the reference-sequence 1-NN accuracy of the level
 //! as the embedding, over every ordered pair of episodes, with the level per phase. The same
-//! measure `scripts/pouring_level_ceiling.py` takes of a rendered dataset's scene records, here
+//! measure `lab/scripts/pouring_level_ceiling.py` takes of a rendered dataset's scene records, here
 //! for physics that no dataset has yet.
 //!
 //! ```sh

@@ -14,7 +14,7 @@
 //!   frames of a reference sequence of another episode (view `reference_view`); the predicted
 //!   phase is the neighbour's. Exact-phase accuracy, mean |Δphase| and the confusion matrix,
 //!   over every ordered pair of episodes.
-//! - [`alignment`]: per ordered pair of same-view sequences of different episodes, the
+//! - [`alignment()`]: per ordered pair of same-view sequences of different episodes, the
 //!   nearest-neighbour alignment σ(i) of every frame i; the TCN *alignment error* (mean
 //!   |σ(i) − i| / (num_phases − 1), 0 = perfect, as in Sermanet et al.) and *Kendall's τ* of
 //!   (i, σ(i)) (tau-b, as TCC reports it; 1 = perfectly ordered).
@@ -30,7 +30,7 @@
 //!   and standard deviation too.
 //!
 //! Modules: [`embeddings`] (the table, the nearest-phase rule, the 1-NN statistics and the
-//! value order), [`alignment`], [`rank`] (rank statistics with ties).
+//! value order), [`mod@alignment`], [`rank`] (rank statistics with ties).
 
 pub mod alignment;
 pub mod embeddings;

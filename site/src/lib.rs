@@ -5,7 +5,7 @@
 //! runs' `config.json`/`metrics.csv`, and datasets for their cards; it runs no benchmark. The
 //! output opens from `file://` with no server and no network: every style sheet, script and
 //! image is a file beside the pages, referenced by a relative path. [`figures`] draws the
-//! figures (also on their own, for `scripts/figures/`), [`plot`] the chart kinds.
+//! figures (also on their own, for `lab/scripts/figures/`), [`plot`] the chart kinds.
 
 pub mod figures;
 pub mod pages;

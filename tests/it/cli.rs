@@ -220,6 +220,8 @@ fn every_link_in_the_docs_resolves() {
         root.join("docs"),
         root.join("models"),
         root.join("benchmarks"),
+        root.join("lab"),
+        root.join("tests/fixtures"),
     ];
     while let Some(dir) = dirs.pop() {
         for entry in std::fs::read_dir(&dir).unwrap() {

@@ -1,5 +1,5 @@
 //! LeRobot interop (issue #25): `dataset export --format lerobot` writes the v3.0 layout that
-//! LeRobot reads (checked here with pyarrow; `benchmarks/interop/lerobot.sh` loads it with
+//! LeRobot reads (checked here with pyarrow; `lab/interop/lerobot.sh` loads it with
 //! LeRobot itself), and `eval offline --data lerobot:DIR` scores an export exactly as the native
 //! dataset on the metrics that need no labels.
 

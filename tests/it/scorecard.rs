@@ -36,7 +36,7 @@ fn max_abs_goal_mean(file: &Path) -> (f64, u32) {
 fn the_scorecard_checks_the_papers_claims_on_committed_results() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("card");
-    let suites = root().join("benchmarks/results/2026-12-14-world-v2/suites");
+    let suites = root().join("lab/results/2026-12-14-world-v2/suites");
     let run = |extra: &[&str]| {
         let mut args = vec![
             "scorecard",
@@ -135,7 +135,7 @@ fn the_scorecard_checks_the_papers_claims_on_committed_results() {
     assert!(run(&["--force"]).status.success());
 
     // Mixed suite versions are refused as the leaderboard refuses them, naming both files.
-    let v1 = root().join("benchmarks/results/2026-12-14/suites/counting-v1-oracle");
+    let v1 = root().join("lab/results/2026-12-14/suites/counting-v1-oracle");
     let mixed = phasebench(&[
         "scorecard",
         "--results",

@@ -108,7 +108,7 @@ fn fmt_value(v: f64) -> String {
 fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
     let dir = tempfile::tempdir().unwrap();
     let site = dir.path().join("site");
-    let results = root().join("benchmarks/results/2026-12-14-world-v2");
+    let results = root().join("lab/results/2026-12-14-world-v2");
     let models = root().join("models");
     let fixture = crate::fixture();
     let out = phasebench(&[
@@ -302,8 +302,8 @@ fn the_site_loads_in_a_headless_browser_with_the_result_files_numbers() {
 #[test]
 fn leaderboard_refuses_mixed_suite_versions_naming_both_files() {
     // The committed v1 and v2 results of the same suites.
-    let v1 = root().join("benchmarks/results/2026-12-14/suites/counting-v1-oracle");
-    let v2 = root().join("benchmarks/results/2026-12-14-world-v2/suites/counting-v2-oracle");
+    let v1 = root().join("lab/results/2026-12-14/suites/counting-v1-oracle");
+    let v2 = root().join("lab/results/2026-12-14-world-v2/suites/counting-v2-oracle");
     let dir = tempfile::tempdir().unwrap();
     let out = phasebench(&[
         "leaderboard",
@@ -329,8 +329,8 @@ fn leaderboard_refuses_mixed_suite_versions_naming_both_files() {
 
 #[test]
 fn verify_accepts_a_committed_result_file_and_names_what_is_wrong_with_a_doctored_one() {
-    let file = root()
-        .join("benchmarks/results/2026-12-14-world-v2/suites/counting-v2-pixels/results.parquet");
+    let file =
+        root().join("lab/results/2026-12-14-world-v2/suites/counting-v2-pixels/results.parquet");
     let out = phasebench(&["leaderboard", "verify", file.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out));
     assert!(
@@ -339,8 +339,7 @@ fn verify_accepts_a_committed_result_file_and_names_what_is_wrong_with_a_doctore
         text(&out)
     );
     // A v1 file names a suite this phasebench no longer ships.
-    let old =
-        root().join("benchmarks/results/2026-12-14/suites/counting-v1-pixels/results.parquet");
+    let old = root().join("lab/results/2026-12-14/suites/counting-v1-pixels/results.parquet");
     let out = phasebench(&["leaderboard", "verify", old.to_str().unwrap()]);
     assert!(!out.status.success());
     assert!(text(&out).contains("counting-v1"), "{}", text(&out));
@@ -351,8 +350,8 @@ fn result_files_written_by_pyarrow_verify_with_every_codec_and_list_naming() {
     // issue #24: the same rows rewritten by pyarrow, the tool most of the field writes Parquet
     // with: each codec, Parquet-compliant (`element`) and legacy (`item`) list naming, and
     // pyarrow's nullable columns. Each must read and verify as the original does.
-    let original = root()
-        .join("benchmarks/results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
+    let original =
+        root().join("lab/results/2026-12-16-world-v3/suites/counting-v3-pixels/results.parquet");
     let dir = tempfile::tempdir().unwrap();
     let script = format!(
         "import pyarrow.parquet as pq\n\
@@ -421,7 +420,7 @@ fn verify_rerun_within_a_minute(file: &Path, cwd: &Path, spec: &str) -> std::pro
 }
 
 fn committed_suites() -> PathBuf {
-    root().join("benchmarks/results/2026-12-14-world-v2/suites")
+    root().join("lab/results/2026-12-14-world-v2/suites")
 }
 
 /// Issue #47: `verify --rerun` never executes, fetches or opens what a result file names. A

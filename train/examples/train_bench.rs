@@ -1,6 +1,6 @@
 //! `phasebench train-bench` without the rest of the CLI (no renderer, no rerun): training-step
 //! and inference throughput of the paper's network, so that a release build of it takes
-//! minutes rather than half an hour. `benchmarks/scripts/train_throughput.sh` runs it.
+//! minutes rather than half an hour. `lab/scripts/train_throughput.sh` runs it.
 //!
 //!     cargo run --release -p phasebench-train --example train_bench -- 64 96
 //!     cargo run --release -p phasebench-train --example train_bench -- --inference 64

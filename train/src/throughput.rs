@@ -1,4 +1,4 @@
-//! Throughput benchmarks, matched to `benchmarks/pytorch/tcn_train_bench.py`: a training step
+//! Throughput benchmarks, matched to `lab/pytorch/tcn_train_bench.py`: a training step
 //! of the paper's network (16 triplets = 48 images, Adam, float32), and inference (no autodiff
 //! graph) at a given batch size.
 

@@ -334,7 +334,7 @@ impl ResultSet {
 
 /// The repository's own re-run records (`leaderboard verify --rerun N --record DIR`), read
 /// when no other directory of records is given ([`ResultSet::with_reruns`]).
-pub const DEFAULT_RERUNS: &str = "benchmarks/results/reruns";
+pub const DEFAULT_RERUNS: &str = "lab/results/reruns";
 
 /// Reads every `results*.parquet` and `offline*.json` under `dirs` (files are taken as they
 /// are). Re-run records found there are not read: a record beside a submitted file is the

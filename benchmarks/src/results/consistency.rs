@@ -463,7 +463,7 @@ mod tests {
 
     #[test]
     fn every_committed_result_file_is_consistent() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../lab/results");
         let mut files = 0;
         let mut stack = vec![root];
         while let Some(dir) = stack.pop() {

@@ -19,7 +19,7 @@ pub struct AdapterDescription {
     pub samples: u32,
 }
 
-/// The order in which [`Renderer::new`] prefers adapters, lowest first: hardware GPUs
+/// The order in which [`super::Renderer::new`] prefers adapters, lowest first: hardware GPUs
 /// (discrete, integrated) before virtual and CPU ones, then by backend. Among CPU adapters GL
 /// comes first: Mesa's llvmpipe through GL rendered every committed dataset and result file,
 /// and lavapipe (the same rasterizer behind Vulkan, which installing ffmpeg pulls in through

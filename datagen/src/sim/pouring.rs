@@ -303,7 +303,7 @@ impl PouringWorld {
     }
 
     /// The fill level: the height below which 95 % of the in-cup particles' tops lie, as a
-    /// fraction of the cup's height (0 for an empty cup). What `scripts/pouring_level_ceiling.py`
+    /// fraction of the cup's height (0 for an empty cup). What `lab/scripts/pouring_level_ceiling.py`
     /// reads off a dataset's scene records.
     pub fn fill_level(&self) -> f32 {
         let mut tops: Vec<f32> = self

@@ -271,7 +271,7 @@ impl TrainConfig {
 
 impl TrainConfig {
     /// Reads a complete configuration from a TOML file (the fields of a run's `config.json`;
-    /// `configs/experiments/` holds the recorded ones). Unknown keys are refused by name.
+    /// `lab/configs/` holds the recorded ones). Unknown keys are refused by name.
     pub fn from_toml_file(path: &Path) -> Result<Self, TrainError> {
         let text = std::fs::read_to_string(path).map_err(|e| {
             TrainError::Config(format!(

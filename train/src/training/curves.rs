@@ -95,7 +95,7 @@ const METRICS_REQUIRED: [&str; 9] = [
     "epoch_s",
 ];
 
-/// Reads a `metrics.csv` (training's, or a copy such as `docs/experiments/NAME.csv`): columns by
+/// Reads a `metrics.csv` (training's, or a copy such as `lab/experiments/NAME.csv`): columns by
 /// their header names, so files written before a column existed still read. The one reader of
 /// the format (the site's learning curves use it too); a missing column, a short row or a cell
 /// that is not a number is an error naming the file and line.

@@ -294,7 +294,7 @@ fn the_supervised_ceilings_train() {
 
 #[test]
 fn experiment_configs_parse_and_unknown_keys_are_refused() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/experiments");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../lab/configs");
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();

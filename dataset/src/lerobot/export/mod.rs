@@ -220,10 +220,6 @@ fn install(stage: &Path, out: &Path) -> Result<()> {
     }
 }
 
-#[expect(
-    clippy::too_many_lines,
-    reason = "one pass over the episodes that writes the data files and gathers every table"
-)]
 /// The view names of `ds` as LeRobot camera keys, refused when two would collide.
 fn camera_keys(ds: &Dataset) -> Result<Vec<String>> {
     let cameras: Vec<String> = ds
@@ -391,6 +387,16 @@ fn add_scalars(
     }
 }
 
+/// The per-frame `int64` features: the phase, the count and LeRobot's own indices.
+const INT64_FEATURES: [&str; 6] = [
+    PHASE_FEATURE,
+    COUNT_FEATURE,
+    "frame_index",
+    "episode_index",
+    "index",
+    "task_index",
+];
+
 /// The features of `info.json`: every camera (an `image`, or a `video` with its codec), the
 /// phase, the count and LeRobot's own columns.
 fn features(
@@ -423,20 +429,15 @@ fn features(
             },
         );
     }
-    for name in [
-        PHASE_FEATURE,
-        COUNT_FEATURE,
-        "frame_index",
-        "episode_index",
-        "index",
-        "task_index",
-    ] {
+    for name in INT64_FEATURES {
         features.insert(name.to_string(), Feature::scalar("int64"));
     }
     features.insert("timestamp".to_string(), Feature::scalar("float32"));
     features
 }
 
+/// Writes the whole export into `stage`: the data files and videos in one pass over the
+/// episodes, then the episodes, tasks, stats, source and info tables.
 fn write_all(
     ds: &Dataset,
     stage: &Path,
@@ -566,14 +567,7 @@ mod tests {
         assert_eq!(f[&cams[0]].dtype, "image");
         assert_eq!(f[&cams[0]].shape, [48, 64, 3]);
         assert!(f[&cams[0]].info.is_none());
-        for k in [
-            PHASE_FEATURE,
-            COUNT_FEATURE,
-            "frame_index",
-            "episode_index",
-            "index",
-            "task_index",
-        ] {
+        for k in INT64_FEATURES {
             assert_eq!(f[k].dtype, "int64", "{k}");
         }
         assert_eq!(f["timestamp"].dtype, "float32");
