@@ -21,7 +21,7 @@ def within_one(confusion):
 
 def kendall_tau_b(x, y):
     """Kendall's tau-b (ties on either side), as phasebench computes it
-    (train::metrics::kendall_tau_b); NaN when a side is constant."""
+    (phasebench_metrics::kendall_tau_b); NaN when a side is constant."""
     c = d = tx = ty = 0
     for i in range(len(x)):
         for j in range(i + 1, len(x)):

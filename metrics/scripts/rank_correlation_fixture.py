@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes metrics/tests/fixtures/rank_correlations.json: random inputs (many with ties) and
 SciPy's Kendall tau-b and Spearman rho of each, the independent reference that
-`phasebench_eval::metrics` is tested against (to 1e-9).
+`phasebench_metrics::rank` is tested against (to 1e-9).
 
     pip install scipy numpy
     python3 metrics/scripts/rank_correlation_fixture.py > metrics/tests/fixtures/rank_correlations.json

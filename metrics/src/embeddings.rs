@@ -647,7 +647,7 @@ pub struct ValueOrder {
     /// Pairs where ρ is undefined (all distances equal), counted as 0.
     pub voc_undefined: usize,
     /// Per query episode (in episode order): the mean ρ of its pairs, undefined as 0 (see
-    /// `phasebench_eval::metrics::Alignment::tau_per_episode`). Empty in reports before format 3.
+    /// [`crate::Alignment::tau_per_episode`]). Empty in reports before format 3.
     #[serde(default)]
     pub voc_per_episode: Vec<f64>,
     /// Per phase: mean L2 distance to the goal.
