@@ -4,8 +4,8 @@
 //! For every sequence (one episode of one camera, frames in order):
 //! - `phasebench.progress`: `1 − d(t, last) / max_s d(s, last)`, the distance of frame t's
 //!   embedding to the episode's own last frame, normalized per episode (1 at the goal, 0 at the
-//!   frame farthest from it; missing where every distance is 0). A hindsight label, as reward
-//!   annotation uses.
+//!   frame farthest from it; missing (NaN) where every distance is 0). A hindsight label, as
+//!   reward annotation uses: every episode, a failed one too, ends at 1.
 //! - with a reference sequence (another episode), `phasebench.reference_phase`: the position of
 //!   frame t's nearest reference frame ([`phasebench_metrics::nearest`]) over the reference's
 //!   length − 1, the NN policy's estimate of how far along the task the frame is (0 to 1).
@@ -31,10 +31,10 @@ pub struct SequenceSignals {
 pub fn descriptors(reference: bool) -> Vec<Descriptor> {
     let mut d = vec![Descriptor {
         name: "phasebench.progress".into(),
-        direction: "higher_is_better".into(),
+        direction: "higher".into(),
         bounds: Some([0.0, 1.0]),
-        unit: "fraction".into(),
-        missing: "null".into(),
+        unit: Some("fraction".into()),
+        missing_values: "nan".into(),
         description: "1 - distance of the frame's embedding to its episode's last frame, over \
                       the episode's largest such distance"
             .into(),
@@ -42,10 +42,10 @@ pub fn descriptors(reference: bool) -> Vec<Descriptor> {
     if reference {
         d.push(Descriptor {
             name: "phasebench.reference_phase".into(),
-            direction: "higher_is_better".into(),
+            direction: "higher".into(),
             bounds: Some([0.0, 1.0]),
-            unit: "fraction".into(),
-            missing: "null".into(),
+            unit: Some("fraction".into()),
+            missing_values: "forbidden".into(),
             description: "position of the frame's nearest neighbour in the reference episode, \
                           over the reference's length - 1"
                 .into(),

@@ -413,26 +413,70 @@ fn progress_signals_follow_lerobots_frame_signals_layout() {
     let from_lr = tmp.path().join("from-lr.parquet");
     let o = args(&format!("lerobot:{}", lr.display()), &from_lr);
     assert!(o.status.success(), "{}", text(&o));
-    // The documented layout (LeRobot's schema.py, lerobot.frame_signals v1); LeRobot 0.4.4
-    // does not ship that module, so the check is against the layout itself.
+    // The layout's rules, checked as LeRobot's schema.py (PR #4554 at commit 56d5080,
+    // `validate_frame_signal_table`) checks them, written here independently of the writer;
+    // LeRobot 0.4.4 does not ship that module.
     let script = format!(
         r#"
-import json
+import json, math
 import pyarrow as pa, pyarrow.parquet as pq
+RESERVED = ("index", "episode_index", "frame_index")
+
+def check(t):
+    raw = t.schema.metadata
+    p = b"lerobot.reward_scoring."
+    assert raw[p + b"format"] == b"lerobot.frame_signals", raw
+    assert raw[p + b"schema_version"] == b"1", raw
+    canon = lambda v: json.dumps(v, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    meta = {{}}
+    for k in (b"provenance", b"descriptors", b"episode_indices"):
+        meta[k.decode()] = json.loads(raw[p + k])
+        assert raw[p + k] == canon(meta[k.decode()]), (k, raw[p + k])
+    d = meta["descriptors"]
+    assert isinstance(d, dict) and isinstance(meta["provenance"], dict), meta
+    for name, v in d.items():
+        assert name.strip() and name not in RESERVED, name
+        assert set(v) == {{"description", "direction", "bounds", "unit", "missing_values"}}, v
+        assert v["description"].strip() and v["direction"] in {{"higher", "lower", "none"}}, v
+        assert v["missing_values"] in {{"forbidden", "nan"}}, v
+        assert v["unit"] is None or v["unit"].strip(), v
+        assert v["bounds"] is None or (len(v["bounds"]) == 2 and v["bounds"][0] <= v["bounds"][1]), v
+    eps = meta["episode_indices"]
+    assert eps == sorted(set(eps)) and all(e >= 0 for e in eps), eps
+    assert set(t.column_names) == set(RESERVED) | set(d), t.column_names
+    for c in RESERVED:
+        assert t.schema.field(c).type == pa.int64() and t.column(c).null_count == 0, c
+    idx, ep, fr = (t.column(c).to_pylist() for c in RESERVED)
+    assert all(b > a for a, b in zip(idx, idx[1:])), "index strictly increasing"
+    order = list(dict.fromkeys(ep))
+    assert order == sorted(order) and set(order) <= set(eps), order
+    for e in order:
+        rows = [i for i, x in enumerate(ep) if x == e]
+        f = [fr[i] for i in rows]
+        assert all(x >= 0 for x in f) and all(b > a for a, b in zip(f, f[1:])), e
+        assert len({{idx[i] - fr[i] for i in rows}}) == 1, e
+    for name, v in d.items():
+        col = t.column(name)
+        assert col.null_count == 0 and (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)), name
+        for x in col.to_pylist():
+            assert not math.isinf(x), name
+            assert not (math.isnan(x) and v["missing_values"] == "forbidden"), name
+            if v["bounds"] is not None and not math.isnan(x):
+                assert v["bounds"][0] <= x <= v["bounds"][1], (name, x)
+    return meta
+
 t = pq.read_table({out:?})
-assert t.schema.field("index").type == pa.int64()
-assert t.schema.field("episode_index").type == pa.int64()
-assert t.schema.field("frame_index").type == pa.int64()
-meta = {{k.decode(): json.loads(v) for k, v in t.schema.metadata.items()}}
-p = "lerobot.reward_scoring."
-assert meta[p + "format"] == "lerobot.frame_signals" and meta[p + "schema_version"] == "1", meta
-assert meta[p + "episode_indices"] == [0, 1], meta[p + "episode_indices"]
-names = [d["name"] for d in meta[p + "descriptors"]]
-assert names == ["phasebench.progress", "phasebench.reference_phase"], names
-for d in meta[p + "descriptors"]:
-    assert d["direction"] == "higher_is_better" and d["bounds"] == [0.0, 1.0], d
-    assert t.schema.field(d["name"]).type == pa.float64()
-prov = meta[p + "provenance"]
+meta = check(t)
+assert meta["episode_indices"] == [0, 1], meta["episode_indices"]
+d = meta["descriptors"]
+assert sorted(d) == ["phasebench.progress", "phasebench.reference_phase"], d
+assert d["phasebench.progress"]["missing_values"] == "nan", d
+assert d["phasebench.reference_phase"]["missing_values"] == "forbidden", d
+for v in d.values():
+    assert v["direction"] == "higher" and v["bounds"] == [0.0, 1.0] and v["unit"] == "fraction", v
+for name in d:
+    assert t.schema.field(name).type == pa.float64()
+prov = meta["provenance"]
 assert prov["embedder"]["name"] == "pixels" and prov["reference_episode"] == 0, prov
 assert len(prov["data"]["dataset_sha256"]) == 64, prov
 rows = t.to_pylist()
@@ -445,6 +489,7 @@ for r in rows:
         # The reference itself: every frame is its own nearest neighbour.
         assert r["phasebench.reference_phase"] == r["frame_index"] / 15, r
 other = pq.read_table({from_lr:?})
+check(other)
 for c in ["index", "episode_index", "frame_index", "phasebench.progress", "phasebench.reference_phase"]:
     assert other.column(c).to_pylist() == t.column(c).to_pylist(), c
 "#,
