@@ -41,12 +41,21 @@ for cfg in sorted((root / "lab" / "configs").glob("*.toml")):
     rows = list(csv.DictReader(metrics.open()))
     recorded = out / f"{name}.held-out.json"
     held_out = json.loads(recorded.read_text()) if recorded.exists() else {}
+    if isinstance(held_out, list):
+        # A summary by scripts/offline_summary.py (best and latest checkpoints, more measures):
+        # the table shows the best checkpoint's, and the file is kept as written.
+        held_out = {
+            e["split"]: {"accuracy": e["ref_accuracy"], "mean_abs_error": e["ref_mean_abs_error"]}
+            for e in held_out
+            if "offline-best-" in e["report"] or "offline-latest-" not in e["report"]
+        }
+        recorded = None
     for split in ("test", "test_ood"):
         p = runs / name / f"offline-{split}" / "offline.json"
         if p.exists():
             r = json.loads(p.read_text())["reference_sequence"]
             held_out[split] = {"accuracy": r["accuracy"], "mean_abs_error": r["mean_abs_error"]}
-    if held_out:
+    if held_out and recorded is not None:
         recorded.write_text(json.dumps(held_out, indent=1, sort_keys=True) + "\n")
     trained = [r for r in rows if int(r["epoch"]) > 0]
     if not trained:
