@@ -378,6 +378,58 @@ pq.write_table(eps, eps_path)
     );
 }
 
+/// `check(table)`: the `lerobot.frame_signals` v1 rules, as LeRobot's schema.py (PR #4554 at
+/// commit 56d5080, `validate_frame_signal_table`) checks them, written here apart from the
+/// writer. Returns the decoded metadata.
+const FRAME_SIGNALS_CHECK: &str = r#"
+import json, math
+import pyarrow as pa, pyarrow.parquet as pq
+RESERVED = ("index", "episode_index", "frame_index")
+
+def check(t):
+    raw = t.schema.metadata
+    p = b"lerobot.reward_scoring."
+    assert raw[p + b"format"] == b"lerobot.frame_signals", raw
+    assert raw[p + b"schema_version"] == b"1", raw
+    canon = lambda v: json.dumps(v, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    meta = {}
+    for k in (b"provenance", b"descriptors", b"episode_indices"):
+        meta[k.decode()] = json.loads(raw[p + k])
+        assert raw[p + k] == canon(meta[k.decode()]), (k, raw[p + k])
+    d = meta["descriptors"]
+    assert isinstance(d, dict) and isinstance(meta["provenance"], dict), meta
+    for name, v in d.items():
+        assert name.strip() and name not in RESERVED, name
+        assert set(v) == {"description", "direction", "bounds", "unit", "missing_values"}, v
+        assert v["description"].strip() and v["direction"] in {"higher", "lower", "none"}, v
+        assert v["missing_values"] in {"forbidden", "nan"}, v
+        assert v["unit"] is None or v["unit"].strip(), v
+        assert v["bounds"] is None or (len(v["bounds"]) == 2 and v["bounds"][0] <= v["bounds"][1]), v
+    eps = meta["episode_indices"]
+    assert eps == sorted(set(eps)) and all(e >= 0 for e in eps), eps
+    assert set(t.column_names) == set(RESERVED) | set(d), t.column_names
+    for c in RESERVED:
+        assert t.schema.field(c).type == pa.int64() and t.column(c).null_count == 0, c
+    idx, ep, fr = (t.column(c).to_pylist() for c in RESERVED)
+    assert all(b > a for a, b in zip(idx, idx[1:])), "index strictly increasing"
+    order = list(dict.fromkeys(ep))
+    assert order == sorted(order) and set(order) <= set(eps), order
+    for e in order:
+        rows = [i for i, x in enumerate(ep) if x == e]
+        f = [fr[i] for i in rows]
+        assert all(x >= 0 for x in f) and all(b > a for a, b in zip(f, f[1:])), e
+        assert len({idx[i] - fr[i] for i in rows}) == 1, e
+    for name, v in d.items():
+        col = t.column(name)
+        assert col.null_count == 0 and (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)), name
+        for x in col.to_pylist():
+            assert not math.isinf(x), name
+            assert not (math.isnan(x) and v["missing_values"] == "forbidden"), name
+            if v["bounds"] is not None and not math.isnan(x):
+                assert v["bounds"][0] <= x <= v["bounds"][1], (name, x)
+    return meta
+"#;
+
 #[test]
 fn progress_signals_follow_lerobots_frame_signals_layout() {
     let tmp = tempfile::tempdir().unwrap();
@@ -413,58 +465,10 @@ fn progress_signals_follow_lerobots_frame_signals_layout() {
     let from_lr = tmp.path().join("from-lr.parquet");
     let o = args(&format!("lerobot:{}", lr.display()), &from_lr);
     assert!(o.status.success(), "{}", text(&o));
-    // The layout's rules, checked as LeRobot's schema.py (PR #4554 at commit 56d5080,
-    // `validate_frame_signal_table`) checks them, written here independently of the writer;
-    // LeRobot 0.4.4 does not ship that module.
+    // The layout's rules (FRAME_SIGNALS_CHECK); LeRobot 0.4.4 does not ship that module.
     let script = format!(
         r#"
-import json, math
-import pyarrow as pa, pyarrow.parquet as pq
-RESERVED = ("index", "episode_index", "frame_index")
-
-def check(t):
-    raw = t.schema.metadata
-    p = b"lerobot.reward_scoring."
-    assert raw[p + b"format"] == b"lerobot.frame_signals", raw
-    assert raw[p + b"schema_version"] == b"1", raw
-    canon = lambda v: json.dumps(v, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
-    meta = {{}}
-    for k in (b"provenance", b"descriptors", b"episode_indices"):
-        meta[k.decode()] = json.loads(raw[p + k])
-        assert raw[p + k] == canon(meta[k.decode()]), (k, raw[p + k])
-    d = meta["descriptors"]
-    assert isinstance(d, dict) and isinstance(meta["provenance"], dict), meta
-    for name, v in d.items():
-        assert name.strip() and name not in RESERVED, name
-        assert set(v) == {{"description", "direction", "bounds", "unit", "missing_values"}}, v
-        assert v["description"].strip() and v["direction"] in {{"higher", "lower", "none"}}, v
-        assert v["missing_values"] in {{"forbidden", "nan"}}, v
-        assert v["unit"] is None or v["unit"].strip(), v
-        assert v["bounds"] is None or (len(v["bounds"]) == 2 and v["bounds"][0] <= v["bounds"][1]), v
-    eps = meta["episode_indices"]
-    assert eps == sorted(set(eps)) and all(e >= 0 for e in eps), eps
-    assert set(t.column_names) == set(RESERVED) | set(d), t.column_names
-    for c in RESERVED:
-        assert t.schema.field(c).type == pa.int64() and t.column(c).null_count == 0, c
-    idx, ep, fr = (t.column(c).to_pylist() for c in RESERVED)
-    assert all(b > a for a, b in zip(idx, idx[1:])), "index strictly increasing"
-    order = list(dict.fromkeys(ep))
-    assert order == sorted(order) and set(order) <= set(eps), order
-    for e in order:
-        rows = [i for i, x in enumerate(ep) if x == e]
-        f = [fr[i] for i in rows]
-        assert all(x >= 0 for x in f) and all(b > a for a, b in zip(f, f[1:])), e
-        assert len({{idx[i] - fr[i] for i in rows}}) == 1, e
-    for name, v in d.items():
-        col = t.column(name)
-        assert col.null_count == 0 and (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)), name
-        for x in col.to_pylist():
-            assert not math.isinf(x), name
-            assert not (math.isnan(x) and v["missing_values"] == "forbidden"), name
-            if v["bounds"] is not None and not math.isnan(x):
-                assert v["bounds"][0] <= x <= v["bounds"][1], (name, x)
-    return meta
-
+{FRAME_SIGNALS_CHECK}
 t = pq.read_table({out:?})
 meta = check(t)
 assert meta["episode_indices"] == [0, 1], meta["episode_indices"]
