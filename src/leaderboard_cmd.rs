@@ -35,12 +35,8 @@ struct CompareArgs {
     /// NEW ...].
     #[arg(num_args = 2.., required = true)]
     pairs: Vec<PathBuf>,
-    /// Bootstrap resamples.
-    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
-    resamples: usize,
-    /// Bootstrap seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
     /// Also write the comparisons as JSON to this file (refused if it exists, unless --force).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -67,12 +63,8 @@ struct BuildArgs {
     /// Output directory: leaderboard.json, leaderboard.parquet, leaderboard.md.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
-    /// Bootstrap resamples.
-    #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
-    resamples: usize,
-    /// Bootstrap seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
     /// Replace an existing leaderboard.
     #[arg(long)]
     force: bool,
@@ -115,32 +107,41 @@ pub struct ScorecardArgs {
     /// Output directory: scorecard.json, scorecard.md.
     #[arg(long)]
     out: PathBuf,
+    #[command(flatten)]
+    bootstrap: BootstrapArgs,
+    /// Replace an existing scorecard.
+    #[arg(long)]
+    force: bool,
+}
+
+/// The bootstrap's flags, shared by the leaderboard, its comparisons and the scorecard.
+#[derive(Debug, Args)]
+struct BootstrapArgs {
     /// Bootstrap resamples.
     #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
     resamples: usize,
     /// Bootstrap seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Replace an existing scorecard.
-    #[arg(long)]
-    force: bool,
 }
 
-/// The bootstrap of `--resamples` and `--seed` (at least one resample).
-fn bootstrap_options(resamples: usize, seed: u64) -> Result<Options> {
-    if resamples == 0 {
-        anyhow::bail!("--resamples 0: need at least one resample");
+impl BootstrapArgs {
+    /// The bootstrap of `--resamples` and `--seed` (at least one resample).
+    fn options(&self) -> Result<Options> {
+        if self.resamples == 0 {
+            anyhow::bail!("--resamples 0: need at least one resample");
+        }
+        Ok(Options {
+            resamples: self.resamples,
+            seed: self.seed,
+            ..Options::default()
+        })
     }
-    Ok(Options {
-        resamples,
-        seed,
-        ..Options::default()
-    })
 }
 
 /// `phasebench scorecard`: the leaderboard's checks, then every claim on every complete row.
 pub fn scorecard(args: &ScorecardArgs) -> Result<ExitCode> {
-    let options = bootstrap_options(args.resamples, args.seed)?;
+    let options = args.bootstrap.options()?;
     let loaded = leaderboard::load(&args.results)?.with_runs(&args.runs);
     let card = leaderboard::scorecard::build(&loaded, options)?;
     let paths = card.write(&args.out, args.force)?;
@@ -160,7 +161,7 @@ pub fn run(args: &LeaderboardArgs) -> Result<ExitCode> {
 }
 
 fn build(args: &BuildArgs) -> Result<ExitCode> {
-    let options = bootstrap_options(args.resamples, args.seed)?;
+    let options = args.bootstrap.options()?;
     let loaded = leaderboard::load(&args.results)?
         .with_runs(&args.runs)
         .with_reruns(args.reruns.as_deref())?;
@@ -182,7 +183,7 @@ fn compare(args: &CompareArgs) -> Result<ExitCode> {
             args.pairs.len()
         );
     }
-    let options = bootstrap_options(args.resamples, args.seed)?;
+    let options = args.bootstrap.options()?;
     if let Some(path) = &args.json
         && path.exists()
         && !args.force

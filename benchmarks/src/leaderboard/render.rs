@@ -202,17 +202,12 @@ impl Leaderboard {
     pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, LeaderboardError> {
         let paths =
             ["leaderboard.json", "leaderboard.parquet", "leaderboard.md"].map(|n| dir.join(n));
-        if !force && let Some(p) = paths.iter().find(|p| p.exists()) {
-            return Err(file_err(p, "already exists; pass --force to replace it"));
-        }
-        phasebench_dataset::fsutil::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+        prepare_outputs(dir, &paths, force)?;
         phasebench_dataset::fsutil::write_json_atomic(&paths[0], self)
             .map_err(|e| file_err(&paths[0], e))?;
         let batch = self.to_batch().map_err(|e| file_err(&paths[1], e))?;
         crate::results::write(&paths[1], &batch)?;
-        let tmp = paths[2].with_extension("md.tmp");
-        std::fs::write(&tmp, self.to_markdown()).map_err(|e| file_err(&tmp, e))?;
-        std::fs::rename(&tmp, &paths[2]).map_err(|e| file_err(&paths[2], e))?;
+        write_text(&paths[2], &self.to_markdown())?;
         Ok(paths.to_vec())
     }
 
@@ -262,4 +257,22 @@ impl Table {
 /// ([`phasebench_dataset::text::printable`]) and unable to end the cell.
 pub(super) fn cell(s: &str) -> String {
     phasebench_dataset::text::printable(s).replace('|', "\\|")
+}
+
+/// Refuses to replace any of `paths` unless `force`, then creates `dir`: the first step of
+/// writing a leaderboard's or a scorecard's files.
+pub(super) fn prepare_outputs(
+    dir: &Path,
+    paths: &[PathBuf],
+    force: bool,
+) -> Result<(), LeaderboardError> {
+    if !force && let Some(p) = paths.iter().find(|p| p.exists()) {
+        return Err(file_err(p, "already exists; pass --force to replace it"));
+    }
+    phasebench_dataset::fsutil::create_dir_all(dir).map_err(|e| file_err(dir, e))
+}
+
+/// Writes `text` to `path` atomically (a temporary name, then renamed).
+pub(super) fn write_text(path: &Path, text: &str) -> Result<(), LeaderboardError> {
+    phasebench_dataset::fsutil::write_atomic(path, text.as_bytes()).map_err(|e| file_err(path, e))
 }

@@ -18,26 +18,13 @@ impl Renderer {
             .as_ref()
             .map_or(&targets.color_texture, |(t, _)| t);
         let (atlas_w, atlas_h) = (cols * self.width, rows * self.height);
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: source,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(atlas_h),
-                },
-            },
-            wgpu::Extent3d {
-                width: atlas_w,
-                height: atlas_h,
-                depth_or_array_layers: 1,
-            },
+        encode_texture_copy(
+            &mut encoder,
+            source,
+            &targets.readback,
+            targets.padded_row,
+            0,
+            [atlas_w, atlas_h],
         );
         self.queue.submit([encoder.finish()]);
         let slice = targets
@@ -70,26 +57,13 @@ impl Renderer {
             .resolve
             .as_ref()
             .map_or(&targets.color_texture, |(t, _)| t);
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: source,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: u64::from(s) * u64::from(targets.padded_row) * u64::from(self.height),
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
+        encode_texture_copy(
+            encoder,
+            source,
+            &targets.readback,
+            targets.padded_row,
+            u64::from(s) * u64::from(targets.padded_row) * u64::from(self.height),
+            [self.width, self.height],
         );
     }
 
@@ -148,4 +122,37 @@ impl Renderer {
         targets.readback.unmap();
         Ok(images)
     }
+}
+
+/// Records the copy of `source`'s top-left `width`x`height` texels into `readback` from byte
+/// `offset`, rows `padded_row` bytes apart: how both render paths read their images back.
+fn encode_texture_copy(
+    encoder: &mut wgpu::CommandEncoder,
+    source: &wgpu::Texture,
+    readback: &wgpu::Buffer,
+    padded_row: u32,
+    offset: u64,
+    [width, height]: [u32; 2],
+) {
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: source,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: readback,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset,
+                bytes_per_row: Some(padded_row),
+                rows_per_image: Some(height),
+            },
+        },
+        wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+    );
 }

@@ -25,7 +25,7 @@ mod claims;
 pub use claims::{CLAIMS, Claim, Rule, Verdict, claim};
 
 use super::bootstrap::{interval_seed, pooled_mean, stratified_bootstrap};
-use super::render::cell;
+use super::render::{cell, prepare_outputs, write_text};
 use super::{KnownRuns, Leaderboard, LeaderboardError, Options, ResultSet, Table, file_err};
 use crate::results::{TrialRow, error_percent_of};
 use crate::run::mean_std;
@@ -692,15 +692,10 @@ impl Scorecard {
     /// Refuses to replace them without `force`.
     pub fn write(&self, dir: &Path, force: bool) -> Result<Vec<PathBuf>, LeaderboardError> {
         let paths = ["scorecard.json", "scorecard.md"].map(|n| dir.join(n));
-        if !force && let Some(p) = paths.iter().find(|p| p.exists()) {
-            return Err(file_err(p, "already exists; pass --force to replace it"));
-        }
-        phasebench_dataset::fsutil::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+        prepare_outputs(dir, &paths, force)?;
         phasebench_dataset::fsutil::write_json_atomic(&paths[0], self)
             .map_err(|e| file_err(&paths[0], e))?;
-        let tmp = paths[1].with_extension("md.tmp");
-        std::fs::write(&tmp, self.to_markdown()).map_err(|e| file_err(&tmp, e))?;
-        std::fs::rename(&tmp, &paths[1]).map_err(|e| file_err(&paths[1], e))?;
+        write_text(&paths[1], &self.to_markdown())?;
         Ok(paths.to_vec())
     }
 
