@@ -89,17 +89,22 @@ pub struct RunArgs {
 
 /// The frames an embedder scores (`eval offline`, `progress`): a phasebench dataset or a LeRobot
 /// one.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct DataArgs {
     /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache, or
     /// lerobot:DIR, a LeRobot v3.0 dataset (scored without labels: Kendall's tau and the
     /// value-order correlation of the frame order).
     #[arg(long)]
     pub data: String,
-    /// Split (phasebench: default test; for lerobot:DIR a split of its info.json, default every
-    /// episode).
+    /// Split (phasebench: default test; for lerobot:DIR default every episode, else train, val
+    /// or test: the dataset's own splits where its info.json names train and val, else the
+    /// seeded rule by episode index that `train --data lerobot:DIR` uses).
     #[arg(long)]
     pub split: Option<String>,
+    /// lerobot:DIR only: the seed of the seeded split rule (a run trained on this data records
+    /// the one it used).
+    #[arg(long, default_value_t = phasebench_dataset::lerobot::splits::DEFAULT_SPLIT_SEED)]
+    pub split_seed: u64,
     /// lerobot:DIR only: the camera feature (observation.images.NAME or NAME; default the only
     /// camera, or a phasebench export's robot view).
     #[arg(long)]
@@ -117,8 +122,11 @@ impl DataArgs {
         if let DataSource::LeRobot(dir) = self.data.parse::<DataSource>()? {
             return Ok(Some(dir));
         }
-        if self.camera.is_some() || self.resize.is_some() {
-            anyhow::bail!("--camera and --resize apply to --data lerobot:DIR only");
+        if self.camera.is_some()
+            || self.resize.is_some()
+            || self.split_seed != phasebench_dataset::lerobot::splits::DEFAULT_SPLIT_SEED
+        {
+            anyhow::bail!("--camera, --resize and --split-seed apply to --data lerobot:DIR only");
         }
         Ok(None)
     }
@@ -129,8 +137,9 @@ impl DataArgs {
         Ok(load(
             dir,
             &ImportOptions {
-                camera: self.camera.clone(),
+                cameras: self.camera.iter().cloned().collect(),
                 split: self.split.clone(),
+                split_seed: self.split_seed,
                 resize: self.resize,
             },
         )?)

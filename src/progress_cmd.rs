@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use phasebench_dataset::DecodedSplit;
 use phasebench_dataset::lerobot::signals::FrameSignals;
-use phasebench_eval::progress::{descriptors, signals};
+use phasebench_eval::progress::{Goal, ProgressKind, descriptors, signals};
 use serde::Serialize;
 
 #[derive(Debug, Args)]
@@ -20,6 +20,15 @@ pub struct ProgressArgs {
     /// The data (a phasebench dataset's robot view, or a LeRobot dataset's camera).
     #[command(flatten)]
     source: crate::eval_cmd::DataArgs,
+    /// What phasebench.progress measures: toward-goal (the goal episodes' final frames; an
+    /// episode that does not get there does not reach 1) or hindsight (each episode's own last
+    /// frame; every episode ends at 1, written as phasebench.hindsight_progress).
+    #[arg(long, value_enum, default_value_t = ProgressArg::TowardGoal)]
+    progress: ProgressArg,
+    /// toward-goal: the split of the same data whose episodes define the goal (their final
+    /// frames).
+    #[arg(long, default_value = "train")]
+    goal_split: String,
     /// An episode of the same data as the reference sequence: adds
     /// phasebench.reference_phase, each frame's nearest reference frame over its length.
     #[arg(long)]
@@ -30,6 +39,24 @@ pub struct ProgressArgs {
     /// Replace --out if it exists.
     #[arg(long)]
     force: bool,
+}
+
+/// `--progress`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ProgressArg {
+    /// Toward the goal episodes' final frames.
+    TowardGoal,
+    /// Toward each episode's own last frame.
+    Hindsight,
+}
+
+impl From<ProgressArg> for ProgressKind {
+    fn from(a: ProgressArg) -> Self {
+        match a {
+            ProgressArg::TowardGoal => Self::TowardGoal,
+            ProgressArg::Hindsight => Self::Hindsight,
+        }
+    }
 }
 
 /// The frames to score: one camera, keys `(episode, view, frame)`, the frames' global index,
@@ -48,7 +75,19 @@ struct Provenance<'a> {
     git_commit: &'static str,
     embedder: &'a phasebench_eval::embedder::EmbedderInfo,
     data: &'a DataProvenance,
+    progress: ProgressKind,
+    /// toward-goal: the split whose episodes' final frames are the goal, and those episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    goal: Option<GoalProvenance<'a>>,
     reference_episode: Option<u64>,
+}
+
+/// Where the goal came from.
+#[derive(Debug, Serialize)]
+struct GoalProvenance<'a> {
+    split: &'a str,
+    episodes: Vec<u64>,
+    scale: f64,
 }
 
 /// The scored data: its directory and content digest, its format, split and camera.
@@ -94,23 +133,21 @@ fn native(dir: &Path, split: &str) -> Result<Frames> {
     })
 }
 
-pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
-    if args.out.exists() && !args.force {
-        anyhow::bail!(
-            "{}: already exists; pass --force to overwrite it",
-            args.out.display()
-        );
-    }
-    let src = &args.source;
-    let f = if let Some(dir) = src.lerobot()? {
-        let imported = src.load_lerobot(&dir)?;
+/// The frames of `split` (`None`: the data's default) of the data `src` names.
+fn load(src: &crate::eval_cmd::DataArgs, split: Option<&str>) -> Result<Frames> {
+    let src_split = crate::eval_cmd::DataArgs {
+        split: split.map(str::to_string).or_else(|| src.split.clone()),
+        ..src.clone()
+    };
+    Ok(if let Some(dir) = src.lerobot()? {
+        let imported = src_split.load_lerobot(&dir)?;
         let provenance = DataProvenance {
             dataset: dir.display().to_string(),
             dataset_sha256: imported.dataset_sha256,
             format: format!("lerobot {}", imported.info.codebase_version),
-            split: src.split.clone(),
+            split: src_split.split.clone(),
             view: None,
-            camera: Some(imported.camera),
+            camera: Some(imported.cameras[0].clone()),
         };
         Frames {
             frames: imported.frames,
@@ -121,9 +158,20 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     } else {
         native(
             &crate::remote_cmd::resolve_data(&src.data)?,
-            src.split.as_deref().unwrap_or("test"),
+            src_split.split.as_deref().unwrap_or("test"),
         )?
-    };
+    })
+}
+
+pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
+    if args.out.exists() && !args.force {
+        anyhow::bail!(
+            "{}: already exists; pass --force to overwrite it",
+            args.out.display()
+        );
+    }
+    let kind = ProgressKind::from(args.progress);
+    let f = load(&args.source, None)?;
     // A published run (`tcn:URL[@REVISION]`) is fetched and verified as `eval` fetches it.
     let (embedder, info) =
         crate::eval_cmd::load_embedder(&args.embedder, [f.frames.height, f.frames.width])?;
@@ -135,12 +183,34 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             format!("--reference-episode {e}: no such episode in the frames scored")
         })?),
     };
-    let per_sequence = signals(&emb, &seqs, f.view, reference.map(Vec::as_slice));
+    let goal = match kind {
+        ProgressKind::Hindsight => None,
+        ProgressKind::TowardGoal => {
+            let g = load(&args.source, Some(&args.goal_split))?;
+            let gemb = phasebench_eval::offline::embed_split(embedder.as_ref(), &g.frames)?;
+            let gseqs = gemb.ordered_sequences()?;
+            let goal = Goal::of(&gemb, &gseqs, g.view)
+                .with_context(|| format!("--goal-split {}: no episodes", args.goal_split))?;
+            let episodes: Vec<u64> = gseqs
+                .keys()
+                .filter(|(_, v)| *v == g.view)
+                .map(|(e, _)| *e)
+                .collect();
+            Some((goal, episodes))
+        }
+    };
+    let per_sequence = signals(
+        &emb,
+        &seqs,
+        f.view,
+        goal.as_ref().map(|(g, _)| g),
+        reference.map(Vec::as_slice),
+    );
     let mut out = FrameSignals {
         index: Vec::new(),
         episode_index: Vec::new(),
         frame_index: Vec::new(),
-        signals: descriptors(reference.is_some())
+        signals: descriptors(kind, reference.is_some())
             .into_iter()
             .map(|d| (d, Vec::new()))
             .collect(),
@@ -149,6 +219,12 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             git_commit: env!("PHASEBENCH_GIT_COMMIT"),
             embedder: &info,
             data: &f.provenance,
+            progress: kind,
+            goal: goal.as_ref().map(|(g, episodes)| GoalProvenance {
+                split: &args.goal_split,
+                episodes: episodes.clone(),
+                scale: g.scale,
+            }),
             reference_episode: args.reference_episode,
         })?,
     };
@@ -158,8 +234,9 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
             out.episode_index.push(i64::try_from(s.episode)?);
             out.frame_index.push(i64::try_from(t)?);
             out.signals[0].1.push(s.progress[t]);
+            out.signals[1].1.push(s.progress[t]);
             if let Some(r) = &s.reference_phase {
-                out.signals[1].1.push(Some(r[t]));
+                out.signals[2].1.push(Some(r[t]));
             }
         }
     }

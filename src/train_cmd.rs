@@ -6,10 +6,12 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use phasebench_dataset::source::DataSource;
 use phasebench_train::data::SamplerKind;
 use phasebench_train::model::{ConvInit, ModelPreset, Pooling};
 use phasebench_train::training::{
-    DeviceKind, EpochMetrics, LrSchedule, Objective, RunMode, TrainConfig, TrainProgress, train,
+    DeviceKind, EpochMetrics, LeRobotData, LrSchedule, Objective, RunMode, TrainConfig,
+    TrainProgress, train,
 };
 
 /// The defaults of every training option: those of [`TrainConfig::new`], not repeated here.
@@ -24,9 +26,29 @@ pub struct TrainArgs {
     /// `--data` overrides its `data`.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache.
+    /// Dataset directory, or URL (URL@REVISION) downloaded and verified into the cache, or
+    /// lerobot:DIR, a LeRobot v3.0 dataset (label-free: the cameras of one timestamp are the
+    /// positives, negatives lie a phase of normalized time away; see docs/lerobot.md).
     #[arg(long, required_unless_present = "config")]
     data: Option<String>,
+    /// lerobot:DIR: the camera features to train on, as views 0, 1, ... (NAME or
+    /// observation.images.NAME; default every camera). View 0 is validated on.
+    #[arg(long, value_delimiter = ',')]
+    cameras: Vec<String>,
+    /// lerobot:DIR: center-crop every frame to a square and resize it to this side.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(phasebench_dataset::image::RESOLUTION_ARG_RANGE))]
+    resize: Option<u32>,
+    /// lerobot:DIR: the seed of the seeded train / val / test rule by episode index (used where
+    /// the dataset's own splits name no train and val; the run records it and the episodes).
+    #[arg(long)]
+    split_seed: Option<u64>,
+    /// lerobot:DIR: phases of normalized time per episode; a negative lies at least one
+    /// phase's length (ceil(frames / phases)) from its anchor.
+    #[arg(long)]
+    time_phases: Option<u16>,
+    /// lerobot:DIR with one camera: positives within this many phases' length of the anchor.
+    #[arg(long)]
+    positive_window: Option<f64>,
     /// Negative sampler (random: the paper's).
     #[arg(long, conflicts_with = "config", value_enum, default_value_t = defaults().sampler)]
     sampler: SamplerKind,
@@ -129,8 +151,18 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         None => config_from_flags(args)?,
     };
     if let Some(data) = &args.data {
-        config.data = crate::remote_cmd::resolve_data(data)?;
+        match data.parse::<DataSource>()? {
+            DataSource::LeRobot(dir) => {
+                config.data = dir;
+                config.lerobot.get_or_insert_with(LeRobotData::default);
+            }
+            DataSource::Phasebench(_) => {
+                config.data = crate::remote_cmd::resolve_data(data)?;
+                config.lerobot = None;
+            }
+        }
     }
+    apply_lerobot_flags(args, &mut config)?;
     if let Some(device) = args.device {
         config.device = device;
     }
@@ -188,6 +220,38 @@ pub struct TrainBenchArgs {
     /// `--features phasebench-train/wgpu` or `/cuda`).
     #[arg(long, value_enum, default_value_t = DeviceKind::Flex)]
     device: DeviceKind,
+}
+
+/// The `lerobot:DIR` flags, onto the config's [`LeRobotData`] (refused for phasebench data).
+fn apply_lerobot_flags(args: &TrainArgs, config: &mut TrainConfig) -> Result<()> {
+    let given = !args.cameras.is_empty()
+        || args.resize.is_some()
+        || args.split_seed.is_some()
+        || args.time_phases.is_some()
+        || args.positive_window.is_some();
+    let Some(lerobot) = &mut config.lerobot else {
+        anyhow::ensure!(
+            !given,
+            "--cameras, --resize, --split-seed, --time-phases and --positive-window apply to --data lerobot:DIR only"
+        );
+        return Ok(());
+    };
+    if !args.cameras.is_empty() {
+        lerobot.cameras.clone_from(&args.cameras);
+    }
+    if args.resize.is_some() {
+        lerobot.resize = args.resize;
+    }
+    if let Some(seed) = args.split_seed {
+        lerobot.split_seed = seed;
+    }
+    if let Some(p) = args.time_phases {
+        lerobot.time.phases = p;
+    }
+    if let Some(w) = args.positive_window {
+        lerobot.time.positive_window = w;
+    }
+    Ok(())
 }
 
 fn config_from_flags(args: &TrainArgs) -> Result<TrainConfig> {
@@ -248,11 +312,11 @@ pub fn bench(args: &TrainBenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_ref_acc  val_ref_err  val_voc  val_dist_tau  val_spread  images/s  epoch_s";
+const EPOCH_HEADER: &str = "epoch  train_loss  val_loss  val_violation  val_1nn_acc  val_1nn_err  val_ref_acc  val_ref_err  val_voc  val_dist_tau  val_align_tau  val_spread  images/s  epoch_s";
 
 fn epoch_line(m: &EpochMetrics) -> String {
     format!(
-        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>7.3}  {:>12.3}  {:>10.3}  {:>8.1}  {:>7.1}",
+        "{:>5}  {:>10.4}  {:>8.4}  {:>13.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>11.3}  {:>7.3}  {:>12.3}  {:>13.3}  {:>10.3}  {:>8.1}  {:>7.1}",
         m.epoch,
         m.train_loss,
         m.val_loss,
@@ -263,6 +327,7 @@ fn epoch_line(m: &EpochMetrics) -> String {
         m.val_ref_phase_error,
         m.val_voc,
         m.val_distance_tau,
+        m.val_alignment_tau,
         m.val_spread,
         m.images_per_s,
         m.epoch_s

@@ -79,3 +79,21 @@ impl RunMode {
         }
     }
 }
+
+/// phasebench's cache directory (published datasets and runs fetched on demand, decoded video
+/// frames): `$PHASEBENCH_CACHE`, else `$XDG_CACHE_HOME/phasebench`, else `~/.cache/phasebench`.
+pub fn cache_root() -> std::path::PathBuf {
+    use std::path::PathBuf;
+    if let Some(dir) = std::env::var_os("PHASEBENCH_CACHE") {
+        return PathBuf::from(dir);
+    }
+    if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(dir).join("phasebench");
+    }
+    std::env::var_os("HOME")
+        .map_or_else(
+            || PathBuf::from(".cache"),
+            |h| PathBuf::from(h).join(".cache"),
+        )
+        .join("phasebench")
+}

@@ -373,7 +373,7 @@ pub fn evaluate_sequences(
         dataset: dataset.to_string(),
         source: format!("lerobot {}", imported.info.codebase_version),
         dataset_sha256: imported.dataset_sha256.clone(),
-        camera: imported.camera.clone(),
+        camera: imported.cameras[0].clone(),
         split: split.map(str::to_string),
         episodes: view.len(),
         frames: frames.len(),

@@ -765,23 +765,6 @@ async fn fetch_once(
     Ok((size, hex::encode(hasher.finalize())))
 }
 
-/// The local cache directory for download-on-demand: `$PHASEBENCH_CACHE`, else
-/// `$XDG_CACHE_HOME/phasebench`, else `~/.cache/phasebench`.
-pub(crate) fn cache_root() -> PathBuf {
-    if let Some(dir) = std::env::var_os("PHASEBENCH_CACHE") {
-        return PathBuf::from(dir);
-    }
-    if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
-        return PathBuf::from(dir).join("phasebench");
-    }
-    std::env::var_os("HOME")
-        .map_or_else(
-            || PathBuf::from(".cache"),
-            |h| PathBuf::from(h).join(".cache"),
-        )
-        .join("phasebench")
-}
-
 /// Resolves a dataset (or run) argument: a local path is returned as is; a `URL[@REVISION]` is
 /// downloaded (verified) into the cache unless already there, and its cache directory returned.
 pub fn resolve(
@@ -797,7 +780,7 @@ pub fn resolve(
     let rt = runtime();
     let revision = rt.block_on(remote.resolve(name))?;
     let key = hex::encode(Sha256::digest(url.trim_end_matches('/').as_bytes()));
-    let dir = cache_root().join(&key[..16]).join(&revision);
+    let dir = fsutil::cache_root().join(&key[..16]).join(&revision);
     if Manifest::path_in(&dir).exists() {
         // Verified when it was downloaded; a cheap size check catches truncation since.
         let manifest = Manifest::read(&dir)?;

@@ -381,7 +381,7 @@ pq.write_table(eps, eps_path)
 /// `check(table)`: the `lerobot.frame_signals` v1 rules, as LeRobot's schema.py (PR #4554 at
 /// commit 56d5080, `validate_frame_signal_table`) checks them, written here apart from the
 /// writer. Returns the decoded metadata.
-const FRAME_SIGNALS_CHECK: &str = r#"
+pub(crate) const FRAME_SIGNALS_CHECK: &str = r#"
 import json, math
 import pyarrow as pa, pyarrow.parquet as pq
 RESERVED = ("index", "episode_index", "frame_index")
@@ -473,7 +473,7 @@ t = pq.read_table({out:?})
 meta = check(t)
 assert meta["episode_indices"] == [0, 1], meta["episode_indices"]
 d = meta["descriptors"]
-assert sorted(d) == ["phasebench.progress", "phasebench.reference_phase"], d
+assert sorted(d) == ["phasebench.progress", "phasebench.reference_phase", "progress_sparse"], d
 assert d["phasebench.progress"]["missing_values"] == "nan", d
 assert d["phasebench.reference_phase"]["missing_values"] == "forbidden", d
 for v in d.values():
@@ -494,6 +494,7 @@ for r in rows:
         assert r["phasebench.reference_phase"] == r["frame_index"] / 15, r
 other = pq.read_table({from_lr:?})
 check(other)
+assert t.column("progress_sparse").to_pylist() == t.column("phasebench.progress").to_pylist()
 for c in ["index", "episode_index", "frame_index", "phasebench.progress", "phasebench.reference_phase"]:
     assert other.column(c).to_pylist() == t.column(c).to_pylist(), c
 "#,

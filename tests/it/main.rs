@@ -6,6 +6,7 @@ mod corrupt;
 mod datagen;
 mod eval;
 mod lerobot;
+mod lerobot_train;
 mod pipeline;
 mod publish;
 mod scorecard;

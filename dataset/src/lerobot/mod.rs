@@ -1,6 +1,8 @@
 //! LeRobot datasets (codebase version 3.0), in and out: [`export`] writes a phasebench dataset
-//! as one, [`read`] loads one camera of any of them for `eval offline --data lerobot:DIR`, and
-//! [`signals`] writes per-frame progress as LeRobot's `lerobot.frame_signals` v1.
+//! as one, [`read`] loads cameras of any of them (`eval offline`, `progress` and `train` with
+//! `--data lerobot:DIR`; [`splits`] says which episodes a split holds, [`frame_cache`] keeps
+//! decoded video), and [`signals`] writes per-frame progress as LeRobot's
+//! `lerobot.frame_signals` v1.
 //!
 //! The layout, as LeRobot's `lerobot.datasets` writes and reads it (`utils.py`,
 //! `dataset_metadata.py`, `io_utils.py`):
@@ -22,8 +24,10 @@
 //! the episodes table), decoded here with the system's `ffmpeg` program.
 
 pub mod export;
+pub mod frame_cache;
 pub mod read;
 pub mod signals;
+pub mod splits;
 pub mod video;
 
 use std::collections::BTreeMap;

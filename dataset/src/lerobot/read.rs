@@ -1,13 +1,16 @@
-//! Reading one camera of a LeRobot v3.0 dataset, for embedders to score (`eval offline --data
-//! lerobot:DIR`).
+//! Reading the cameras of a LeRobot v3.0 dataset, for embedders to score (`eval offline --data
+//! lerobot:DIR`, `progress`) and to train on (`train --data lerobot:DIR`).
 //!
-//! Every frame of the episodes asked for, in (episode, frame) order, as a [`DecodedSplit`]
-//! whose keys are `(episode_index, view 0, frame_index)`: the frame order is the progress. A
-//! camera of dtype `image` is decoded from the data files' PNG or JPEG bytes; one of dtype
-//! `video` by the system's `ffmpeg` (`ffmpeg` must be on `PATH`; it reads every codec LeRobot
-//! writes: AV1, H.264, HEVC), each episode the time range the episodes table gives it.
+//! Every frame of the episodes asked for as a [`DecodedSplit`] whose keys are
+//! `(episode_index, view, frame_index)`, `view` the camera's position in the cameras read: the
+//! frame order is the progress. A camera of dtype `image` is decoded from the data files' PNG
+//! or JPEG bytes; one of dtype `video` by the system's `ffmpeg` (`ffmpeg` must be on `PATH`;
+//! it reads every codec LeRobot writes: AV1, H.264, HEVC), each episode the time range the
+//! episodes table gives it, one frame at a time (one full-size frame in memory), resized as it
+//! comes and kept in the frame cache ([`super::frame_cache`]): a video is decoded once per
+//! resolution, not once per command.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -19,6 +22,8 @@ use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use rayon::prelude::*;
 
+use super::frame_cache::{EntryKey, FrameCache};
+use super::splits::{SplitRule, episodes_of};
 use super::{COUNT_FEATURE, EPISODES_DIR, ExportSource, INFO_PATH, Info, SOURCE_PATH, TASKS_PATH};
 use crate::error::{DatasetError, Result};
 use crate::frame::FrameKey;
@@ -29,24 +34,31 @@ use crate::reader::DecodedSplit;
 /// What to load.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ImportOptions {
-    /// The camera feature (`observation.images.<name>`, or just `<name>`); `None`: the only
-    /// camera, or a phasebench export's robot camera (`meta/phasebench.json`).
-    pub camera: Option<String>,
-    /// A split of `info.json`'s `splits` (its episode range); `None`: every episode.
+    /// The camera features (`observation.images.<name>`, or just `<name>`), read as views
+    /// 0, 1, ... in this order. Empty: [`load`] reads the only camera, or a phasebench
+    /// export's robot camera (`meta/phasebench.json`); [`load_cameras`] every camera.
+    pub cameras: Vec<String>,
+    /// A split ([`super::splits`]: the dataset's own where it names train and val, else the
+    /// seeded rule); `None`: every episode.
     pub split: Option<String>,
+    /// The seed of the seeded split rule.
+    pub split_seed: u64,
     /// Center-crop to a square and resize to this side (an embedder trained at 64 px).
     pub resize: Option<u32>,
 }
 
-/// One camera of a LeRobot dataset, decoded.
+/// Cameras of a LeRobot dataset, decoded.
 #[derive(Debug, Clone)]
 pub struct Imported {
     /// `meta/info.json`.
     pub info: Info,
-    /// The camera feature read.
-    pub camera: String,
-    /// Every frame: keys `(episode_index, 0, frame_index)`, sorted; counts from the `count`
-    /// feature where the dataset has one (a phasebench export), else 0.
+    /// The camera features read, in view order.
+    pub cameras: Vec<String>,
+    /// How the split was chosen (with a split).
+    pub split_rule: Option<SplitRule>,
+    /// Every frame: keys `(episode_index, view, frame_index)`, sorted; counts from the `count`
+    /// feature where the dataset has one (a phasebench export), else 0; view 0 marked as the
+    /// robot's.
     pub frames: DecodedSplit,
     /// `[N]` each frame's global `index` column, in the order of `frames.keys`.
     pub index: Vec<i64>,
@@ -234,24 +246,27 @@ fn read_episodes(root: &Path, info: &Info, camera: &str) -> Result<BTreeMap<u64,
     Ok(out)
 }
 
-/// The camera to read: as asked (with or without the `observation.images.` prefix), or the
-/// only one, or a phasebench export's robot view.
-fn pick_camera(root: &Path, info: &Info, wanted: Option<&str>) -> Result<String> {
+/// The camera feature `wanted` names (with or without the `observation.images.` prefix).
+fn named_camera(root: &Path, info: &Info, wanted: &str) -> Result<String> {
     let cameras = info.cameras();
-    if let Some(w) = wanted {
-        let full = format!("{}{w}", super::CAMERA_PREFIX);
-        return [w, full.as_str()]
-            .into_iter()
-            .find(|k| cameras.contains(k))
-            .map(str::to_string)
-            .ok_or_else(|| {
-                invalid(
-                    root,
-                    INFO_PATH,
-                    format!("no camera {w:?} (cameras: {})", cameras.join(", ")),
-                )
-            });
-    }
+    let full = format!("{}{wanted}", super::CAMERA_PREFIX);
+    [wanted, full.as_str()]
+        .into_iter()
+        .find(|k| cameras.contains(k))
+        .map(str::to_string)
+        .ok_or_else(|| {
+            invalid(
+                root,
+                INFO_PATH,
+                format!("no camera {wanted:?} (cameras: {})", cameras.join(", ")),
+            )
+        })
+}
+
+/// The one camera to read when none is named: the only one, or a phasebench export's robot
+/// view.
+fn default_camera(root: &Path, info: &Info) -> Result<String> {
+    let cameras = info.cameras();
     match cameras.as_slice() {
         [] => Err(invalid(
             root,
@@ -280,29 +295,6 @@ fn pick_camera(root: &Path, info: &Info, wanted: Option<&str>) -> Result<String>
                 )
             })
         }
-    }
-}
-
-/// The episode range of `split` in `info.json`'s `splits`.
-fn split_range(root: &Path, info: &Info, split: &str) -> Result<std::ops::Range<u64>> {
-    let spec = info
-        .splits
-        .get(split)
-        .ok_or_else(|| DatasetError::NoSuchSplit {
-            path: root.to_path_buf(),
-            split: split.to_string(),
-            available: info.splits.keys().cloned().collect::<Vec<_>>().join(", "),
-        })?;
-    let parsed = spec
-        .split_once(':')
-        .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)));
-    match parsed {
-        Some((a, b)) if a <= b => Ok(a..b),
-        _ => Err(invalid(
-            root,
-            INFO_PATH,
-            format!("split {split:?} is {spec:?}, not FIRST:END"),
-        )),
     }
 }
 
@@ -476,21 +468,182 @@ fn assemble(
     Ok(images)
 }
 
-/// Loads one camera of the LeRobot dataset at `root`.
+/// Loads one camera of the LeRobot dataset at `root`: the one `options.cameras` names (at most
+/// one), else the only camera or a phasebench export's robot camera.
 pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
     let info = Info::read(root)?;
-    let camera = pick_camera(root, &info, options.camera.as_deref())?;
-    let feature = &info.features[&camera];
-    let range = options
-        .split
-        .as_deref()
-        .map(|s| split_range(root, &info, s))
-        .transpose()?;
-    let mut episodes = read_episodes(root, &info, &camera)?;
-    if let Some(r) = &range {
-        episodes.retain(|e, _| r.contains(e));
+    let camera = match options.cameras.as_slice() {
+        [] => default_camera(root, &info)?,
+        [one] => named_camera(root, &info, one)?,
+        many => {
+            return Err(invalid(
+                root,
+                INFO_PATH,
+                format!("{} cameras named where one is read", many.len()),
+            ));
+        }
+    };
+    read_cameras(root, info, vec![camera], options)
+}
+
+/// Loads the cameras `options.cameras` names (every camera when it is empty) as views 0, 1,
+/// ...: every episode of the split in each camera, the frames of one timestamp under the same
+/// `(episode, frame)`.
+pub fn load_cameras(root: &Path, options: &ImportOptions) -> Result<Imported> {
+    let info = Info::read(root)?;
+    let cameras: Vec<String> = if options.cameras.is_empty() {
+        info.cameras().into_iter().map(str::to_string).collect()
+    } else {
+        let mut named = Vec::new();
+        for c in &options.cameras {
+            let full = named_camera(root, &info, c)?;
+            if named.contains(&full) {
+                return Err(invalid(
+                    root,
+                    INFO_PATH,
+                    format!("camera {full:?} named twice"),
+                ));
+            }
+            named.push(full);
+        }
+        named
+    };
+    if cameras.is_empty() {
+        return Err(invalid(
+            root,
+            INFO_PATH,
+            "no feature of dtype image or video",
+        ));
     }
+    read_cameras(root, info, cameras, options)
+}
+
+/// One camera's frames, in (episode, frame) order.
+struct CameraFrames {
+    size: [u32; 2],
+    images: Vec<u8>,
+}
+
+fn read_cameras(
+    root: &Path,
+    info: Info,
+    cameras: Vec<String>,
+    options: &ImportOptions,
+) -> Result<Imported> {
+    let manifest = Manifest::build(root)?;
+    let cache = FrameCache::default_location();
     let task_names = read_tasks(root)?;
+    let mut wanted = read_episodes(root, &info, &cameras[0])?;
+    let split_rule = options
+        .split
+        .as_ref()
+        .map(|_| SplitRule::for_dataset(&info, options.split_seed));
+    if let (Some(split), Some(rule)) = (&options.split, split_rule) {
+        let all: BTreeSet<u64> = wanted.keys().copied().collect();
+        let keep = episodes_of(root, &info, &all, split, rule)?;
+        wanted.retain(|e, _| keep.contains(e));
+    }
+    let mut first: Option<(Rows, Vec<usize>)> = None;
+    let mut decoded = Vec::with_capacity(cameras.len());
+    for camera in &cameras {
+        let mut episodes = read_episodes(root, &info, camera)?;
+        episodes.retain(|e, _| wanted.contains_key(e));
+        let image = info.features[camera].dtype == "image";
+        let mut rows = read_rows(root, camera, image, &episodes, &task_names)?;
+        let order = complete_order(root, &mut rows, &episodes)?;
+        let frames = decode_camera(
+            root,
+            &info,
+            camera,
+            &rows,
+            &order,
+            &episodes,
+            options.resize,
+            &manifest,
+            &cache,
+        )?;
+        if let Some(CameraFrames { size, .. }) = decoded.first()
+            && *size != frames.size
+        {
+            return Err(invalid(
+                root,
+                INFO_PATH,
+                format!(
+                    "cameras {} ({}x{}) and {camera} ({}x{}) differ in size: resize them to one (--resize N)",
+                    cameras[0], size[1], size[0], frames.size[1], frames.size[0]
+                ),
+            ));
+        }
+        decoded.push(frames);
+        rows.encoded = Vec::new();
+        if first.is_none() {
+            first = Some((rows, order));
+        }
+    }
+    let (rows, order) = first.expect("at least one camera");
+    let [height, width] = decoded[0].size;
+    let n = rgb_len(width, height);
+    // Interleave by episode: (episode, camera 0 frames), (episode, camera 1 frames), ...
+    let (mut keys, mut counts, mut index, mut is_robot_view) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut images = Vec::with_capacity(decoded.iter().map(|d| d.images.len()).sum());
+    let mut at = 0;
+    for (&e, meta) in &wanted {
+        let len = usize::try_from(meta.length).unwrap_or(usize::MAX);
+        let block = &order[at..at + len];
+        for (view, camera) in decoded.iter().enumerate() {
+            let view = u16::try_from(view)
+                .map_err(|_| invalid(root, INFO_PATH, "more than 65535 cameras"))?;
+            images.extend_from_slice(&camera.images[at * n..(at + len) * n]);
+            for &i in block {
+                keys.push(FrameKey {
+                    episode: e,
+                    view,
+                    phase: rows.keys[i].phase,
+                });
+                counts.push(rows.counts[i]);
+                index.push(rows.global[i]);
+                is_robot_view.push(view == 0);
+            }
+        }
+        at += len;
+    }
+    Ok(Imported {
+        info,
+        cameras,
+        split_rule,
+        frames: DecodedSplit {
+            width,
+            height,
+            images,
+            keys,
+            counts,
+            is_robot_view,
+        },
+        index,
+        tasks: rows.tasks,
+        dataset_sha256: manifest.content_sha256(),
+    })
+}
+
+/// One camera's frames of `episodes` (rows in `order`), decoded: PNG or JPEG bytes in
+/// parallel, or each episode's video range through the frame cache.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one call site, every argument named"
+)]
+fn decode_camera(
+    root: &Path,
+    info: &Info,
+    camera: &str,
+    rows: &Rows,
+    order: &[usize],
+    episodes: &BTreeMap<u64, EpisodeMeta>,
+    side: Option<u32>,
+    manifest: &Manifest,
+    cache: &FrameCache,
+) -> Result<CameraFrames> {
+    let feature = &info.features[camera];
     let (mut h, mut w) = match feature.shape.as_slice() {
         [h, w, 3] => (*h, *w),
         [3, h, w] => (*h, *w),
@@ -502,24 +655,13 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
             ));
         }
     };
-    let image = feature.dtype == "image";
-    let mut rows = read_rows(root, &camera, image, &episodes, &task_names)?;
-    let order = complete_order(root, &mut rows, &episodes)?;
-    let Rows {
-        keys,
-        counts,
-        global,
-        encoded,
-        tasks,
-    } = rows;
-    let side = options.resize;
-    let decoded: Vec<Vec<u8>> = if image {
-        order
+    let decoded: Vec<u8> = if feature.dtype == "image" {
+        let frames: Vec<Vec<u8>> = order
             .par_iter()
             .map(|&i| {
-                let k = keys[i];
+                let k = rows.keys[i];
                 let img =
-                    image::load_from_memory(&encoded[i]).map_err(|e| DatasetError::Image {
+                    image::load_from_memory(&rows.encoded[i]).map_err(|e| DatasetError::Image {
                         location: format!(
                             "{} {camera} episode {} frame {}",
                             root.display(),
@@ -530,38 +672,45 @@ pub fn load(root: &Path, options: &ImportOptions) -> Result<Imported> {
                     })?;
                 Ok(finish(img.to_rgb8(), side))
             })
-            .collect::<Result<_>>()?
+            .collect::<Result<_>>()?;
+        let out_size = side.map_or([h, w], |s| [u64::from(s), u64::from(s)]);
+        let size = out_size.map(|v| u32::try_from(v).unwrap_or(0));
+        assemble(root, camera, &frames, order, &rows.keys, size)?
     } else {
-        let mut out = Vec::with_capacity(order.len());
-        for meta in episodes.values() {
+        let mut out = Vec::new();
+        for (&e, meta) in episodes {
             let (file, from, to) = meta.video.clone().expect("read for video cameras");
-            out.extend(decode_video(&file, from, to, meta.length, [h, w], side)?);
+            let rel = file
+                .strip_prefix(root)
+                .ok()
+                .map(|p| p.to_string_lossy().replace('\\', "/"));
+            let digest = rel
+                .as_deref()
+                .and_then(|r| manifest.entry(r))
+                .map(|m| &m.sha256);
+            let video = Video {
+                file: &file,
+                camera,
+                episode: e,
+                range: [from, to],
+                frames: meta.length,
+                size: [h, w],
+            };
+            out.extend(decode_video_cached(
+                &video,
+                side,
+                digest.map(String::as_str),
+                cache,
+            )?);
         }
         out
     };
     if let Some(s) = side {
         (h, w) = (u64::from(s), u64::from(s));
     }
-    let (height, width) = (u32::try_from(h).unwrap_or(0), u32::try_from(w).unwrap_or(0));
-    let images = assemble(root, &camera, &decoded, &order, &keys, [height, width])?;
-    let sorted_keys: Vec<FrameKey> = order.iter().map(|&i| keys[i]).collect();
-    let sorted_counts: Vec<u32> = order.iter().map(|&i| counts[i]).collect();
-    let index: Vec<i64> = order.iter().map(|&i| global[i]).collect();
-    let dataset_sha256 = Manifest::build(root)?.content_sha256();
-    Ok(Imported {
-        info,
-        camera,
-        frames: DecodedSplit {
-            width,
-            height,
-            is_robot_view: vec![true; sorted_keys.len()],
-            keys: sorted_keys,
-            counts: sorted_counts,
-            images,
-        },
-        index,
-        tasks,
-        dataset_sha256,
+    Ok(CameraFrames {
+        size: [h, w].map(|v| u32::try_from(v).unwrap_or(0)),
+        images: decoded,
     })
 }
 
@@ -583,17 +732,60 @@ fn finish(img: image::RgbImage, side: Option<u32>) -> Vec<u8> {
     }
 }
 
-/// The `frames` frames of `file` from `from` seconds on, through `ffmpeg`, as RGB.
-fn decode_video(
-    file: &Path,
-    from: f64,
-    to: f64,
+/// One episode of one video camera.
+struct Video<'a> {
+    file: &'a Path,
+    camera: &'a str,
+    episode: u64,
+    /// Seconds, from the episodes table.
+    range: [f64; 2],
     frames: u64,
-    [h, w]: [u64; 2],
+    /// `[height, width]` as `info.json` declares it.
+    size: [u64; 2],
+}
+
+/// [`decode_video`] through the frame cache (when the file's digest is known).
+fn decode_video_cached(
+    video: &Video<'_>,
     side: Option<u32>,
-) -> Result<Vec<Vec<u8>>> {
+    file_sha256: Option<&str>,
+    cache: &FrameCache,
+) -> Result<Vec<u8>> {
+    let [h, w] = side.map_or(video.size, |s| [u64::from(s), u64::from(s)]);
+    let len = usize::try_from(video.frames * h * w * 3).unwrap_or(usize::MAX);
+    let key = file_sha256.map(|file_sha256| EntryKey {
+        file_sha256,
+        range: video.range,
+        frames: video.frames,
+        size: video.size,
+        side,
+    });
+    if let Some(k) = &key
+        && let Some(bytes) = cache.get(k, len)
+    {
+        return Ok(bytes);
+    }
+    let bytes = decode_video(video, side)?;
+    if let Some(k) = &key {
+        // A cache that cannot be written (a read-only home) costs a decode next time, no more.
+        let _ = cache.put(k, &bytes);
+    }
+    Ok(bytes)
+}
+
+/// The episode's frames through `ffmpeg`, as RGB, one frame at a time (each resized as it
+/// comes): `frames x side x side x 3` bytes (or the video's size without `side`).
+fn decode_video(video: &Video<'_>, side: Option<u32>) -> Result<Vec<u8>> {
+    let Video {
+        file,
+        camera,
+        episode,
+        range: [from, to],
+        frames,
+        size: [h, w],
+    } = *video;
     let fail = |message: String| DatasetError::Image {
-        location: file.display().to_string(),
+        location: format!("{} ({camera}, episode {episode})", file.display()),
         message,
     };
     let mut child = Command::new("ffmpeg")
@@ -625,35 +817,38 @@ fn decode_video(
                 "cannot run ffmpeg (needed for video cameras; install it): {e}"
             ))
         })?;
-    let mut raw = Vec::new();
-    child
-        .stdout
-        .take()
-        .expect("piped")
-        .read_to_end(&mut raw)
-        .map_err(|e| fail(format!("reading ffmpeg's output: {e}")))?;
-    let out = child.wait_with_output().map_err(|e| fail(e.to_string()))?;
-    if !out.status.success() {
-        return Err(fail(format!(
-            "ffmpeg failed: {}",
-            String::from_utf8_lossy(&out.stderr).trim()
-        )));
-    }
+    let (h32, w32) = (u32::try_from(h).unwrap_or(0), u32::try_from(w).unwrap_or(0));
     let frame = usize::try_from(h * w * 3).unwrap_or(usize::MAX);
     let want = usize::try_from(frames).unwrap_or(usize::MAX);
-    if raw.len() < frame * want {
+    let mut stdout = child.stdout.take().expect("piped");
+    let mut out = Vec::new();
+    let mut buf = vec![0u8; frame];
+    let mut got = 0usize;
+    while got < want {
+        match stdout.read_exact(&mut buf) {
+            Ok(()) => {
+                let img = image::RgbImage::from_raw(w32, h32, buf.clone()).expect("sized above");
+                out.extend(finish(img, side));
+                got += 1;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break,
+            Err(e) => return Err(fail(format!("reading ffmpeg's output: {e}"))),
+        }
+    }
+    // Whatever is left (nothing, with -frames:v) is drained so that ffmpeg can exit.
+    std::io::copy(&mut stdout, &mut std::io::sink())
+        .map_err(|e| fail(format!("reading ffmpeg's output: {e}")))?;
+    let status = child.wait_with_output().map_err(|e| fail(e.to_string()))?;
+    if !status.status.success() {
         return Err(fail(format!(
-            "ffmpeg gave {} frames of {w}x{h} from {from:.3} s, the episode has {frames}",
-            raw.len() / frame.max(1)
+            "ffmpeg failed: {}",
+            String::from_utf8_lossy(&status.stderr).trim()
         )));
     }
-    let (h32, w32) = (u32::try_from(h).unwrap_or(0), u32::try_from(w).unwrap_or(0));
-    Ok(raw
-        .chunks_exact(frame)
-        .take(want)
-        .map(|px| {
-            let img = image::RgbImage::from_raw(w32, h32, px.to_vec()).expect("sized above");
-            finish(img, side)
-        })
-        .collect())
+    if got < want {
+        return Err(fail(format!(
+            "ffmpeg gave {got} frames of {w}x{h} from {from:.3} s, the episode has {frames}: a truncated or undecodable video, or cameras with different frame counts"
+        )));
+    }
+    Ok(out)
 }

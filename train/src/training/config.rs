@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use burn::tensor::Device;
-use phasebench_dataset::Dataset;
 use serde::{Deserialize, Serialize};
 
 use super::TrainError;
-use crate::data::{Normalization, SamplerKind};
+use super::inputs::TrainData;
+use crate::data::{Normalization, SamplerKind, TimeSampling};
 use crate::model::ModelConfig;
 
 /// Compute device.
@@ -134,6 +134,49 @@ pub struct TrainConfig {
     /// 0.01 an image on its own prototype leads its neighbours' logits by 4.4.
     #[serde(default = "classification_temperature")]
     pub classification_temperature: f32,
+    /// Training on a LeRobot v3.0 dataset (`train --data lerobot:DIR`): `data` is its
+    /// directory, read as this says. `None`: a phasebench dataset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lerobot: Option<LeRobotData>,
+}
+
+/// How a LeRobot dataset is read and sampled ([`TrainConfig::lerobot`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeRobotData {
+    /// Camera features (`observation.images.NAME` or `NAME`) read as views 0, 1, ...; empty:
+    /// every camera. View 0 is the one validation and `progress` score.
+    #[serde(default)]
+    pub cameras: Vec<String>,
+    /// Center-crop every frame to a square and resize it to this side (`None`: as stored;
+    /// the cameras must then share one size).
+    #[serde(default)]
+    pub resize: Option<u32>,
+    /// The seed of the seeded split rule (`phasebench_dataset::lerobot::splits`), used when
+    /// the dataset's own splits name no `train` and `val`.
+    #[serde(default)]
+    pub split_seed: u64,
+    /// Negatives and single-camera positives by normalized time.
+    #[serde(default)]
+    pub time: TimeSampling,
+    /// What the run trained and validated on, recorded by `train` (not read from a config):
+    /// the split rule and each split's episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recorded: Option<RecordedSplits>,
+}
+
+/// The episodes a LeRobot run's splits held.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordedSplits {
+    /// How they were chosen.
+    pub rule: phasebench_dataset::lerobot::splits::SplitRule,
+    /// The camera features read, in view order.
+    pub cameras: Vec<String>,
+    /// The training split's episodes.
+    pub train: Vec<u64>,
+    /// The validation split's episodes.
+    pub val: Vec<u64>,
 }
 
 fn classification_temperature() -> f32 {
@@ -265,6 +308,7 @@ impl TrainConfig {
             cycle_variance_lambda: cycle_variance_lambda(),
             cycle_weight: one(),
             classification_temperature: classification_temperature(),
+            lerobot: None,
         }
     }
 }
@@ -284,10 +328,11 @@ impl TrainConfig {
 }
 
 /// The configuration `train` runs: `normalization` filled from the training split's
-/// statistics when missing; the counts and the image size checked.
+/// statistics when missing, a LeRobot run's splits recorded; the counts and the image size
+/// checked.
 pub(super) fn resolved_config(
     config: &TrainConfig,
-    dataset: &Dataset,
+    data: &TrainData,
 ) -> Result<TrainConfig, TrainError> {
     if config.batch == 0 || config.steps_per_epoch == 0 || config.epochs == 0 {
         return Err(TrainError::Config(
@@ -337,31 +382,24 @@ pub(super) fn resolved_config(
             config.cycle_weight
         )));
     }
+    if data.time.is_some() && config.objective.uses_labels() {
+        return Err(TrainError::Config(format!(
+            "{}: objective {:?} learns from phase labels, which a LeRobot dataset does not have; use a label-free one (triplet, cycle-consistency, triplet-cycle)",
+            data.name, config.objective
+        )));
+    }
     config.model.validate().map_err(TrainError::Config)?;
-    let image = &dataset.info().image;
+    let [width, height] = data.image();
     config
         .model
-        .check_input(image.width as usize, image.height as usize)
-        .map_err(|e| TrainError::Config(format!("{}: {e}", config.data.display())))?;
+        .check_input(width as usize, height as usize)
+        .map_err(|e| TrainError::Config(format!("{}: {e}", data.name)))?;
     let mut config = config.clone();
     if config.normalization.is_none() {
-        let stats = dataset.stats()?;
-        let split = stats.splits.get(&config.train_split).ok_or_else(|| {
-            TrainError::Config(format!(
-                "{}: no split {:?}",
-                config.data.display(),
-                config.train_split
-            ))
-        })?;
-        #[expect(
-            clippy::cast_possible_truncation,
-            reason = "pixel statistics in [0, 1]"
-        )]
-        let f = |v: [f64; 3]| v.map(|x| x as f32);
-        config.normalization = Some(Normalization {
-            mean: f(split.pixel_mean),
-            std: f(split.pixel_std).map(|s| s.max(1e-3)),
-        });
+        config.normalization = Some(data.pixel_stats);
+    }
+    if let Some(lerobot) = &mut config.lerobot {
+        lerobot.recorded.clone_from(&data.recorded);
     }
     Ok(config)
 }

@@ -50,18 +50,22 @@ pub struct EpochMetrics {
     /// ([`Validation::distance_tau`]; −1 when it falls at every phase).
     #[serde(default = "nan")]
     pub val_distance_tau: f64,
+    /// Label-free Kendall's τ of the robot view's alignment between validation episodes
+    /// ([`Validation::alignment_tau`]); NaN in runs before this column existed.
+    #[serde(default = "nan")]
+    pub val_alignment_tau: f64,
 }
 
 fn nan() -> f64 {
     f64::NAN
 }
 
-const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s,val_ref_accuracy,val_ref_phase_error,val_voc,val_distance_tau";
+const METRICS_HEADER: &str = "epoch,steps,train_loss,val_loss,val_violation_rate,val_nn_accuracy,val_nn_phase_error,val_spread,images_per_s,epoch_s,val_ref_accuracy,val_ref_phase_error,val_voc,val_distance_tau,val_alignment_tau";
 
 impl EpochMetrics {
     fn csv(&self) -> String {
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3},{:.6},{:.6},{:.6},{:.6}",
+            "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.2},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6}",
             self.epoch,
             self.steps,
             self.train_loss,
@@ -75,14 +79,15 @@ impl EpochMetrics {
             self.val_ref_accuracy,
             self.val_ref_phase_error,
             self.val_voc,
-            self.val_distance_tau
+            self.val_distance_tau,
+            self.val_alignment_tau
         )
     }
 }
 
 /// The columns of `metrics.csv` that every version of the file has; the others
 /// (`val_nn_phase_error`, `val_ref_accuracy`, `val_ref_phase_error`, `val_voc`,
-/// `val_distance_tau`) came later and read as NaN where absent.
+/// `val_distance_tau`, `val_alignment_tau`) came later and read as NaN where absent.
 const METRICS_REQUIRED: [&str; 9] = [
     "epoch",
     "steps",
@@ -150,6 +155,7 @@ pub fn read_metrics_file(path: &Path) -> Result<Vec<EpochMetrics>, TrainError> {
             val_ref_phase_error: num("val_ref_phase_error")?,
             val_voc: num("val_voc")?,
             val_distance_tau: num("val_distance_tau")?,
+            val_alignment_tau: num("val_alignment_tau")?,
         });
     }
     Ok(rows)
@@ -209,11 +215,13 @@ impl EpochMetrics {
             val_ref_phase_error: v.ref_phase_error,
             val_voc: v.voc,
             val_distance_tau: v.distance_tau,
+            val_alignment_tau: v.alignment_tau,
         }
     }
 
     /// What the best checkpoint maximizes: the reference-sequence accuracy where the dataset
-    /// has a robot view (the policy's question), else the cross-episode accuracy.
+    /// has a robot view (the policy's question), else the cross-episode accuracy, else
+    /// (label-free data: a LeRobot dataset, no phases to be right about) the validation VOC.
     ///
     /// With `min_voc` (a run's `best_min_voc`), an epoch whose validation VOC is below it
     /// scores `val_voc - min_voc` (negative): every epoch that keeps the ordering beats every
@@ -222,8 +230,10 @@ impl EpochMetrics {
     pub fn score(&self, min_voc: Option<f64>) -> f64 {
         let accuracy = if self.val_ref_accuracy.is_finite() {
             self.val_ref_accuracy
-        } else {
+        } else if self.val_nn_accuracy.is_finite() {
             self.val_nn_accuracy
+        } else {
+            self.val_voc
         };
         match min_voc {
             Some(floor) if self.val_voc.is_finite() && self.val_voc < floor => self.val_voc - floor,
@@ -295,6 +305,7 @@ mod tests {
             val_ref_phase_error: 1.0,
             val_voc: voc,
             val_distance_tau: -1.0,
+            val_alignment_tau: 0.5,
         };
         let run = [
             epoch(0, 0.1, 0.99),
@@ -312,5 +323,12 @@ mod tests {
         assert!(run[1].score(Some(0.99)) > run[2].score(Some(0.99)));
         // A run before the VOC column (NaN) scores on its 1-NN as before.
         assert!((epoch(1, 0.3, f64::NAN).score(Some(0.9)) - 0.3).abs() < 1e-12);
+        // Label-free data (no accuracies): the VOC itself.
+        let label_free = |voc| EpochMetrics {
+            val_nn_accuracy: f64::NAN,
+            ..epoch(1, f64::NAN, voc)
+        };
+        assert!((label_free(0.7).score(None) - 0.7).abs() < 1e-12);
+        assert!(label_free(0.8).score(Some(0.9)) < label_free(0.95).score(Some(0.9)));
     }
 }

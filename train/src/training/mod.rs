@@ -10,6 +10,7 @@
 
 mod config;
 mod curves;
+mod inputs;
 mod objective;
 mod run_dir;
 mod validation;
@@ -20,12 +21,11 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
-use phasebench_dataset::Dataset;
 use phasebench_dataset::seed::derive_seed;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-pub use config::{DeviceKind, LrSchedule, Objective, TrainConfig};
+pub use config::{DeviceKind, LeRobotData, LrSchedule, Objective, RecordedSplits, TrainConfig};
 pub use curves::{EpochMetrics, read_metrics, read_metrics_file};
 pub use objective::phase_targets;
 pub use run_dir::{CheckpointState, RunMode, load_model};
@@ -37,10 +37,11 @@ use crate::run_layout;
 use crate::run_layout::Which;
 use config::resolved_config;
 use curves::{MetricsWriter, best_score};
+use inputs::TrainData;
 use objective::step_loss;
 use phasebench_metrics::MetricsError;
 use run_dir::{RunDir, save_checkpoint};
-use validation::{Validator, robot_view};
+use validation::Validator;
 
 /// Training errors.
 #[derive(Debug, thiserror::Error)]
@@ -126,14 +127,15 @@ pub enum TrainProgress {
 
 /// The training split's sequences as `config` samples them, refused before any step if the
 /// objective cannot draw from them.
-fn train_index(
-    config: &TrainConfig,
-    dataset: &Dataset,
-    split: &phasebench_dataset::DecodedSplit,
-) -> Result<PhaseIndex, TrainError> {
-    let mut index = PhaseIndex::new(&split.keys, dataset.info().num_phases);
+fn train_index(config: &TrainConfig, data: &TrainData) -> Result<PhaseIndex, TrainError> {
+    let mut index = PhaseIndex::new(&data.train.keys, data.num_phases);
     index.same_view_positives = config.positive_same_view;
-    if let Some(view) = robot_view(dataset) {
+    if let Some(time) = data.time {
+        index
+            .set_time(time)
+            .map_err(|e| data.config_error(&config.train_split, &e))?;
+    }
+    if let Some(view) = data.robot_view {
         index.set_robot_anchors(view, config.robot_anchor_fraction);
     }
     objective::check_split(config, &index)?;
@@ -173,17 +175,17 @@ pub fn train(
     mode: RunMode,
     mut progress: impl FnMut(TrainProgress),
 ) -> Result<TrainSummary, TrainError> {
-    let dataset = Dataset::open(&config.data)?;
-    let config = &resolved_config(config, &dataset)?;
-    let dir = RunDir::open(run, mode, config)?;
-
+    // Refused before the data is read (a LeRobot dataset's video can take minutes).
+    RunDir::check_new(run, mode)?;
     // Data: decoded once, kept in memory.
-    let train_split = dataset.load_split(&config.train_split)?;
-    let val_split = dataset.load_split(&config.val_split)?;
-    let train_index = train_index(config, &dataset, &train_split)?;
+    let data = TrainData::load(config)?;
+    let config = &resolved_config(config, &data)?;
+    let train_index = train_index(config, &data)?;
+    let dir = RunDir::open(run, mode, config)?;
+    let train_split = &data.train;
 
     let base = config.device.device()?;
-    let validator = Validator::new(&val_split, config, &dataset, base.clone());
+    let validator = Validator::new(&data, config, base.clone())?;
     let device = base.autodiff();
     let mut model = initial_model(config, &device)?;
     let mut optim = AdamConfig::new().with_epsilon(config.adam_epsilon).init();
@@ -204,6 +206,7 @@ pub fn train(
         metrics.push(m);
     }
     let mut best_accuracy = best_score(&metrics, config.best_min_voc);
+    let mut has_best = dir.best.exists();
     let total_steps = config.epochs * config.steps_per_epoch;
 
     for epoch in start_epoch + 1..=config.epochs {
@@ -215,7 +218,7 @@ pub fn train(
             let done = steps as f64 / total_steps.max(1) as f64;
             let (loss, n) = step_loss(
                 &model,
-                &train_split,
+                train_split,
                 &train_index,
                 config,
                 done,
@@ -260,8 +263,14 @@ pub fn train(
             kernels: Some(kernels.clone()),
         };
         save_checkpoint(&dir.latest, &model, Some(&optim), &state)?;
-        if m.score(config.best_min_voc) > best_accuracy {
-            best_accuracy = m.score(config.best_min_voc);
+        // The first trained epoch is the best until one scores higher, so that a run whose
+        // score is undefined (NaN: a validation split of one label-free episode) has one.
+        let score = m.score(config.best_min_voc);
+        if score > best_accuracy || !has_best {
+            if !score.is_nan() {
+                best_accuracy = score;
+            }
+            has_best = true;
             save_checkpoint(&dir.best, &model, None, &state)?;
         }
         csv.push(&m)?;

@@ -181,7 +181,7 @@ fn drawn_triplet_loss(
     let b = config.batch;
     let schedule = NegativeSchedule {
         kind: config.sampler,
-        num_phases: index.num_phases,
+        num_phases: index.schedule_phases(),
         adjacent_fraction: config.adjacent_fraction,
         curriculum_fraction: config.curriculum_fraction,
     };
@@ -290,12 +290,12 @@ pub(super) fn check_split(config: &TrainConfig, index: &PhaseIndex) -> Result<()
     ) {
         let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
         let found = index.complete_sequences(&mut rng, 2).len();
-        if found < 2 || index.num_phases < 2 {
+        if found < 2 || index.schedule_phases() < 2 {
             return Err(TrainError::Config(format!(
                 "{}: split {:?} has {found} episode(s) with every one of its {} phases in one view; cycle consistency needs two",
                 config.data.display(),
                 config.train_split,
-                index.num_phases
+                index.schedule_phases()
             )));
         }
     }
@@ -312,8 +312,8 @@ fn cycle_loss(
     rng: &mut ChaCha8Rng,
     device: &Device,
 ) -> (Tensor<1>, usize) {
-    let sequences = index.complete_sequences(rng, cycle_sequences(config, index.num_phases));
-    let t = usize::from(index.num_phases);
+    let sequences = index.complete_sequences(rng, cycle_sequences(config, index.schedule_phases()));
+    let t = usize::from(index.schedule_phases());
     let ids: Vec<usize> = sequences
         .iter()
         .flat_map(|&s| index.sequence_frames(s))

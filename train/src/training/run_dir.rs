@@ -119,6 +119,19 @@ pub(super) struct RunDir {
 
 impl RunDir {
     /// Opens `root` for `mode`, checks it against `config`, and writes `config.json`.
+    /// Refuses a new run (neither `--force` nor `--resume`) into a directory that holds
+    /// anything.
+    pub(super) fn check_new(root: &Path, mode: RunMode) -> Result<(), TrainError> {
+        let non_empty = std::fs::read_dir(root).is_ok_and(|mut d| d.next().is_some());
+        if mode == RunMode::New && non_empty {
+            return Err(TrainError::Config(format!(
+                "{}: already exists; pass --resume to continue it or --force to start over",
+                root.display()
+            )));
+        }
+        Ok(())
+    }
+
     pub(super) fn open(
         root: &Path,
         mode: RunMode,
@@ -142,16 +155,11 @@ impl RunDir {
                     )));
                 }
             }
-            RunMode::New if non_empty => {
-                return Err(TrainError::Config(format!(
-                    "{}: already exists; pass --resume to continue it or --force to start over",
-                    root.display()
-                )));
-            }
+            RunMode::New => Self::check_new(root, mode)?,
             RunMode::Replace if non_empty => {
                 std::fs::remove_dir_all(root).map_err(|e| ckpt_err(root, e))?;
             }
-            RunMode::New | RunMode::Replace => {}
+            RunMode::Replace => {}
         }
         std::fs::create_dir_all(root).map_err(|e| ckpt_err(root, e))?;
         std::fs::write(

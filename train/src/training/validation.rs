@@ -1,19 +1,22 @@
 //! Validation: the same fixed triplets every epoch, cross-episode and reference-sequence 1-NN,
-//! spread, and the robot view's distance-to-go ordering (VOC, distance τ).
+//! spread, and the robot view's distance-to-go ordering (VOC, distance τ) and alignment τ.
+//! On label-free data (time-indexed sequences: a LeRobot dataset) the 1-NN accuracies, which
+//! need phase labels, are NaN; the ordering and the alignment read the frame order alone.
 
 use burn::tensor::Device;
+use phasebench_dataset::DecodedSplit;
 use phasebench_dataset::seed::{VALIDATION_STREAM, derive_seed};
-use phasebench_dataset::{Dataset, DecodedSplit};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::inputs::TrainData;
 use super::{TrainConfig, TrainError};
 use crate::data::{Normalization, PhaseIndex, Triplet};
 use crate::embed::embed_split;
 use crate::model::Tcn;
 use phasebench_metrics::{
-    Embeddings, MetricsError, cross_episode_nn, nn_accuracy_and_error, reference_sequence_nn,
-    spread, sq_dist, value_order,
+    Embeddings, MetricsError, alignment_of, cross_episode_nn, nn_accuracy_and_error, of_view,
+    reference_sequence_nn, spread, sq_dist, value_order, value_order_of,
 };
 
 /// The validation metrics of one network.
@@ -40,6 +43,10 @@ pub struct Validation {
     /// Kendall's τ of the mean distance to that goal against the phase
     /// ([`phasebench_metrics::ValueOrder::distance_tau`]): −1 when it falls at every phase.
     pub distance_tau: f64,
+    /// Kendall's τ of the robot view's alignment between every ordered pair of validation
+    /// episodes ([`phasebench_metrics::alignment_of`]: each frame's nearest neighbour in the
+    /// other episode, against the frame order): label-free; NaN without two episodes.
+    pub alignment_tau: f64,
 }
 
 /// Evaluates networks on the validation split with fixed triplets.
@@ -52,23 +59,30 @@ pub(super) struct Validator<'a> {
     margin: f32,
     num_phases: u16,
     robot_view: Option<u16>,
+    /// Label-free (time-indexed) sequences.
+    label_free: bool,
 }
 
 impl<'a> Validator<'a> {
     pub(super) fn new(
-        split: &'a DecodedSplit,
+        data: &'a TrainData,
         config: &TrainConfig,
-        dataset: &Dataset,
         device: Device,
-    ) -> Self {
-        let num_phases = dataset.info().num_phases;
-        let robot_view = robot_view(dataset);
-        let index = PhaseIndex::new(&split.keys, num_phases);
+    ) -> Result<Self, TrainError> {
+        let split = &data.val;
+        let num_phases = data.num_phases;
+        let mut index = PhaseIndex::new(&split.keys, num_phases);
+        if let Some(time) = data.time {
+            index
+                .set_time(time)
+                .map_err(|e| data.config_error(&config.val_split, &e))?;
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(config.seed, VALIDATION_STREAM));
+        let widest = index.schedule_phases() - 1;
         let triplets = (0..config.val_triplets)
-            .map(|_| index.triplet(&mut rng, num_phases - 1, config.positive_other_episode))
+            .map(|_| index.triplet(&mut rng, widest, config.positive_other_episode))
             .collect();
-        Self {
+        Ok(Self {
             split,
             triplets,
             norm: config.normalization.unwrap_or(Normalization::IDENTITY),
@@ -76,8 +90,9 @@ impl<'a> Validator<'a> {
             dim: config.model.embedding,
             margin: config.margin,
             num_phases,
-            robot_view,
-        }
+            robot_view: data.robot_view,
+            label_free: data.time.is_some(),
+        })
     }
 
     /// `model` is an inference copy (`model.valid()`).
@@ -86,6 +101,9 @@ impl<'a> Validator<'a> {
     pub(super) fn evaluate(&self, model: &Tcn) -> Result<Validation, TrainError> {
         let values = embed_split(model, self.split, &self.norm, &self.device, 64);
         let (loss, violation_rate) = triplet_stats(&values, self.dim, &self.triplets, self.margin);
+        if self.label_free {
+            return self.evaluate_label_free(values, loss, violation_rate);
+        }
         let nn = cross_episode_nn(&values, self.dim, &self.split.keys);
         let (nn_accuracy, nn_phase_error) = nn_accuracy_and_error(&nn, &self.split.keys);
         let spread = spread(&values, self.dim);
@@ -110,6 +128,14 @@ impl<'a> Validator<'a> {
             None | Some(Ok(_) | Err(MetricsError::TooFewEpisodes(_))) => (f64::NAN, f64::NAN),
             Some(Err(e)) => return Err(TrainError::Validation(e)),
         };
+        let alignment_tau = match self.robot_view.map(|v| {
+            let seqs = embeddings.sequences(self.num_phases)?;
+            Ok(alignment_of(&embeddings, &of_view(&seqs, v)?, v, &|_, _| true).kendall_tau)
+        }) {
+            Some(Ok(tau)) => tau,
+            None | Some(Err(MetricsError::TooFewEpisodes(_))) => f64::NAN,
+            Some(Err(e)) => return Err(TrainError::Validation(e)),
+        };
         Ok(Validation {
             loss,
             violation_rate,
@@ -120,18 +146,53 @@ impl<'a> Validator<'a> {
             ref_phase_error,
             voc,
             distance_tau,
+            alignment_tau,
         })
     }
-}
 
-/// The view a dataset marks as the robot's, if any.
-pub(super) fn robot_view(dataset: &Dataset) -> Option<u16> {
-    dataset
-        .info()
-        .views
-        .iter()
-        .find(|v| v.is_robot_view)
-        .map(|v| v.index)
+    /// [`Validator::evaluate`] of label-free sequences: the ordering and the alignment of view
+    /// 0 (episodes of any length), no accuracies.
+    fn evaluate_label_free(
+        &self,
+        values: Vec<f32>,
+        loss: f64,
+        violation_rate: f64,
+    ) -> Result<Validation, TrainError> {
+        let spread = spread(&values, self.dim);
+        let embeddings = Embeddings {
+            dim: self.dim,
+            values,
+            keys: self.split.keys.clone(),
+        };
+        let seqs = embeddings
+            .ordered_sequences()
+            .map_err(TrainError::Validation)?;
+        let view = self.robot_view.unwrap_or(0);
+        let (voc, distance_tau, alignment_tau) = match of_view(&seqs, view) {
+            Ok(episodes) => {
+                let order =
+                    value_order_of(&embeddings, &episodes, &episodes, [view, view], &|_, _| {
+                        true
+                    });
+                let align = alignment_of(&embeddings, &episodes, view, &|_, _| true);
+                (order.voc, order.distance_tau(), align.kendall_tau)
+            }
+            Err(MetricsError::TooFewEpisodes(_)) => (f64::NAN, f64::NAN, f64::NAN),
+            Err(e) => return Err(TrainError::Validation(e)),
+        };
+        Ok(Validation {
+            loss,
+            violation_rate,
+            nn_accuracy: f64::NAN,
+            nn_phase_error: f64::NAN,
+            spread,
+            ref_accuracy: f64::NAN,
+            ref_phase_error: f64::NAN,
+            voc,
+            distance_tau,
+            alignment_tau,
+        })
+    }
 }
 
 /// (mean triplet loss, fraction of triplets with `d_ap - d_an + margin > 0`) of `triplets` over

@@ -13,7 +13,12 @@
 //! - `npairs`: a batch of (anchor, positive) pairs of distinct phases; every other positive is a
 //!   negative (multi-view n-pairs loss).
 //!
+//! Sequences without phase labels (LeRobot episodes, keyed by frame index) are sampled by
+//! normalized time instead ([`time`], [`PhaseIndex::set_time`]).
+//!
 //! And the batcher: decoded images to normalized input tensors ([`batch_tensor`]).
+
+pub mod time;
 
 use std::collections::BTreeMap;
 
@@ -22,6 +27,7 @@ use phasebench_dataset::{DecodedSplit, FrameKey};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+pub use time::TimeSampling;
 
 /// Negative selection strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -182,6 +188,54 @@ pub struct PhaseIndex {
     /// Robot-view anchors (issue #21, [`PhaseIndex::set_robot_anchors`]): the probability of
     /// drawing an anchor from the robot view's sequences, and those sequences.
     robot_anchors: Option<(f64, Vec<usize>)>,
+    /// Time-indexed sequences ([`PhaseIndex::set_time`]): the sampling and each sequence's
+    /// length.
+    time: Option<(TimeSampling, Vec<usize>)>,
+}
+
+/// A time-indexed sequence that cannot be sampled.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TimeIndexError {
+    /// Frames missing inside the sequence.
+    #[error("episode {episode}, view {view}: frame {frame} is missing")]
+    Gap {
+        /// Episode.
+        episode: u64,
+        /// View.
+        view: u16,
+        /// The first missing frame.
+        frame: usize,
+    },
+    /// Shorter than its phases.
+    #[error(
+        "episode {episode}, view {view}: {frames} frames, fewer than the {phases} phases a negative must lie apart (drop it, or lower the time phases)"
+    )]
+    TooShort {
+        /// Episode.
+        episode: u64,
+        /// View.
+        view: u16,
+        /// Its frames.
+        frames: usize,
+        /// The phases asked for.
+        phases: u16,
+    },
+    /// Views of one episode with different lengths.
+    #[error(
+        "episode {episode}: view {view} has {frames} frames, view {first_view} {first_frames}: its cameras must record the same timestamps"
+    )]
+    Lengths {
+        /// Episode.
+        episode: u64,
+        /// The view that differs.
+        view: u16,
+        /// Its frames.
+        frames: usize,
+        /// The episode's first view.
+        first_view: u16,
+        /// Its frames.
+        first_frames: usize,
+    },
 }
 
 impl PhaseIndex {
@@ -215,7 +269,59 @@ impl PhaseIndex {
             keys: keys.to_vec(),
             same_view_positives: false,
             robot_anchors: None,
+            time: None,
         }
+    }
+
+    /// Samples the sequences by normalized time ([`time`]): keys are frame indices, each
+    /// sequence `0..len` without gaps, at least `sampling.phases` frames, every view of an
+    /// episode the same length. `num_phases` (given to [`PhaseIndex::new`]) is the longest.
+    pub fn set_time(&mut self, sampling: TimeSampling) -> Result<(), TimeIndexError> {
+        let mut lengths = Vec::with_capacity(self.sequences.len());
+        let mut first: BTreeMap<u64, (u16, usize)> = BTreeMap::new();
+        for seq in &self.sequences {
+            let len = seq.frames.iter().take_while(|f| f.is_some()).count();
+            if seq.frames[len..].iter().any(Option::is_some) {
+                return Err(TimeIndexError::Gap {
+                    episode: seq.episode,
+                    view: seq.view,
+                    frame: len,
+                });
+            }
+            if len < usize::from(sampling.phases) {
+                return Err(TimeIndexError::TooShort {
+                    episode: seq.episode,
+                    view: seq.view,
+                    frames: len,
+                    phases: sampling.phases,
+                });
+            }
+            let &mut (first_view, first_frames) =
+                first.entry(seq.episode).or_insert((seq.view, len));
+            if first_frames != len {
+                return Err(TimeIndexError::Lengths {
+                    episode: seq.episode,
+                    view: seq.view,
+                    frames: len,
+                    first_view,
+                    first_frames,
+                });
+            }
+            lengths.push(len);
+        }
+        self.time = Some((sampling, lengths));
+        Ok(())
+    }
+
+    /// The time sampling, if the sequences are time-indexed.
+    pub fn time(&self) -> Option<&TimeSampling> {
+        self.time.as_ref().map(|(t, _)| t)
+    }
+
+    /// The phases the negative schedules and cycle consistency count: the dataset's, or the
+    /// time sampling's.
+    pub fn schedule_phases(&self) -> u16 {
+        self.time().map_or(self.num_phases, |t| t.phases)
     }
 
     /// Episodes in the split.
@@ -246,6 +352,9 @@ impl PhaseIndex {
             .copied()
             .filter(|&s| s != sequence)
             .collect();
+        if let Some((time, lengths)) = &self.time {
+            return self.time_positive(rng, time, lengths, sequence, &same, phase, other_episode);
+        }
         let use_other = same.is_empty() || (self.episodes() > 1 && rng.random_bool(other_episode));
         let view = self.sequences[sequence].view;
         let candidates: Vec<usize> = if use_other {
@@ -270,6 +379,41 @@ impl PhaseIndex {
         None
     }
 
+    /// [`PhaseIndex::positive`] of time-indexed sequences: another episode's frame at the same
+    /// normalized time (with probability `other_episode`), else another camera's frame of the
+    /// same timestamp, else (one camera) a frame of the anchor's window.
+    #[expect(clippy::too_many_arguments, reason = "the caller's state, passed down")]
+    fn time_positive(
+        &self,
+        rng: &mut ChaCha8Rng,
+        time: &TimeSampling,
+        lengths: &[usize],
+        sequence: usize,
+        same: &[usize],
+        frame: u16,
+        other_episode: f64,
+    ) -> Option<usize> {
+        let (t, len) = (usize::from(frame), lengths[sequence]);
+        if self.episodes() > 1 && other_episode > 0.0 && rng.random_bool(other_episode) {
+            let episode = self.sequences[sequence].episode;
+            let view = self.sequences[sequence].view;
+            let candidates: Vec<usize> = (0..self.sequences.len())
+                .filter(|&s| {
+                    self.sequences[s].episode != episode
+                        && (!self.same_view_positives || self.sequences[s].view == view)
+                })
+                .collect();
+            let s = *candidates.get(rng.random_range(0..candidates.len().max(1)))?;
+            let q = TimeSampling::same_time(t, len, lengths[s]);
+            return self.frame(s, u16::try_from(q).ok()?);
+        }
+        if same.is_empty() {
+            let q = time.window_positive(rng, t, len)?;
+            return self.frame(sequence, u16::try_from(q).ok()?);
+        }
+        self.frame(same[rng.random_range(0..same.len())], frame)
+    }
+
     /// The pair anchored at (sequence, phase), if that frame and a positive for it exist.
     fn pair_at(
         &self,
@@ -283,7 +427,9 @@ impl PhaseIndex {
         Some(Pair {
             anchor,
             positive,
-            phase,
+            phase: self.time.as_ref().map_or(phase, |(time, lengths)| {
+                time.phase_of(usize::from(phase), lengths[sequence])
+            }),
             sequence,
         })
     }
@@ -316,7 +462,12 @@ impl PhaseIndex {
     pub fn pair(&self, rng: &mut ChaCha8Rng, other_episode: f64) -> Pair {
         loop {
             let sequence = self.anchor_sequence(rng);
-            let phase = rng.random_range(0..self.num_phases);
+            let phase = match &self.time {
+                None => rng.random_range(0..self.num_phases),
+                Some((_, lengths)) => {
+                    u16::try_from(rng.random_range(0..lengths[sequence])).unwrap_or(u16::MAX)
+                }
+            };
             if let Some(pair) = self.pair_at(rng, sequence, phase, other_episode) {
                 return pair;
             }
@@ -325,7 +476,28 @@ impl PhaseIndex {
 
     /// A triplet whose negative's phase is uniform among those within `max_gap` of the
     /// anchor's (1: `adjacent`; `num_phases - 1` or more: `random`, any other phase).
+    ///
+    /// Time-indexed sequences: `max_gap` counts the time sampling's phases, and the negative is
+    /// drawn as [`TimeSampling::negative`] draws it.
     pub fn triplet(&self, rng: &mut ChaCha8Rng, max_gap: u16, other_episode: f64) -> Triplet {
+        if let Some((time, lengths)) = &self.time {
+            loop {
+                let pair = self.pair(rng, other_episode);
+                let t = usize::from(self.keys[pair.anchor].phase);
+                let len = lengths[pair.sequence];
+                if let Some(negative) = time
+                    .negative(rng, t, len, max_gap)
+                    .and_then(|q| u16::try_from(q).ok())
+                    .and_then(|q| self.frame(pair.sequence, q))
+                {
+                    return Triplet {
+                        anchor: pair.anchor,
+                        positive: pair.positive,
+                        negative,
+                    };
+                }
+            }
+        }
         loop {
             let pair = self.pair(rng, other_episode);
             let p = pair.phase;
@@ -356,8 +528,10 @@ impl PhaseIndex {
     /// cycle-consistency objective: each drawn as an anchor's sequence is (so robot-view
     /// anchors apply), its view whatever that draw gives. Fewer when the split has fewer
     /// episodes with a complete sequence; empty when it has none.
+    /// Time-indexed sequences are all complete.
     pub fn complete_sequences(&self, rng: &mut ChaCha8Rng, n: usize) -> Vec<usize> {
-        let complete = |s: usize| self.sequences[s].frames.iter().all(Option::is_some);
+        let complete =
+            |s: usize| self.time.is_some() || self.sequences[s].frames.iter().all(Option::is_some);
         let episodes = self
             .by_episode
             .values()
@@ -396,7 +570,20 @@ impl PhaseIndex {
     /// # Panics
     /// If the sequence lacks a phase ([`PhaseIndex::complete_sequences`] draws only complete
     /// ones).
+    ///
+    /// Time-indexed: one frame per phase of the time sampling, the middle of each.
     pub fn sequence_frames(&self, sequence: usize) -> Vec<usize> {
+        if let Some((time, lengths)) = &self.time {
+            let len = lengths[sequence];
+            return (0..time.phases)
+                .map(|b| {
+                    let t =
+                        u16::try_from(time.phase_center(b, len)).expect("frame indices are u16");
+                    self.frame(sequence, t)
+                        .expect("time-indexed sequences have no gaps")
+                })
+                .collect();
+        }
         self.sequences[sequence]
             .frames
             .iter()
@@ -404,13 +591,34 @@ impl PhaseIndex {
             .collect()
     }
 
-    /// `n` pairs of distinct phases (n <= num_phases), for n-pairs and mining batches.
+    /// `n` pairs of distinct phases (n <= num_phases), for n-pairs and mining batches
+    /// (time-indexed: of distinct phases of the time sampling, each a random frame of it).
     pub fn distinct_phase_pairs(
         &self,
         rng: &mut ChaCha8Rng,
         n: usize,
         other_episode: f64,
     ) -> Vec<Pair> {
+        if let Some((time, lengths)) = &self.time {
+            let mut phases: Vec<u16> = (0..time.phases).collect();
+            for i in (1..phases.len()).rev() {
+                phases.swap(i, rng.random_range(0..=i));
+            }
+            phases.truncate(n.min(phases.len()));
+            return phases
+                .into_iter()
+                .map(|b| {
+                    loop {
+                        let sequence = rng.random_range(0..self.sequences.len());
+                        let t = rng.random_range(time.phase_frames(b, lengths[sequence]));
+                        let t = u16::try_from(t).expect("frame indices are u16");
+                        if let Some(pair) = self.pair_at(rng, sequence, t, other_episode) {
+                            break pair;
+                        }
+                    }
+                })
+                .collect();
+        }
         let mut phases: Vec<u16> = (0..self.num_phases).collect();
         for i in (1..phases.len()).rev() {
             phases.swap(i, rng.random_range(0..=i));
