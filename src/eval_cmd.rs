@@ -101,10 +101,10 @@ pub struct DataArgs {
     /// seeded rule by episode index that `train --data lerobot:DIR` uses).
     #[arg(long)]
     pub split: Option<String>,
-    /// lerobot:DIR only: the seed of the seeded split rule (a run trained on this data records
-    /// the one it used).
-    #[arg(long, default_value_t = phasebench_dataset::lerobot::splits::DEFAULT_SPLIT_SEED)]
-    pub split_seed: u64,
+    /// lerobot:DIR only: the seed of the seeded split rule (default: the one a `tcn:RUN`
+    /// embedder trained on this data recorded, else 0).
+    #[arg(long)]
+    pub split_seed: Option<u64>,
     /// lerobot:DIR only: the camera feature (observation.images.NAME or NAME; default the only
     /// camera, or a phasebench export's robot view).
     #[arg(long)]
@@ -122,13 +122,24 @@ impl DataArgs {
         if let DataSource::LeRobot(dir) = self.data.parse::<DataSource>()? {
             return Ok(Some(dir));
         }
-        if self.camera.is_some()
-            || self.resize.is_some()
-            || self.split_seed != phasebench_dataset::lerobot::splits::DEFAULT_SPLIT_SEED
-        {
+        if self.camera.is_some() || self.resize.is_some() || self.split_seed.is_some() {
             anyhow::bail!("--camera, --resize and --split-seed apply to --data lerobot:DIR only");
         }
         Ok(None)
+    }
+
+    /// These options with the split seed of the run `embedder` names where none is given: a
+    /// `tcn:RUN` trained on this LeRobot dataset (`dir`) by the seeded rule recorded its seed,
+    /// so that `--split test` is the test split that run held out.
+    pub fn with_run_split_seed(&self, dir: &Path, embedder: &str) -> Self {
+        let mut out = self.clone();
+        if out.split_seed.is_none()
+            && let Some(seed) = run_split_seed(dir, embedder)
+        {
+            eprintln!("split seed {seed}: the one {embedder} was trained with");
+            out.split_seed = Some(seed);
+        }
+        out
     }
 
     /// Loads the camera of a LeRobot dataset as these options ask.
@@ -139,7 +150,9 @@ impl DataArgs {
             &ImportOptions {
                 cameras: self.camera.iter().cloned().collect(),
                 split: self.split.clone(),
-                split_seed: self.split_seed,
+                split_seed: self
+                    .split_seed
+                    .unwrap_or(phasebench_dataset::lerobot::splits::DEFAULT_SPLIT_SEED),
                 resize: self.resize,
             },
         )?)
@@ -174,6 +187,25 @@ pub(crate) fn resolve_embedder(given: &str) -> Result<(EmbedderSpec, String)> {
         .parse::<EmbedderSpec>()?
         .resolve(crate::remote_cmd::resolve_data)?;
     Ok((spec, given.to_string()))
+}
+
+/// The seeded split rule's seed a local `tcn:RUN` recorded when it trained on the LeRobot
+/// dataset `dir`; `None` for anything else.
+fn run_split_seed(dir: &Path, embedder: &str) -> Option<u64> {
+    use phasebench_dataset::lerobot::splits::SplitRule;
+    let EmbedderSpec::Tcn { run, .. } = embedder.parse::<EmbedderSpec>().ok()? else {
+        return None;
+    };
+    let text = std::fs::read_to_string(phasebench_train::run_layout::config(&run)).ok()?;
+    let config: phasebench_train::training::TrainConfig = serde_json::from_str(&text).ok()?;
+    let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    match config.lerobot?.recorded?.rule {
+        SplitRule::Seeded { seed } if same(&config.data, dir) => Some(seed),
+        _ => None,
+    }
 }
 
 /// [`resolve_embedder`], then the embedder loaded for images of `size` (`[H, W]`).
@@ -369,7 +401,10 @@ fn offline(args: &OfflineArgs) -> Result<ExitCode> {
 
 /// `eval offline --data lerobot:DIR`: the label-free report of one camera.
 fn offline_lerobot(args: &OfflineArgs, dir: &Path, path: &Path) -> Result<ExitCode> {
-    let imported = args.source.load_lerobot(dir)?;
+    let imported = args
+        .source
+        .with_run_split_seed(dir, &args.embedder)
+        .load_lerobot(dir)?;
     let size = [imported.frames.height, imported.frames.width];
     let (embedder, info) = load_embedder(&args.embedder, size)?;
     let report = phasebench_eval::offline::evaluate_sequences(

@@ -171,7 +171,11 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
         );
     }
     let kind = ProgressKind::from(args.progress);
-    let f = load(&args.source, None)?;
+    let source = match args.source.lerobot()? {
+        Some(dir) => args.source.with_run_split_seed(&dir, &args.embedder),
+        None => args.source.clone(),
+    };
+    let f = load(&source, None)?;
     // A published run (`tcn:URL[@REVISION]`) is fetched and verified as `eval` fetches it.
     let (embedder, info) =
         crate::eval_cmd::load_embedder(&args.embedder, [f.frames.height, f.frames.width])?;
@@ -186,7 +190,7 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     let goal = match kind {
         ProgressKind::Hindsight => None,
         ProgressKind::TowardGoal => {
-            let g = load(&args.source, Some(&args.goal_split))?;
+            let g = load(&source, Some(&args.goal_split))?;
             let gemb = phasebench_eval::offline::embed_split(embedder.as_ref(), &g.frames)?;
             let gseqs = gemb.ordered_sequences()?;
             let goal = Goal::of(&gemb, &gseqs, g.view)

@@ -319,7 +319,8 @@ fn a_hand_made_h264_dataset_trains_on_the_seeded_split_and_scores_on_it() {
             "--out",
         ];
         args.push(signals.to_str().unwrap());
-        args.extend_from_slice(&split_args);
+        // No --split-seed: the run's own (3) is taken from its config.
+        args.extend_from_slice(&["--camera", "front"]);
         ok(&run(&cache, &args));
         let all: Vec<u64> = (0..20).collect();
         let test: Vec<u64> = all
