@@ -163,6 +163,39 @@ fn load(src: &crate::eval_cmd::DataArgs, split: Option<&str>) -> Result<Frames> 
     })
 }
 
+/// The goal of `--progress toward-goal`: the episodes of `split` of the same data, only
+/// each one's first and last frames embedded; and those episodes.
+fn goal_of(
+    source: &crate::eval_cmd::DataArgs,
+    split: &str,
+    embedder: &dyn phasebench_eval::embedder::Embedder,
+) -> Result<(Goal, Vec<u64>)> {
+    let g = load(source, Some(split))?;
+    let keys = &g.frames.keys;
+    let seq = |j: usize| (keys[j].episode, keys[j].view);
+    let ends: Vec<usize> = (0..keys.len())
+        .filter(|&i| {
+            keys[i].view == g.view
+                && (i == 0 || seq(i - 1) != seq(i) || i + 1 == keys.len() || seq(i + 1) != seq(i))
+        })
+        .collect();
+    let ends_split = g.frames.select(&ends);
+    let gemb = phasebench_eval::offline::embed_split(embedder, &ends_split)?;
+    // Consecutive rows of one episode: its first and last frame.
+    let pairs: Vec<(&[f32], &[f32])> = (0..ends.len().saturating_sub(1))
+        .filter(|&k| {
+            let (a, b) = (ends_split.keys[k], ends_split.keys[k + 1]);
+            a.episode == b.episode && a.phase < b.phase
+        })
+        .map(|k| (gemb.row(k), gemb.row(k + 1)))
+        .collect();
+    let goal =
+        Goal::from_ends(&pairs).with_context(|| format!("--goal-split {split}: no episodes"))?;
+    let mut episodes: Vec<u64> = ends_split.keys.iter().map(|k| k.episode).collect();
+    episodes.dedup();
+    Ok((goal, episodes))
+}
+
 pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     if args.out.exists() && !args.force {
         anyhow::bail!(
@@ -189,19 +222,7 @@ pub fn run(args: &ProgressArgs) -> Result<ExitCode> {
     };
     let goal = match kind {
         ProgressKind::Hindsight => None,
-        ProgressKind::TowardGoal => {
-            let g = load(&source, Some(&args.goal_split))?;
-            let gemb = phasebench_eval::offline::embed_split(embedder.as_ref(), &g.frames)?;
-            let gseqs = gemb.ordered_sequences()?;
-            let goal = Goal::of(&gemb, &gseqs, g.view)
-                .with_context(|| format!("--goal-split {}: no episodes", args.goal_split))?;
-            let episodes: Vec<u64> = gseqs
-                .keys()
-                .filter(|(_, v)| *v == g.view)
-                .map(|(e, _)| *e)
-                .collect();
-            Some((goal, episodes))
-        }
+        ProgressKind::TowardGoal => Some(goal_of(&source, &args.goal_split, embedder.as_ref())?),
     };
     let per_sequence = signals(
         &emb,

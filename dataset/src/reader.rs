@@ -274,4 +274,20 @@ impl DecodedSplit {
     pub fn position(&self, key: FrameKey) -> Option<usize> {
         self.keys.binary_search(&key).ok()
     }
+
+    /// The images at `rows` (ascending), as a split of their own.
+    pub fn select(&self, rows: &[usize]) -> Self {
+        let mut images = Vec::with_capacity(rows.len() * rgb_len(self.width, self.height));
+        for &i in rows {
+            images.extend_from_slice(self.image(i));
+        }
+        Self {
+            width: self.width,
+            height: self.height,
+            images,
+            keys: rows.iter().map(|&i| self.keys[i]).collect(),
+            counts: rows.iter().map(|&i| self.counts[i]).collect(),
+            is_robot_view: rows.iter().map(|&i| self.is_robot_view[i]).collect(),
+        }
+    }
 }

@@ -57,28 +57,33 @@ pub struct Goal {
 }
 
 impl Goal {
-    /// The goal of the sequences of `view` in `seqs` (the goal episodes); `None` without any.
+    /// The goal of goal episodes given as (first frame, final frame) embeddings; `None`
+    /// without any.
     #[expect(clippy::cast_precision_loss, reason = "episode counts far below 2^52")]
-    pub fn of(emb: &Embeddings, seqs: &Sequences, view: u16) -> Option<Self> {
-        let of_view: Vec<&Vec<usize>> = seqs
-            .iter()
-            .filter(|((_, v), _)| *v == view)
-            .map(|(_, rows)| rows)
-            .collect();
-        let frames: Vec<Vec<f32>> = of_view
-            .iter()
-            .filter_map(|rows| rows.last().map(|&r| emb.row(r).to_vec()))
-            .collect();
-        if frames.is_empty() {
+    pub fn from_ends(ends: &[(&[f32], &[f32])]) -> Option<Self> {
+        if ends.is_empty() {
             return None;
         }
-        let mut goal = Self { frames, scale: 0.0 };
-        let starts: Vec<f64> = of_view
+        let mut goal = Self {
+            frames: ends.iter().map(|(_, last)| last.to_vec()).collect(),
+            scale: 0.0,
+        };
+        goal.scale = ends
             .iter()
-            .filter_map(|rows| rows.first().map(|&r| goal.distance(emb.row(r))))
-            .collect();
-        goal.scale = starts.iter().sum::<f64>() / starts.len() as f64;
+            .map(|(first, _)| goal.distance(first))
+            .sum::<f64>()
+            / ends.len() as f64;
         Some(goal)
+    }
+
+    /// The goal of the sequences of `view` in `seqs` (the goal episodes); `None` without any.
+    pub fn of(emb: &Embeddings, seqs: &Sequences, view: u16) -> Option<Self> {
+        let ends: Vec<(&[f32], &[f32])> = seqs
+            .iter()
+            .filter(|((_, v), rows)| *v == view && !rows.is_empty())
+            .map(|(_, rows)| (emb.row(rows[0]), emb.row(rows[rows.len() - 1])))
+            .collect();
+        Self::from_ends(&ends)
     }
 
     /// `min_g d(x, g)`.

@@ -26,6 +26,9 @@ pub(crate) struct TrainData {
     pub pixel_stats: Normalization,
     /// A LeRobot run's split rule and episodes.
     pub recorded: Option<RecordedSplits>,
+    /// Each validation episode's task (LeRobot data): the ordering and the alignment compare
+    /// episodes of one task only, as `eval offline` does.
+    pub val_tasks: std::collections::BTreeMap<u64, String>,
     /// What the data is called in errors.
     pub name: String,
 }
@@ -72,6 +75,7 @@ impl TrainData {
                 std: f(split.pixel_std).map(|s| s.max(1e-3)),
             },
             recorded: None,
+            val_tasks: std::collections::BTreeMap::new(),
             name: config.data.display().to_string(),
         })
     }
@@ -122,6 +126,7 @@ impl TrainData {
         }
         Ok(Self {
             pixel_stats: pixel_stats(&train.frames),
+            val_tasks: val.tasks,
             train: train.frames,
             val: val.frames,
             num_phases,

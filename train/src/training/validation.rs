@@ -61,6 +61,8 @@ pub(super) struct Validator<'a> {
     robot_view: Option<u16>,
     /// Label-free (time-indexed) sequences.
     label_free: bool,
+    /// Each episode's task (label-free data), for pairing episodes of one task.
+    tasks: &'a std::collections::BTreeMap<u64, String>,
 }
 
 impl<'a> Validator<'a> {
@@ -92,6 +94,7 @@ impl<'a> Validator<'a> {
             num_phases,
             robot_view: data.robot_view,
             label_free: data.time.is_some(),
+            tasks: &data.val_tasks,
         })
     }
 
@@ -168,13 +171,12 @@ impl<'a> Validator<'a> {
             .ordered_sequences()
             .map_err(TrainError::Validation)?;
         let view = self.robot_view.unwrap_or(0);
+        let same_task = |a: u64, b: u64| self.tasks.get(&a) == self.tasks.get(&b);
         let (voc, distance_tau, alignment_tau) = match of_view(&seqs, view) {
             Ok(episodes) => {
                 let order =
-                    value_order_of(&embeddings, &episodes, &episodes, [view, view], &|_, _| {
-                        true
-                    });
-                let align = alignment_of(&embeddings, &episodes, view, &|_, _| true);
+                    value_order_of(&embeddings, &episodes, &episodes, [view, view], &same_task);
+                let align = alignment_of(&embeddings, &episodes, view, &same_task);
                 (order.voc, order.distance_tau(), align.kendall_tau)
             }
             Err(MetricsError::TooFewEpisodes(_)) => (f64::NAN, f64::NAN, f64::NAN),
