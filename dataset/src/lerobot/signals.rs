@@ -16,8 +16,10 @@
 //!
 //! `phasebench progress` writes such a file and [`FrameSignals::read`] reads any producer's;
 //! both refuse a table that breaks a rule, naming the file and the rule. LeRobot's
-//! reward-aligned behaviour cloning (`RABCWeights`) reads its own column names from the same
-//! kind of file; which of them `progress` writes is issue #51's.
+//! reward-aligned behaviour cloning (`lerobot.utils.rabc.RABCWeights`, lerobot 0.4.4) reads
+//! `index`, `episode_index` and `progress_sparse` from a Parquet file; `progress` writes
+//! `progress_sparse` as one more signal of this layout, so the one file serves both
+//! (`phasebench_eval::progress`).
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -7,7 +7,6 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use super::TrainError;
-use super::inputs::TrainData;
 use crate::data::{Normalization, SamplerKind, TimeSampling};
 use crate::model::ModelConfig;
 
@@ -327,12 +326,26 @@ impl TrainConfig {
     }
 }
 
+/// What [`resolved_config`] needs to know of the data a run reads.
+pub(super) struct DataFacts<'a> {
+    /// What the data is called in errors.
+    pub name: &'a str,
+    /// `[width, height]` of its images.
+    pub image: [u32; 2],
+    /// Label-free (time-indexed) sequences: no phase labels.
+    pub label_free: bool,
+    /// The training split's pixel statistics.
+    pub pixel_stats: Normalization,
+    /// A LeRobot run's split rule and episodes.
+    pub recorded: Option<&'a RecordedSplits>,
+}
+
 /// The configuration `train` runs: `normalization` filled from the training split's
 /// statistics when missing, a LeRobot run's splits recorded; the counts and the image size
 /// checked.
 pub(super) fn resolved_config(
     config: &TrainConfig,
-    data: &TrainData,
+    data: &DataFacts<'_>,
 ) -> Result<TrainConfig, TrainError> {
     if config.batch == 0 || config.steps_per_epoch == 0 || config.epochs == 0 {
         return Err(TrainError::Config(
@@ -382,14 +395,14 @@ pub(super) fn resolved_config(
             config.cycle_weight
         )));
     }
-    if data.time.is_some() && config.objective.uses_labels() {
+    if data.label_free && config.objective.uses_labels() {
         return Err(TrainError::Config(format!(
             "{}: objective {:?} learns from phase labels, which a LeRobot dataset does not have; use a label-free one (triplet, cycle-consistency, triplet-cycle)",
             data.name, config.objective
         )));
     }
     config.model.validate().map_err(TrainError::Config)?;
-    let [width, height] = data.image();
+    let [width, height] = data.image;
     config
         .model
         .check_input(width as usize, height as usize)
@@ -399,7 +412,7 @@ pub(super) fn resolved_config(
         config.normalization = Some(data.pixel_stats);
     }
     if let Some(lerobot) = &mut config.lerobot {
-        lerobot.recorded.clone_from(&data.recorded);
+        lerobot.recorded = data.recorded.cloned();
     }
     Ok(config)
 }

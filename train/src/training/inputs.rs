@@ -5,7 +5,7 @@
 use phasebench_dataset::lerobot::read::{ImportOptions, Imported, load_cameras};
 use phasebench_dataset::{Dataset, DecodedSplit};
 
-use super::config::{LeRobotData, RecordedSplits};
+use super::config::{DataFacts, LeRobotData, RecordedSplits};
 use super::{TrainConfig, TrainError};
 use crate::data::{Normalization, TimeIndexError, TimeSampling};
 
@@ -137,9 +137,15 @@ impl TrainData {
         })
     }
 
-    /// `[width, height]` of the images.
-    pub(crate) fn image(&self) -> [u32; 2] {
-        [self.train.width, self.train.height]
+    /// What the configuration's checks need to know of the data.
+    pub(crate) fn facts(&self) -> DataFacts<'_> {
+        DataFacts {
+            name: &self.name,
+            image: [self.train.width, self.train.height],
+            label_free: self.time.is_some(),
+            pixel_stats: self.pixel_stats,
+            recorded: self.recorded.as_ref(),
+        }
     }
 
     /// A time-indexed split that cannot be sampled, as a configuration error naming the data

@@ -179,7 +179,7 @@ pub fn train(
     RunDir::check_new(run, mode)?;
     // Data: decoded once, kept in memory.
     let data = TrainData::load(config)?;
-    let config = &resolved_config(config, &data)?;
+    let config = &resolved_config(config, &data.facts())?;
     let train_index = train_index(config, &data)?;
     let dir = RunDir::open(run, mode, config)?;
     let train_split = &data.train;
