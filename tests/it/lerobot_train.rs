@@ -33,23 +33,9 @@ fn refused(o: &Output, needles: &[&str]) {
 
 /// Trains the small network for two steps on `data` (`lerobot:DIR`) with `extra` options.
 fn train(cache: &Path, data: &str, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "train",
-        "--data",
-        data,
-        "--model",
-        "small",
-        "--epochs",
-        "1",
-        "--steps-per-epoch",
-        "2",
-        "--batch",
-        "2",
-        "--val-triplets",
-        "8",
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    let mut args = vec!["train", "--data", data];
+    args.extend_from_slice(&crate::TINY_TRAINING);
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
     args.extend_from_slice(extra);
     run(cache, &args)
 }

@@ -52,26 +52,27 @@ pub fn phasebench_on(args: &[&str], path: &Path) -> Output {
     phasebench(&all)
 }
 
+/// The options of a tiny training run: the small network, 2 steps of 2 triplets.
+pub const TINY_TRAINING: [&str; 10] = [
+    "--model",
+    "small",
+    "--epochs",
+    "1",
+    "--steps-per-epoch",
+    "2",
+    "--batch",
+    "2",
+    "--val-triplets",
+    "8",
+];
+
 /// Trains a tiny run (small network, 2 steps) on the dataset `data` into `run`, asserting
 /// that it succeeds.
 pub fn train_tiny(data: &Path, run: &Path) {
-    let out = phasebench(&[
-        "train",
-        "--data",
-        data.to_str().expect("utf-8 path"),
-        "--model",
-        "small",
-        "--epochs",
-        "1",
-        "--steps-per-epoch",
-        "2",
-        "--batch",
-        "2",
-        "--val-triplets",
-        "8",
-        "--out",
-        run.to_str().expect("utf-8 path"),
-    ]);
+    let mut args = vec!["train", "--data", data.to_str().expect("utf-8 path")];
+    args.extend_from_slice(&TINY_TRAINING);
+    args.extend_from_slice(&["--out", run.to_str().expect("utf-8 path")]);
+    let out = phasebench(&args);
     assert!(out.status.success(), "{}", text(&out));
 }
 
