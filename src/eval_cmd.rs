@@ -329,8 +329,7 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         .expect("valid template"),
     );
     let started = std::time::Instant::now();
-    // Without a terminal (logs, array jobs) the bar is hidden: a line every tenth instead.
-    let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let lines = crate::log_lines::wanted();
     // The first call says how many trials an interrupted run had finished (0 for a new run).
     let mut resumed = None;
     let output = run_suite(&suite, &options, &args.out, &mut |done, total| {
@@ -349,7 +348,7 @@ fn run_suite(args: &RunArgs) -> Result<ExitCode> {
         let elapsed = started.elapsed().as_secs_f64().max(1e-9);
         let rate = (done - resumed) as f64 / elapsed;
         bar.set_message(format!("{rate:.2} trials/s"));
-        if lines && (done * 10 / total.max(1) != (done - 1) * 10 / total.max(1) || done == total) {
+        if lines && crate::log_lines::crosses_tenth(done, total) {
             eprintln!(
                 "{done}/{total} trials, {rate:.2} trials/s, {elapsed:.0} s, ETA {:.0} s",
                 (total - done) as f64 / rate.max(1e-9)

@@ -5,8 +5,10 @@ mod datagen_cmd;
 mod dataset_cmd;
 mod eval_cmd;
 mod leaderboard_cmd;
+mod log_lines;
 mod pipeline;
 mod progress_cmd;
+mod readout_cmd;
 mod remote_cmd;
 mod site_cmd;
 mod train_cmd;
@@ -55,6 +57,10 @@ enum Command {
     /// Per-frame progress of an embedder on a dataset's episodes (phasebench or lerobot:DIR),
     /// written as LeRobot's lerobot.frame_signals v1 Parquet.
     Progress(progress_cmd::ProgressArgs),
+    /// Train read-out heads on a run's frozen convolutions: its final feature maps cached once,
+    /// heads (spatial softmax, softmax plus mass, flat MLP, summed density) trained on them with
+    /// the triplet objective, chosen on validation and scored on held-out splits.
+    Readout(readout_cmd::ReadoutArgs),
     /// Run an experiment pipeline from a TOML config (configs/quickstart.toml): datasets,
     /// training, benchmarks, leaderboard, figures and site; skips finished stages, resumes.
     Run(pipeline::RunArgs),
@@ -71,6 +77,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train_cmd::run(&args),
         Command::TrainBench(args) => train_cmd::bench(&args),
         Command::Viz(args) => viz_cmd::run(&args),
+        Command::Readout(args) => readout_cmd::run(&args),
         Command::Eval(cmd) => eval_cmd::run(&cmd),
         Command::Leaderboard(args) => leaderboard_cmd::run(&args),
         Command::Scorecard(args) => leaderboard_cmd::scorecard(&args),

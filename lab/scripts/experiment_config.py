@@ -5,7 +5,7 @@ lab/configs/: python3 lab/scripts/experiment_config.py NAME key=value ... > FILE
 Keys: data, sampler, objective, pooling, lr, lr_schedule, epochs, steps_per_epoch, batch,
 positive_other_episode, positive_same_view, augment, seed, margin, adjacent_fraction,
 curriculum_fraction, robot_anchor_fraction, cycle_temperature, cycle_variance_lambda,
-cycle_weight, classification_temperature, conv_init, embedding, model (a preset name: paper, paper-gn), group_norm
+cycle_weight, classification_temperature, conv_init, embedding, model (a preset name: paper, paper-gn, fast), group_norm
 (channel groups of a group normalization after each convolution), channels (the six
 convolutions' widths, comma-separated: "64,64,128,128,256,256"; the network is then named
 "custom"), pools (the convolutions, 1-6, that a 2x2 max-pool follows, comma-separated: the
@@ -52,11 +52,15 @@ def main():
             c["best_min_voc"] = float(v)
             continue
         if k == "model":
-            if v not in ("paper", "paper-gn"):
-                sys.exit(f"model={v!r}: paper or paper-gn")
+            if v not in ("paper", "paper-gn", "fast"):
+                sys.exit(f"model={v!r}: paper, paper-gn or fast")
             model["name"] = v
             if v == "paper-gn":
                 model.setdefault("group_norm", 8)
+            if v == "fast":
+                # ModelConfig::fast: a stride-2 first layer, no pool after layer 2.
+                convs[0] = (convs[0][0], convs[0][1], 2, convs[0][3])
+                convs[1] = (convs[1][0], convs[1][1], convs[1][2], False)
             continue
         if k == "group_norm":
             model["group_norm"] = int(v)

@@ -9,6 +9,7 @@ mod lerobot;
 mod lerobot_train;
 mod pipeline;
 mod publish;
+mod readout;
 mod scorecard;
 mod site;
 mod viz;

@@ -29,7 +29,8 @@ enum Kind {
     Norm,
 }
 
-fn main() {
+/// The resolution and the network the command line names (default 64 px, the paper's).
+fn arguments() -> (usize, ModelConfig) {
     let (mut res, mut config) = (64, ModelConfig::paper());
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -45,6 +46,11 @@ fn main() {
             r => res = r.parse().expect("a resolution or --model M"),
         }
     }
+    (res, config)
+}
+
+fn main() {
+    let (res, config) = arguments();
     // As `phasebench` and `train_bench` do: large buffers stay in the heap between steps (else
     // each fresh buffer's page faults are timed with the layer).
     phasebench_train::kernels::alloc::keep_freed_memory();
@@ -55,11 +61,12 @@ fn main() {
     } else {
         &[Kind::Burn, Kind::Ours]
     };
-    println!("kernel  layer  in -> out  kernel  side  forward_ms  backward_ms");
+    println!("kernel  layer  in -> out  kernel  stride  side  forward_ms  backward_ms");
     for &kind in kinds {
         let (mut c_in, mut side) = (3, res);
         for (i, l) in config.convs.iter().enumerate() {
             let conv = Conv2dConfig::new([c_in, l.channels], [l.kernel, l.kernel])
+                .with_stride([l.stride, l.stride])
                 .with_padding(PaddingConfig2d::Same)
                 .init(&device);
             let norm = config
@@ -70,8 +77,9 @@ fn main() {
             } else {
                 [48, c_in, side, side]
             };
-            let x = Tensor::<4>::random(input, burn::tensor::Distribution::Default, &device)
-                .require_grad();
+            // The first layer's input is the images, which need no gradient (as in training).
+            let x = Tensor::<4>::random(input, burn::tensor::Distribution::Default, &device);
+            let x = if i == 0 { x } else { x.require_grad() };
             let (mut f, mut b) = (Vec::new(), Vec::new());
             for _ in 0..4 {
                 let t = Instant::now();
@@ -107,13 +115,15 @@ fn main() {
                 f.push(t.elapsed().as_secs_f64() * 1e3);
                 let t = Instant::now();
                 let g = loss.backward();
-                let _ = x.grad(&g).unwrap().sum().into_scalar::<f32>();
+                let grad = x
+                    .grad(&g)
+                    .unwrap_or_else(|| conv.weight.val().grad(&g).unwrap());
+                let _ = grad.sum().into_scalar::<f32>();
                 b.push(t.elapsed().as_secs_f64() * 1e3);
             }
-            f.sort_by(f64::total_cmp);
-            b.sort_by(f64::total_cmp);
+            let (f, b) = (median_of_four(f), median_of_four(b));
             println!(
-                "{:>6}  {:>5}  {:>3} -> {:<3}  {:>6}  {:>4}  {:>10.1}  {:>11.1}",
+                "{:>6}  {:>5}  {:>3} -> {:<3}  {:>6}  {:>6}  {:>4}  {:>10.1}  {:>11.1}",
                 match kind {
                     Kind::Burn => "burn",
                     Kind::Ours => "ours",
@@ -123,14 +133,22 @@ fn main() {
                 c_in,
                 l.channels,
                 l.kernel,
+                l.stride,
                 side,
-                f[1],
-                b[1]
+                f,
+                b
             );
             c_in = l.channels;
+            side = side.div_ceil(l.stride);
             if l.pool {
                 side /= 2;
             }
         }
     }
+}
+
+/// The second fastest of four timings (the first run warms the caches).
+fn median_of_four(mut times: Vec<f64>) -> f64 {
+    times.sort_by(f64::total_cmp);
+    times[1]
 }

@@ -106,6 +106,59 @@ impl Embedder {
         embed_split(&self.model, split, &self.norm(), &self.device, 64)
     }
 
+    /// The trunk's final feature maps ([`Tcn::trunk`]) of images `indices` of `split`, batched
+    /// by `batch`: `[len, channels, h, w]` row-major; [`Embedder::map_shape`] gives the last
+    /// three.
+    pub fn feature_maps(&self, split: &DecodedSplit, indices: &[usize], batch: usize) -> Vec<f32> {
+        let mut out = Vec::new();
+        for chunk in indices.chunks(batch.max(1)) {
+            let images: Vec<&[u8]> = chunk.iter().map(|&i| split.image(i)).collect();
+            let x = images_tensor(
+                &images,
+                [split.height, split.width],
+                &self.norm(),
+                &self.device,
+                None,
+            );
+            let maps = self.model.trunk(x);
+            out.extend(
+                maps.into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32 feature maps"),
+            );
+        }
+        out
+    }
+
+    /// `[channels, h, w]` of the feature maps of `height`x`width` images.
+    pub fn map_shape(&self, height: usize, width: usize) -> [usize; 3] {
+        let model = &self.config.model;
+        let channels = model.convs.last().map_or(3, |l| l.channels);
+        [
+            channels,
+            model.feature_size(height),
+            model.feature_size(width),
+        ]
+    }
+
+    /// The run's own read-out ([`Tcn::read_out`]) of `maps` (`[n, channels, h, w]`
+    /// row-major, of `shape` = `[channels, h, w]`): `[n, dim]`, the embeddings of the images
+    /// the maps came from.
+    pub fn read_out(&self, maps: &[f32], shape: [usize; 3]) -> Vec<f32> {
+        let size = shape.iter().product::<usize>().max(1);
+        let mut out = Vec::new();
+        for chunk in maps.chunks(64 * size) {
+            let n = chunk.len() / size;
+            let x = burn::tensor::Tensor::<4>::from_data(
+                burn::tensor::TensorData::new(chunk.to_vec(), [n, shape[0], shape[1], shape[2]]),
+                &self.device,
+            );
+            let e = self.model.read_out(x);
+            out.extend(e.into_data().try_to_vec::<f32>().expect("f32 embeddings"));
+        }
+        out
+    }
+
     /// Embeds images `indices` of `split`: `[len, dim]`.
     pub fn embed(&self, split: &DecodedSplit, indices: &[usize]) -> Vec<f32> {
         let images: Vec<&[u8]> = indices.iter().map(|&i| split.image(i)).collect();

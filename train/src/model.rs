@@ -247,7 +247,8 @@ impl ModelConfig {
     }
 
     /// A variant that subsamples early (stride-2 first layer) instead of pooling after layer 2:
-    /// roughly 4x cheaper at the same receptive field.
+    /// about half the paper network's multiply-adds at 96 px (122 M against 253 M per image),
+    /// and at 128 px about 0.86 of the paper network's at 96 px.
     pub fn fast() -> Self {
         let mut c = Self::paper();
         c.name = "fast".into();
@@ -407,8 +408,15 @@ pub fn l2_normalize(x: Tensor<2>) -> Tensor<2> {
 }
 
 impl Tcn {
-    /// `[batch, 3, height, width]` images in [0, 1] -> `[batch, embedding]` unit vectors.
+    /// `[batch, 3, height, width]` images in [0, 1] -> `[batch, embedding]` unit vectors:
+    /// [`Tcn::read_out`] of [`Tcn::trunk`].
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
+        self.read_out(self.trunk(images))
+    }
+
+    /// The convolutions: `[batch, 3, height, width]` images -> `[batch, channels, h, w]` final
+    /// feature maps (after the last ReLU; `h` = [`ModelConfig::feature_size`] of `height`).
+    pub fn trunk(&self, images: Tensor<4>) -> Tensor<4> {
         let mut x = images;
         for (i, (conv, &pool)) in self.convs.iter().zip(&self.pool_after).enumerate() {
             if let Some(norm) = self.norms.get(i) {
@@ -434,6 +442,13 @@ impl Tcn {
                 crate::kernels::conv::apply_relu(conv, x)
             };
         }
+        x
+    }
+
+    /// The read-out: `[batch, channels, h, w]` feature maps ([`Tcn::trunk`]) -> pooling ->
+    /// fully connected -> `[batch, embedding]` unit vectors.
+    pub fn read_out(&self, maps: Tensor<4>) -> Tensor<2> {
+        let mut x = maps;
         let pooled = match self.pooling {
             // [batch, channels, h, w] -> [batch, 2 * channels] feature points
             Pooling::SpatialSoftmax => {

@@ -235,10 +235,17 @@ impl EpochMetrics {
         } else {
             self.val_voc
         };
-        match min_voc {
-            Some(floor) if self.val_voc.is_finite() && self.val_voc < floor => self.val_voc - floor,
-            _ => accuracy,
-        }
+        checkpoint_score(accuracy, self.val_voc, min_voc)
+    }
+}
+
+/// The rule that chooses a checkpoint: its validation `accuracy`, or, with a VOC floor
+/// `min_voc` and a validation `voc` below it, `voc - min_voc` (negative): every checkpoint that
+/// keeps the ordering beats every one that lost it, and among those the most ordered wins.
+pub fn checkpoint_score(accuracy: f64, voc: f64, min_voc: Option<f64>) -> f64 {
+    match min_voc {
+        Some(floor) if voc.is_finite() && voc < floor => voc - floor,
+        _ => accuracy,
     }
 }
 

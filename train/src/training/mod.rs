@@ -26,7 +26,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 pub use config::{DeviceKind, LeRobotData, LrSchedule, Objective, RecordedSplits, TrainConfig};
-pub use curves::{EpochMetrics, read_metrics, read_metrics_file};
+pub use curves::{EpochMetrics, checkpoint_score, read_metrics, read_metrics_file};
 pub use objective::phase_targets;
 pub use run_dir::{CheckpointState, RunMode, load_model};
 pub use validation::Validation;

@@ -242,21 +242,75 @@ pub fn try_fast(conv: &Conv2d, x: Tensor<4>) -> Option<Tensor<4>> {
 /// [`try_fast`], followed by a fused ReLU where `relu`.
 pub fn try_fast_fused(conv: &Conv2d, x: Tensor<4>, relu: bool) -> Option<Tensor<4>> {
     let [_, _, h, w] = x.dims();
-    let options = ConvOptions::new_with_padding(
-        conv.stride,
-        [
-            padding_pair(&conv.padding, 0, h, conv.kernel_size[0], conv.stride[0]),
-            padding_pair(&conv.padding, 1, w, conv.kernel_size[1], conv.stride[1]),
-        ],
-        conv.dilation,
-        conv.groups,
-    );
+    let padding = [
+        padding_pair(&conv.padding, 0, h, conv.kernel_size[0], conv.stride[0]),
+        padding_pair(&conv.padding, 1, w, conv.kernel_size[1], conv.stride[1]),
+    ];
+    let bias = conv.bias.as_ref().map(Param::val);
+    if conv.stride != [1, 1] && conv.dilation == [1, 1] && conv.groups == 1 {
+        return strided(x, conv.weight.val(), bias, conv.stride, padding, relu);
+    }
+    let options = ConvOptions::new_with_padding(conv.stride, padding, conv.dilation, conv.groups);
     let g = fast_geometry(&options, x.dims(), conv.weight.dims())?;
-    fast(
-        &g,
-        x,
-        conv.weight.val(),
-        conv.bias.as_ref().map(Param::val),
-        relu,
-    )
+    fast(&g, x, conv.weight.val(), bias, relu)
+}
+
+/// A stride-`s` convolution as the stride-1 one it equals after a space-to-depth
+/// rearrangement (the `fast` preset's first layer): the padded input's `s x s` blocks become
+/// channels, `[b, c, hp, wp]` -> `[b, c*sh*sw, hp/sh, wp/sw]`, and the kernel, zero-padded to
+/// `[c_out, c, ah*sh, aw*sw]` (`ah = ceil(kh/sh)`), the `[c_out, c*sh*sw, ah, aw]` kernel
+/// that reads them: `y[oy] = Σ_{a,d} x[(oy+a)*s + d] · w[a*s + d]`. The same multiply-adds on
+/// the stride-1 kernels; the rearrangements are burn's tensor ops, so the gradients reach the
+/// input and the original `[c_out, c, kh, kw]` weight through them. `padding`: (before, after)
+/// of rows and columns, as [`padding_pair`] gives them; `None` where the tensors are not flex
+/// (the caller runs burn's own).
+fn strided(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    [sh, sw]: [usize; 2],
+    [(top, bottom), (left, right)]: [(usize, usize); 2],
+    relu: bool,
+) -> Option<Tensor<4>> {
+    let [b, c, h, w] = x.dims();
+    let [c_out, _, kh, kw] = weight.dims();
+    let out = |size: usize, before: usize, after: usize, k: usize, s: usize| {
+        (size + before + after).checked_sub(k).map(|n| n / s + 1)
+    };
+    let (ho, wo) = (out(h, top, bottom, kh, sh)?, out(w, left, right, kw, sw)?);
+    let (ah, aw) = (kh.div_ceil(sh), kw.div_ceil(sw));
+    // The padded input the outputs read, rows 0..hp: beyond them no output reaches.
+    let (hp, wp) = ((ho + ah - 1) * sh, (wo + aw - 1) * sw);
+    let (rows, cols) = (hp.checked_sub(top)?.min(h), wp.checked_sub(left)?.min(w));
+    let x = if (rows, cols) == (h, w) {
+        x
+    } else {
+        x.slice([0..b, 0..c, 0..rows, 0..cols])
+    };
+    let x = x.pad(
+        [(top, hp - top - rows), (left, wp - left - cols)],
+        burn::tensor::ops::PadMode::Constant(0.0),
+    );
+    let z = x
+        .reshape([b, c, hp / sh, sh, wp / sw, sw])
+        .permute([0, 1, 3, 5, 2, 4])
+        .reshape([b, c * sh * sw, hp / sh, wp / sw]);
+    let weight = weight
+        .pad(
+            [(0, ah * sh - kh), (0, aw * sw - kw)],
+            burn::tensor::ops::PadMode::Constant(0.0),
+        )
+        .reshape([c_out, c, ah, sh, aw, sw])
+        .permute([0, 1, 3, 5, 2, 4])
+        .reshape([c_out, c * sh * sw, ah, aw]);
+    let g = ConvGeometry {
+        batch: b,
+        c_in: c * sh * sw,
+        c_out,
+        kernel: [ah, aw],
+        input: [hp / sh, wp / sw],
+        pad_begin: [0, 0],
+        output: [ho, wo],
+    };
+    fast(&g, z, weight, bias, relu)
 }

@@ -21,9 +21,11 @@
 //! the direct kernels' instruction sets the forward pass and the input gradient run the direct
 //! kernels where a row suits them ([`Algorithm::forward`]), and the weight gradient runs our
 //! own GEMM microkernel over patches packed once into its panels ([`Algorithm::weight_grad`],
-//! `Panels`), where im2col + matrixmultiply write them and repack them. Only
-//! stride 1, dilation 1, one group and f32 go this way (every layer of the paper's network);
-//! anything else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
+//! `Panels`), where im2col + matrixmultiply write them and repack them. Stride 1, dilation 1,
+//! one group and f32 go this way (every layer of the paper's network); a larger stride (the
+//! `fast` preset's first layer) goes the same way after a space-to-depth rearrangement that
+//! makes it a stride-1 convolution of the same multiply-adds (`autodiff::strided`); anything
+//! else, and every non-flex device (wgpu, cuda), uses burn's own `conv2d`, so results
 //! never depend on which path ran beyond float rounding (tests compare the two).
 //!
 //! Rooms: the geometry and slice math (`geometry`: im2col, col2im, tiles), the three passes
@@ -518,7 +520,12 @@ mod tests {
         rel_err(&a.reshape([1, 1, 1, n]), &b.reshape([1, 1, 1, n]))
     }
 
-    /// Forward and all three gradients of `conv::apply` against burn's own `Conv2d::forward`.
+    /// Forward and all three gradients of `conv::apply` against burn's own `Conv2d::forward`,
+    /// for a convolution with `stride`.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a test case's shape, spelled out"
+    )]
     fn check(
         batch: usize,
         c_in: usize,
@@ -527,10 +534,12 @@ mod tests {
         hw: [usize; 2],
         pad: &PaddingConfig2d,
         bias: bool,
+        stride: usize,
     ) {
         let device = Device::flex().autodiff();
         let conv = Conv2dConfig::new([c_in, c_out], [k, k])
             .with_padding(pad.clone())
+            .with_stride([stride, stride])
             .with_bias(bias)
             .init(&device);
         let x = Tensor::<4>::random(
@@ -580,15 +589,15 @@ mod tests {
     #[test]
     fn matches_burn_conv2d_forward_and_backward() {
         // The paper's layers: 10x10 'same' (pads 4 before, 5 after) and 3x3 'same'.
-        check(3, 3, 4, 10, [12, 12], &PaddingConfig2d::Same, true);
-        check(3, 5, 6, 3, [8, 8], &PaddingConfig2d::Same, true);
+        check(3, 3, 4, 10, [12, 12], &PaddingConfig2d::Same, true, 1);
+        check(3, 5, 6, 3, [8, 8], &PaddingConfig2d::Same, true, 1);
         // Big patches: 2 output rows per im2col tile, 20 tiles (and an odd last one below).
-        check(1, 40, 2, 9, [40, 40], &PaddingConfig2d::Same, true);
-        check(5, 40, 3, 9, [39, 41], &PaddingConfig2d::Same, true);
+        check(1, 40, 2, 9, [40, 40], &PaddingConfig2d::Same, true, 1);
+        check(5, 40, 3, 9, [39, 41], &PaddingConfig2d::Same, true, 1);
         // One image, no bias.
-        check(1, 2, 3, 3, [7, 9], &PaddingConfig2d::Same, false);
+        check(1, 2, 3, 3, [7, 9], &PaddingConfig2d::Same, false, 1);
         // Valid, explicit asymmetric padding, a non-square image.
-        check(2, 2, 3, 3, [6, 5], &PaddingConfig2d::Valid, true);
+        check(2, 2, 3, 3, [6, 5], &PaddingConfig2d::Valid, true, 1);
         check(
             2,
             3,
@@ -597,6 +606,7 @@ mod tests {
             [5, 7],
             &PaddingConfig2d::Explicit(0, 2, 3, 1),
             true,
+            1,
         );
         // A kernel wider than the padded image leaves some columns with nothing to read.
         check(
@@ -607,6 +617,27 @@ mod tests {
             [3, 3],
             &PaddingConfig2d::Explicit(2, 2, 2, 2),
             true,
+            1,
+        );
+    }
+
+    #[test]
+    fn a_strided_convolution_matches_burn_through_space_to_depth() {
+        // The fast preset's first layer: 10x10, stride 2, 'same' (4 rows before and after).
+        check(2, 3, 4, 10, [24, 24], &PaddingConfig2d::Same, true, 2);
+        // An odd kernel on an odd image (the last row and column beyond every output's reach
+        // are cropped), stride 3 without padding and bias, explicit asymmetric padding.
+        check(2, 2, 3, 3, [9, 11], &PaddingConfig2d::Same, true, 2);
+        check(1, 2, 3, 5, [13, 10], &PaddingConfig2d::Valid, false, 3);
+        check(
+            2,
+            3,
+            2,
+            4,
+            [11, 9],
+            &PaddingConfig2d::Explicit(1, 2, 0, 3),
+            true,
+            2,
         );
     }
 
@@ -844,10 +875,17 @@ mod tests {
         let x = Tensor::<4>::random([2, 3, 11, 13], Distribution::Default, &device);
         let ours = try_fast(&conv, x.clone()).expect("the fast path applies");
         assert!(rel_err(&ours, &conv.forward(x.clone())) < 1e-5);
-        // Stride 2 is not ours: burn's convolution runs, same answer by construction.
+        // Stride 2 runs ours too, through space-to-depth, on the inference device as well.
         let conv = Conv2dConfig::new([3, 4], [3, 3])
             .with_stride([2, 2])
             .with_padding(PaddingConfig2d::Same)
+            .init(&device);
+        let ours = try_fast(&conv, x.clone()).expect("the strided path applies");
+        assert!(rel_err(&ours, &conv.forward(x.clone())) < 1e-5);
+        // Dilation is not ours: burn's convolution runs, same answer by construction.
+        let conv = Conv2dConfig::new([3, 4], [3, 3])
+            .with_dilation([2, 2])
+            .with_padding(PaddingConfig2d::Valid)
             .init(&device);
         assert!(try_fast(&conv, x.clone()).is_none());
         assert!(rel_err(&apply(&conv, x.clone()), &conv.forward(x)) < 1e-6);
