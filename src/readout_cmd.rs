@@ -49,10 +49,14 @@ pub struct ReadoutArgs {
     /// Adam's learning rate (cosine-decayed over the steps).
     #[arg(long, default_value_t = 1e-3)]
     lr: f64,
-    /// The heads' objective: triplet (the TCN's, label-free) or phase-regression (a
+    /// The heads' objective: triplet (the TCN's, label-free), cycle-consistency or
+    /// triplet-cycle (label-free: the frame order of whole sequences), or phase-regression (a
     /// supervised probe of how much of the phase the trunk holds).
     #[arg(long, value_enum, default_value_t = Objective::Triplet)]
     objective: Objective,
+    /// triplet-cycle: the cycle term's weight (default: the run's cycle_weight).
+    #[arg(long)]
+    cycle_weight: Option<f32>,
     /// Negatives of the triplet objective: random, adjacent, mixed or curriculum.
     #[arg(long, value_enum, default_value_t = SamplerKind::Random)]
     negatives: SamplerKind,
@@ -172,6 +176,11 @@ fn study_config(args: &ReadoutArgs, run: &TrainConfig) -> StudyConfig {
         lr: args.lr,
         margin: run.margin,
         objective: args.objective,
+        cycle: [
+            run.cycle_temperature,
+            run.cycle_variance_lambda,
+            args.cycle_weight.unwrap_or(run.cycle_weight),
+        ],
         negatives: args.negatives,
         positive_other_episode: run.positive_other_episode,
         eval_every: args.eval_every,

@@ -30,7 +30,7 @@ pub use head::{Head, HeadConfig, HeadKind};
 
 use crate::data::{NegativeSchedule, PhaseIndex, SamplerKind};
 use crate::inference::Embedder;
-use crate::loss::triplet_loss;
+use crate::loss::{cycle_back_regression_loss, triplet_loss};
 use crate::training::{LrSchedule, Objective, checkpoint_score, phase_targets};
 
 /// Errors of the read-out study.
@@ -64,9 +64,13 @@ pub struct StudyConfig {
     /// The triplet margin (the trunk's run's).
     pub margin: f32,
     /// The heads' objective: `triplet` (the TCN's, label-free: what a head can learn from the
-    /// trunk without labels) or `phase-regression` (the supervised ceiling's, a probe of how
-    /// much of the phase the trunk holds; never a TCN).
+    /// trunk without labels), `cycle-consistency` or `triplet-cycle` (label-free too: the frame
+    /// order of whole sequences), or `phase-regression` (the supervised ceiling's, a probe of
+    /// how much of the phase the trunk holds; never a TCN).
     pub objective: Objective,
+    /// Temporal cycle-consistency's softmax temperature, variance weight and (in
+    /// `triplet-cycle`) weight beside the triplet loss (the trunk's run's, unless given).
+    pub cycle: [f32; 3],
     /// Negatives of the triplet objective: `random`, `adjacent`, `mixed` or `curriculum`.
     pub negatives: SamplerKind,
     /// Probability of a positive from another episode (the trunk's run's).
@@ -223,11 +227,14 @@ fn tensor(maps: &FeatureMaps, rows: &[usize], device: &Device) -> Tensor<4> {
 fn check(config: &StudyConfig) -> Result<(), ReadoutError> {
     if !matches!(
         config.objective,
-        Objective::Triplet | Objective::PhaseRegression
+        Objective::Triplet
+            | Objective::PhaseRegression
+            | Objective::CycleConsistency
+            | Objective::TripletCycle
     ) {
         let name = serde_json::to_value(config.objective).unwrap_or_default();
         return Err(ReadoutError::Config(format!(
-            "--objective {}: the study trains heads with triplet or phase-regression",
+            "--objective {}: the study trains heads with triplet, cycle-consistency, triplet-cycle or phase-regression",
             name.as_str().unwrap_or("?")
         )));
     }
@@ -266,8 +273,9 @@ fn draw_rows(
     rows
 }
 
-/// One step's loss: the triplet loss of `batch` drawn triplets, or the phase regression of
-/// `3 * batch` maps drawn uniformly (the training loop's supervised ceiling, as many maps).
+/// One step's loss: the triplet loss of `batch` drawn triplets, temporal cycle-consistency
+/// over whole sequences, both (`triplet-cycle`), or the phase regression of `3 * batch` maps
+/// drawn uniformly (the training loop's supervised ceiling, as many maps).
 #[expect(clippy::too_many_arguments, reason = "the loop's state, passed down")]
 fn step_loss(
     head: &Head,
@@ -295,14 +303,46 @@ fn step_loss(
         let d = head.forward(tensor(train, &rows, &device)) - targets;
         return (d.clone() * d).sum_dim(1).mean().reshape([1]);
     }
+    let [temperature, variance, weight] = config.cycle;
+    let cycle = |rng: &mut ChaCha8Rng| {
+        // As training's cycle objective: as many whole sequences (of distinct episodes) as the
+        // triplets' maps fill, at least two, every ordered pair aligned.
+        let t = usize::from(index.schedule_phases());
+        let sequences = index.complete_sequences(rng, (3 * b / t.max(1)).max(2));
+        let rows: Vec<usize> = sequences
+            .iter()
+            .flat_map(|&s| index.sequence_frames(s))
+            .collect();
+        let e = head.forward(tensor(train, &rows, &device));
+        let k = sequences.len();
+        let mut losses = Vec::with_capacity(k * (k - 1));
+        for i in 0..k {
+            for j in (0..k).filter(|&j| j != i) {
+                losses.push(cycle_back_regression_loss(
+                    e.clone().narrow(0, i * t, t),
+                    e.clone().narrow(0, j * t, t),
+                    temperature,
+                    variance,
+                ));
+            }
+        }
+        Tensor::cat(losses, 0).mean()
+    };
+    if config.objective == Objective::CycleConsistency {
+        return cycle(rng);
+    }
     let rows = draw_rows(index, schedule, config, done, rng);
     let e = head.forward(tensor(train, &rows, &device));
-    triplet_loss(
+    let triplet = triplet_loss(
         e.clone().narrow(0, 0, b),
         e.clone().narrow(0, b, b),
         e.narrow(0, 2 * b, b),
         config.margin,
-    )
+    );
+    if config.objective == Objective::TripletCycle {
+        return triplet + cycle(rng).mul_scalar(weight);
+    }
+    triplet
 }
 
 /// Trains a `kind` head on `train`'s maps, validating on `val` every `eval_every` steps, and
@@ -461,6 +501,7 @@ mod tests {
             lr: 3e-2,
             margin: 0.2,
             objective: Objective::Triplet,
+            cycle: [0.1, 0.001, 1.0],
             negatives: SamplerKind::Random,
             positive_other_episode: 0.0,
             eval_every: 50,
@@ -531,6 +572,42 @@ mod tests {
     }
 
     #[test]
+    fn the_cycle_objectives_train_heads_that_align_the_sequences() {
+        let (train, val, test) = (synthetic(0..6), synthetic(6..9), synthetic(9..12));
+        for objective in [Objective::CycleConsistency, Objective::TripletCycle] {
+            let mut config = study(600);
+            config.objective = objective;
+            if objective == Objective::CycleConsistency {
+                config.lr = 1e-2;
+            } else {
+                config.cycle[2] = 0.1;
+            }
+            let head = train_head(
+                HeadKind::SpatialSoftmax,
+                &config,
+                &SETTING,
+                &train,
+                ("val", &val),
+                &[("test", &test)],
+                |_| {},
+            )
+            .unwrap();
+            // Untrained: exact 0.08, VOC 0.08 (the triplet test's). The cycle alone learns
+            // slower than the triplet loss on these maps (0.40 / 0.38 here).
+            let scores = head.held_out[0].1;
+            let (exact, voc) = if objective == Objective::TripletCycle {
+                (0.4, 0.8)
+            } else {
+                (0.25, 0.3)
+            };
+            assert!(
+                scores.exact > exact && scores.voc > voc,
+                "{objective:?}: {scores:?}"
+            );
+        }
+    }
+
+    #[test]
     fn only_the_triplet_draws_and_the_regression_are_studied() {
         let maps = synthetic(0..3);
         let refused = |config: &StudyConfig| {
@@ -551,9 +628,9 @@ mod tests {
         let err = refused(&config);
         assert!(err.contains("--negatives npairs"), "{err}");
         let mut config = study(10);
-        config.objective = Objective::CycleConsistency;
+        config.objective = Objective::PhaseClassification;
         let err = refused(&config);
-        assert!(err.contains("--objective cycle-consistency"), "{err}");
+        assert!(err.contains("--objective phase-classification"), "{err}");
     }
 
     /// A split of `episodes` x 4 views x 16 phases of 32 px images.
