@@ -84,6 +84,9 @@ for cfg in sorted((root / "lab" / "configs").glob("*.toml")):
     widths = [l["channels"] for l in c["model"]["convs"]]
     if widths != PAPER_WIDTHS:
         network += ", channels " + "-".join(map(str, widths))
+    strides = [l["stride"] for l in c["model"]["convs"]]
+    if any(st != 1 for st in strides):
+        network += ", stride " + "-".join(map(str, strides))
     pools = [l["pool"] for l in c["model"]["convs"]]
     if pools != PAPER_POOLS:
         network += ", max-pool after " + ",".join(str(i + 1) for i, p in enumerate(pools) if p)
