@@ -65,6 +65,30 @@ fn pairwise_squared_distance(a: Tensor<2>, b: Tensor<2>) -> Tensor<2> {
     (na + nb - a.matmul(b.transpose()).mul_scalar(2.0)).clamp_min(0.0)
 }
 
+/// [`cycle_back_regression_loss`] of every ordered pair of `k` sequences of `t` frames each,
+/// stacked in `e` (`[k * t, dim]`, sequence after sequence), the mean over the pairs: what the
+/// cycle objectives of training and of the read-out study minimize.
+pub fn cycle_loss_of_sequences(
+    e: &Tensor<2>,
+    k: usize,
+    t: usize,
+    temperature: f32,
+    variance_lambda: f32,
+) -> Tensor<1> {
+    let mut losses = Vec::with_capacity(k * k.saturating_sub(1));
+    for i in 0..k {
+        for j in (0..k).filter(|&j| j != i) {
+            losses.push(cycle_back_regression_loss(
+                e.clone().narrow(0, i * t, t),
+                e.clone().narrow(0, j * t, t),
+                temperature,
+                variance_lambda,
+            ));
+        }
+    }
+    Tensor::cat(losses, 0).mean()
+}
+
 /// Temporal cycle-consistency, cycle-back regression with the variance term (Dwibedi et al.,
 /// CVPR 2019, the `regression_mse_var` loss of their code; XIRL's reward embedding is trained
 /// with it). `u` `[t, d]` and `v` `[s, d]` are two sequences' embeddings in time order. Each

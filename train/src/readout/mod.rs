@@ -30,7 +30,7 @@ pub use head::{Head, HeadConfig, HeadKind};
 
 use crate::data::{NegativeSchedule, PhaseIndex, SamplerKind};
 use crate::inference::Embedder;
-use crate::loss::{cycle_back_regression_loss, triplet_loss};
+use crate::loss::{cycle_loss_of_sequences, triplet_loss};
 use crate::training::{LrSchedule, Objective, checkpoint_score, phase_targets};
 
 /// Errors of the read-out study.
@@ -314,19 +314,7 @@ fn step_loss(
             .flat_map(|&s| index.sequence_frames(s))
             .collect();
         let e = head.forward(tensor(train, &rows, &device));
-        let k = sequences.len();
-        let mut losses = Vec::with_capacity(k * (k - 1));
-        for i in 0..k {
-            for j in (0..k).filter(|&j| j != i) {
-                losses.push(cycle_back_regression_loss(
-                    e.clone().narrow(0, i * t, t),
-                    e.clone().narrow(0, j * t, t),
-                    temperature,
-                    variance,
-                ));
-            }
-        }
-        Tensor::cat(losses, 0).mean()
+        cycle_loss_of_sequences(&e, sequences.len(), t, temperature, variance)
     };
     if config.objective == Objective::CycleConsistency {
         return cycle(rng);

@@ -11,7 +11,7 @@ use super::{Objective, TrainConfig, TrainError};
 use crate::data::{
     NegativeSchedule, Normalization, PhaseIndex, SamplerKind, Triplet, batch_tensor, mine,
 };
-use crate::loss::{cycle_back_regression_loss, npairs_loss, triplet_loss};
+use crate::loss::{cycle_loss_of_sequences, npairs_loss, triplet_loss};
 use crate::model::Tcn;
 
 #[expect(
@@ -303,7 +303,7 @@ pub(super) fn check_split(config: &TrainConfig, index: &PhaseIndex) -> Result<()
 }
 
 /// [`Objective::CycleConsistency`]'s loss: complete sequences of distinct episodes, every
-/// ordered pair aligned ([`cycle_back_regression_loss`]), the mean over pairs.
+/// ordered pair aligned ([`crate::loss::cycle_back_regression_loss`]), the mean over pairs.
 fn cycle_loss(
     model: &Tcn,
     split: &DecodedSplit,
@@ -319,19 +319,14 @@ fn cycle_loss(
         .flat_map(|&s| index.sequence_frames(s))
         .collect();
     let e = model.forward(input(split, &ids, config, rng, device)); // [k * t, dim]
-    let k = sequences.len();
-    let mut losses = Vec::with_capacity(k * (k - 1));
-    for i in 0..k {
-        for j in (0..k).filter(|&j| j != i) {
-            losses.push(cycle_back_regression_loss(
-                e.clone().narrow(0, i * t, t),
-                e.clone().narrow(0, j * t, t),
-                config.cycle_temperature,
-                config.cycle_variance_lambda,
-            ));
-        }
-    }
-    (Tensor::cat(losses, 0).mean(), ids.len())
+    let loss = cycle_loss_of_sequences(
+        &e,
+        sequences.len(),
+        t,
+        config.cycle_temperature,
+        config.cycle_variance_lambda,
+    );
+    (loss, ids.len())
 }
 
 #[cfg(test)]
