@@ -539,14 +539,13 @@ mod tests {
         assert_eq!(a, b, "the same seed trains the same head");
     }
 
-    #[test]
-    fn a_phase_regression_probe_reads_the_phase_too() {
+    /// The held-out scores of a spatial-softmax head trained with `config` on the synthetic
+    /// splits (episodes 0-5 train, 6-8 val, 9-11 test).
+    fn synthetic_test_scores(config: &StudyConfig) -> Scores {
         let (train, val, test) = (synthetic(0..6), synthetic(6..9), synthetic(9..12));
-        let mut config = study(600);
-        config.objective = Objective::PhaseRegression;
-        let probe = train_head(
+        let head = train_head(
             HeadKind::SpatialSoftmax,
-            &config,
+            config,
             &SETTING,
             &train,
             ("val", &val),
@@ -554,14 +553,20 @@ mod tests {
             |_| {},
         )
         .unwrap();
+        head.held_out[0].1
+    }
+
+    #[test]
+    fn a_phase_regression_probe_reads_the_phase_too() {
+        let mut config = study(600);
+        config.objective = Objective::PhaseRegression;
         // Untrained, as in the triplet test: within one phase 0.19, VOC 0.08.
-        let scores = probe.held_out[0].1;
+        let scores = synthetic_test_scores(&config);
         assert!(scores.within_one > 0.8 && scores.voc > 0.9, "{scores:?}");
     }
 
     #[test]
     fn the_cycle_objectives_train_heads_that_align_the_sequences() {
-        let (train, val, test) = (synthetic(0..6), synthetic(6..9), synthetic(9..12));
         for objective in [Objective::CycleConsistency, Objective::TripletCycle] {
             let mut config = study(600);
             config.objective = objective;
@@ -570,19 +575,9 @@ mod tests {
             } else {
                 config.cycle[2] = 0.1;
             }
-            let head = train_head(
-                HeadKind::SpatialSoftmax,
-                &config,
-                &SETTING,
-                &train,
-                ("val", &val),
-                &[("test", &test)],
-                |_| {},
-            )
-            .unwrap();
             // Untrained: exact 0.08, VOC 0.08 (the triplet test's). The cycle alone learns
             // slower than the triplet loss on these maps (0.40 / 0.38 here).
-            let scores = head.held_out[0].1;
+            let scores = synthetic_test_scores(&config);
             let (exact, voc) = if objective == Objective::TripletCycle {
                 (0.4, 0.8)
             } else {
